@@ -1,0 +1,145 @@
+<?xml version="1.0"?>
+<!-- Kinematics-only PR2 (no meshes, no inertia), written from shared/reference/pr2-kinematics.md
+     (numbers from ROS pr2_description, BSD licence). No base joints: a vkctask spec adds the planar base.
+     Arm velocity limits are 0.6 x the tested values, as in pr2_description. -->
+<robot name="pr2">
+  <link name="base_footprint"/>
+  <link name="base_link"/>
+  <link name="torso_lift_link"/>
+  <link name="r_shoulder_pan_link"/>
+  <link name="r_shoulder_lift_link"/>
+  <link name="r_upper_arm_roll_link"/>
+  <link name="r_elbow_flex_link"/>
+  <link name="r_forearm_roll_link"/>
+  <link name="r_wrist_flex_link"/>
+  <link name="r_wrist_roll_link"/>
+  <link name="r_gripper_tool_frame"/>
+  <link name="l_shoulder_pan_link"/>
+  <link name="l_shoulder_lift_link"/>
+  <link name="l_upper_arm_roll_link"/>
+  <link name="l_elbow_flex_link"/>
+  <link name="l_forearm_roll_link"/>
+  <link name="l_wrist_flex_link"/>
+  <link name="l_wrist_roll_link"/>
+  <link name="l_gripper_tool_frame"/>
+  <joint name="base_footprint_joint" type="fixed">
+    <parent link="base_footprint"/>
+    <child link="base_link"/>
+    <origin xyz="0 0 0.051" rpy="0 0 0"/>
+  </joint>
+  <joint name="torso_lift_joint" type="prismatic">
+    <parent link="base_link"/>
+    <child link="torso_lift_link"/>
+    <origin xyz="-0.05 0 0.739675" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="0.0000" upper="0.3300" effort="10000" velocity="0.013"/>
+  </joint>
+  <joint name="r_shoulder_pan_joint" type="revolute">
+    <parent link="torso_lift_link"/>
+    <child link="r_shoulder_pan_link"/>
+    <origin xyz="0 -0.188 0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-2.2854" upper="0.7146" effort="30" velocity="2.088"/>
+  </joint>
+  <joint name="r_shoulder_lift_joint" type="revolute">
+    <parent link="r_shoulder_pan_link"/>
+    <child link="r_shoulder_lift_link"/>
+    <origin xyz="0.1 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-0.5236" upper="1.3963" effort="30" velocity="2.082"/>
+  </joint>
+  <joint name="r_upper_arm_roll_joint" type="revolute">
+    <parent link="r_shoulder_lift_link"/>
+    <child link="r_upper_arm_roll_link"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-3.9000" upper="0.8000" effort="30" velocity="3.27"/>
+  </joint>
+  <joint name="r_elbow_flex_joint" type="revolute">
+    <parent link="r_upper_arm_roll_link"/>
+    <child link="r_elbow_flex_link"/>
+    <origin xyz="0.4 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-2.3213" upper="0.0000" effort="30" velocity="3.3"/>
+  </joint>
+  <joint name="r_forearm_roll_joint" type="continuous">
+    <parent link="r_elbow_flex_link"/>
+    <child link="r_forearm_roll_link"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit effort="30" velocity="3.6"/>
+  </joint>
+  <joint name="r_wrist_flex_joint" type="revolute">
+    <parent link="r_forearm_roll_link"/>
+    <child link="r_wrist_flex_link"/>
+    <origin xyz="0.321 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-2.1800" upper="0.0000" effort="30" velocity="3.078"/>
+  </joint>
+  <joint name="r_wrist_roll_joint" type="continuous">
+    <parent link="r_wrist_flex_link"/>
+    <child link="r_wrist_roll_link"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit effort="30" velocity="3.6"/>
+  </joint>
+  <joint name="r_gripper_tool_joint" type="fixed">
+    <parent link="r_wrist_roll_link"/>
+    <child link="r_gripper_tool_frame"/>
+    <origin xyz="0.18 0 0" rpy="0 0 0"/>
+  </joint>
+  <joint name="l_shoulder_pan_joint" type="revolute">
+    <parent link="torso_lift_link"/>
+    <child link="l_shoulder_pan_link"/>
+    <origin xyz="0 0.188 0" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-0.7146" upper="2.2854" effort="30" velocity="2.088"/>
+  </joint>
+  <joint name="l_shoulder_lift_joint" type="revolute">
+    <parent link="l_shoulder_pan_link"/>
+    <child link="l_shoulder_lift_link"/>
+    <origin xyz="0.1 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-0.5236" upper="1.3963" effort="30" velocity="2.082"/>
+  </joint>
+  <joint name="l_upper_arm_roll_joint" type="revolute">
+    <parent link="l_shoulder_lift_link"/>
+    <child link="l_upper_arm_roll_link"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-0.8000" upper="3.9000" effort="30" velocity="3.27"/>
+  </joint>
+  <joint name="l_elbow_flex_joint" type="revolute">
+    <parent link="l_upper_arm_roll_link"/>
+    <child link="l_elbow_flex_link"/>
+    <origin xyz="0.4 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-2.3213" upper="0.0000" effort="30" velocity="3.3"/>
+  </joint>
+  <joint name="l_forearm_roll_joint" type="continuous">
+    <parent link="l_elbow_flex_link"/>
+    <child link="l_forearm_roll_link"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit effort="30" velocity="3.6"/>
+  </joint>
+  <joint name="l_wrist_flex_joint" type="revolute">
+    <parent link="l_forearm_roll_link"/>
+    <child link="l_wrist_flex_link"/>
+    <origin xyz="0.321 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-2.1800" upper="0.0000" effort="30" velocity="3.078"/>
+  </joint>
+  <joint name="l_wrist_roll_joint" type="continuous">
+    <parent link="l_wrist_flex_link"/>
+    <child link="l_wrist_roll_link"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit effort="30" velocity="3.6"/>
+  </joint>
+  <joint name="l_gripper_tool_joint" type="fixed">
+    <parent link="l_wrist_roll_link"/>
+    <child link="l_gripper_tool_frame"/>
+    <origin xyz="0.18 0 0" rpy="0 0 0"/>
+  </joint>
+</robot>

@@ -1,0 +1,109 @@
+<?xml version="1.0"?>
+<!-- twoarm: a small kinematics-only dual-arm robot for fast tests and for proving nothing in vkctask
+     is PR2-specific. A revolute torso joint belongs to the common chain; each arm has a revolute,
+     a prismatic and a continuous joint; a mimic finger hangs off each tool frame. -->
+<robot name="twoarm">
+  <link name="base_link"/>
+  <link name="torso_link"/>
+  <link name="right_shoulder_yaw_link"/>
+  <link name="right_shoulder_pitch_link"/>
+  <link name="right_elbow_slide_link"/>
+  <link name="right_wrist_roll_link"/>
+  <link name="right_tool"/>
+  <link name="right_finger"/>
+  <link name="left_shoulder_yaw_link"/>
+  <link name="left_shoulder_pitch_link"/>
+  <link name="left_elbow_slide_link"/>
+  <link name="left_wrist_roll_link"/>
+  <link name="left_tool"/>
+  <link name="left_finger"/>
+  <joint name="torso_yaw_joint" type="revolute">
+    <parent link="base_link"/>
+    <child link="torso_link"/>
+    <origin xyz="0 0 0.5" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-2.0000" upper="2.0000" effort="100.0" velocity="1.0"/>
+  </joint>
+  <joint name="right_shoulder_yaw_joint" type="revolute">
+    <parent link="torso_link"/>
+    <child link="right_shoulder_yaw_link"/>
+    <origin xyz="0 -0.25 0.1" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-2.5000" upper="2.5000" effort="10" velocity="2.0"/>
+  </joint>
+  <joint name="right_shoulder_pitch_joint" type="revolute">
+    <parent link="right_shoulder_yaw_link"/>
+    <child link="right_shoulder_pitch_link"/>
+    <origin xyz="0.05 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-1.5000" upper="1.5000" effort="10" velocity="2.0"/>
+  </joint>
+  <joint name="right_elbow_slide_joint" type="prismatic">
+    <parent link="right_shoulder_pitch_link"/>
+    <child link="right_elbow_slide_link"/>
+    <origin xyz="0.3 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-0.0500" upper="0.1500" effort="10" velocity="0.5"/>
+  </joint>
+  <joint name="right_wrist_roll_joint" type="continuous">
+    <parent link="right_elbow_slide_link"/>
+    <child link="right_wrist_roll_link"/>
+    <origin xyz="0.25 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit effort="10" velocity="3.0"/>
+  </joint>
+  <joint name="right_tool_joint" type="fixed">
+    <parent link="right_wrist_roll_link"/>
+    <child link="right_tool"/>
+    <origin xyz="0.1 0 0" rpy="0 0 0"/>
+  </joint>
+  <joint name="right_finger_joint" type="prismatic">
+    <parent link="right_tool"/>
+    <child link="right_finger"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-0.0200" upper="0.0200" effort="100.0" velocity="0.1"/>
+    <mimic joint="right_wrist_roll_joint" multiplier="0.01" offset="0.0"/>
+  </joint>
+  <joint name="left_shoulder_yaw_joint" type="revolute">
+    <parent link="torso_link"/>
+    <child link="left_shoulder_yaw_link"/>
+    <origin xyz="0 0.25 0.1" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit lower="-2.5000" upper="2.5000" effort="10" velocity="2.0"/>
+  </joint>
+  <joint name="left_shoulder_pitch_joint" type="revolute">
+    <parent link="left_shoulder_yaw_link"/>
+    <child link="left_shoulder_pitch_link"/>
+    <origin xyz="0.05 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-1.5000" upper="1.5000" effort="10" velocity="2.0"/>
+  </joint>
+  <joint name="left_elbow_slide_joint" type="prismatic">
+    <parent link="left_shoulder_pitch_link"/>
+    <child link="left_elbow_slide_link"/>
+    <origin xyz="0.3 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-0.0500" upper="0.1500" effort="10" velocity="0.5"/>
+  </joint>
+  <joint name="left_wrist_roll_joint" type="continuous">
+    <parent link="left_elbow_slide_link"/>
+    <child link="left_wrist_roll_link"/>
+    <origin xyz="0.25 0 0" rpy="0 0 0"/>
+    <axis xyz="1 0 0"/>
+    <limit effort="10" velocity="3.0"/>
+  </joint>
+  <joint name="left_tool_joint" type="fixed">
+    <parent link="left_wrist_roll_link"/>
+    <child link="left_tool"/>
+    <origin xyz="0.1 0 0" rpy="0 0 0"/>
+  </joint>
+  <joint name="left_finger_joint" type="prismatic">
+    <parent link="left_tool"/>
+    <child link="left_finger"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-0.0200" upper="0.0200" effort="100.0" velocity="0.1"/>
+    <mimic joint="left_wrist_roll_joint" multiplier="0.01" offset="0.0"/>
+  </joint>
+</robot>
