@@ -55,8 +55,7 @@ controller:
         - {type: admittance, damping: [20, 20, 20, 5, 5, 5], slack_weight: 1000}
         - type: obstacle
           frame: base_footprint
-          obstacles:
-            - {type: cylinder, center: [1.2, 0.0], radius: 0.3}
+          obstacles: [pillar]     # from simulation.obstacles
           distance: 1.0
           gain: 1.0
           margin: 0.02
@@ -90,6 +89,8 @@ simulation:
     amplitude: [0, 2, 2, 1, 0, 0]   # N (force x, y, z), N·m (torque x, y, z)
     frequency: [0, 0.2, 0.2, 0.2, 0, 0]
     phase: [0, 0, 0, 0, 0, 0]
+  obstacles:
+    - {type: cylinder, name: pillar, center: [1.2, 0.0], radius: 0.3}
 
 output:
   log: runs/pr2_fig5.mcap

@@ -1,0 +1,479 @@
+"""Rules that span sections of a spec, and the cross-checks against the URDF.
+
+They run only on a structurally valid :class:`~vkctask.spec.models.Spec` and report every
+problem as a located :class:`~vkctask.errors.SpecIssue`. The URDF is read with
+:func:`vkctask.urdf.load_urdf` (the spec sits below the robot model).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from vkctask.errors import ModelError, SpecIssue
+from vkctask.spec.messages import did_you_mean
+from vkctask.spec.models import (
+    PLANAR_BASE_JOINTS,
+    WORLD_LINK,
+    AdmittanceConstraint,
+    ClosedLoopConstraint,
+    CoordinationConstraint,
+    CsvWrench,
+    HeightConstraint,
+    ManipulabilityObjective,
+    ObstacleConstraint,
+    Spec,
+    SumWrench,
+    VelocityNormObjective,
+)
+from vkctask.spec.source import Path, SourceMap, format_path
+from vkctask.urdf import UrdfTree, load_urdf
+
+_STAGE_VARS = {
+    "vkc": ("(q̇s, χ̇)", "(q̇1, q̇2)"),
+    "master_slave": ("(q̇s, q̇1, q̇2)",),
+    "naive": ("(q̇s, q̇1, q̇2)",),
+}
+
+
+@dataclass(frozen=True)
+class Chains:
+    """The controlled joints of a spec, derived from the URDF tree without the robot model.
+
+    ``common`` are the common-chain joints (planar base first, then URDF joints root → torso),
+    ``arms`` each arm's joints (torso → tip); locked and mimic joints are left out. ``virtual``
+    are the VKC joint names and ``nv`` the number of virtual velocity coordinates.
+    """
+
+    common: tuple[str, ...]
+    arms: tuple[tuple[str, tuple[str, ...]], tuple[str, tuple[str, ...]]]
+    virtual: tuple[str, ...]
+    nv: int
+
+    @property
+    def dof(self) -> int:
+        """Robot DOF: common chain plus both arms (17 for the paper's PR2)."""
+        return len(self.common) + sum(len(j) for _, j in self.arms)
+
+    def stage_variables(self, method: str, stage: int) -> tuple[str, ...]:
+        """Joint names whose velocities are the variables of stage ``stage``."""
+        arm_joints = self.arms[0][1] + self.arms[1][1]
+        if method == "vkc":
+            return self.common + self.virtual if stage == 0 else arm_joints
+        return self.common + arm_joints
+
+
+def _controlled(tree: UrdfTree, joints: list[str], locked: set[str]) -> tuple[str, ...]:
+    return tuple(
+        j
+        for j in joints
+        if tree.joints[j].movable and j not in locked and tree.joints[j].mimic_joint is None
+    )
+
+
+def chains(spec: Spec, tree: UrdfTree) -> Chains:
+    """The :class:`Chains` of a validated spec (raises :class:`ModelError` on a bad tree)."""
+    locked = set(spec.robot.locked)
+    base = tuple(j for j in PLANAR_BASE_JOINTS if j not in locked) if spec.robot.planar_base else ()
+    common = base + _controlled(tree, tree.path_joints(tree.root, spec.robot.torso), locked)
+    arm1, arm2 = spec.robot.arms
+    arms = (
+        (arm1.name, _controlled(tree, tree.path_joints(spec.robot.torso, arm1.tip), locked)),
+        (arm2.name, _controlled(tree, tree.path_joints(spec.robot.torso, arm2.tip), locked)),
+    )
+    virtual = tuple(j.name for j in spec.vkc.joints) if spec.vkc else ()
+    return Chains(common, arms, virtual, spec.vkc.nv if spec.vkc else 0)
+
+
+class _Checker:
+    def __init__(self, spec: Spec, smap: SourceMap) -> None:
+        self.spec = spec
+        self.smap = smap
+        self.issues: list[SpecIssue] = []
+
+    def err(self, path: Path, message: str, *, at_key: bool = False) -> None:
+        self.issues.append(self.smap.issue(path, message, at_key=at_key))
+
+    # ------------------------------------------------------------------ structure
+
+    def structure(self) -> None:
+        spec = self.spec
+        ctl = spec.controller
+        method = ctl.method
+        want = 2 if method == "vkc" else 1
+        if len(ctl.stages) != want:
+            self.err(
+                ("controller", "stages"),
+                f"method {method} needs exactly {want} stage{'s' if want > 1 else ''} "
+                f"({', '.join(_STAGE_VARS[method])}) (got {len(ctl.stages)})",
+            )
+        if method == "vkc" and spec.vkc is None:
+            self.err(("controller", "method"), "method vkc needs a `vkc` section (the VKC joints)")
+        arm_names = [a.name for a in spec.robot.arms]
+        if ctl.master is not None:
+            if method != "master_slave":
+                self.err(("controller", "master"), "only used by method master_slave")
+            elif ctl.master not in arm_names:
+                self.err(
+                    ("controller", "master"),
+                    f"unknown arm `{ctl.master}`; arms are {_names(arm_names)}"
+                    f"{did_you_mean(ctl.master, arm_names)}",
+                )
+        self._unique(
+            [(("controller", "stages", i, "name"), s.name) for i, s in enumerate(ctl.stages)],
+            "stage name",
+        )
+        self._unique(
+            [
+                (("controller", "stages", i, "constraints", k, "name"), c.name or "")
+                for i, s in enumerate(ctl.stages)
+                for k, c in enumerate(s.constraints)
+            ],
+            "constraint name",
+        )
+        obstacle_names = [o.name for o in spec.simulation.obstacles]
+        self._unique(
+            [
+                (("simulation", "obstacles", i, "name"), o.name)
+                for i, o in enumerate(spec.simulation.obstacles)
+            ],
+            "obstacle name",
+        )
+        if spec.vkc is not None:
+            self._unique(
+                [(("vkc", "joints", i, "name"), j.name) for i, j in enumerate(spec.vkc.joints)],
+                "virtual joint name",
+            )
+        self._placement(arm_names, obstacle_names)
+        self._wrench_files(spec.simulation.wrench, ("simulation", "wrench"))
+
+    def _unique(self, items: list[tuple[Path, str]], what: str) -> None:
+        first: dict[str, Path] = {}
+        for path, name in items:
+            if name in first:
+                self.err(path, f"duplicate {what} `{name}` (also at {_fmt(first[name])})")
+            else:
+                first[name] = path
+
+    def _placement(self, arm_names: list[str], obstacle_names: list[str]) -> None:
+        ctl = self.spec.controller
+        method = ctl.method
+        n_adm = 0
+        for i, stage in enumerate(ctl.stages):
+            sp: Path = ("controller", "stages", i)
+            counts: dict[str, int] = {}
+            for k, c in enumerate(stage.constraints):
+                cp: Path = (*sp, "constraints", k)
+                counts[c.type] = counts.get(c.type, 0) + 1
+                if isinstance(c, AdmittanceConstraint):
+                    n_adm += 1
+                    if method == "vkc" and i != 0:
+                        self.err(cp, "admittance (7) belongs in stage 1 of method vkc")
+                elif isinstance(c, CoordinationConstraint):
+                    if method != "vkc" or i != 1:
+                        self.err(cp, "coordination (8) is only for stage 2 of method vkc")
+                elif isinstance(c, ClosedLoopConstraint):
+                    if method == "vkc" and i == 0:
+                        self.err(cp, "closed_loop acts on (q̇1, q̇2): put it in stage 2")
+                elif isinstance(c, ObstacleConstraint):
+                    if c.obstacles is None and not obstacle_names:
+                        self.err(cp, "no obstacles to avoid: simulation.obstacles is empty")
+                    for m, name in enumerate(c.obstacles or []):
+                        if name not in obstacle_names:
+                            self.err(
+                                (*cp, "obstacles", m),
+                                f"unknown obstacle `{name}`; simulation.obstacles has "
+                                f"{_names(obstacle_names)}{did_you_mean(name, obstacle_names)}",
+                            )
+                    if method == "vkc" and i == 1 and c.frame is None:
+                        self.err(
+                            cp,
+                            "obstacle avoidance of the base acts on q̇s: put it in stage 1",
+                        )
+            for kind in ("joint_limits", "velocity_limits", "closed_loop", "coordination"):
+                if counts.get(kind, 0) > 1:
+                    self.err((*sp, "constraints"), f"at most one `{kind}` per stage")
+            if method == "vkc" and i == 1 and counts.get("coordination", 0) == 0:
+                self.err((*sp, "constraints"), "stage 2 of method vkc needs `coordination` (8)")
+            if method == "master_slave" and counts.get("closed_loop", 0) == 0:
+                self.err(
+                    (*sp, "constraints"),
+                    "method master_slave needs `closed_loop` (2)–(3) to move the slave arm",
+                )
+            for k, o in enumerate(stage.objectives):
+                if isinstance(o, ManipulabilityObjective):
+                    self._chain_name(o.chain, (*sp, "objectives", k, "chain"), i, arm_names)
+        if n_adm != 1:
+            self.err(
+                ("controller", "stages"),
+                f"needs exactly one `admittance` constraint (got {n_adm}): it turns the wrench "
+                "into motion",
+            )
+
+    def _chain_name(self, chain: str, path: Path, stage: int, arm_names: list[str]) -> None:
+        method = self.spec.controller.method
+        if method == "vkc" and stage == 0:
+            allowed = ["vkc", "extended"]
+            why = "stage 1 of method vkc is over (q̇s, χ̇)"
+        else:
+            allowed = list(arm_names)
+            over = _STAGE_VARS[method][min(stage, len(_STAGE_VARS[method]) - 1)]
+            why = f"this stage is over {over}"
+        if chain not in allowed:
+            self.err(
+                path,
+                f"chain must be one of {_names(allowed)} ({why}) (got `{chain}`)"
+                f"{did_you_mean(chain, allowed)}",
+            )
+
+    def _wrench_files(self, wrench: object, path: Path) -> None:
+        if isinstance(wrench, CsvWrench):
+            p = self.spec.resolve(wrench.path)
+            if not p.is_file():
+                self.err((*path, "path"), f"wrench file not found: {p}")
+        elif isinstance(wrench, SumWrench):
+            for i, part in enumerate(wrench.parts):
+                self._wrench_files(part, (*path, "parts", i))
+
+    # ------------------------------------------------------------------ URDF
+
+    def urdf(self) -> None:
+        spec = self.spec
+        robot = spec.robot
+        path = spec.urdf_path
+        try:
+            tree = load_urdf(path)
+        except ModelError as err:
+            self.err(("robot", "urdf"), str(err))
+            return
+        planar = robot.planar_base is not None
+        links = list(tree.links) + ([WORLD_LINK] if planar else [])
+        if planar:
+            for name in PLANAR_BASE_JOINTS:
+                if name in tree.joints:
+                    self.err(
+                        ("robot", "planar_base"),
+                        f"the URDF already has a joint `{name}`, a name planar_base reserves",
+                    )
+            if WORLD_LINK in tree.links:
+                self.err(
+                    ("robot", "planar_base"),
+                    f"the URDF already has a link `{WORLD_LINK}`, a name planar_base reserves",
+                )
+        ok = self._link(robot.torso, ("robot", "torso"), tree.links)
+        tips_ok = True
+        for i, arm in enumerate(robot.arms):
+            tp: Path = ("robot", "arms", i, "tip")
+            if not self._link(arm.tip, tp, tree.links):
+                tips_ok = False
+            elif ok and not tree.is_ancestor(robot.torso, arm.tip):
+                self.err(tp, f"`{arm.tip}` does not descend from the torso `{robot.torso}`")
+                tips_ok = False
+            elif ok and arm.tip == robot.torso:
+                self.err(tp, "the tip must be below the torso, not the torso itself")
+                tips_ok = False
+        movable = {n for n, j in tree.joints.items() if j.movable}
+        robot_joints = sorted(movable | (set(PLANAR_BASE_JOINTS) if planar else set()))
+        self._joint_values(tree, planar, robot_joints)
+        if ok and tips_ok:
+            self._chains(tree)
+        frames_ok = True
+        if spec.vkc is not None:
+            if spec.vkc.parent is not None:
+                frames_ok &= self._vkc_parent(tree, spec.vkc.parent, links, ok)
+            for i, j in enumerate(spec.vkc.joints):
+                if j.name in tree.joints or (planar and j.name in PLANAR_BASE_JOINTS):
+                    self.err(
+                        ("vkc", "joints", i, "name"),
+                        f"`{j.name}` is already a robot joint; virtual joints need new names",
+                    )
+        for i, stage in enumerate(spec.controller.stages):
+            for k, c in enumerate(stage.constraints):
+                cp: Path = ("controller", "stages", i, "constraints", k)
+                if isinstance(c, HeightConstraint):
+                    frames_ok &= self._link(c.frame, (*cp, "frame"), links)
+                    if c.reference is not None:
+                        frames_ok &= self._link(c.reference, (*cp, "reference"), links)
+                elif isinstance(c, ObstacleConstraint) and c.frame is not None:
+                    frames_ok &= self._link(c.frame, (*cp, "frame"), links)
+        if ok and tips_ok and frames_ok:
+            try:
+                ch = chains(spec, tree)
+            except ModelError as err:  # pragma: no cover - guarded by the checks above
+                self.err(("robot",), str(err))
+                return
+            self._stage_frames(tree, ch)
+            self._joint_weights(ch)
+
+    def _link(self, name: str, path: Path, links: list[str]) -> bool:
+        if name in links:
+            return True
+        self.err(path, f"unknown link `{name}` in the URDF{did_you_mean(name, links)}")
+        return False
+
+    def _joint_values(self, tree: UrdfTree, planar: bool, robot_joints: list[str]) -> None:
+        robot = self.spec.robot
+        all_joints = list(tree.joints) + (list(PLANAR_BASE_JOINTS) if planar else [])
+        for section in ("locked", "initial", "velocity_limits"):
+            values: dict[str, float] = getattr(robot, section)
+            for name, value in values.items():
+                jp: Path = ("robot", section, name)
+                if name in PLANAR_BASE_JOINTS and planar:
+                    continue
+                if name in PLANAR_BASE_JOINTS:
+                    self.err(jp, f"`{name}` exists only with robot.planar_base", at_key=True)
+                    continue
+                joint = tree.joints.get(name)
+                if joint is None:
+                    self.err(
+                        jp,
+                        f"unknown joint `{name}`{did_you_mean(name, all_joints)}",
+                        at_key=True,
+                    )
+                    continue
+                if not joint.movable:
+                    self.err(jp, f"`{name}` is a fixed joint", at_key=True)
+                    continue
+                if joint.mimic_joint is not None and section != "velocity_limits":
+                    self.err(
+                        jp,
+                        f"`{name}` mimics `{joint.mimic_joint}`; set `{joint.mimic_joint}` instead",
+                        at_key=True,
+                    )
+                    continue
+                if section == "initial" and name in robot.locked:
+                    self.err(
+                        jp,
+                        f"`{name}` is locked; its position is robot.locked.{name}",
+                        at_key=True,
+                    )
+                    continue
+                if section != "velocity_limits" and not (
+                    joint.lower - 1e-12 <= value <= joint.upper + 1e-12
+                ):
+                    self.err(
+                        jp,
+                        f"must be within the URDF limits [{_num(joint.lower)}, "
+                        f"{_num(joint.upper)}] (got {value})",
+                    )
+
+    def _chains(self, tree: UrdfTree) -> None:
+        robot = self.spec.robot
+        locked = set(robot.locked)
+        paths = [tree.path_joints(robot.torso, a.tip) for a in robot.arms]
+        shared = [j for j in paths[0] if j in paths[1]]
+        if shared:
+            self.err(
+                ("robot", "arms"),
+                f"the arms share joints below the torso ({', '.join(shared)}): pick a torso at "
+                "the branching link",
+            )
+        for i, p in enumerate(paths):
+            if not _controlled(tree, p, locked):
+                self.err(
+                    ("robot", "arms", i, "tip"),
+                    f"arm `{robot.arms[i].name}` has no movable, unlocked joint",
+                )
+        common = list(_controlled(tree, tree.path_joints(tree.root, robot.torso), locked))
+        if robot.common_joints is not None:
+            given = robot.common_joints
+            missing = [j for j in common if j not in given]
+            extra = [j for j in given if j not in common]
+            if missing or extra or given != common:
+                parts = []
+                if missing:
+                    parts.append(f"missing {', '.join(missing)}")
+                if extra:
+                    parts.append(f"not movable unlocked joints on root → torso: {', '.join(extra)}")
+                if not parts:
+                    parts.append("the order must be root → torso")
+                self.err(
+                    ("robot", "common_joints"),
+                    f"must equal the path {tree.root} → {robot.torso} [{', '.join(common)}] "
+                    f"({'; '.join(parts)})",
+                )
+
+    def _vkc_parent(self, tree: UrdfTree, parent: str, links: list[str], torso_ok: bool) -> bool:
+        torso = self.spec.robot.torso
+        if not self._link(parent, ("vkc", "parent"), links):
+            return False
+        if not torso_ok or parent == torso:
+            return True
+        locked = set(self.spec.robot.locked)
+        if tree.is_ancestor(torso, parent):
+            between = tree.path_joints(torso, parent)
+        elif parent != WORLD_LINK and tree.is_ancestor(parent, torso):
+            between = tree.path_joints(parent, torso)
+        else:
+            between = None
+        if between is None or _controlled(tree, between, locked):
+            self.err(
+                ("vkc", "parent"),
+                f"`{parent}` must be the torso `{torso}` or rigidly attached to it",
+            )
+            return False
+        return True
+
+    def _stage_frames(self, tree: UrdfTree, ch: Chains) -> None:
+        if self.spec.controller.method != "vkc":
+            return
+        torso = self.spec.robot.torso
+        arm_joints = set(ch.arms[0][1]) | set(ch.arms[1][1])
+
+        def on_arm(link: str) -> bool:
+            if link == WORLD_LINK or not tree.is_ancestor(torso, link):
+                return False
+            return bool(set(tree.path_joints(torso, link)) & arm_joints)
+
+        for i, stage in enumerate(self.spec.controller.stages[:2]):
+            for k, c in enumerate(stage.constraints):
+                if not isinstance(c, HeightConstraint | ObstacleConstraint) or c.frame is None:
+                    continue
+                fp: Path = ("controller", "stages", i, "constraints", k, "frame")
+                if i == 0 and on_arm(c.frame):
+                    self.err(
+                        fp,
+                        f"`{c.frame}` moves with an arm, but stage 1 of method vkc is over "
+                        "(q̇s, χ̇): put this constraint in stage 2",
+                    )
+                elif i == 1 and not on_arm(c.frame):
+                    self.err(
+                        fp,
+                        f"`{c.frame}` does not move with an arm, but stage 2 of method vkc is "
+                        "over (q̇1, q̇2): put this constraint in stage 1",
+                    )
+
+    def _joint_weights(self, ch: Chains) -> None:
+        method = self.spec.controller.method
+        for i, stage in enumerate(self.spec.controller.stages):
+            names = ch.stage_variables(method, i)
+            for k, o in enumerate(stage.objectives):
+                if not isinstance(o, VelocityNormObjective):
+                    continue
+                for name in o.joint_weights:
+                    if name not in names:
+                        self.err(
+                            ("controller", "stages", i, "objectives", k, "joint_weights", name),
+                            f"`{name}` is not a variable of this stage{did_you_mean(name, names)}",
+                            at_key=True,
+                        )
+
+
+def _fmt(path: Path) -> str:
+    return format_path(path)
+
+
+def _names(names: list[str]) -> str:
+    return ", ".join(f"`{n}`" for n in names) if names else "none"
+
+
+def _num(x: float) -> str:
+    return "-inf" if x == -math.inf else "inf" if x == math.inf else f"{x:g}"
+
+
+def check(spec: Spec, smap: SourceMap) -> list[SpecIssue]:
+    """Cross-section rules and the URDF cross-checks of a structurally valid spec."""
+    checker = _Checker(spec, smap)
+    checker.structure()
+    checker.urdf()
+    return checker.issues

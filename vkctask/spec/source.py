@@ -1,0 +1,197 @@
+"""YAML → plain Python data, keeping the line and column of every key and value.
+
+PyYAML's ``safe_load`` loses positions and silently keeps the last of two duplicate keys, so a
+spec is *composed* into nodes (safe loader, no object construction beyond the standard scalar
+tags) and walked by hand. The walk records, for every key path, where the key and its value
+start, and collects every YAML-level problem (syntax, duplicate keys, tabs, empty document,
+non-mapping root, unsupported tags) as :class:`~vkctask.errors.SpecIssue`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import yaml
+
+from vkctask.errors import SpecIssue
+
+#: A key path into the spec data: mapping keys and list indices.
+Path = tuple[str | int, ...]
+Pos = tuple[int, int]
+
+_STD_TAGS = frozenset(
+    "tag:yaml.org,2002:" + t
+    for t in ("str", "int", "float", "bool", "null", "map", "seq", "timestamp", "binary")
+)
+
+
+def format_path(path: Path) -> str:
+    """``("controller", "stages", 0, "gain")`` → ``controller.stages[0].gain``."""
+    out = ""
+    for part in path:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += f".{part}" if out else part
+    return out
+
+
+@dataclass
+class SourceMap:
+    """Where each part of the spec data came from.
+
+    ``values`` maps a path to the start of its value node, ``keys`` to the start of the key that
+    introduced it. ``overrides`` maps a path set by ``--set`` to the pseudo-file label of that
+    override (``<--set controller.rate_hz=-1>``); everything at or below it is located there.
+    """
+
+    file: str
+    values: dict[Path, Pos] = field(default_factory=dict)
+    keys: dict[Path, Pos] = field(default_factory=dict)
+    overrides: dict[Path, str] = field(default_factory=dict)
+
+    def issue(self, path: Path, message: str, *, at_key: bool = False) -> SpecIssue:
+        """An issue at ``path``; a path absent from the file is located at its nearest parent."""
+        for n in range(len(path), -1, -1):
+            label = self.overrides.get(path[:n])
+            if label is not None:
+                return SpecIssue(label, format_path(path), message)
+        pos = self.keys.get(path) if at_key else None
+        probe = path
+        while pos is None:
+            pos = self.values.get(probe)
+            if pos is None:
+                if not probe:
+                    break
+                probe = probe[:-1]
+        if pos is None:
+            return SpecIssue(self.file, format_path(path), message)
+        return SpecIssue(self.file, format_path(path), message, pos[0], pos[1])
+
+
+def _pos(mark: yaml.Mark) -> Pos:
+    return (mark.line + 1, mark.column + 1)
+
+
+def _tab_issues(text: str, file: str) -> list[SpecIssue]:
+    issues = []
+    for n, line in enumerate(text.splitlines(), start=1):
+        stripped = line.lstrip(" \t")
+        lead = line[: len(line) - len(stripped)]
+        if "\t" in lead:
+            issues.append(
+                SpecIssue(
+                    file,
+                    "",
+                    "tab character in indentation; YAML indents with spaces only",
+                    n,
+                    lead.index("\t") + 1,
+                )
+            )
+    return issues
+
+
+def _yaml_error(err: yaml.YAMLError, file: str) -> SpecIssue:
+    if isinstance(err, yaml.MarkedYAMLError) and err.problem_mark is not None:
+        line, col = _pos(err.problem_mark)
+        msg = err.problem or str(err)
+        if err.context:
+            msg = f"{err.context}: {msg}"
+        return SpecIssue(file, "", f"YAML syntax error: {msg}", line, col)
+    return SpecIssue(file, "", f"YAML syntax error: {err}")
+
+
+class _Walker:
+    """Turns a composed node tree into dicts/lists/scalars, recording positions."""
+
+    def __init__(self, file: str, smap: SourceMap) -> None:
+        self.file = file
+        self.smap = smap
+        self.issues: list[SpecIssue] = []
+        self._ctor = yaml.SafeLoader("")
+
+    def _issue(self, node: yaml.Node, path: Path, message: str) -> None:
+        line, col = _pos(node.start_mark)
+        self.issues.append(SpecIssue(self.file, format_path(path), message, line, col))
+
+    def walk(self, node: yaml.Node, path: Path) -> Any:
+        self.smap.values[path] = _pos(node.start_mark)
+        if node.tag not in _STD_TAGS:
+            self._issue(node, path, f"unsupported YAML tag `{node.tag}` (a spec is plain data)")
+            return None
+        if isinstance(node, yaml.MappingNode):
+            out: dict[str, Any] = {}
+            first: dict[str, yaml.Node] = {}
+            for knode, vnode in node.value:
+                if not isinstance(knode, yaml.ScalarNode) or knode.tag != "tag:yaml.org,2002:str":
+                    key_text = knode.value if isinstance(knode, yaml.ScalarNode) else "?"
+                    self._issue(knode, path, f"keys must be strings (got `{key_text}`)")
+                    continue
+                key = str(knode.value)
+                if key in first:
+                    prev = first[key].start_mark.line + 1
+                    self._issue(
+                        knode,
+                        (*path, key),
+                        f"duplicate key `{key}` (first defined at line {prev}; "
+                        f"this one at line {knode.start_mark.line + 1})",
+                    )
+                    continue
+                first[key] = knode
+                self.smap.keys[(*path, key)] = _pos(knode.start_mark)
+                out[key] = self.walk(vnode, (*path, key))
+            return out
+        if isinstance(node, yaml.SequenceNode):
+            return [self.walk(item, (*path, i)) for i, item in enumerate(node.value)]
+        try:
+            return self._ctor.construct_object(node, deep=True)
+        except yaml.YAMLError as err:
+            self._issue(node, path, f"invalid value: {err}")
+            return None
+
+
+def compose(text: str, file: str) -> tuple[Any, SourceMap, list[SpecIssue]]:
+    """Parse ``text`` (named ``file`` in messages) into data, its source map and YAML issues."""
+    smap = SourceMap(file)
+    issues = _tab_issues(text, file)
+    if issues:
+        return None, smap, issues
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+    except yaml.YAMLError as err:
+        return None, smap, [_yaml_error(err, file)]
+    finally:
+        loader.dispose()
+    if node is None:
+        return None, smap, [SpecIssue(file, "", "empty spec: expected a mapping with `version: 1`")]
+    walker = _Walker(file, smap)
+    data = walker.walk(node, ())
+    if not isinstance(data, dict) and not walker.issues:
+        line, col = _pos(node.start_mark)
+        kind = "a list" if isinstance(data, list) else f"a scalar ({data!r})"
+        walker.issues.append(
+            SpecIssue(file, "", f"the spec must be a mapping of keys, not {kind}", line, col)
+        )
+    return data, smap, walker.issues
+
+
+def parse_value(text: str, label: str) -> tuple[Any, list[SpecIssue]]:
+    """Parse one ``--set`` value as YAML (safe, same rules as a file), issues under ``label``."""
+    if "\t" in text and not text.strip().startswith(("'", '"')):
+        text = text.replace("\t", " ")
+    smap = SourceMap(label)
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+    except yaml.YAMLError as err:
+        issue = _yaml_error(err, label)
+        return None, [SpecIssue(label, "", issue.message)]
+    finally:
+        loader.dispose()
+    if node is None:
+        return None, []
+    walker = _Walker(label, smap)
+    value = walker.walk(node, ())
+    return value, [SpecIssue(label, "", i.message) for i in walker.issues]
