@@ -1,0 +1,107 @@
+"""Pure functions on the spatial Jacobian of a serial chain (any chain: an arm in the torso
+frame, the VKC, the extended chain base + VKC).
+
+A spatial Jacobian ``J = [ξ'_1 … ξ'_n]`` (6×n, MLS, twist ``[v; ω]``) of a product of
+exponentials ``g = exp(ξ̂_1 q_1) ⋯ exp(ξ̂_n q_n) g(0)`` has columns ``ξ'_i = Ad_{g_{1,i−1}} ξ_i``
+(Appendix II, Eq. (15)). Their derivatives are Lie brackets (Appendix II, Lemma 1)::
+
+    ∂ξ'_i / ∂q_j = [ξ'_j, ξ'_i]   if joint j comes before joint i in the chain, else 0,
+
+for revolute and prismatic joints alike (a prismatic joint is ``ξ = (axis, 0)``). A spherical
+joint contributes several coordinates at one chain position; ``groups`` says which columns share
+a position (they do not depend on each other).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vkctask.model.lie import ad_stack
+
+F64 = NDArray[np.float64]
+
+#: Relative threshold on the smallest Cholesky pivot below which a Jacobian is treated as rank
+#: deficient (γ = 0 and gradient 0).
+RANK_TOL = 1e-12
+
+_MASKS: dict[int, F64] = {}
+
+
+def _serial_mask(n: int) -> F64:
+    m = _MASKS.get(n)
+    if m is None:
+        m = np.triu(np.ones((n, n)), 1)[:, None, :]
+        _MASKS[n] = m
+    return m
+
+
+def serial_jacobian_derivative(J: ArrayLike, groups: ArrayLike | None = None) -> F64:
+    """``∂J/∂q`` of a serial chain's spatial Jacobian by Lie brackets (Appendix II, Lemma 1).
+
+    Parameters
+    ----------
+    J:
+        (6, n) spatial Jacobian, columns in chain order (base first).
+    groups:
+        Optional (n,) chain position of each column (non-decreasing is typical but not needed);
+        columns with equal group share a position and do not depend on each other. Default:
+        every column its own position, in order.
+
+    Returns
+    -------
+    (n, 6, n) array ``dJ`` with ``dJ[j] = ∂J/∂q_j``, i.e. ``dJ[j, :, i] = [ξ'_j, ξ'_i]`` when
+    column j's position is before column i's, else 0. (The ``q̇_j`` printed at the end of the
+    paper's Eq. (16) does not belong there: this is the partial derivative.)
+    """
+    jac = np.asarray(J, dtype=float)
+    n = jac.shape[1]
+    brackets = ad_stack(jac) @ jac  # [j, :, i] = ad(ξ'_j) ξ'_i = [ξ'_j, ξ'_i]
+    if groups is None:
+        mask = _serial_mask(n)
+    else:
+        g = np.asarray(groups)
+        if g.shape != (n,):
+            raise ValueError(f"groups must have shape ({n},), got {g.shape}")
+        mask = (g[:, None] < g[None, :]).astype(float)[:, None, :]
+    return np.asarray(brackets * mask)
+
+
+def manipulability_and_gradient(J: ArrayLike, dJ: ArrayLike) -> tuple[float, F64]:
+    """Manipulability ``γ = √det(J Jᵀ)`` and its gradient (Eq. (9)).
+
+    ``∂γ/∂q_j = ½ γ tr(μ⁻¹ ∂μ/∂q_j)`` with ``μ = J Jᵀ`` and
+    ``∂μ/∂q_j = (∂J/∂q_j) Jᵀ + J (∂J/∂q_j)ᵀ``, which simplifies to
+    ``γ · Σ (μ⁻¹ J) ∘ (∂J/∂q_j)`` (elementwise product summed). The paper prints
+    ``det(μ)^{-½} det(μ)`` for the prefactor, which is γ.
+
+    A chain with fewer than 6 coordinates has ``det(J Jᵀ) ≡ 0``; for it the Gram matrix of the
+    columns is used instead, ``γ = √det(Jᵀ J)`` (the volume of its n-dimensional velocity
+    ellipsoid), with the same gradient formula (``K = J (JᵀJ)⁻¹``). A rank-deficient ``J``
+    (smallest Cholesky pivot² below ``RANK_TOL`` × the largest diagonal entry) gives
+    ``γ = 0`` and a zero gradient, never NaN.
+
+    Parameters
+    ----------
+    J: (m, n) Jacobian (m = 6 for twists).
+    dJ: (n, m, n) with ``dJ[j] = ∂J/∂q_j`` (see :func:`serial_jacobian_derivative`).
+    """
+    jac = np.asarray(J, dtype=float)
+    djac = np.asarray(dJ, dtype=float)
+    m, n = jac.shape
+    wide = n >= m
+    gram = jac @ jac.T if wide else jac.T @ jac
+    scale = float(np.max(np.diag(gram))) if gram.size else 0.0
+    if scale <= 0.0:
+        return 0.0, np.zeros(n)
+    try:
+        chol = np.linalg.cholesky(gram)
+    except np.linalg.LinAlgError:
+        return 0.0, np.zeros(n)
+    piv = np.diag(chol)
+    if float(np.min(piv)) ** 2 <= RANK_TOL * scale:
+        return 0.0, np.zeros(n)
+    gamma = float(np.prod(piv))
+    k = np.linalg.solve(gram, jac) if wide else np.linalg.solve(gram, jac.T).T
+    grad = gamma * (djac.reshape(n, m * n) @ k.reshape(m * n))
+    return gamma, grad

@@ -1,0 +1,298 @@
+"""SO(3) and SE(3) in the Murray–Li–Sastry convention (twist ``[v; ω]``, translation first).
+
+Every function here works on plain numpy arrays:
+
+* a rotation is a (3, 3) orthonormal matrix, a pose ``g = (t, R)`` a (4, 4) homogeneous matrix;
+* a twist ``ξ = [v; ω]`` is a 6-vector and ``ξ̂ = [[ω̂, v], [0, 0]]`` its 4×4 matrix;
+* ``Ad_g = [[R, S(t) R], [0, R]]`` (Sec. II-A of the paper), ``Ad_g⁻¹ = [[Rᵀ, −Rᵀ S(t)], [0, Rᵀ]]``;
+* the Lie bracket is ``[ξa, ξb] = (ωa × vb − ωb × va, ωa × ωb)`` (the twist of ``ξ̂a ξ̂b − ξ̂b ξ̂a``;
+  Appendix II, Lemma 1 — see ``docs/math.md`` for the sign printed in the paper);
+* a quaternion is ``(x, y, z, w)`` (vector part first, scalar last).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+F64 = NDArray[np.float64]
+
+_SMALL = 1e-8
+
+
+def skew(w: ArrayLike) -> F64:
+    """``S(w)``: the skew-symmetric matrix with ``S(w) x = w × x``."""
+    x, y, z = np.asarray(w, dtype=float)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def unskew(m: ArrayLike) -> F64:
+    """The inverse of :func:`skew` (takes the skew-symmetric part of ``m``)."""
+    a = np.asarray(m, dtype=float)
+    return 0.5 * np.array([a[2, 1] - a[1, 2], a[0, 2] - a[2, 0], a[1, 0] - a[0, 1]])
+
+
+def hat(xi: ArrayLike) -> F64:
+    """Twist ``[v; ω]`` → 4×4 matrix ``[[ω̂, v], [0, 0]]`` in se(3)."""
+    x = np.asarray(xi, dtype=float)
+    out = np.zeros((4, 4))
+    out[:3, :3] = skew(x[3:])
+    out[:3, 3] = x[:3]
+    return out
+
+
+def vee(m: ArrayLike) -> F64:
+    """4×4 matrix in se(3) → twist ``[v; ω]`` (the skew part of the rotation block is used)."""
+    a = np.asarray(m, dtype=float)
+    return np.concatenate([a[:3, 3], unskew(a[:3, :3])])
+
+
+def cross(a: F64, b: F64) -> F64:
+    """Row-wise cross product of two (n, 3) arrays (faster than ``np.cross`` for small n)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
+def exp_so3(w: ArrayLike) -> F64:
+    """``exp(ŵ)``: rotation about ``w/|w|`` by ``|w|`` (Rodrigues; series near zero)."""
+    w = np.asarray(w, dtype=float)
+    th2 = float(w @ w)
+    k = skew(w)
+    if th2 < _SMALL**2:
+        a = 1.0 - th2 / 6.0
+        b = 0.5 - th2 / 24.0
+    else:
+        th = np.sqrt(th2)
+        a = np.sin(th) / th
+        b = (1.0 - np.cos(th)) / th2
+    return np.eye(3) + a * k + b * (k @ k)
+
+
+def log_so3(r: ArrayLike) -> F64:
+    """Rotation vector ``w`` with ``exp(ŵ) = R``, ``|w| ∈ [0, π]``; robust near 0 and π."""
+    r = np.asarray(r, dtype=float)
+    cos_th = np.clip(0.5 * (np.trace(r) - 1.0), -1.0, 1.0)
+    th = float(np.arccos(cos_th))
+    s = unskew(r)  # = sin(th) * axis
+    if th < 1e-6:
+        return s * (1.0 + th * th / 6.0)
+    if np.pi - th > 1e-4:
+        return s * (th / np.sin(th))
+    # Near π: use the symmetric part, R + Rᵀ = 2 cos(th) I + 2 (1 − cos th) k kᵀ.
+    b = 0.5 * (r + r.T) - cos_th * np.eye(3)
+    i = int(np.argmax(np.diag(b)))
+    axis = b[:, i] / np.sqrt(max(b[i, i], 1e-300))
+    axis = axis / np.linalg.norm(axis)
+    if axis @ s < 0.0:
+        axis = -axis
+    # refine the angle with the sine information that is still present
+    th = float(np.arctan2(np.linalg.norm(s), cos_th))
+    return axis * th
+
+
+def _left_jacobian_coeffs(th2: float) -> tuple[float, float]:
+    """Coefficients ``(b, c)`` of ``V = I + b ŵ + c ŵ²`` (SE(3) exponential's translation map)."""
+    if th2 < 1e-10:
+        return 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
+    th = np.sqrt(th2)
+    return (1.0 - np.cos(th)) / th2, (th - np.sin(th)) / (th2 * th)
+
+
+def exp_se3(xi: ArrayLike) -> F64:
+    """``exp(ξ̂)`` for a twist ``ξ = [v; ω]`` (MLS Prop. 2.9, any ``|ω|``, series near zero)."""
+    x = np.asarray(xi, dtype=float)
+    v, w = x[:3], x[3:]
+    k = skew(w)
+    b, c = _left_jacobian_coeffs(float(w @ w))
+    out = np.eye(4)
+    out[:3, :3] = exp_so3(w)
+    out[:3, 3] = (np.eye(3) + b * k + c * (k @ k)) @ v
+    return out
+
+
+def log_se3(g: ArrayLike) -> F64:
+    """Twist ``ξ`` with ``exp(ξ̂) = g``, rotation angle in ``[0, π]``."""
+    g = np.asarray(g, dtype=float)
+    w = log_so3(g[:3, :3])
+    th2 = float(w @ w)
+    k = skew(w)
+    if th2 < 1e-10:
+        vinv = np.eye(3) - 0.5 * k + (1.0 / 12.0) * (k @ k)
+    else:
+        th = np.sqrt(th2)
+        coef = (1.0 - th * np.sin(th) / (2.0 * (1.0 - np.cos(th)))) / th2
+        vinv = np.eye(3) - 0.5 * k + coef * (k @ k)
+    return np.concatenate([vinv @ g[:3, 3], w])
+
+
+def inv_se3(g: ArrayLike) -> F64:
+    """``g⁻¹ = (−Rᵀ t, Rᵀ)``."""
+    g = np.asarray(g, dtype=float)
+    out = np.eye(4)
+    rt = g[:3, :3].T
+    out[:3, :3] = rt
+    out[:3, 3] = -rt @ g[:3, 3]
+    return out
+
+
+def make_pose(r: ArrayLike | None = None, t: ArrayLike | None = None) -> F64:
+    """The pose ``(t, R)`` as a 4×4 matrix (identity parts by default)."""
+    out = np.eye(4)
+    if r is not None:
+        out[:3, :3] = np.asarray(r, dtype=float)
+    if t is not None:
+        out[:3, 3] = np.asarray(t, dtype=float)
+    return out
+
+
+def adjoint(g: ArrayLike) -> F64:
+    """``Ad_g = [[R, S(t) R], [0, R]]`` (6×6): maps body twists to spatial twists."""
+    g = np.asarray(g, dtype=float)
+    r = g[:3, :3]
+    out = np.zeros((6, 6))
+    out[:3, :3] = r
+    out[3:, 3:] = r
+    out[:3, 3:] = skew(g[:3, 3]) @ r
+    return out
+
+
+def adjoint_inv(g: ArrayLike) -> F64:
+    """``Ad_g⁻¹ = Ad_{g⁻¹} = [[Rᵀ, −Rᵀ S(t)], [0, Rᵀ]]`` (6×6)."""
+    g = np.asarray(g, dtype=float)
+    rt = g[:3, :3].T
+    out = np.zeros((6, 6))
+    out[:3, :3] = rt
+    out[3:, 3:] = rt
+    out[:3, 3:] = -rt @ skew(g[:3, 3])
+    return out
+
+
+# The paper's names: Ad(g) and its inverse.
+Ad = adjoint
+Ad_inv = adjoint_inv
+
+
+def ad(xi: ArrayLike) -> F64:
+    """``ad_ξ = [[ω̂, v̂], [0, ω̂]]`` (6×6), so that ``ad_ξa ξb = [ξa, ξb]``."""
+    x = np.asarray(xi, dtype=float)
+    out = np.zeros((6, 6))
+    w = skew(x[3:])
+    out[:3, :3] = w
+    out[3:, 3:] = w
+    out[:3, 3:] = skew(x[:3])
+    return out
+
+
+def bracket(xa: ArrayLike, xb: ArrayLike) -> F64:
+    """Lie bracket ``[ξa, ξb] = (ωa × vb − ωb × va, ωa × ωb)`` (Appendix II, Lemma 1).
+
+    Broadcasts over leading dimensions of (…, 6) arrays.
+    """
+    a = np.asarray(xa, dtype=float)
+    b = np.asarray(xb, dtype=float)
+    va, wa = a[..., :3], a[..., 3:]
+    vb, wb = b[..., :3], b[..., 3:]
+    return np.concatenate([cross(wa, vb) - cross(wb, va), cross(wa, wb)], axis=-1)
+
+
+_SK_ROWS = np.array([0, 0, 1, 1, 2, 2])
+_SK_COLS = np.array([1, 2, 0, 2, 0, 1])
+_SK_COMP = np.array([2, 1, 2, 0, 1, 0])
+_SK_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+
+
+def ad_stack(xis: F64) -> F64:
+    """``ad_ξ`` for every column of a (6, n) twist matrix → (n, 6, 6)."""
+    n = xis.shape[1]
+    out = np.zeros((n, 6, 6))
+    w = xis[3:][_SK_COMP].T * _SK_SIGN  # (n, 6) entries of ŵ
+    v = xis[:3][_SK_COMP].T * _SK_SIGN
+    out[:, _SK_ROWS, _SK_COLS] = w
+    out[:, _SK_ROWS + 3, _SK_COLS + 3] = w
+    out[:, _SK_ROWS, _SK_COLS + 3] = v
+    return out
+
+
+def half_rotation(r: ArrayLike) -> F64:
+    """``R_½``: the rotation about the same axis as ``R`` by half its angle (Sec. II-B footnote).
+
+    The angle is taken in ``[0, π]``; at exactly π the axis sign is the one :func:`log_so3` picks.
+    """
+    return exp_so3(0.5 * log_so3(r))
+
+
+def rpy_to_matrix(rpy: ArrayLike) -> F64:
+    """URDF roll-pitch-yaw: ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
+    roll, pitch, yaw = np.asarray(rpy, dtype=float)
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def quat_to_matrix(q: ArrayLike) -> F64:
+    """Quaternion ``(x, y, z, w)`` → rotation matrix (normalised first; zero quaternion → error)."""
+    x, y, z, w = np.asarray(q, dtype=float)
+    n = x * x + y * y + z * z + w * w
+    if n < 1e-300:
+        raise ValueError("zero quaternion")
+    s = 2.0 / n
+    return np.array(
+        [
+            [1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)],
+            [s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)],
+            [s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)],
+        ]
+    )
+
+
+def matrix_to_quat(r: ArrayLike) -> F64:
+    """Rotation matrix → unit quaternion ``(x, y, z, w)`` with ``w ≥ 0`` (Shepperd's method)."""
+    m = np.asarray(r, dtype=float)
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    diag = (m[0, 0], m[1, 1], m[2, 2])
+    i = int(np.argmax((tr, *diag)))
+    if i == 0:
+        s = 2.0 * np.sqrt(max(1.0 + tr, 0.0))
+        q = np.array(
+            [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+        )
+    elif i == 1:
+        s = 2.0 * np.sqrt(max(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 0.0))
+        q = np.array(
+            [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
+        )
+    elif i == 2:
+        s = 2.0 * np.sqrt(max(1.0 + m[1, 1] - m[0, 0] - m[2, 2], 0.0))
+        q = np.array(
+            [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+        )
+    else:
+        s = 2.0 * np.sqrt(max(1.0 + m[2, 2] - m[0, 0] - m[1, 1], 0.0))
+        q = np.array(
+            [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
+        )
+    if q[3] < 0.0:
+        q = -q
+    return q / np.linalg.norm(q)
+
+
+def orthonormalize(r: F64) -> F64:
+    """The nearest rotation to ``r`` (polar decomposition through the SVD)."""
+    u, _, vt = np.linalg.svd(r)
+    out = u @ vt
+    if np.linalg.det(out) < 0.0:
+        u[:, -1] = -u[:, -1]
+        out = u @ vt
+    return np.asarray(out, dtype=float)
