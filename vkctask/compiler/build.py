@@ -1,0 +1,295 @@
+"""Spec → controller: the robot model, the VKC, one object per constraint, the compiled stages.
+
+This is the only place that reads spec objects on the way to a controller: the constraint
+classes take plain parameters, so they can be built and tested without a spec.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vkctask.compiler.stage import Stage
+from vkctask.constraints.admittance import Admittance
+from vkctask.constraints.base import (
+    Arm,
+    BoundConstraint,
+    Constraint,
+    DualArm,
+    FloatArray,
+    IntArray,
+    Objective,
+)
+from vkctask.constraints.closed_loop import ClosedLoop
+from vkctask.constraints.coordination import Coordination
+from vkctask.constraints.height import Height
+from vkctask.constraints.limits import BaseTwistLimits, JointLimits, VelocityLimits
+from vkctask.constraints.objectives import Manipulability, VelocityNorm
+from vkctask.constraints.obstacle import Obstacle, ObstacleAvoidance
+from vkctask.errors import CompileError, ModelError
+from vkctask.model import RobotModel, VirtualChain, VirtualJoint, VkcState, midpoint_frame
+from vkctask.model import prismatic as v_prismatic
+from vkctask.model import revolute as v_revolute
+from vkctask.model import spherical as v_spherical
+from vkctask.model.lie import inv_se3, make_pose, rpy_to_matrix
+from vkctask.spec.models import (
+    AdmittanceConstraint,
+    ClosedLoopConstraint,
+    ConstraintSpec,
+    CoordinationConstraint,
+    CylinderObstacle,
+    HeightConstraint,
+    JointLimitsConstraint,
+    ObjectiveSpec,
+    ObstacleConstraint,
+    PointObstacle,
+    Spec,
+    VelocityLimitsConstraint,
+    VelocityNormObjective,
+)
+from vkctask.urdf import load_urdf
+
+if TYPE_CHECKING:
+    from vkctask.controller import Controller
+
+PLANAR = ("base_x", "base_y", "base_theta")
+
+
+def build_model(spec: Spec) -> RobotModel:
+    """The robot model a spec describes: its URDF, the planar base, locked joints, limits."""
+    limits: dict[str, float] = {}
+    if spec.robot.planar_base is not None:
+        limits["base_theta"] = spec.robot.planar_base.angular_velocity
+    limits.update(spec.robot.velocity_limits)
+    return RobotModel.from_urdf(
+        spec.urdf_path,
+        planar_base=spec.robot.planar_base is not None,
+        locked=dict(spec.robot.locked),
+        velocity_limits=limits,
+    )
+
+
+def _virtual_joints(spec: Spec) -> list[VirtualJoint]:
+    assert spec.vkc is not None
+    out: list[VirtualJoint] = []
+    for j in spec.vkc.joints:
+        if j.type == "prismatic":
+            out.append(v_prismatic(j.name, j.axis))
+        elif j.type == "revolute":
+            out.append(v_revolute(j.name, j.axis, j.point))
+        else:
+            out.append(v_spherical(j.name))
+    return out
+
+
+def build_robot(
+    spec: Spec, model: RobotModel | None = None
+) -> tuple[DualArm, FloatArray, VkcState | None]:
+    """The :class:`DualArm` of a spec, its initial ``q`` and the VKC's initial state."""
+    model = build_model(spec) if model is None else model
+    torso = spec.robot.torso
+    q0 = model.q_from(dict(spec.robot.initial))
+    kin0 = model.forward(q0)
+    base_joints = tuple(model.path_joints(model.root, torso))
+    arms = []
+    for a in spec.robot.arms:
+        joints = tuple(model.path_joints(torso, a.tip))
+        arms.append(Arm(a.name, a.tip, joints, model.indices(list(joints))))
+    g_t1 = kin0.relative_pose(arms[0].tip, torso)
+    g_t2 = kin0.relative_pose(arms[1].tip, torso)
+    chain: VirtualChain | None = None
+    chi0: VkcState | None = None
+    nv = 0
+    if spec.controller.method == "vkc":
+        if spec.vkc is None:
+            raise CompileError("method vkc needs a `vkc` section")
+        parent = spec.vkc.parent or torso
+        if parent != torso:
+            raise CompileError(
+                f"vkc.parent {parent!r}: the VKC must start at the torso {torso!r} "
+                "(the branching link F_t of Sec. II-C)"
+            )
+        vjoints = _virtual_joints(spec)
+        if spec.vkc.anchor == "midpoint":
+            chain = VirtualChain.from_midpoint(vjoints, g_t1, g_t2)
+        else:
+            pose = spec.vkc.anchor
+            chain = VirtualChain(vjoints, make_pose(rpy_to_matrix(pose.rpy), pose.xyz))
+        chi0 = chain.zero_state()
+        nv = chain.nv
+        g_tv0 = chain.pose(chi0)
+    else:
+        g_tv0 = midpoint_frame(g_t1, g_t2)
+    nq = model.nq
+    robot = DualArm(
+        model=model,
+        torso=torso,
+        base_joints=base_joints,
+        base_index=model.indices(list(base_joints)),
+        arms=(arms[0], arms[1]),
+        chain=chain,
+        vkc_index=np.arange(nq, nq + nv, dtype=np.int64),
+        offsets=(inv_se3(g_tv0) @ g_t1, inv_se3(g_tv0) @ g_t2),
+        closed_loop_ref=inv_se3(g_t1) @ g_t2,
+        nu=nq + nv,
+    )
+    return robot, q0, chi0
+
+
+def _constraint(
+    c: ConstraintSpec, spec: Spec, robot: DualArm, columns: IntArray, urdf_root: str
+) -> list[Constraint | BoundConstraint]:
+    """The run-time objects of one spec constraint entry."""
+    model = robot.model
+    name = c.name or c.type
+    method = spec.controller.method
+    if isinstance(c, AdmittanceConstraint):
+        through = {"vkc": "vkc", "naive": "arms"}.get(method, spec.controller.master or "")
+        return [Admittance(name, robot, np.asarray(c.damping), through, c.slack_weight)]
+    if isinstance(c, CoordinationConstraint):
+        return [Coordination(name, robot, c.gain, c.slack_weight)]
+    if isinstance(c, ClosedLoopConstraint):
+        return [ClosedLoop(name, robot, c.gain, c.slack_weight)]
+    if isinstance(c, HeightConstraint):
+        ref = c.reference or model.root
+        return [
+            Height(
+                name,
+                robot,
+                c.frame,
+                ref,
+                c.axis,
+                c.sense,
+                c.target,
+                c.gain,
+                c.margin,
+                c.slack_weight,
+            )
+        ]
+    if isinstance(c, ObstacleConstraint):
+        wanted = c.obstacles
+        obstacles = [
+            _obstacle(o) for o in spec.simulation.obstacles if wanted is None or o.name in wanted
+        ]
+        if not obstacles:
+            raise CompileError(f"constraint {name!r}: no obstacles (simulation.obstacles)")
+        frame = c.frame or urdf_root
+        return [
+            ObstacleAvoidance(
+                name, robot, frame, obstacles, c.distance, c.gain, c.margin, c.slack_weight
+            )
+        ]
+    if isinstance(c, JointLimitsConstraint):
+        if c.slack_weight is not None:
+            raise CompileError(
+                f"constraint {name!r}: joint limits are hard bounds; remove `slack_weight`"
+            )
+        return [JointLimits(name, robot, c.gain, c.margin)]
+    assert isinstance(c, VelocityLimitsConstraint)
+    vkc_limit = spec.vkc.velocity_limit if spec.vkc is not None else None
+    out: list[Constraint | BoundConstraint] = [VelocityLimits(name, robot, c.scale, vkc_limit)]
+    pb = spec.robot.planar_base
+    if pb is not None and all(j in model.joint_names for j in PLANAR):
+        base_cols = set(model.indices(list(PLANAR)).tolist())
+        if base_cols <= set(columns.tolist()):
+            twist = BaseTwistLimits(
+                f"{name}.base_twist", robot, c.scale * pb.linear_velocity, PLANAR
+            )
+            out.append(twist)
+    return out
+
+
+def _obstacle(o: PointObstacle | CylinderObstacle) -> Obstacle:
+    if isinstance(o, PointObstacle):
+        return Obstacle(o.name, np.asarray(o.position, dtype=np.float64))
+    cx, cy = o.center
+    return Obstacle(o.name, np.array([cx, cy, 0.0]), float(o.radius), vertical_cylinder=True)
+
+
+def _objective(o: ObjectiveSpec, robot: DualArm) -> Objective:
+    if isinstance(o, VelocityNormObjective):
+        per = np.ones(robot.nu)
+        model = robot.model
+        names = [] if robot.chain is None else robot.chain.names
+        for joint, w in o.joint_weights.items():
+            if joint in model.joint_names:
+                per[model.index(joint)] = w
+                continue
+            hit = [k for k, n in enumerate(names) if n == joint or n.startswith(joint + "_")]
+            if not hit:
+                raise CompileError(f"velocity_norm: unknown joint {joint!r}")
+            per[robot.vkc_index[hit]] = w
+        return VelocityNorm(o.weight, per)
+    valid = [*(a.name for a in robot.arms), "vkc", "extended"]
+    if o.chain not in valid:
+        raise CompileError(f"manipulability chain {o.chain!r}: expected one of {valid}")
+    if o.chain in ("vkc", "extended") and robot.chain is None:
+        raise CompileError(f"manipulability chain {o.chain!r} needs method vkc")
+    return Manipulability(robot, o.chain, o.weight)
+
+
+def stage_blocks(spec: Spec, robot: DualArm) -> list[tuple[list[tuple[str, IntArray]], IntArray]]:
+    """Each stage's variable blocks and the columns decided by earlier stages."""
+    a1, a2 = robot.arms
+    arms = [(f"qdot_{a1.name}", a1.index), (f"qdot_{a2.name}", a2.index)]
+    base = [("qdot_base", robot.base_index)] if robot.base_index.size else []
+    if spec.controller.method == "vkc":
+        first = [*base, ("chidot", robot.vkc_index)]
+        known = np.concatenate([robot.base_index, robot.vkc_index]).astype(np.int64)
+        return [(first, np.zeros(0, dtype=np.int64)), (arms, known)]
+    return [([*base, *arms], np.zeros(0, dtype=np.int64))]
+
+
+def build_controller(spec: Spec) -> Controller:
+    """Everything for one run of a spec, built once (see :class:`vkctask.controller.Controller`)."""
+    from vkctask.controller import Controller, State
+
+    try:
+        robot, q0, chi0 = build_robot(spec)
+    except ModelError as err:
+        raise CompileError(str(err)) from err
+    urdf_root = load_urdf(spec.urdf_path).root  # the base link, below a planar base
+    layout = stage_blocks(spec, robot)
+    if len(layout) != len(spec.controller.stages):
+        raise CompileError(
+            f"method {spec.controller.method} needs {len(layout)} stage(s), "
+            f"got {len(spec.controller.stages)}"
+        )
+    stages: list[Stage] = []
+    stage_of: dict[str, str] = {}
+    solver = spec.controller.solver
+    for sspec, (blocks, known) in zip(spec.controller.stages, layout, strict=True):
+        columns = np.concatenate([idx for _, idx in blocks]).astype(np.int64)
+        rows: list[Constraint] = []
+        bounds: list[BoundConstraint] = []
+        for entry in sspec.constraints:
+            for obj in _constraint(entry, spec, robot, columns, urdf_root):
+                if isinstance(obj, BoundConstraint):
+                    bounds.append(obj)
+                else:
+                    rows.append(obj)
+                stage_of[obj.name] = sspec.name
+        objectives = [_objective(o, robot) for o in sspec.objectives]
+        stages.append(
+            Stage(
+                sspec.name,
+                blocks,
+                known,
+                rows,
+                bounds,
+                objectives,
+                robot.nu,
+                path=solver.path,
+                solver=solver.name,
+                options=dict(solver.options),
+            )
+        )
+    return Controller(
+        robot,
+        stages,
+        State(q0, chi0),
+        method=spec.controller.method,
+        rate_hz=spec.controller.rate_hz,
+        stage_of=stage_of,
+    )

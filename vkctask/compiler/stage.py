@@ -1,0 +1,157 @@
+"""One QP stage at run time: constraints and objectives in, a solved block of ``u`` out."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from vkctask.compiler.qp import CompiledQP, QPResult, QPTemplate
+from vkctask.constraints.base import (
+    BoundConstraint,
+    Constraint,
+    FloatArray,
+    IntArray,
+    Objective,
+    TickContext,
+)
+
+#: Stand-in for "unbounded" in QP bounds (the fast path's inputs must be finite).
+BIG = 1e6
+#: A row is reported active when it holds with equality to this tolerance.
+ACTIVE_TOL = 1e-7
+
+
+@dataclass
+class StageResult:
+    """One stage's outcome in one tick."""
+
+    name: str
+    qp: QPResult
+    total_time: float
+
+
+class Stage:
+    """A QP stage over the columns ``columns`` of ``u``; columns ``known`` were decided earlier.
+
+    Built once (:meth:`__init__` compiles the QP); :meth:`run` only writes parameter views,
+    does the sparse mat-vec and calls the solver.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        blocks: list[tuple[str, IntArray]],
+        known: IntArray,
+        constraints: list[Constraint],
+        bounds: list[BoundConstraint],
+        objectives: list[Objective],
+        nu: int,
+        *,
+        path: str = "fast",
+        solver: str = "daqp",
+        options: dict[str, object] | None = None,
+    ) -> None:
+        self.name = name
+        self.columns = np.concatenate([idx for _, idx in blocks]).astype(np.int64)
+        self.known = np.asarray(known, dtype=np.int64)
+        self.constraints = constraints
+        self.bounds = bounds
+        self.objectives = objectives
+        self.path = path
+        self.solver = solver
+        self.options = dict(options or {})
+        d = np.zeros(nu)
+        for obj in objectives:
+            d += obj.quadratic_weights(nu)
+        template = QPTemplate(name)
+        for bname, idx in blocks:
+            template.add_block(bname, len(idx), d[idx])
+        for c in constraints:
+            template.add_rows(c.name, c.rows, c.sense, c.slack_weight)
+        self.template = template
+        self.qp: CompiledQP = template.compile()
+        self._a = [self.qp.view(f"{c.name}.A") for c in constraints]
+        self._b = [self.qp.view(f"{c.name}.b") for c in constraints]
+        self._lower = self.qp.view("lower")
+        self._upper = self.qp.view("upper")
+        self._linear = self.qp.view("linear_cost")
+        self._lo = np.full(nu, -BIG)
+        self._hi = np.full(nu, BIG)
+        self._c = np.zeros(nu)
+        self._diagnostic: CompiledQP | None = None
+
+    def load(self, ctx: TickContext, u: FloatArray) -> None:
+        """Evaluate every term at ``ctx`` and write the QP's parameters (no modelling)."""
+        cols, known = self.columns, self.known
+        uk = u[known]
+        for c, a, b in zip(self.constraints, self._a, self._b, strict=True):
+            c.update(ctx)
+            a[:] = c.A[:, cols]
+            rhs = c.b - c.A[:, known] @ uk if known.size else c.b
+            if c.sense == "le" and c.slack_weight is None:
+                rhs = np.maximum(rhs, 0.0)  # u = 0 stays feasible for hard inequalities
+            b[:] = rhs
+        lo, hi = self._lo, self._hi
+        lo[:] = -BIG
+        hi[:] = BIG
+        for bc in self.bounds:
+            bc.update(ctx)
+            np.maximum(lo, bc.lo, out=lo)
+            np.minimum(hi, bc.hi, out=hi)
+        # Clamp: u = 0 always within the bounds.
+        self._lower[:] = np.minimum(np.maximum(lo[cols], -BIG), 0.0)
+        self._upper[:] = np.maximum(np.minimum(hi[cols], BIG), 0.0)
+        c_lin = self._c
+        c_lin[:] = 0.0
+        for obj in self.objectives:
+            lin = obj.update(ctx)
+            if lin is not None:
+                c_lin += lin
+        self._linear[:] = c_lin[cols]
+
+    def run(self, ctx: TickContext, u: FloatArray) -> StageResult:
+        """Load, solve, and write the solution into ``u[columns]`` (left as is on failure)."""
+        t0 = time.perf_counter()
+        self.load(ctx, u)
+        if self.path == "reference" or self.solver != "daqp":
+            res = self.qp.solve_reference(self.solver, self.options)
+        else:
+            res = self.qp.solve_fast(self.options)
+        if res.ok:
+            u[self.columns] = res.u
+        return StageResult(self.name, res, time.perf_counter() - t0)
+
+    def active(self, k: int, u: FloatArray, slack: FloatArray) -> bool:
+        """Whether constraint ``k`` holds with equality in the solved QP (always, for ``eq``)."""
+        c = self.constraints[k]
+        if c.sense == "eq":
+            return True
+        lhs = self._a[k] @ u[self.columns] + slack
+        return bool(np.any(lhs >= self._b[k] - ACTIVE_TOL))
+
+    def diagnose(self) -> list[tuple[str, float]]:
+        """Which constraints make the loaded QP fail: re-solve with every row group soft
+        (unit slack weights) and rank the groups by the slack they need, largest first."""
+        if self._diagnostic is None:
+            t = QPTemplate(f"{self.name}.diagnostic")
+            t.blocks = list(self.template.blocks)
+            t.quadratic = list(self.template.quadratic)
+            for g in self.template.groups:
+                t.add_rows(g.name, g.rows, g.sense, 1.0)
+            self._diagnostic = t.compile(verify=False)
+        diag = self._diagnostic
+        for what in ("lower", "upper", "linear_cost"):
+            diag.view(what)[:] = self.qp.view(what)
+        for c in self.constraints:
+            diag.view(f"{c.name}.A")[:] = self.qp.view(f"{c.name}.A")
+            diag.view(f"{c.name}.b")[:] = self.qp.view(f"{c.name}.b")
+        diag.theta[~np.isfinite(diag.theta)] = 0.0
+        res = diag.solve_fast()
+        if not res.ok:
+            return []
+        needs = [(name, float(np.linalg.norm(nu))) for name, nu in res.slacks.items()]
+        hard = {c.name for c in self.constraints if c.slack_weight is None}
+        needs = [(n, v) for n, v in needs if n in hard and v > 1e-9]
+        return sorted(needs, key=lambda nv: -nv[1])

@@ -1,0 +1,236 @@
+"""What every task and limit shares: the per-tick context, the row form, and the report.
+
+Every constraint is written over the **full velocity vector** ``u = [q̇; χ̇]`` (the robot's
+movable joints in :attr:`RobotModel.joint_names` order, then the VKC's velocity coordinates).
+A stage of the controller takes the columns of its own variables and moves the columns of
+variables already decided by an earlier stage, times their values, to the right side. So a
+constraint never needs to know which stage it is in, and "stage 2 never changes what stage 1
+decided" holds by construction.
+
+The row form is that of Sec. IV-D of the paper. For a task ``γ(q, t)`` with target ``γ_d``::
+
+    ∂γ/∂q u + ν ≤ −k((γ − γ_d) + m) − ∂γ/∂t       (inequality, margin m)
+    ∂γ/∂q u + ν = −k (γ − γ_d) − ∂γ/∂t            (equality)
+
+Velocity-level tasks ((7), (8)) have no ``γ``: their right side is the commanded velocity.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, ClassVar, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from vkctask.model import Kinematics, RobotModel, VirtualChain, VkcState
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+Sense = Literal["eq", "le"]
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One arm: its name, tool frame and joints (the path torso → tip), as model indices."""
+
+    name: str
+    tip: str
+    joints: tuple[str, ...]
+    index: IntArray  # columns of u
+
+
+@dataclass
+class DualArm:
+    """The branching robot as the controller sees it (Sec. II-C): fixed for a run.
+
+    ``base`` is the common serial chain ``q_s`` (root → torso), ``arms`` the two branches, and
+    ``chain`` the VKC (``None`` for the master-slave and naive methods, which have no χ).
+    ``offsets[i]`` is ``g_{v,e_i}`` at the start: where each tool frame sits on the object.
+    ``closed_loop_ref`` is ``g_{e1,e2}`` at the start, the relative pose Eqs. (2)–(3) hold.
+    """
+
+    model: RobotModel
+    torso: str
+    base_joints: tuple[str, ...]
+    base_index: IntArray
+    arms: tuple[Arm, Arm]
+    chain: VirtualChain | None
+    vkc_index: IntArray
+    offsets: tuple[FloatArray, FloatArray]
+    closed_loop_ref: FloatArray
+    nu: int  # len(u)
+
+    @property
+    def nq(self) -> int:
+        return self.model.nq
+
+    def arm(self, name: str) -> Arm:
+        for a in self.arms:
+            if a.name == name:
+                return a
+        raise KeyError(name)
+
+
+@dataclass
+class TickContext:
+    """Everything a constraint may read during one tick, computed once by the controller.
+
+    Memoised quantities (``jacobian``) are computed at most once per tick, whichever
+    constraints ask for them.
+    """
+
+    robot: DualArm
+    t: float
+    q: FloatArray
+    kin: Kinematics
+    chi: VkcState | None
+    wrench: FloatArray
+    g_tv: FloatArray | None = None  # VKC end-effector in the torso frame
+    j_tv: FloatArray | None = None  # J^t_tv, 6 × nv
+    _memo: dict[tuple[object, ...], FloatArray] = field(default_factory=dict)
+
+    def jacobian(
+        self, frame: str, kind: str, joints: tuple[str, ...], ref: str | None = None
+    ) -> FloatArray:
+        key = (frame, kind, joints, ref)
+        out = self._memo.get(key)
+        if out is None:
+            out = self.kin.jacobian(frame, kind=kind, joints=list(joints), ref=ref)
+            self._memo[key] = out
+        return out
+
+    def torso_pose(self) -> FloatArray:
+        return self.kin.pose(self.robot.torso)
+
+    def vkc_world_pose(self) -> FloatArray:
+        """``g_bv``: the virtual end-effector in the base (world) frame."""
+        if self.g_tv is not None:
+            return self.torso_pose() @ self.g_tv
+        # No VKC: F_v rides on the first arm's tool frame, at its starting offset.
+        arm = self.robot.arms[0]
+        return self.kin.pose(arm.tip) @ np.linalg.inv(self.robot.offsets[0])
+
+
+@dataclass
+class ConstraintReport:
+    """What one constraint did in one tick, in its own units (see :class:`Constraint`)."""
+
+    name: str
+    stage: str
+    kind: str
+    sense: Literal["eq", "le", "ge"]
+    value: list[float]
+    bound: list[float]
+    margin: float
+    slack: list[float]
+    slack_cost: float
+    active: bool
+    violation: float
+
+
+class Constraint(ABC):
+    """A group of rows ``A u (+ ν) {=, ≤} b`` over the full velocity vector.
+
+    Subclasses implement :meth:`update`, which fills :attr:`A` (``rows × nu``) and :attr:`b`
+    for the current tick, and :meth:`task_value`, the task's value and bound in natural units
+    for logs and dashboards.
+    """
+
+    kind: ClassVar[str]
+    sense: Sense = "eq"
+    report_sense: Literal["eq", "le", "ge"] = "eq"
+
+    def __init__(
+        self,
+        name: str,
+        rows: int,
+        nu: int,
+        *,
+        gain: float = 1.0,
+        margin: float = 0.0,
+        slack_weight: float | None = None,
+    ) -> None:
+        self.name = name
+        self.rows = rows
+        self.gain = float(gain)
+        self.margin = float(margin)
+        self.slack_weight = slack_weight
+        self.A = np.zeros((rows, nu))
+        self.b = np.zeros(rows)
+
+    @abstractmethod
+    def update(self, ctx: TickContext) -> None:
+        """Fill :attr:`A` and :attr:`b` for this tick."""
+
+    def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The task's value and bound for reports; default: achieved ``A u`` against ``b``."""
+        return self.A @ u, self.b.copy()
+
+    def violation(self, value: FloatArray, bound: FloatArray) -> float:
+        """How far the task is from satisfied, ≥ 0, in the units of :meth:`task_value`."""
+        diff = value - bound
+        if self.report_sense == "le":
+            return float(max(0.0, diff.max(initial=0.0)))
+        if self.report_sense == "ge":
+            return float(max(0.0, (-diff).max(initial=0.0)))
+        return float(np.abs(diff).max(initial=0.0))
+
+
+class BoundConstraint(ABC):
+    """A limit that acts as per-variable bounds ``lo ≤ u ≤ hi`` (hard)."""
+
+    kind: ClassVar[str]
+
+    def __init__(self, name: str, nu: int) -> None:
+        self.name = name
+        self.lo = np.full(nu, -np.inf)
+        self.hi = np.full(nu, np.inf)
+
+    @abstractmethod
+    def update(self, ctx: TickContext) -> None:
+        """Fill :attr:`lo` and :attr:`hi` for this tick."""
+
+    @abstractmethod
+    def task_value(
+        self, ctx: TickContext, u: FloatArray, columns: IntArray
+    ) -> tuple[list[float], list[float], Literal["le", "ge"]]:
+        """The limit's value and bound over ``columns`` for reports, and their sense."""
+
+    def report(
+        self, ctx: TickContext, u: FloatArray, stage: str, columns: IntArray
+    ) -> ConstraintReport:
+        value, bound, sense = self.task_value(ctx, u, columns)
+        lo, hi, x = self.lo[columns], self.hi[columns], u[columns]
+        active = bool(np.any((x <= lo + 1e-9) | (x >= hi - 1e-9)))
+        diff = np.asarray(value) - np.asarray(bound)
+        violation = float(max(0.0, (diff if sense == "le" else -diff).max(initial=0.0)))
+        return ConstraintReport(
+            name=self.name,
+            stage=stage,
+            kind=self.kind,
+            sense=sense,
+            value=value,
+            bound=bound,
+            margin=getattr(self, "margin", 0.0),
+            slack=[],
+            slack_cost=0.0,
+            active=active,
+            violation=violation,
+        )
+
+
+class Objective(ABC):
+    """A cost term over ``u``: a diagonal quadratic part (fixed) and/or a linear part."""
+
+    kind: ClassVar[str]
+
+    def quadratic_weights(self, nu: int) -> FloatArray:
+        """Diagonal weights ``d`` of ``Σ d_k u_k²`` (fixed at build time)."""
+        return np.zeros(nu)
+
+    def update(self, ctx: TickContext) -> FloatArray | None:
+        """The linear cost ``c`` of ``cᵀu`` for this tick, or ``None`` if there is none."""
+        return None

@@ -1,0 +1,79 @@
+"""The closed-loop constraint of a fixed dual-arm grasp: Eqs. (2)–(3)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vkctask.constraints.base import Constraint, DualArm, FloatArray, TickContext
+from vkctask.model.lie import matrix_to_quat, skew
+
+
+def closed_loop_error(
+    g_te1: FloatArray, g_te2: FloatArray, g_ref: FloatArray
+) -> tuple[FloatArray, FloatArray, float]:
+    """The errors of Eqs. (2)–(3) for tool poses in the torso frame.
+
+    Returns ``(Δt, ε, η)``: the translation error ``R1ᵀ(t2 − t1) − t*`` and the quaternion
+    (vector ε, scalar η ≥ 0) of ``R_err = R*ᵀ R1ᵀ R2`` (i.e. ``Q*⁻¹ ∗ Q_e1e2``), where
+    ``g_ref = (t*, R*)`` is the relative pose ``g_e1e2`` to hold.
+    """
+    r1, t1 = g_te1[:3, :3], g_te1[:3, 3]
+    r2, t2 = g_te2[:3, :3], g_te2[:3, 3]
+    dt = r1.T @ (t2 - t1) - g_ref[:3, 3]
+    quat = matrix_to_quat(g_ref[:3, :3].T @ r1.T @ r2)  # (x, y, z, w)
+    if quat[3] < 0:
+        quat = -quat
+    return dt, quat[:3], float(quat[3])
+
+
+class ClosedLoop(Constraint):
+    """Eqs. (2)–(3): hold the relative pose of the two tool frames at its start value.
+
+    Position-level equality rows with gain k over (q̇1, q̇2), with both tool poses in the torso
+    frame (``J_i`` spatial, ``Jt_i`` point Jacobians in F_t, ``S(·)`` the skew matrix):
+
+    * translation, ``p = R1ᵀ(t2 − t1)``: ``ṗ = R1ᵀ(Jt_2 q̇2 − Jt_1 q̇1 + S(t2 − t1) Jω_1 q̇1)``;
+    * orientation, ``ε`` the vector part of the error quaternion of ``R_err = R*ᵀ R1ᵀ R2``, whose
+      body angular velocity is ``R2ᵀ(ω2 − ω1)``: ``ε̇ = ½(η I + S(ε)) R2ᵀ (Jω_2 q̇2 − Jω_1 q̇1)``.
+
+    Rows: ``[ṗ; ε̇] = −k [Δt; ε]``. This departs from the paper's print of (3), whose translation
+    Jacobian is not dimensionally consistent (docs/math.md); both rows are checked against
+    central finite differences in the tests.
+    """
+
+    kind = "closed_loop"
+    sense = "eq"
+
+    def __init__(
+        self, name: str, robot: DualArm, gain: float = 1.0, slack_weight: float | None = None
+    ) -> None:
+        super().__init__(name, 6, robot.nu, gain=gain, slack_weight=slack_weight)
+        self.robot = robot
+        self.last_error = (np.zeros(3), np.zeros(3))
+
+    def update(self, ctx: TickContext) -> None:
+        r = self.robot
+        a1, a2 = r.arms
+        g1 = ctx.kin.relative_pose(a1.tip, r.torso)
+        g2 = ctx.kin.relative_pose(a2.tip, r.torso)
+        dt, eps, eta = closed_loop_error(g1, g2, r.closed_loop_ref)
+        self.last_error = (dt, eps)
+        r1, t1, r2, t2 = g1[:3, :3], g1[:3, 3], g2[:3, :3], g2[:3, 3]
+        jt1 = ctx.jacobian(a1.tip, "point", a1.joints, r.torso)
+        jt2 = ctx.jacobian(a2.tip, "point", a2.joints, r.torso)
+        jw1 = ctx.jacobian(a1.tip, "spatial", a1.joints, r.torso)[3:]
+        jw2 = ctx.jacobian(a2.tip, "spatial", a2.joints, r.torso)[3:]
+        self.A[:] = 0.0
+        self.A[:3, a1.index] = r1.T @ (-jt1 + skew(t2 - t1) @ jw1)
+        self.A[:3, a2.index] = r1.T @ jt2
+        e = 0.5 * (eta * np.eye(3) + skew(eps)) @ r2.T
+        self.A[3:, a1.index] = -e @ jw1
+        self.A[3:, a2.index] = e @ jw2
+        self.b[:3] = -self.gain * dt
+        self.b[3:] = -self.gain * eps
+
+    def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Translation error norm (m) and rotation error angle (rad), against 0."""
+        dt, eps = self.last_error
+        angle = 2.0 * float(np.arcsin(min(1.0, float(np.linalg.norm(eps)))))
+        return np.array([float(np.linalg.norm(dt)), angle]), np.zeros(2)

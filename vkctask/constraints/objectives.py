@@ -1,0 +1,86 @@
+"""Objective terms: weighted velocity norm and manipulability, Eq. (9)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vkctask.constraints.base import DualArm, FloatArray, IntArray, Objective, TickContext
+from vkctask.model.chain import manipulability_and_gradient, serial_jacobian_derivative
+from vkctask.model.lie import adjoint
+
+
+class VelocityNorm(Objective):
+    """``weight · Σ_j c_j u_j²`` over the stage's variables (Tables I–III: ‖q̇‖², ‖χ̇‖²)."""
+
+    kind = "velocity_norm"
+
+    def __init__(self, weight: float, per_joint: FloatArray) -> None:
+        self.weight = float(weight)
+        self.per_joint = np.asarray(per_joint, dtype=float)
+
+    def quadratic_weights(self, nu: int) -> FloatArray:
+        return self.weight * self.per_joint
+
+
+class Manipulability(Objective):
+    """Maximise ``γ_m = √det(J Jᵀ)`` (Eq. (9)) through its gradient: the linear cost
+    ``−w ∇γ_mᵀ u``.
+
+    ``chain`` picks J: an arm name (``J^t_te_i`` over q_i, in the torso frame), ``"vkc"``
+    (``J^t_tv`` over χ) or ``"extended"`` (``C = [J_bt, Ad_{g_bt} J^t_tv]`` over (q_s, χ), the
+    extended serial chain of Sec. II-C(d)). The gradient is analytic: Appendix II, Lemma 1 for
+    ``∂J/∂q`` and ``∂γ/∂q_i = ½ γ tr(μ⁻¹ ∂μ/∂q_i)``.
+    """
+
+    kind = "manipulability"
+
+    def __init__(self, robot: DualArm, chain: str, weight: float) -> None:
+        self.robot = robot
+        self.chain = chain
+        self.weight = float(weight)
+        self._c = np.zeros(robot.nu)
+        self.gamma = 0.0
+        if chain in ("vkc", "extended"):
+            if robot.chain is None:
+                raise ValueError(f"manipulability of chain {chain!r} needs a VKC")
+            self._groups = _vkc_groups(
+                robot, offset=len(robot.base_joints) if chain == "extended" else 0
+            )
+            self.index: IntArray = (
+                robot.vkc_index
+                if chain == "vkc"
+                else np.concatenate([robot.base_index, robot.vkc_index])
+            )
+        else:
+            self.arm = robot.arm(chain)
+            self.index = self.arm.index
+
+    def update(self, ctx: TickContext) -> FloatArray:
+        r = self.robot
+        if self.chain == "vkc":
+            assert ctx.j_tv is not None
+            jac = ctx.j_tv
+            gamma, grad = manipulability_and_gradient(
+                jac, serial_jacobian_derivative(jac, self._groups)
+            )
+        elif self.chain == "extended":
+            assert ctx.j_tv is not None
+            jb = ctx.jacobian(r.torso, "spatial", r.base_joints, r.model.root)
+            jac = np.hstack([jb, adjoint(ctx.torso_pose()) @ ctx.j_tv])
+            gamma, grad = manipulability_and_gradient(
+                jac, serial_jacobian_derivative(jac, self._groups)
+            )
+        else:
+            gamma, grad = ctx.kin.manipulability(self.arm.tip, list(self.arm.joints), r.torso)
+        self.gamma = float(gamma)
+        self._c[:] = 0.0
+        self._c[self.index] = -self.weight * np.asarray(grad)
+        return self._c
+
+
+def _vkc_groups(robot: DualArm, offset: int) -> IntArray:
+    """Chain position of each coordinate (base joints first when ``offset`` > 0); the
+    coordinates of one spherical joint share a position, so they do not depend on each other."""
+    assert robot.chain is not None
+    base = np.arange(offset)
+    return np.concatenate([base, offset + np.asarray(robot.chain.groups, dtype=np.int64)])

@@ -1,0 +1,253 @@
+"""The controller: Algorithm 1 of the paper (two stages), master-slave (Table III) and naive
+(Eq. (5)) — one :meth:`Controller.step` per control tick.
+
+Everything is built once by :meth:`Controller.from_spec` (robot model, VKC, constraints, the
+compiled QPs); :meth:`Controller.step` evaluates kinematics once, loads each stage's
+parameters, solves, and returns a :class:`Command`. It never puts NaN into a command: a failed
+stage gives the safe command (zero velocity) with the reason and a diagnosis.
+
+Driving it from your own loop::
+
+    controller = Controller.from_spec(load_spec("specs/pr2_fig5.yaml"))
+    state = controller.initial_state()
+    while running:
+        cmd = controller.step(state, wrench, t)        # wrench h_v at F_v: (fx, fy, fz, tx, ty, tz)
+        send_velocities(cmd.velocities())              # {joint name: velocity}
+        state = controller.integrate(state, cmd, dt)   # or read the robot's measured q
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from vkctask.compiler.stage import Stage, StageResult
+from vkctask.constraints.base import ConstraintReport, DualArm, FloatArray, TickContext
+from vkctask.model import RobotModel, VirtualChain, VkcState
+
+if TYPE_CHECKING:
+    from vkctask.spec.models import Spec
+
+
+@dataclass
+class State:
+    """The controller's state: robot joint positions ``q`` and the VKC's positions ``χ``."""
+
+    q: FloatArray
+    chi: VkcState | None = None
+
+
+@dataclass
+class StageReport:
+    """One stage in one tick: solver status, iterations and times (s)."""
+
+    name: str
+    ok: bool
+    status: str
+    iterations: int
+    solve_time: float
+    total_time: float
+
+
+@dataclass
+class Command:
+    """One tick's output: joint velocities, χ̇, and what every constraint and stage did."""
+
+    joint_names: list[str]
+    qdot: FloatArray
+    vkc_names: list[str]
+    chi_dot: FloatArray
+    constraints: list[ConstraintReport]
+    stages: list[StageReport]
+    fallback: bool = False
+    reason: str | None = None
+    diagnosis: list[tuple[str, float]] = field(default_factory=list)
+    tick_time: float = 0.0
+
+    def velocities(self) -> dict[str, float]:
+        """Joint velocity by joint name (rad/s or m/s)."""
+        return dict(zip(self.joint_names, self.qdot.tolist(), strict=True))
+
+    @property
+    def ok(self) -> bool:
+        return not self.fallback
+
+
+class Controller:
+    """Solves the stages of one method every tick (see the module docstring)."""
+
+    def __init__(
+        self,
+        robot: DualArm,
+        stages: list[Stage],
+        initial: State,
+        *,
+        method: str,
+        rate_hz: float,
+        stage_of: dict[str, str],
+    ) -> None:
+        self.robot = robot
+        self.model: RobotModel = robot.model
+        self.chain: VirtualChain | None = robot.chain
+        self.stages = stages
+        self.method = method
+        self.rate_hz = rate_hz
+        self.dt = 1.0 / rate_hz
+        self._initial = initial
+        self._stage_of = stage_of
+        self._u = np.zeros(robot.nu)
+
+    # -- construction --------------------------------------------------------------------
+    @classmethod
+    def from_spec(cls, spec: Spec) -> Controller:
+        """Build everything a spec describes (robot model, VKC, constraints, compiled QPs)."""
+        from vkctask.compiler.build import build_controller
+
+        return build_controller(spec)
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.model.joint_names)
+
+    @property
+    def vkc_names(self) -> list[str]:
+        return [] if self.chain is None else list(self.chain.names)
+
+    def initial_state(self) -> State:
+        """The spec's initial configuration and the VKC at the midpoint frame F_v."""
+        s = self._initial
+        return State(s.q.copy(), s.chi)
+
+    # -- one tick ------------------------------------------------------------------------
+    def context(self, state: State, wrench: FloatArray, t: float) -> TickContext:
+        """Kinematics for this tick, computed once (also used by the runner's metrics)."""
+        kin = self.model.forward(state.q)
+        ctx = TickContext(self.robot, t, state.q, kin, state.chi, np.asarray(wrench, float))
+        if self.chain is not None and state.chi is not None:
+            ctx.g_tv = self.chain.pose(state.chi)
+            ctx.j_tv = self.chain.jacobian(state.chi)
+        return ctx
+
+    def step(self, state: State, wrench: FloatArray, t: float, *, report: bool = True) -> Command:
+        """Solve the stages in order (Algorithm 1: stage 2 takes stage 1's χ̇ as data).
+
+        ``report=False`` skips the per-constraint reports (values, bounds, slacks), which only
+        logs and dashboards need; the velocities are the same.
+
+        Returns the safe command (zero velocity) if any stage fails or any input is not
+        finite; ``Command.reason`` says why and ``Command.diagnosis`` names the hard
+        constraints that needed slack, largest first.
+        """
+        t0 = time.perf_counter()
+        u = self._u
+        u[:] = 0.0
+        wrench = np.asarray(wrench, dtype=float)
+        if wrench.shape != (6,) or not np.all(np.isfinite(wrench)):
+            return self._safe(state, [], f"non-finite or malformed wrench {wrench!r}", t0)
+        if not np.all(np.isfinite(state.q)):
+            return self._safe(state, [], "non-finite joint positions", t0)
+        ctx = self.context(state, wrench, t)
+        results: list[StageResult] = []
+        for stage in self.stages:
+            res = stage.run(ctx, u)
+            results.append(res)
+            if not res.qp.ok:
+                return self._safe(
+                    state, results, f"stage {stage.name}: {res.qp.status}", t0, stage.diagnose()
+                )
+        return self._command(ctx, u.copy(), results, t0, report)
+
+    def integrate(self, state: State, command: Command, dt: float | None = None) -> State:
+        """Apply a command for ``dt`` (default one tick): q on its manifold, χ on SO(3)."""
+        dt = self.dt if dt is None else dt
+        q = self.model.integrate(state.q, command.qdot, dt)
+        chi = state.chi
+        if self.chain is not None and chi is not None and command.chi_dot.size:
+            chi = self.chain.integrate(chi, command.chi_dot, dt)
+        return State(q, chi)
+
+    # -- reports -------------------------------------------------------------------------
+    def _stage_reports(self, results: list[StageResult]) -> list[StageReport]:
+        return [
+            StageReport(
+                r.name, r.qp.ok, r.qp.status, r.qp.iterations, r.qp.solve_time, r.total_time
+            )
+            for r in results
+        ]
+
+    def _command(
+        self,
+        ctx: TickContext,
+        u: FloatArray,
+        results: list[StageResult],
+        t0: float,
+        report: bool,
+    ) -> Command:
+        nq = self.model.nq
+        reports = self.reports(ctx, u, results) if report else []
+        return Command(
+            joint_names=self.joint_names,
+            qdot=u[:nq],
+            vkc_names=self.vkc_names,
+            chi_dot=u[nq:],
+            constraints=reports,
+            stages=self._stage_reports(results),
+            tick_time=time.perf_counter() - t0,
+        )
+
+    def reports(
+        self, ctx: TickContext, u: FloatArray, results: list[StageResult]
+    ) -> list[ConstraintReport]:
+        """What every constraint did this tick, in its own units (for logs and dashboards)."""
+        reports: list[ConstraintReport] = []
+        slacks = {name: nu for r in results for name, nu in r.qp.slacks.items()}
+        for stage in self.stages:
+            for k, c in enumerate(stage.constraints):
+                value, bound = c.task_value(ctx, u)
+                nu = slacks.get(c.name)
+                slack = np.zeros(c.rows) if nu is None else nu
+                w = c.slack_weight or 0.0
+                active = stage.active(k, u, slack)
+                reports.append(
+                    ConstraintReport(
+                        name=c.name,
+                        stage=stage.name,
+                        kind=c.kind,
+                        sense=c.report_sense,
+                        value=value.tolist(),
+                        bound=bound.tolist(),
+                        margin=c.margin,
+                        slack=slack.tolist(),
+                        slack_cost=float(w * slack @ slack),
+                        active=active,
+                        violation=c.violation(value, bound),
+                    )
+                )
+            for bc in stage.bounds:
+                reports.append(bc.report(ctx, u, stage.name, stage.columns))
+        return reports
+
+    def _safe(
+        self,
+        state: State,
+        results: list[StageResult],
+        reason: str,
+        t0: float,
+        diagnosis: list[tuple[str, float]] | None = None,
+    ) -> Command:
+        nq = self.model.nq
+        return Command(
+            joint_names=self.joint_names,
+            qdot=np.zeros(nq),
+            vkc_names=self.vkc_names,
+            chi_dot=np.zeros(self.robot.nu - nq),
+            constraints=[],
+            stages=self._stage_reports(results),
+            fallback=True,
+            reason=reason,
+            diagnosis=list(diagnosis or []),
+            tick_time=time.perf_counter() - t0,
+        )
