@@ -1,0 +1,231 @@
+"""Metrics: manipulability (9), dual-arm manipulability (12) against its SDP, closed-loop error."""
+
+from __future__ import annotations
+
+import math
+
+import cvxpy as cp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from vkctask.errors import VkcError
+from vkctask.metrics import (
+    closed_loop_error,
+    coefficient_of_variation,
+    dual_arm_manipulability,
+    manipulability,
+    rotation_angle,
+    twist_difference_norm,
+    twist_norm,
+)
+
+
+def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+
+
+def _adjoint(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    S = np.array([[0, -t[2], t[1]], [t[2], 0, -t[0]], [-t[1], t[0], 0]])
+    Ad = np.zeros((6, 6))
+    Ad[:3, :3] = R
+    Ad[:3, 3:] = S @ R
+    Ad[3:, 3:] = R
+    return Ad
+
+
+def _pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    g = np.eye(4)
+    g[:3, :3] = R
+    g[:3, 3] = t
+    return g
+
+
+def sdp_dual_arm(J1: np.ndarray, J2: np.ndarray, block: str = "IB") -> float:
+    """``max det B`` s.t. each ellipsoid {B u} ⊂ E_i, solved as a log-det SDP with cvxpy.
+
+    ``{B u : ‖u‖ ≤ 1} ⊂ {x : xᵀ A⁻¹ x ≤ 1}`` ⟺ ``B A⁻¹ B ⪯ I`` ⟺ ``B² ⪯ A`` (shown in
+    dual_arm_manipulability's docstring); as an LMI either ``[[I, B], [B, A]] ⪰ 0`` ("IB") or
+    ``[[A, B], [B, I]] ⪰ 0`` ("AB").
+    """
+    m = J1.shape[0]
+    B = cp.Variable((m, m), symmetric=True)
+    eye = np.eye(m)
+    cons = []
+    for J in (J1, J2):
+        A = J @ J.T
+        A = 0.5 * (A + A.T)
+        lmi = cp.bmat([[eye, B], [B, A]]) if block == "IB" else cp.bmat([[A, B], [B, eye]])
+        cons.append(0.5 * (lmi + lmi.T) >> 0)
+    prob = cp.Problem(cp.Maximize(cp.log_det(B)), cons)
+    prob.solve(solver=cp.CLARABEL)
+    assert prob.status == cp.OPTIMAL, prob.status
+    return float(np.exp(prob.value))
+
+
+def _random_jacobians(seed: int, n1: int = 7, n2: int = 7) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    # Different scales per row make the two ellipsoids genuinely different in shape.
+    scale = np.diag(rng.uniform(0.3, 2.0, size=6))
+    return scale @ rng.normal(size=(6, n1)), rng.normal(size=(6, n2))
+
+
+# -- manipulability (9) -----------------------------------------------------------------------
+
+
+def test_manipulability_is_sqrt_det_jjt() -> None:
+    J = np.random.default_rng(0).normal(size=(6, 7))
+    assert manipulability(J) == pytest.approx(math.sqrt(np.linalg.det(J @ J.T)), rel=1e-12)
+
+
+def test_manipulability_of_rank_deficient_and_wide_jacobians_is_zero() -> None:
+    J = np.random.default_rng(1).normal(size=(6, 7))
+    J[5] = J[4]
+    assert manipulability(J) == 0.0
+    assert manipulability(np.ones((6, 5))) == 0.0
+    assert manipulability(np.eye(6)[:, :5]) == 0.0
+
+
+def test_manipulability_of_non_finite_is_nan_and_bad_shape_raises() -> None:
+    J = np.eye(6)
+    J[0, 0] = np.nan
+    assert math.isnan(manipulability(J))
+    with pytest.raises(VkcError, match="2-D"):
+        manipulability(np.ones(6))
+
+
+# -- dual-arm manipulability (12) ------------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_dual_arm_matches_both_sdp_block_forms(seed: int) -> None:
+    J1, J2 = _random_jacobians(seed)
+    closed = dual_arm_manipulability(J1, J2)
+    for block in ("IB", "AB"):
+        assert closed == pytest.approx(sdp_dual_arm(J1, J2, block), rel=1e-4)
+
+
+def test_dual_arm_of_equal_ellipsoids_is_gamma_m() -> None:
+    J1, _ = _random_jacobians(5)
+    # A different Jacobian with the same J Jᵀ: J Q for an orthogonal 7×7 Q.
+    Q, _ = np.linalg.qr(np.random.default_rng(6).normal(size=(7, 7)))
+    assert dual_arm_manipulability(J1, J1 @ Q) == pytest.approx(manipulability(J1), rel=1e-10)
+
+
+def test_dual_arm_of_nested_ellipsoids_is_the_smaller_gamma() -> None:
+    J1, _ = _random_jacobians(7)
+    # Scaling J1 by 0.5 gives an ellipsoid inside E_1.
+    small = 0.5 * J1
+    assert dual_arm_manipulability(J1, small) == pytest.approx(manipulability(small), rel=1e-10)
+    assert dual_arm_manipulability(small, J1) == pytest.approx(manipulability(small), rel=1e-10)
+    # A generic nested pair: A2 = A1 − C with 0 ⪯ C ⪯ A1 (J2 = chol of it).
+    A1 = J1 @ J1.T
+    A2 = 0.6 * A1 - 0.1 * (J1[:, :1] @ J1[:, :1].T)
+    J2n = np.linalg.cholesky(A2)
+    assert dual_arm_manipulability(J1, J2n) == pytest.approx(manipulability(J2n), rel=1e-9)
+
+
+def test_dual_arm_axis_aligned_is_product_of_minima() -> None:
+    a = np.array([2.0, 0.5, 1.0, 3.0, 0.2, 1.5])
+    b = np.array([1.0, 1.0, 0.3, 4.0, 0.1, 2.5])
+    expected = float(np.prod(np.minimum(a, b)))
+    assert dual_arm_manipulability(np.diag(a), np.diag(b)) == pytest.approx(expected, rel=1e-12)
+    assert sdp_dual_arm(np.diag(a), np.diag(b)) == pytest.approx(expected, rel=1e-4)
+
+
+def test_dual_arm_is_frame_invariant_and_symmetric() -> None:
+    J1, J2 = _random_jacobians(8)
+    Ad = _adjoint(_rot(np.array([1.0, 2.0, -0.5]), 2.1), np.array([0.3, -1.2, 0.7]))
+    assert np.linalg.det(Ad) == pytest.approx(1.0)
+    base = dual_arm_manipulability(J1, J2)
+    assert dual_arm_manipulability(Ad @ J1, Ad @ J2) == pytest.approx(base, rel=1e-9)
+    assert dual_arm_manipulability(J2, J1) == pytest.approx(base, rel=1e-12)
+
+
+def test_dual_arm_singular_arm_gives_zero() -> None:
+    J1, J2 = _random_jacobians(9)
+    J2[:, :] = J2[0]  # rank 1
+    assert dual_arm_manipulability(J1, J2) == 0.0
+    assert dual_arm_manipulability(J2, J1) == 0.0
+    assert dual_arm_manipulability(J1, np.ones((6, 4))) == 0.0
+
+
+def test_dual_arm_rejects_mismatched_rows_and_gives_nan_on_nan() -> None:
+    with pytest.raises(VkcError, match="same number of rows"):
+        dual_arm_manipulability(np.eye(6), np.eye(3))
+    J = np.eye(6)
+    J[2, 2] = np.inf
+    assert math.isnan(dual_arm_manipulability(np.eye(6), J))
+
+
+_jacobian = arrays(
+    np.float64,
+    (6, 7),
+    elements=st.floats(-2.0, 2.0, allow_nan=False, allow_infinity=False, width=64),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(_jacobian, _jacobian)
+def test_dual_arm_bounds_and_symmetry_property(J1: np.ndarray, J2: np.ndarray) -> None:
+    g = dual_arm_manipulability(J1, J2)
+    g1, g2 = manipulability(J1), manipulability(J2)
+    assert 0.0 <= g <= min(g1, g2) * (1 + 1e-9) + 1e-300
+    assert dual_arm_manipulability(J2, J1) == pytest.approx(g, rel=1e-7, abs=1e-12)
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.integers(0, 10_000))
+def test_dual_arm_equals_sdp_property(seed: int) -> None:
+    J1, J2 = _random_jacobians(seed, n1=6 + seed % 3, n2=7)
+    assert dual_arm_manipulability(J1, J2) == pytest.approx(sdp_dual_arm(J1, J2), rel=1e-4)
+
+
+# -- twists and closed-loop error -------------------------------------------------------------
+
+
+def test_twist_norms() -> None:
+    J1, J2 = _random_jacobians(10)
+    q1, q2 = np.arange(7.0), -np.arange(7.0)
+    assert twist_norm(J1, q1) == pytest.approx(np.linalg.norm(J1 @ q1))
+    assert twist_difference_norm(J1, q1, J2, q2) == pytest.approx(np.linalg.norm(J1 @ q1 - J2 @ q2))
+    assert twist_difference_norm(J1, q1, J1, q1) == 0.0
+
+
+def test_rotation_angle_over_its_range() -> None:
+    axis = np.array([0.2, -1.0, 0.4])
+    for angle in (0.0, 1e-9, 0.3, 1.0, math.pi / 2, 3.0, math.pi - 1e-9, math.pi):
+        assert rotation_angle(_rot(axis, angle)) == pytest.approx(angle, abs=1e-12)
+
+
+def test_closed_loop_error_zero_at_reference_and_measures_offsets() -> None:
+    g1 = _pose(_rot(np.array([0.0, 0.0, 1.0]), 0.7), np.array([0.5, -0.2, 0.9]))
+    ref = _pose(_rot(np.array([1.0, 0.0, 0.0]), 0.4), np.array([0.0, 0.4, 0.0]))
+    g2 = g1 @ ref
+    trans, rot = closed_loop_error(g1, g2, ref)
+    assert trans == pytest.approx(0.0, abs=1e-12)
+    assert rot == pytest.approx(0.0, abs=1e-7)
+    # Move e2 by 3 cm along e1's x axis and turn it by 0.2 rad about its own z axis.
+    offset = _pose(_rot(np.array([0.0, 0.0, 1.0]), 0.2), np.zeros(3))
+    g2_moved = _pose(np.eye(3), np.array([0.03, 0.0, 0.0]))
+    g2b = g1 @ g2_moved @ ref @ offset
+    trans, rot = closed_loop_error(g1, g2b, ref)
+    assert trans == pytest.approx(0.03, rel=1e-9)
+    assert rot == pytest.approx(0.2, rel=1e-9)
+    # The error is the same seen from any common frame.
+    h = _pose(_rot(np.array([1.0, 1.0, 0.0]), 1.1), np.array([2.0, 0.0, -1.0]))
+    assert closed_loop_error(h @ g1, h @ g2b, ref) == pytest.approx((trans, rot), rel=1e-9)
+    with pytest.raises(VkcError, match="4×4"):
+        closed_loop_error(np.eye(3), g2, ref)
+
+
+def test_coefficient_of_variation() -> None:
+    assert coefficient_of_variation([2.0, 2.0, 2.0]) == 0.0
+    assert coefficient_of_variation([1.0, 3.0, np.nan]) == pytest.approx(0.5)
+    assert math.isnan(coefficient_of_variation([]))
+    assert math.isnan(coefficient_of_variation([1.0, -1.0]))

@@ -1,0 +1,24 @@
+"""The run log: MCAP with JSON messages and JSON Schema channels, readable by Foxglove.
+
+:class:`LogWriter` writes it (the simulation runner is its caller), :class:`LogReader` reads a
+finalized file through its summary and recovers a truncated one by scanning it, and
+:data:`TOPICS` lists the topics with their schemas (``vkctask.<Name>``, and Foxglove's
+``foxglove.FrameTransforms`` on ``/tf``). See ``docs/log.md``.
+"""
+
+from vkctask.log.reader import LogReader
+from vkctask.log.schemas import TOPICS, TopicSpec
+from vkctask.log.transforms import quaternion_from_matrix, quaternion_from_rotation
+from vkctask.log.writer import DEFAULT_CHUNK_SIZE, METADATA_NAME, LogWriter, encode_json
+
+__all__ = [
+    "DEFAULT_CHUNK_SIZE",
+    "METADATA_NAME",
+    "TOPICS",
+    "LogReader",
+    "LogWriter",
+    "TopicSpec",
+    "encode_json",
+    "quaternion_from_matrix",
+    "quaternion_from_rotation",
+]

@@ -1,0 +1,325 @@
+"""MCAP log reader: the summary and index of a finalized file, or a scan of a truncated one."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.exceptions import EndOfFile, McapError
+from mcap.reader import SeekingReader
+from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+
+from vkctask.errors import LogError
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+_RECORD_HEADER = struct.Struct("<BQ")
+_FOOTER_OPCODE = 0x02
+_NS_PER_S = 1e9
+
+# What a broken record can raise inside the mcap library or a decompressor.
+_BROKEN = (McapError, EndOfFile, struct.error, ValueError, RuntimeError, UnicodeDecodeError)
+
+
+@dataclass
+class _Contents:
+    """What was read from the file (indexes, or everything a scan found)."""
+
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    counts: dict[int, int] = field(default_factory=dict)
+    start_ns: int = 0
+    end_ns: int = 0
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    attachments: dict[str, Attachment] = field(default_factory=dict)
+    raw: dict[int, list[tuple[int, bytes]]] | None = None
+    library: str = ""
+    scanned: int = 0
+
+    def add_message(self, message: Message) -> None:
+        assert self.raw is not None
+        if message.channel_id not in self.channels:
+            return  # a message before its channel: not a valid MCAP, skip it
+        self.raw.setdefault(message.channel_id, []).append((message.log_time, message.data))
+        if self.scanned == 0:
+            self.start_ns = self.end_ns = message.log_time
+        else:
+            self.start_ns = min(self.start_ns, message.log_time)
+            self.end_ns = max(self.end_ns, message.log_time)
+        self.scanned += 1
+        self.counts[message.channel_id] = self.counts.get(message.channel_id, 0) + 1
+
+
+class LogReader:
+    """Reads a vkctask MCAP log (see :class:`vkctask.log.LogWriter`).
+
+    A finalized file is read through its summary: topics, counts, duration, metadata and
+    attachments come from the summary section and its indexes without decompressing any chunk.
+    A file without a valid footer and summary (the writer was killed, or the disk filled up) is
+    scanned record by record from the start; the scan stops at the first incomplete or corrupt
+    record, so every message up to the last complete chunk is recovered and
+    :attr:`truncated` is ``True``.
+
+    Messages are decoded lazily: the first :meth:`messages` call reads every chunk once and
+    keeps the raw JSON per topic (memory: the uncompressed size of the messages); each topic
+    is JSON-decoded on first use. JSON ``null`` (a NaN or infinity at write time) reads back as
+    ``None``; :meth:`series` turns it into NaN.
+
+    Raises :class:`~vkctask.errors.LogError` for a file that does not exist, is not MCAP, or
+    lacks the topic asked for.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self._path = Path(path)
+        try:
+            with open(self._path, "rb") as f:
+                magic = f.read(len(MCAP_MAGIC))
+        except OSError as err:
+            raise LogError(f"cannot read log {self._path}: {err.strerror or err}") from err
+        if magic != MCAP_MAGIC:
+            what = "empty" if not magic else "its first bytes are not the MCAP magic"
+            raise LogError(f"{self._path} is not an MCAP file ({what})")
+        contents = self._read_summary()
+        self._truncated = contents is None
+        if contents is None:
+            contents = self._scan()
+        self._contents = contents
+        self._decoded: dict[str, list[tuple[float, dict[str, Any]]]] = {}
+
+    # -- opening ----------------------------------------------------------------------------
+
+    def _read_summary(self) -> _Contents | None:
+        """Contents from the summary section, or ``None`` if the file has no valid footer."""
+        with open(self._path, "rb") as f:
+            f.seek(0, io.SEEK_END)
+            if f.tell() < 2 * len(MCAP_MAGIC):
+                return None
+            f.seek(-len(MCAP_MAGIC), io.SEEK_END)
+            if f.read() != MCAP_MAGIC:
+                return None
+            f.seek(0)
+            try:
+                reader = SeekingReader(f)
+                summary = reader.get_summary()
+                if summary is None or summary.statistics is None:
+                    return None
+                contents = _Contents(
+                    schemas=dict(summary.schemas),
+                    channels=dict(summary.channels),
+                    counts=dict(summary.statistics.channel_message_counts),
+                    start_ns=summary.statistics.message_start_time,
+                    end_ns=summary.statistics.message_end_time,
+                )
+                for meta in reader.iter_metadata():
+                    contents.metadata[meta.name] = dict(meta.metadata)
+                for att in reader.iter_attachments():
+                    contents.attachments[att.name] = att
+                contents.library = reader.get_header().library
+            except _BROKEN:
+                return None
+        return contents
+
+    def _scan(self) -> _Contents:
+        """Read every complete record from the start; stop at the first broken one."""
+        data = self._path.read_bytes()
+        end = _complete_prefix(data)
+        contents = _Contents(raw={})
+        stream = StreamReader(
+            io.BytesIO(data[len(MCAP_MAGIC) : end]), skip_magic=True, emit_chunks=True
+        )
+        try:  # the stream ends without a footer: EndOfFile after the last complete record
+            for record in stream.records:
+                if isinstance(record, Chunk):
+                    try:
+                        inner = breakup_chunk(record, validate_crc=True)
+                    except _BROKEN:
+                        break
+                    for item in inner:
+                        _scan_record(contents, item)
+                else:
+                    _scan_record(contents, record)
+                    if isinstance(record, Footer):
+                        break
+        except _BROKEN:
+            pass
+        return contents
+
+    # -- properties -------------------------------------------------------------------------
+
+    @property
+    def path(self) -> Path:
+        """The log file."""
+        return self._path
+
+    @property
+    def truncated(self) -> bool:
+        """True if the file had no valid summary/footer and was recovered by scanning it."""
+        return self._truncated
+
+    @property
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """Metadata records by name (the writer's ``metadata`` is under ``"vkctask"``)."""
+        return {name: dict(values) for name, values in self._contents.metadata.items()}
+
+    @property
+    def attachments(self) -> dict[str, bytes]:
+        """Attachment data by name."""
+        return {name: att.data for name, att in self._contents.attachments.items()}
+
+    @property
+    def attachment_media_types(self) -> dict[str, str]:
+        """Attachment media types by name."""
+        return {name: att.media_type for name, att in self._contents.attachments.items()}
+
+    @property
+    def library(self) -> str:
+        """The writer library named in the MCAP header (``""`` if a scan did not reach it)."""
+        return self._contents.library
+
+    @property
+    def start_time(self) -> float:
+        """Log time of the first message [s] (0 for a log without messages)."""
+        return self._contents.start_ns / _NS_PER_S if self.message_count else 0.0
+
+    @property
+    def end_time(self) -> float:
+        """Log time of the last message [s] (0 for a log without messages)."""
+        return self._contents.end_ns / _NS_PER_S if self.message_count else 0.0
+
+    @property
+    def duration(self) -> float:
+        """Time from the first to the last message [s]."""
+        return self.end_time - self.start_time
+
+    @property
+    def message_count(self) -> int:
+        """Number of messages on all topics."""
+        return sum(self._contents.counts.values())
+
+    def topics(self) -> dict[str, int]:
+        """Message count by topic, for every channel of the log."""
+        out: dict[str, int] = {}
+        for cid, channel in self._contents.channels.items():
+            out[channel.topic] = out.get(channel.topic, 0) + self._contents.counts.get(cid, 0)
+        return out
+
+    def schema_names(self) -> dict[str, str]:
+        """Schema name by topic (``""`` for a channel without a schema)."""
+        out: dict[str, str] = {}
+        for channel in self._contents.channels.values():
+            schema = self._contents.schemas.get(channel.schema_id)
+            out[channel.topic] = schema.name if schema is not None else ""
+        return out
+
+    def schema(self, topic: str) -> dict[str, Any]:
+        """The JSON Schema of ``topic``'s channel."""
+        for channel in self._contents.channels.values():
+            if channel.topic == topic:
+                schema = self._contents.schemas.get(channel.schema_id)
+                if schema is None:
+                    raise LogError(f"{self._path}: channel {topic} has no schema")
+                try:
+                    result: dict[str, Any] = json.loads(schema.data)
+                except ValueError as err:
+                    raise LogError(f"{self._path}: schema of {topic} is not JSON") from err
+                return result
+        raise self._missing(topic)
+
+    def has_topic(self, topic: str) -> bool:
+        """True if the log has a channel ``topic``."""
+        return any(c.topic == topic for c in self._contents.channels.values())
+
+    # -- messages ---------------------------------------------------------------------------
+
+    def _missing(self, topic: str) -> LogError:
+        have = ", ".join(sorted(self.topics())) or "none"
+        return LogError(f"{self._path}: log has no channel {topic} (channels: {have})")
+
+    def _raw(self) -> dict[int, list[tuple[int, bytes]]]:
+        if self._contents.raw is None:
+            raw: dict[int, list[tuple[int, bytes]]] = {}
+            with open(self._path, "rb") as f:
+                try:
+                    for _, channel, message in SeekingReader(f).iter_messages(log_time_order=False):
+                        raw.setdefault(channel.id, []).append((message.log_time, message.data))
+                except _BROKEN as err:
+                    raise LogError(f"{self._path}: cannot read messages: {err}") from err
+            self._contents.raw = raw
+        return self._contents.raw
+
+    def messages(self, topic: str) -> list[tuple[float, dict[str, Any]]]:
+        """``(time [s], message)`` of every message on ``topic``, in time order."""
+        cached = self._decoded.get(topic)
+        if cached is not None:
+            return cached
+        ids = [cid for cid, c in self._contents.channels.items() if c.topic == topic]
+        if not ids:
+            raise self._missing(topic)
+        raw = self._raw()
+        items = [item for cid in ids for item in raw.get(cid, ())]
+        items.sort(key=lambda item: item[0])  # stable; already sorted in a runner's log
+        try:
+            decoded = [(ns / _NS_PER_S, json.loads(data)) for ns, data in items]
+        except ValueError as err:
+            raise LogError(f"{self._path}: a message on {topic} is not JSON: {err}") from err
+        self._decoded[topic] = decoded
+        return decoded
+
+    def series(
+        self, topic: str, fn: Callable[[dict[str, Any]], Any]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Times [s] and ``fn(message)`` of every message on ``topic`` as float arrays.
+
+        ``fn`` returns a number or a fixed-length sequence of numbers (a 2-D result then has one
+        row per message); ``None`` becomes NaN. A message that lacks what ``fn`` reads raises
+        :class:`~vkctask.errors.LogError` naming the topic.
+        """
+        msgs = self.messages(topic)
+        times = np.array([t for t, _ in msgs], dtype=float)
+        try:
+            values = [fn(m) for _, m in msgs]
+            array = np.array(values, dtype=float)
+        except (KeyError, IndexError, TypeError, ValueError) as err:
+            raise LogError(f"{self._path}: {topic}: messages lack the field read: {err!r}") from err
+        return times, array
+
+    def __repr__(self) -> str:
+        state = ", truncated" if self._truncated else ""
+        return f"LogReader({str(self._path)!r}{state})"
+
+
+def _complete_prefix(data: bytes) -> int:
+    """Offset just past the last complete top-level record (or the footer's magic)."""
+    pos = len(MCAP_MAGIC)
+    n = len(data)
+    while pos + _RECORD_HEADER.size <= n:
+        opcode, length = _RECORD_HEADER.unpack_from(data, pos)
+        end = pos + _RECORD_HEADER.size + length
+        if end > n:
+            break
+        pos = end
+        if opcode == _FOOTER_OPCODE:
+            break
+    return pos
+
+
+def _scan_record(contents: _Contents, record: Any) -> None:
+    if isinstance(record, Schema):
+        contents.schemas[record.id] = record
+    elif isinstance(record, Channel):
+        contents.channels[record.id] = record
+    elif isinstance(record, Message):
+        contents.add_message(record)
+    elif isinstance(record, Metadata):
+        contents.metadata[record.name] = dict(record.metadata)
+    elif isinstance(record, Attachment):
+        contents.attachments[record.name] = record
+    elif isinstance(record, Header):
+        contents.library = record.library

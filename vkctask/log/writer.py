@@ -1,0 +1,386 @@
+"""MCAP log writer: JSON messages with JSON Schema channels, one channel per topic."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any, BinaryIO, cast
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType, Writer
+
+from vkctask import __version__
+from vkctask.errors import LogError
+from vkctask.log.schemas import TOPICS, TopicSpec, topic_spec
+from vkctask.log.transforms import quaternion_from_rotation
+
+#: Uncompressed size at which a chunk is compressed and written out. A process killed with
+#: SIGKILL loses at most the messages of the chunk being filled (about 30 ticks of a PR2 run).
+DEFAULT_CHUNK_SIZE = 256 * 1024
+
+#: Name of the Metadata record holding ``LogWriter(metadata=...)``.
+METADATA_NAME = "vkctask"
+
+_COMPRESSION = {
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+    "none": CompressionType.NONE,
+}
+
+_NS_PER_S = 1_000_000_000
+_MAX_TIME_S = float(2**64 - 1) / _NS_PER_S
+
+
+def _default(obj: object) -> Any:
+    # numpy arrays and scalars (np.float64 is a float and never gets here).
+    if isinstance(obj, np.ndarray | np.generic):
+        return obj.tolist()
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+_ENCODER = json.JSONEncoder(
+    separators=(",", ":"), allow_nan=False, check_circular=False, default=_default
+)
+
+
+def _sanitize(obj: Any) -> Any:
+    """A copy of ``obj`` with every NaN or infinity replaced by ``None`` (JSON ``null``)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Mapping):
+        return {k: _sanitize(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_sanitize(v) for v in obj]
+    if isinstance(obj, np.ndarray | np.generic):
+        return _sanitize(obj.tolist())
+    return obj
+
+
+def encode_json(obj: Any) -> bytes:
+    """Compact JSON of ``obj`` (numpy arrays and scalars allowed); NaN and ±inf become ``null``.
+
+    The fast path is the C encoder with ``allow_nan=False``; only a message that holds a
+    non-finite float pays for the sanitising copy.
+    """
+    try:
+        return _ENCODER.encode(obj).encode()
+    except ValueError:
+        return _ENCODER.encode(_sanitize(obj)).encode()
+
+
+def _to_ns(t: float) -> int:
+    if not 0.0 <= t <= _MAX_TIME_S:  # also rejects NaN
+        raise LogError(f"log time must be a finite number of seconds ≥ 0, got {t!r}")
+    return round(t * _NS_PER_S)
+
+
+class _FlushingFile:
+    """A file whose every write reaches the OS at once.
+
+    The mcap writer writes only whole records (a chunk, its message indexes, ...). Flushing
+    after each write means a process killed with SIGKILL leaves every finished chunk on disk.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self._file: BinaryIO = open(path, "wb")  # noqa: SIM115 - closed by close()
+
+    def write(self, data: bytes) -> int:
+        n = self._file.write(data)
+        self._file.flush()
+        return n
+
+    def tell(self) -> int:
+        return self._file.tell()
+
+    def flush(self) -> None:
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+class LogWriter:
+    """Writes a vkctask run log as MCAP.
+
+    Lifecycle (as foxglove/mcap's writer): :meth:`open` starts the file and writes the metadata
+    and attachments; each topic's schema and channel are registered once, on its first message;
+    :meth:`write` adds messages; :meth:`close` writes the last chunk, the summary (schemas,
+    channels, statistics, chunk/attachment/metadata indexes) and the footer. As a context
+    manager the log is closed on normal exit and on any exception, ``KeyboardInterrupt``
+    included. Chunks are at most ``chunk_size`` bytes before compression and are written as
+    soon as they are full, so a killed process leaves a file :class:`~vkctask.log.LogReader`
+    recovers up to the last complete chunk.
+
+    Times are simulated time in seconds ≥ 0, stored as log time = publish time in ns.
+    Messages are dicts (numpy arrays and scalars allowed) encoded as compact JSON; a NaN or
+    infinity is written as ``null``. :meth:`write` accepts the topics of
+    :data:`vkctask.log.TOPICS` and any topic added with :meth:`register`; any other topic, a
+    message lacking a top-level key of its schema, or a value JSON cannot hold raises
+    :class:`~vkctask.errors.LogError`.
+
+    ``metadata`` goes into one MCAP Metadata record named ``"vkctask"`` (values are converted
+    with ``str``). ``attachments`` maps a name to ``(data, media_type)``. ``compression`` is
+    ``"zstd"`` (default), ``"lz4"`` or ``"none"``.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        metadata: Mapping[str, object] | None = None,
+        attachments: Mapping[str, tuple[bytes, str]] | None = None,
+        *,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        compression: str = "zstd",
+    ) -> None:
+        if compression not in _COMPRESSION:
+            raise LogError(
+                f"unknown compression {compression!r}; choose one of {', '.join(_COMPRESSION)}"
+            )
+        if chunk_size <= 0:
+            raise LogError(f"chunk_size must be positive, got {chunk_size}")
+        self._path = Path(path)
+        self._metadata = {str(k): str(v) for k, v in (metadata or {}).items()}
+        self._attachments = dict(attachments or {})
+        self._chunk_size = chunk_size
+        self._compression = _COMPRESSION[compression]
+        self._topics: dict[str, TopicSpec] = dict(TOPICS)
+        self._channels: dict[str, int] = {}
+        self._schema_ids: dict[str, int] = {}
+        self._sequence: dict[int, int] = {}
+        self._tf_templates: dict[tuple[tuple[str, str], ...], str] = {}
+        self._file: _FlushingFile | None = None
+        self._writer: Writer | None = None
+        self._closed = False
+
+    # -- lifecycle --------------------------------------------------------------------------
+
+    @property
+    def path(self) -> Path:
+        """The file being written."""
+        return self._path
+
+    @property
+    def is_open(self) -> bool:
+        """True between :meth:`open` and :meth:`close`."""
+        return self._writer is not None
+
+    def open(self) -> LogWriter:
+        """Create the file, write the header, the metadata and the attachments."""
+        if self._writer is not None:
+            return self
+        if self._closed:
+            raise LogError(f"{self._path}: log already closed")
+        try:
+            self._path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = _FlushingFile(self._path)
+        except OSError as err:
+            raise LogError(f"cannot create log {self._path}: {err.strerror or err}") from err
+        try:
+            writer = Writer(
+                cast(IO[Any], self._file),
+                chunk_size=self._chunk_size,
+                compression=self._compression,
+            )
+        except McapError as err:  # compression library missing
+            self._file.close()
+            raise LogError(f"cannot write {self._path}: {err}") from err
+        writer.start(profile="", library=f"vkctask/{__version__}")
+        self._writer = writer
+        if self._metadata:
+            writer.add_metadata(METADATA_NAME, self._metadata)
+        now = time.time_ns()
+        for name, (data, media_type) in self._attachments.items():
+            writer.add_attachment(
+                create_time=now, log_time=0, name=name, media_type=media_type, data=bytes(data)
+            )
+        return self
+
+    def close(self) -> None:
+        """Finalize the file (last chunk, summary, index, footer) and close it. Idempotent."""
+        writer, self._writer = self._writer, None
+        self._closed = True
+        if writer is None:
+            return
+        assert self._file is not None
+        try:
+            writer.finish()
+        finally:
+            self._file.close()
+
+    def __enter__(self) -> LogWriter:
+        return self.open()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # -- topics -----------------------------------------------------------------------------
+
+    def register(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> None:
+        """Allow messages on an extra ``topic`` with the given JSON Schema.
+
+        The schema's ``required`` list (if any) is checked on every message like the built-in
+        topics. Registering a built-in topic or an already registered one raises ``LogError``.
+        """
+        if topic in self._topics:
+            raise LogError(f"topic {topic} is already registered")
+        self._topics[topic] = topic_spec(topic, schema_name, schema)
+
+    def _channel(self, topic: str) -> int:
+        writer = self._require_open()
+        spec = self._topics.get(topic)
+        if spec is None:
+            raise LogError(
+                f"unknown log topic {topic!r}; known topics: {', '.join(self._topics)} "
+                "(add one with LogWriter.register)"
+            )
+        schema_id = self._schema_ids.get(spec.schema_name)
+        if schema_id is None:
+            schema_id = writer.register_schema(
+                name=spec.schema_name, encoding=SchemaEncoding.JSONSchema, data=spec.schema_bytes
+            )
+            self._schema_ids[spec.schema_name] = schema_id
+        channel_id = writer.register_channel(
+            topic=topic, message_encoding=MessageEncoding.JSON, schema_id=schema_id
+        )
+        self._channels[topic] = channel_id
+        self._sequence[channel_id] = 0
+        return channel_id
+
+    def _require_open(self) -> Writer:
+        if self._writer is None:
+            state = "closed" if self._closed else "not open"
+            raise LogError(f"{self._path}: log is {state}")
+        return self._writer
+
+    # -- messages ---------------------------------------------------------------------------
+
+    def write(self, topic: str, t: float, message: Mapping[str, Any]) -> None:
+        """Add one message on ``topic`` at simulated time ``t`` [s]."""
+        channel_id = self._channels.get(topic)
+        if channel_id is None:
+            channel_id = self._channel(topic)
+        spec = self._topics[topic]
+        if not isinstance(message, Mapping):
+            raise LogError(f"{topic}: a message is a mapping, got {type(message).__name__}")
+        if not spec.required <= message.keys():
+            missing = sorted(spec.required - message.keys())
+            raise LogError(f"{topic}: message lacks {', '.join(missing)} ({spec.schema_name})")
+        try:
+            data = encode_json(message)
+        except (TypeError, RecursionError) as err:
+            raise LogError(f"{topic}: message cannot be written as JSON: {err}") from err
+        self._add(channel_id, _to_ns(t), data)
+
+    def _add(self, channel_id: int, ns: int, data: bytes) -> None:
+        writer = self._require_open()
+        seq = self._sequence[channel_id] = self._sequence[channel_id] + 1
+        writer.add_message(
+            channel_id=channel_id, log_time=ns, data=data, publish_time=ns, sequence=seq
+        )
+
+    def write_frame_transforms(self, t: float, transforms: Iterable[tuple[str, str, Any]]) -> None:
+        """Add a ``foxglove.FrameTransforms`` message on ``/tf`` at simulated time ``t`` [s].
+
+        ``transforms`` holds ``(parent_frame_id, child_frame_id, T)`` with ``T`` the 4×4
+        homogeneous transform ``g_parent,child`` (numpy array or nested lists; only the top
+        3×4 block is read). Every transform is stamped with ``t``; rotations become unit
+        quaternions by Shepperd's method (:func:`vkctask.log.transforms.quaternion_from_rotation`).
+        """
+        ns = _to_ns(t)
+        frames: list[tuple[str, str]] = []
+        values: list[float] = []
+        for item in transforms:
+            try:
+                parent, child, matrix = item
+                rows = matrix.tolist() if hasattr(matrix, "tolist") else matrix
+                (r00, r01, r02, tx), (r10, r11, r12, ty), (r20, r21, r22, tz) = (
+                    rows[0][:4],
+                    rows[1][:4],
+                    rows[2][:4],
+                )
+                x, y, z, w = quaternion_from_rotation(r00, r01, r02, r10, r11, r12, r20, r21, r22)
+                values += (float(tx), float(ty), float(tz), float(x), float(y), float(z), float(w))
+            except (TypeError, ValueError, IndexError, ZeroDivisionError) as err:
+                raise LogError(
+                    f"/tf: each transform is (parent, child, 4×4 matrix); got {item!r:.200}"
+                ) from err
+            if type(parent) is not str or type(child) is not str:
+                raise LogError(f"/tf: frame ids must be strings, got {parent!r}, {child!r}")
+            frames.append((parent, child))
+        channel_id = self._channels.get("/tf")
+        if channel_id is None:
+            channel_id = self._channel("/tf")
+        sec, nsec = divmod(ns, _NS_PER_S)
+        if math.isfinite(sum(values)):
+            data = self._tf_json(tuple(frames), sec, nsec, values)
+        else:
+            data = encode_json(_frame_transforms(frames, sec, nsec, values))
+        self._add(channel_id, ns, data)
+
+    def _tf_json(
+        self, frames: tuple[tuple[str, str], ...], sec: int, nsec: int, values: list[float]
+    ) -> bytes:
+        # A %-template per set of frame pairs: the frame names are escaped once, and a tick
+        # costs one string formatting of its floats (repr, as the json module writes them).
+        template = self._tf_templates.get(frames)
+        if template is None:
+            template = self._tf_templates[frames] = _tf_template(frames)
+        stamp = f'{{"sec":{sec},"nsec":{nsec}}}'
+        args: list[object] = []
+        for k in range(len(frames)):
+            args.append(stamp)
+            args += values[7 * k : 7 * k + 7]
+        return (template % tuple(args)).encode()
+
+    def add_metadata(self, name: str, data: Mapping[str, object]) -> None:
+        """Add one more Metadata record (values converted with ``str``)."""
+        self._require_open().add_metadata(name, {str(k): str(v) for k, v in data.items()})
+
+    def add_attachment(self, name: str, data: bytes, media_type: str) -> None:
+        """Add one more attachment (written at once, outside the chunks)."""
+        self._require_open().add_attachment(
+            create_time=time.time_ns(), log_time=0, name=name, media_type=media_type, data=data
+        )
+
+
+def _tf_template(frames: tuple[tuple[str, str], ...]) -> str:
+    items = []
+    for parent, child in frames:
+        ids = (
+            f'"parent_frame_id":{json.dumps(parent)},"child_frame_id":{json.dumps(child)}'
+        ).replace("%", "%%")
+        items.append(
+            '{"timestamp":%s,' + ids + ',"translation":{"x":%r,"y":%r,"z":%r},'
+            '"rotation":{"x":%r,"y":%r,"z":%r,"w":%r}}'
+        )
+    return '{"transforms":[' + ",".join(items) + "]}"
+
+
+def _frame_transforms(
+    frames: list[tuple[str, str]], sec: int, nsec: int, values: list[float]
+) -> dict[str, Any]:
+    out = []
+    for k, (parent, child) in enumerate(frames):
+        tx, ty, tz, x, y, z, w = values[7 * k : 7 * k + 7]
+        out.append(
+            {
+                "timestamp": {"sec": sec, "nsec": nsec},
+                "parent_frame_id": parent,
+                "child_frame_id": child,
+                "translation": {"x": tx, "y": ty, "z": tz},
+                "rotation": {"x": x, "y": y, "z": z, "w": w},
+            }
+        )
+    return {"transforms": out}

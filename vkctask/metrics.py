@@ -1,0 +1,172 @@
+"""Run metrics: manipulability (9), dual-arm manipulability (12), closed-loop error (2)-(3).
+
+Pure numpy functions on arrays; the simulation runner computes the Jacobians and poses.
+Twists are ``[v; ω]`` (translation first) and poses 4×4 homogeneous matrices (``docs/math.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from vkctask.errors import VkcError
+
+
+def _matrix(J: ArrayLike, name: str) -> np.ndarray:
+    A = np.asarray(J, dtype=float)
+    if A.ndim != 2 or A.shape[0] == 0:
+        raise VkcError(f"{name} must be a non-empty 2-D matrix, got shape {A.shape}")
+    return A
+
+
+def _rank_tol(s: np.ndarray, shape: tuple[int, ...]) -> float:
+    # numpy.linalg.matrix_rank's default tolerance.
+    return float(s.max(initial=0.0)) * max(shape) * np.finfo(float).eps
+
+
+def manipulability(J: ArrayLike) -> float:
+    """Velocity manipulability ``γ_m = √det(J Jᵀ)``, Eq. (9) (Yoshikawa).
+
+    Computed as the product of the singular values of the m×n Jacobian ``J`` (no squaring,
+    so it stays accurate near singularities); 0 if ``J`` has rank < m (including n < m); NaN
+    if ``J`` has a NaN or infinite entry (a metric must not stop a run).
+    ``γ_m`` is the volume of the velocity ellipsoid ``{J q̇ : ‖q̇‖ ≤ 1}`` divided by the
+    volume of the unit ball.
+    """
+    A = _matrix(J, "J")
+    m, n = A.shape
+    if not np.isfinite(A).all():
+        return math.nan
+    if n < m:
+        return 0.0
+    s = np.linalg.svd(A, compute_uv=False)
+    if s.min() <= _rank_tol(s, A.shape):
+        return 0.0
+    return float(np.prod(s))
+
+
+def dual_arm_manipulability(J1: ArrayLike, J2: ArrayLike) -> float:
+    r"""Dual-arm manipulability ``γ_dm``, Eq. (12): the largest ellipsoid in ``E_1 ∩ E_2``.
+
+    The paper defines ``γ_dm`` only as proportional to the intersection of the two arms'
+    velocity ellipsoids. Here it is the volume (relative to the unit ball, like ``γ_m``) of
+    the largest centred ellipsoid inside ``E_1 ∩ E_2``, with
+    ``E_i = {x : xᵀ (J_i J_iᵀ)⁻¹ x ≤ 1} = {J_i q̇_i : ‖q̇_i‖ ≤ 1}``. Both ``J_i`` (m×n_i, usually
+    6×7 spatial Jacobians in the torso frame) must map to the same object twist.
+
+    Closed form. Let ``A_i = J_i J_iᵀ`` and whiten by ``A_1``: with ``W Wᵀ = A_1``,
+    ``x = W y`` maps ``E_1`` to the unit ball and ``E_2`` to ``{y : yᵀ M⁻¹ y ≤ 1}``,
+    ``M = W⁻¹ A_2 W⁻ᵀ`` with eigenvalues ``λ_k`` (the generalized eigenvalues of
+    ``(A_2, A_1)``). In M's eigenbasis both sets are symmetric under every reflection
+    ``y_k → −y_k``. The ellipsoids ``{B u : ‖u‖ ≤ 1}``, ``B ⪰ 0``, inside the intersection form
+    a convex set on which ``log det B`` is strictly concave, so the maximiser is unique, equal
+    to its own reflections, hence diagonal there (and centred, the intersection being centrally
+    symmetric). A diagonal ``B`` lies in the ball iff ``b_k ≤ 1`` and in ``E(M)`` iff
+    ``b_k ≤ √λ_k``. Mapping back multiplies volumes by ``|det W| = √det A_1 = γ_m1``:
+
+        γ_dm = √det(A_1) · Π_k min(1, √λ_k).
+
+    Numerically, with the SVD ``J_1 = U S Vᵀ``, ``W = U S`` and ``√λ_k`` are the singular values
+    of ``S⁻¹ Uᵀ J_2``. Properties: ``γ_dm = γ_m`` when ``E_1 = E_2``; ``γ_dm = γ_m2`` when
+    ``E_2 ⊆ E_1``; ``0 ≤ γ_dm ≤ min(γ_m1, γ_m2)``; symmetric in the two arms; invariant
+    under a common change of frame ``J_i → Ad_g J_i`` (``det Ad_g = 1``). A singular arm
+    (rank ``J_i`` < m) has a flat ellipsoid and gives 0; a NaN or infinite entry gives NaN.
+
+    Equivalently ``γ_dm = max det B`` s.t. ``B ⪰ 0`` and ``B A_i⁻¹ B ⪯ I`` for both arms, i.e.
+    ``[[I, B], [B, A_i]] ⪰ 0`` (Schur complement: ``B² ⪯ A_i``; the same condition as
+    ``[[A_i, B], [B, I]] ⪰ 0``, a permutation of it), the SDP the tests solve with cvxpy.
+    """
+    A1 = _matrix(J1, "J1")
+    A2 = _matrix(J2, "J2")
+    if A1.shape[0] != A2.shape[0]:
+        raise VkcError(
+            f"J1 and J2 must have the same number of rows (twist dimension), "
+            f"got {A1.shape[0]} and {A2.shape[0]}"
+        )
+    m = A1.shape[0]
+    if not (np.isfinite(A1).all() and np.isfinite(A2).all()):
+        return math.nan
+    if A1.shape[1] < m or A2.shape[1] < m:
+        return 0.0
+    U, s1, _ = np.linalg.svd(A1, full_matrices=False)
+    if s1.min() <= _rank_tol(s1, A1.shape):
+        return 0.0
+    s2 = np.linalg.svd(A2, compute_uv=False)
+    if s2.min() <= _rank_tol(s2, A2.shape):
+        return 0.0
+    K = (U.T @ A2) / s1[:, None]
+    root_lambda = np.linalg.svd(K, compute_uv=False)
+    return float(np.prod(s1) * np.prod(np.minimum(1.0, root_lambda)))
+
+
+def twist_norm(J: ArrayLike, qdot: ArrayLike) -> float:
+    """``‖J q̇‖₂``: the norm of the end-effector twist of one arm (the paper's Fig. 3)."""
+    return float(np.linalg.norm(_matrix(J, "J") @ np.asarray(qdot, dtype=float)))
+
+
+def twist_difference_norm(
+    J1: ArrayLike, qdot1: ArrayLike, J2: ArrayLike, qdot2: ArrayLike
+) -> float:
+    """``‖J_1 q̇_1 − J_2 q̇_2‖₂``: how much the two arms' twists disagree (zero under (8))."""
+    v1 = _matrix(J1, "J1") @ np.asarray(qdot1, dtype=float)
+    v2 = _matrix(J2, "J2") @ np.asarray(qdot2, dtype=float)
+    return float(np.linalg.norm(v1 - v2))
+
+
+def _pose(g: ArrayLike, name: str) -> np.ndarray:
+    G = np.asarray(g, dtype=float)
+    if G.shape != (4, 4):
+        raise VkcError(f"{name} must be a 4×4 homogeneous transform, got shape {G.shape}")
+    return G
+
+
+def rotation_angle(R: ArrayLike) -> float:
+    """Angle ``θ ∈ [0, π]`` of a rotation matrix, as ``atan2(‖vee(R − Rᵀ)‖/2, (tr R − 1)/2)``.
+
+    Accurate over the whole range, unlike ``arccos((tr R − 1)/2)`` near 0 and π.
+    """
+    M = np.asarray(R, dtype=float)
+    skew = M - M.T
+    sin = 0.5 * math.sqrt(skew[2, 1] ** 2 + skew[0, 2] ** 2 + skew[1, 0] ** 2)
+    cos = 0.5 * (M[0, 0] + M[1, 1] + M[2, 2] - 1.0)
+    return math.atan2(sin, cos)
+
+
+def closed_loop_error(
+    g_e1: ArrayLike, g_e2: ArrayLike, g_e1e2_ref: ArrayLike
+) -> tuple[float, float]:
+    """Error of the closed-loop constraint (2)-(3): ``(translation [m], rotation angle [rad])``.
+
+    ``g_e1``, ``g_e2`` are the two tool frames' poses in any common frame (the torso's), and
+    ``g_e1e2_ref`` is the relative pose ``g_e1⁻¹ g_e2`` at the start of the run. With
+    ``g_e1e2 = g_e1⁻¹ g_e2``: the translation error is ``‖t_e1e2 − t*‖`` (in F_e1, i.e.
+    ``‖R_e1ᵀ (t_e2 − t_e1) − t*‖``) and the rotation error the angle of ``R*ᵀ R_e1e2``.
+    """
+    G1 = _pose(g_e1, "g_e1")
+    G2 = _pose(g_e2, "g_e2")
+    Gref = _pose(g_e1e2_ref, "g_e1e2_ref")
+    R1, t1 = G1[:3, :3], G1[:3, 3]
+    R_rel = R1.T @ G2[:3, :3]
+    t_rel = R1.T @ (G2[:3, 3] - t1)
+    translation = float(np.linalg.norm(t_rel - Gref[:3, 3]))
+    rotation = rotation_angle(Gref[:3, :3].T @ R_rel)
+    return translation, rotation
+
+
+def coefficient_of_variation(values: Sequence[float] | np.ndarray) -> float:
+    """Standard deviation over mean of the finite ``values``: the spread of (12) over a run.
+
+    ``docs/math.md`` uses it to check the paper's Fig. 4 claim (the VKC method's ``γ_dm``
+    varies less than master-slave's). NaN if there are no finite values or the mean is 0.
+    """
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return math.nan
+    mean = float(x.mean())
+    if mean == 0.0:
+        return math.nan
+    return float(x.std()) / abs(mean)
