@@ -1,0 +1,49 @@
+"""Controllers built from the shipped specs, and finite-difference helpers."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+
+from vkctask.controller import Controller, State
+from vkctask.model.lie import exp_so3, unskew
+from vkctask.spec import load_spec
+
+SPECS = Path(__file__).resolve().parents[2] / "specs"
+H = 1e-6
+
+
+@cache
+def controller(name: str, *overrides: str) -> Controller:
+    return Controller.from_spec(load_spec(SPECS / f"{name}.yaml", overrides=list(overrides)))
+
+
+def random_state(c: Controller, rng: np.random.Generator) -> State:
+    """A random configuration inside the joint limits, and a random VKC state."""
+    m = c.model
+    lo = np.where(np.isfinite(m.lower), m.lower, -np.pi)
+    hi = np.where(np.isfinite(m.upper), m.upper, np.pi)
+    q = lo + (hi - lo) * rng.uniform(0.05, 0.95, m.nq)
+    chi = None
+    if c.chain is not None:
+        chi = c.chain.zero_state()
+        chi.positions[:] = rng.uniform(-0.1, 0.1, chi.positions.shape)
+        for k in range(chi.rotations.shape[0]):
+            chi.rotations[k] = exp_so3(rng.uniform(-0.5, 0.5, 3))
+    return State(q, chi)
+
+
+def twist_fd(pose: Callable[[float], np.ndarray]) -> np.ndarray:
+    """Central finite difference of a pose path's spatial velocity ``(ġ g⁻¹)^∨`` at 0."""
+    gdot = (pose(H) - pose(-H)) / (2 * H)
+    xi = gdot @ np.linalg.inv(pose(0.0))
+    return np.concatenate([xi[:3, 3], unskew(xi[:3, :3])])
+
+
+def q_fd(f: Callable[[np.ndarray], np.ndarray], q: np.ndarray, j: int) -> np.ndarray:
+    dq = np.zeros_like(q)
+    dq[j] = H
+    return (np.asarray(f(q + dq)) - np.asarray(f(q - dq))) / (2 * H)

@@ -1,0 +1,234 @@
+"""Every constraint row and objective gradient against central finite differences.
+
+A formula copied from the paper is not evidence; the finite difference is. For each kind we
+perturb one coordinate of ``u`` (a joint, or one VKC velocity coordinate integrated on SO(3))
+and compare the change of the task function with the constraint's ``A`` column.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tests.constraints.conftest import H, controller, q_fd, random_state, twist_fd
+from vkctask.constraints.admittance import Admittance
+from vkctask.constraints.closed_loop import ClosedLoop, closed_loop_error
+from vkctask.constraints.coordination import Coordination
+from vkctask.constraints.height import Height
+from vkctask.constraints.objectives import Manipulability
+from vkctask.constraints.obstacle import ObstacleAvoidance
+from vkctask.controller import Controller, State
+from vkctask.model.chain import manipulability_and_gradient, serial_jacobian_derivative
+from vkctask.model.lie import adjoint
+
+SPECS = ["pr2_fig5", "twoarm_vkc"]
+seeds = st.integers(0, 2**32 - 1)
+
+
+def find(c: Controller, cls: type) -> list:
+    return [k for s in c.stages for k in s.constraints if isinstance(k, cls)]
+
+
+def ctx_at(c: Controller, state: State, t: float = 0.3):
+    return c.context(state, np.array([1.0, -2.0, 0.5, 0.3, -0.2, 0.1]), t)
+
+
+def chi_fd(c: Controller, state: State, k: int, f):
+    """Central difference of ``f(State)`` along VKC velocity coordinate ``k``."""
+    assert c.chain is not None
+    e = np.zeros(c.chain.nv)
+    e[k] = 1.0
+    plus = State(state.q, c.chain.integrate(state.chi, e, H))
+    minus = State(state.q, c.chain.integrate(state.chi, -e, H))
+    return (np.asarray(f(plus)) - np.asarray(f(minus))) / (2 * H)
+
+
+@pytest.mark.parametrize("name", SPECS)
+@given(seed=seeds)
+@settings(max_examples=15, deadline=None)
+def test_closed_loop_rows_are_the_derivative_of_the_error(name: str, seed: int) -> None:
+    c = controller(name)
+    state = random_state(c, np.random.default_rng(seed))
+    (cl,) = find(c, ClosedLoop)
+    ctx = ctx_at(c, state)
+    cl.update(ctx)
+    r = c.robot
+    a1, a2 = r.arms
+
+    def err(q: np.ndarray) -> np.ndarray:
+        kin = c.model.forward(q)
+        dt, eps, _ = closed_loop_error(
+            kin.relative_pose(a1.tip, r.torso),
+            kin.relative_pose(a2.tip, r.torso),
+            r.closed_loop_ref,
+        )
+        return np.concatenate([dt, eps])
+
+    for j in np.concatenate([a1.index, a2.index]):
+        np.testing.assert_allclose(cl.A[:, j], q_fd(err, state.q, int(j)), atol=1e-6)
+    np.testing.assert_allclose(cl.b, -cl.gain * err(state.q), atol=1e-12)
+
+
+@pytest.mark.parametrize("name", SPECS)
+@given(seed=seeds)
+@settings(max_examples=15, deadline=None)
+def test_admittance_rows_are_the_twist_of_the_virtual_end_effector(name: str, seed: int) -> None:
+    """Eq. (7): C [q̇s; χ̇] is the spatial velocity of F_v in the base frame."""
+    c = controller(name)
+    state = random_state(c, np.random.default_rng(seed))
+    (adm,) = find(c, Admittance)
+    adm.update(ctx_at(c, state))
+    r = c.robot
+
+    def g_bv(s: State) -> np.ndarray:
+        assert c.chain is not None and s.chi is not None
+        return c.model.forward(s.q).pose(r.torso) @ c.chain.pose(s.chi)
+
+    for j in r.base_index:
+
+        def path(h: float, j: int = int(j)) -> np.ndarray:
+            q = state.q.copy()
+            q[j] += h
+            return g_bv(State(q, state.chi))
+
+        np.testing.assert_allclose(adm.A[:, j], twist_fd(path), atol=1e-6)
+    assert c.chain is not None
+    for k, col in enumerate(r.vkc_index):
+
+        def vpath(h: float, k: int = k) -> np.ndarray:
+            e = np.zeros(c.chain.nv)  # type: ignore[union-attr]
+            e[k] = 1.0
+            return g_bv(State(state.q, c.chain.integrate(state.chi, e, h)))  # type: ignore[union-attr,arg-type]
+
+        np.testing.assert_allclose(adm.A[:, col], twist_fd(vpath), atol=1e-6)
+    # The right side is Eq. (4): Ad_{g_bv} D⁻¹ h_v.
+    w = np.array([1.0, -2.0, 0.5, 0.3, -0.2, 0.1])
+    np.testing.assert_allclose(adm.b, adjoint(g_bv(state)) @ (w / adm.damping), atol=1e-12)
+
+
+@pytest.mark.parametrize("name", SPECS)
+@given(seed=seeds)
+@settings(max_examples=10, deadline=None)
+def test_coordination_rows_match_arm_and_vkc_twists(name: str, seed: int) -> None:
+    """Eq. (8): arm columns are J^t_te_i (twist of the tool in F_t), VKC columns −J^t_tv."""
+    c = controller(name)
+    state = random_state(c, np.random.default_rng(seed))
+    (co,) = find(c, Coordination)
+    co.update(ctx_at(c, state))
+    r = c.robot
+    for k, arm in enumerate(r.arms):
+        rows = slice(6 * k, 6 * k + 6)
+        for j in arm.index:
+
+            def path(h: float, j: int = int(j), arm=arm) -> np.ndarray:
+                q = state.q.copy()
+                q[j] += h
+                return c.model.forward(q).relative_pose(arm.tip, r.torso)
+
+            np.testing.assert_allclose(co.A[rows, j], twist_fd(path), atol=1e-6)
+        assert c.chain is not None
+        for kk, col in enumerate(r.vkc_index):
+
+            def vpath(h: float, kk: int = kk) -> np.ndarray:
+                e = np.zeros(c.chain.nv)  # type: ignore[union-attr]
+                e[kk] = 1.0
+                return c.chain.pose(c.chain.integrate(state.chi, e, h))  # type: ignore[union-attr,arg-type]
+
+            np.testing.assert_allclose(co.A[rows, col], -twist_fd(vpath), atol=1e-6)
+
+
+def test_coordination_gain_reduces_the_pose_error() -> None:
+    """With k > 0, moving the arms by the rows' solution shrinks the tool/VKC pose error."""
+    c = controller("pr2_fig5", "controller.stages[1].constraints[0].gain=2.0")
+    state = random_state(c, np.random.default_rng(3))
+    (co,) = find(c, Coordination)
+    ctx = ctx_at(c, state)
+    co.update(ctx)
+    e0 = np.linalg.norm(co.pose_errors(ctx))
+    r = c.robot
+    cols = np.concatenate([a.index for a in r.arms])
+    du, *_ = np.linalg.lstsq(co.A[:, cols], co.b, rcond=None)
+    q = state.q.copy()
+    q[cols] += 1e-3 * du
+    e1 = np.linalg.norm(co.pose_errors(ctx_at(c, State(q, state.chi))))
+    assert e1 < e0 * (1 - 0.5 * 1e-3 * co.gain)
+
+
+@given(seed=seeds)
+@settings(max_examples=15, deadline=None)
+def test_height_row_is_the_derivative_of_the_height(seed: int) -> None:
+    c = controller("pr2_fig5")
+    state = random_state(c, np.random.default_rng(seed))
+    (ht,) = find(c, Height)
+    ctx = ctx_at(c, state, t=0.7)
+    ht.update(ctx)
+
+    def height(q: np.ndarray) -> float:
+        return float(c.model.forward(q).relative_pose(ht.frame, ht.reference)[ht.axis, 3])
+
+    for j in range(c.model.nq):
+        np.testing.assert_allclose(ht.A[0, j], ht.sign * q_fd(height, state.q, j), atol=1e-6)
+    gd, rate = ht.target.value(0.7), ht.target.rate(0.7)
+    expect = -ht.gain * (ht.sign * (height(state.q) - gd) + ht.margin) + ht.sign * rate
+    assert ht.b[0] == pytest.approx(expect, abs=1e-12)
+
+
+@given(seed=seeds)
+@settings(max_examples=15, deadline=None)
+def test_obstacle_row_is_minus_the_gradient_of_the_squared_distance(seed: int) -> None:
+    c = controller("pr2_fig5")
+    state = random_state(c, np.random.default_rng(seed))
+    (ob,) = find(c, ObstacleAvoidance)
+    ob.update(ctx_at(c, state))
+    o = ob.obstacles[0]
+
+    def gamma(q: np.ndarray) -> float:
+        d = c.model.forward(q).pose(ob.frame)[:3, 3] - o.center
+        if o.vertical_cylinder:
+            d[2] = 0.0
+        return float(d @ d)
+
+    for j in range(c.model.nq):
+        np.testing.assert_allclose(ob.A[0, j], -q_fd(gamma, state.q, j), atol=1e-6)
+    gd = (o.radius + ob.distance + ob.margin) ** 2
+    assert ob.b[0] == pytest.approx(ob.gain * (gamma(state.q) - gd), abs=1e-12)
+
+
+@pytest.mark.parametrize("name", SPECS)
+@given(seed=seeds)
+@settings(max_examples=10, deadline=None)
+def test_manipulability_costs_are_minus_weighted_gradients(name: str, seed: int) -> None:
+    """Eq. (9): the linear cost of each manipulability term is −w ∇γ_m, for arm, VKC and
+    extended chains alike."""
+    c = controller(name)
+    state = random_state(c, np.random.default_rng(seed))
+    ctx = ctx_at(c, state)
+    r = c.robot
+    terms = [o for s in c.stages for o in s.objectives if isinstance(o, Manipulability)]
+    assert terms
+    for term in terms:
+        cost = term.update(ctx)
+
+        def gamma(s: State, term=term) -> float:
+            x = c.context(s, ctx.wrench, ctx.t)
+            if term.chain == "extended":
+                jb = x.jacobian(r.torso, "spatial", r.base_joints, r.model.root)
+                jac = np.hstack([jb, adjoint(x.torso_pose()) @ x.j_tv])
+            elif term.chain == "vkc":
+                jac = x.j_tv
+            else:
+                jac = x.jacobian(term.arm.tip, "spatial", term.arm.joints, r.torso)
+            return manipulability_and_gradient(jac, serial_jacobian_derivative(jac))[0]
+
+        for col in term.index:
+            if col < c.model.nq:
+
+                def fq(q: np.ndarray) -> float:
+                    return gamma(State(q, state.chi))
+
+                fd = q_fd(fq, state.q, int(col))
+            else:
+                fd = chi_fd(c, state, int(col) - c.model.nq, gamma)
+            np.testing.assert_allclose(cost[col], -term.weight * fd, atol=1e-6)

@@ -1,0 +1,244 @@
+"""The controller: properties that must hold for any state and wrench, failure handling, and
+one convergence scenario per constraint kind."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tests.constraints.conftest import controller, random_state
+from vkctask.constraints.closed_loop import ClosedLoop
+from vkctask.constraints.coordination import Coordination
+from vkctask.constraints.limits import VelocityLimits
+from vkctask.controller import Controller, State
+from vkctask.model.lie import exp_se3
+
+seeds = st.integers(0, 2**32 - 1)
+wrenches = st.lists(st.floats(-5, 5), min_size=6, max_size=6).map(np.array)
+
+
+def run(c: Controller, state: State, ticks: int, wrench=np.zeros(6)) -> tuple[State, list]:
+    cmds = []
+    for k in range(ticks):
+        cmd = c.step(state, wrench, k * c.dt)
+        assert not cmd.fallback, cmd.reason
+        cmds.append(cmd)
+        state = c.integrate(state, cmd)
+    return state, cmds
+
+
+def report(cmd, name):
+    return next(r for r in cmd.constraints if r.name == name)
+
+
+@pytest.mark.parametrize("name", ["pr2_fig5", "pr2_fig4_master_slave", "pr2_naive", "twoarm_vkc"])
+def test_fast_path_equals_reference_path_on_recorded_ticks(name: str) -> None:
+    fast = controller(name)
+    ref = controller(name, "controller.solver.path=reference")
+    state = fast.initial_state()
+    w = np.array([0.5, 1.0, -1.0, 0.3, 0.2, -0.1])
+    for k in range(25):
+        a = fast.step(state, w, k * fast.dt)
+        b = ref.step(state, w, k * fast.dt)
+        assert not a.fallback and not b.fallback
+        np.testing.assert_allclose(a.qdot, b.qdot, atol=1e-9)
+        np.testing.assert_allclose(a.chi_dot, b.chi_dot, atol=1e-9)
+        state = fast.integrate(state, a)
+
+
+@pytest.mark.parametrize("name", ["pr2_fig5", "pr2_fig4_master_slave", "twoarm_vkc"])
+@given(seed=seeds, wrench=wrenches)
+@settings(max_examples=20, deadline=None)
+def test_bounds_hold_and_commands_are_finite(name: str, seed: int, wrench: np.ndarray) -> None:
+    c = controller(name)
+    state = random_state(c, np.random.default_rng(seed))
+    cmd = c.step(state, wrench, 0.0)
+    assert np.all(np.isfinite(cmd.qdot)) and np.all(np.isfinite(cmd.chi_dot))
+    if cmd.fallback:
+        assert np.all(cmd.qdot == 0)
+        return
+    v = c.model.velocity_limit
+    assert np.all(np.abs(cmd.qdot) <= v + 1e-9)
+    for stage in c.stages:
+        for b in stage.bounds:
+            u = np.concatenate([cmd.qdot, cmd.chi_dot])[stage.columns]
+            lo = np.minimum(b.lo[stage.columns], 0.0)
+            hi = np.maximum(b.hi[stage.columns], 0.0)
+            assert np.all(u >= lo - 1e-9) and np.all(u <= hi + 1e-9), b.name
+
+
+@given(seed=seeds, wrench=wrenches)
+@settings(max_examples=20, deadline=None)
+def test_stage_two_never_changes_stage_one(seed: int, wrench: np.ndarray) -> None:
+    c = controller("pr2_fig5")
+    state = random_state(c, np.random.default_rng(seed))
+    cmd = c.step(state, wrench, 0.0)
+    if cmd.fallback:
+        return
+    u = np.zeros(c.robot.nu)
+    c.stages[0].run(c.context(state, wrench, 0.0), u)
+    cols = c.stages[0].columns
+    np.testing.assert_array_equal(np.concatenate([cmd.qdot, cmd.chi_dot])[cols], u[cols])
+
+
+@given(seed=seeds, wrench=wrenches)
+@settings(max_examples=20, deadline=None)
+def test_hard_equalities_hold(seed: int, wrench: np.ndarray) -> None:
+    """pr2_fig5's closed loop is hard: when the stage solves, its rows hold exactly."""
+    c = controller("pr2_fig5")
+    state = random_state(c, np.random.default_rng(seed))
+    cmd = c.step(state, wrench, 0.0, report=False)
+    if cmd.fallback:
+        return
+    stage = c.stages[1]
+    (k,) = [i for i, x in enumerate(stage.constraints) if isinstance(x, ClosedLoop)]
+    u = np.concatenate([cmd.qdot, cmd.chi_dot])
+    np.testing.assert_allclose(stage._a[k] @ u[stage.columns], stage._b[k], atol=1e-8)
+
+
+def test_a_satisfied_task_gives_zero_velocity() -> None:
+    """No wrench, no manipulability term, every constraint satisfied: the robot stays still."""
+    c = controller(
+        "pr2_fig4_vkc",
+        "controller.stages[0].objectives[1].weight=0",
+        "controller.stages[1].objectives[1].weight=0",
+        "controller.stages[1].objectives[2].weight=0",
+    )
+    cmd = c.step(c.initial_state(), np.zeros(6), 0.0)
+    assert not cmd.fallback
+    np.testing.assert_allclose(cmd.qdot, 0.0, atol=1e-9)
+    np.testing.assert_allclose(cmd.chi_dot, 0.0, atol=1e-9)
+
+
+@given(seed=seeds, wrench=wrenches)
+@settings(max_examples=10, deadline=None)
+def test_scaling_all_weights_of_a_stage_changes_nothing(seed: int, wrench: np.ndarray) -> None:
+    base = controller("pr2_fig5")
+    scaled = controller(
+        "pr2_fig5",
+        "controller.stages[1].objectives[0].weight=7",
+        "controller.stages[1].objectives[1].weight=0.07",
+        "controller.stages[1].objectives[2].weight=0.07",
+        "controller.stages[1].constraints[0].slack_weight=7000",
+        "controller.stages[1].constraints[2].slack_weight=700",
+    )
+    state = random_state(base, np.random.default_rng(seed))
+    a = base.step(state, wrench, 0.0, report=False)
+    b = scaled.step(state, wrench, 0.0, report=False)
+    assert a.fallback == b.fallback
+    np.testing.assert_allclose(a.qdot, b.qdot, atol=1e-7)
+
+
+def test_non_finite_inputs_give_the_safe_command() -> None:
+    c = controller("pr2_fig5")
+    state = c.initial_state()
+    cmd = c.step(state, np.array([np.nan, 0, 0, 0, 0, 0]), 0.0)
+    assert cmd.fallback and "wrench" in (cmd.reason or "")
+    assert np.all(cmd.qdot == 0) and np.all(cmd.chi_dot == 0)
+    bad = State(state.q.copy(), state.chi)
+    bad.q[0] = np.inf
+    cmd = c.step(bad, np.zeros(6), 0.0)
+    assert cmd.fallback and np.all(cmd.qdot == 0)
+
+
+def test_an_infeasible_stage_falls_back_and_names_the_culprit() -> None:
+    """4-DOF arms cannot follow a 6-DOF VKC exactly: hard coordination rows are infeasible."""
+    c = controller(
+        "twoarm_vkc",
+        "controller.stages[1].constraints[0]={type: coordination, gain: 1.0}",
+    )
+    cmd = c.step(c.initial_state(), np.array([3.0, 0, 0, 0, 0, 2.0]), 0.0)
+    assert cmd.fallback
+    assert cmd.reason is not None and "qp2" in cmd.reason
+    assert cmd.diagnosis and cmd.diagnosis[0][0] == "coordination"
+    assert np.all(cmd.qdot == 0)
+
+
+# --- one scenario per kind: violated at the start, satisfied after convergence -------------
+
+
+def test_obstacle_becomes_satisfied() -> None:
+    c = controller("pr2_fig5")
+    state = c.initial_state()
+    cmd0 = c.step(state, np.zeros(6), 0.0)
+    assert report(cmd0, "obstacle").violation > 0.05
+    _, cmds = run(c, state, 800)
+    assert report(cmds[-1], "obstacle").violation < 1e-3
+
+
+def test_height_becomes_satisfied() -> None:
+    c = controller(
+        "pr2_fig5",
+        "controller.stages[1].constraints[0].gain=0",
+        "controller.stages[1].constraints[0].slack_weight=100",
+        "controller.stages[1].constraints[2].slack_weight=1000",
+    )
+    state = c.initial_state()
+    assert report(c.step(state, np.zeros(6), 0.0), "height").violation > 0.1
+    _, cmds = run(c, state, 1600)
+    assert report(cmds[-1], "height").violation < 1e-3
+    assert report(cmds[-1], "height").slack_cost < 1e-6
+
+
+def test_joint_limits_pull_a_joint_back_inside() -> None:
+    c = controller("pr2_fig4_vkc")
+    state = c.initial_state()
+    j = c.model.index("r_elbow_flex_joint")
+    state.q[j] = c.model.upper[j] + 0.03  # beyond the limit
+    end, _ = run(c, state, 600)
+    assert end.q[j] <= c.model.upper[j] - 0.04  # inside, near the margin (0.05)
+
+
+def test_closed_loop_restores_the_grasp() -> None:
+    c = controller("pr2_fig4_vkc")
+    state = c.initial_state()
+    (cl,) = [k for s in c.stages for k in s.constraints if isinstance(k, ClosedLoop)]
+    ref = c.robot.closed_loop_ref.copy()
+    try:
+        c.robot.closed_loop_ref = ref @ exp_se3(np.array([0.01, -0.01, 0.02, 0.02, 0.0, -0.03]))
+        cmd0 = c.step(state, np.zeros(6), 0.0)
+        assert report(cmd0, cl.name).violation > 0.01
+        _, cmds = run(c, state, 1000)
+        assert report(cmds[-1], cl.name).violation < 1e-3
+    finally:
+        c.robot.closed_loop_ref = ref
+
+
+def test_coordination_gain_pulls_the_arms_onto_the_vkc() -> None:
+    c = controller("pr2_fig4_vkc", "controller.stages[1].constraints[0].gain=2.0")
+    state = c.initial_state()
+    (co,) = [k for s in c.stages for k in s.constraints if isinstance(k, Coordination)]
+    offsets = c.robot.offsets
+    try:
+        # Move where the VKC holds the object (one rigid motion for both grasps, so the
+        # closed loop stays satisfiable): the arms must follow.
+        kick = exp_se3(np.array([0.02, 0.0, -0.01, 0.0, 0.03, 0.0]))
+        c.robot.offsets = (kick @ offsets[0], kick @ offsets[1])
+        e0 = np.linalg.norm(co.pose_errors(c.context(state, np.zeros(6), 0.0)))
+        end, _ = run(c, state, 600)
+        e1 = np.linalg.norm(co.pose_errors(c.context(end, np.zeros(6), 0.0)))
+        assert e0 > 0.02 and e1 < 0.1 * e0
+    finally:
+        c.robot.offsets = offsets
+
+
+def test_admittance_follows_the_commanded_twist() -> None:
+    c = controller("pr2_fig4_vkc")
+    w = np.array([2.0, -1.0, 0.5, 0.2, 0.1, -0.3])
+    _, cmds = run(c, c.initial_state(), 50, w)
+    r = report(cmds[-1], "admittance")
+    np.testing.assert_allclose(r.value, r.bound, atol=1e-4)
+    assert np.linalg.norm(r.bound) > 0.05
+
+
+def test_velocity_limits_cap_a_huge_wrench() -> None:
+    c = controller("pr2_fig4_vkc")
+    cmd = c.step(c.initial_state(), np.array([500.0, 300, 0, 0, 0, 200]), 0.0)
+    assert not cmd.fallback
+    assert np.all(np.abs(cmd.qdot) <= c.model.velocity_limit + 1e-9)
+    twist = report(cmd, "velocity_limits.base_twist")
+    assert max(twist.value) <= 1.0 + 1e-9 and max(twist.value) > 0.5
+    vl = [b for s in c.stages for b in s.bounds if isinstance(b, VelocityLimits)]
+    assert vl
