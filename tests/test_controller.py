@@ -19,7 +19,10 @@ seeds = st.integers(0, 2**32 - 1)
 wrenches = st.lists(st.floats(-5, 5), min_size=6, max_size=6).map(np.array)
 
 
-def run(c: Controller, state: State, ticks: int, wrench=np.zeros(6)) -> tuple[State, list]:
+def run(
+    c: Controller, state: State, ticks: int, wrench: np.ndarray | None = None
+) -> tuple[State, list]:
+    wrench = np.zeros(6) if wrench is None else wrench
     cmds = []
     for k in range(ticks):
         cmd = c.step(state, wrench, k * c.dt)
