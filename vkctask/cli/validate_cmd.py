@@ -32,7 +32,7 @@ def summary(spec: Spec) -> str:
 
 @app.command("validate")
 def validate(
-    spec_path: SpecArgument,
+    spec: SpecArgument,
     sets: SetOption = None,
     resolved: Annotated[
         bool,
@@ -44,16 +44,17 @@ def validate(
 ) -> None:
     """Check a spec: YAML, every key and value, and the cross-checks against its URDF.
 
-    Prints a one-line summary when the spec is valid (exit 0), or one line per problem as
-    FILE:LINE:COL: KEY.PATH: MESSAGE (exit 1).
+    A valid spec prints a one-line summary (exit 0).
+
+    An invalid one prints one line per problem (exit 1): FILE:LINE:COL: KEY.PATH: MESSAGE
     """
-    spec = load_spec_from_cli(spec_path, sets)
+    loaded = load_spec_from_cli(spec, sets)
     if resolved:
         typer.echo(
             yaml.safe_dump(
-                spec.model_dump(mode="json"), sort_keys=False, allow_unicode=True, width=100
+                loaded.model_dump(mode="json"), sort_keys=False, allow_unicode=True, width=100
             ),
             nl=False,
         )
     else:
-        typer.echo(f"{spec_path}: {summary(spec)}")
+        typer.echo(f"{spec}: {summary(loaded)}")

@@ -395,6 +395,8 @@ class _Checker:
 
     def _vkc_parent(self, tree: UrdfTree, parent: str, links: list[str], torso_ok: bool) -> bool:
         torso = self.spec.robot.torso
+        if parent == torso:
+            return torso_ok
         if not self._link(parent, ("vkc", "parent"), links):
             return False
         if not torso_ok or parent == torso:

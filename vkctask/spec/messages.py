@@ -161,6 +161,8 @@ def _message(err: ErrorDetails, root: type[BaseModel], path: Path) -> str:
         expected = re.findall(r"'([^']*)'|(\d+)", str(ctx.get("expected", "")))
         names = [a or b for a, b in expected]
         hint = did_you_mean(str(got), names) if isinstance(got, str) else ""
+        if len(names) == 1:
+            return f"must be {names[0]} (got {_show(got)})"
         options = ", ".join(f"`{n}`" for n in names)
         return f"must be one of {options} (got {_show(got)}){hint}"
     if kind == "union_tag_invalid":
@@ -186,6 +188,8 @@ def issues_from_validation(
     for err in exc.errors(include_url=False):
         loc = tuple(err["loc"])
         path, _tags = _data_path(loc, data)
+        if err["type"] == "union_tag_invalid":
+            path = (*path, "type")
         if err["type"] == "missing":
             path = (*path[:-1], str(loc[-1])) if path and path[-1] == loc[-1] else path
         message = _message(err, root, path)

@@ -141,7 +141,7 @@ class RobotSpec(_Model):
         default={},
         description="Initial position of joints, joint name → position (rad or m); others 0.",
     )
-    velocity_limits: dict[str, float] = Field(
+    velocity_limits: dict[str, Annotated[float, Field(gt=0)]] = Field(
         default={},
         description="Velocity-limit overrides, joint name → limit (rad/s or m/s, > 0).",
     )
@@ -158,18 +158,6 @@ class RobotSpec(_Model):
                 "arm_names", "arm names must differ (both are `{name}`)", {"name": arms[0].name}
             )
         return arms
-
-    @field_validator("velocity_limits")
-    @classmethod
-    def _positive_limits(cls, limits: dict[str, float]) -> dict[str, float]:
-        for joint, value in limits.items():
-            if value <= 0:
-                raise PydanticCustomError(
-                    "limit_positive",
-                    "limit of `{joint}` must be > 0 (got {value})",
-                    {"joint": joint, "value": value},
-                )
-        return limits
 
 
 # ----------------------------------------------------------------------------- VKC
@@ -407,25 +395,13 @@ class VelocityNormObjective(_Model):
 
     type: Literal["velocity_norm"] = Field(description="Objective kind.")
     weight: float = Field(default=1.0, ge=0, description="Overall weight (dimensionless).")
-    joint_weights: dict[str, float] = Field(
+    joint_weights: dict[str, Annotated[float, Field(ge=0)]] = Field(
         default={},
         description=(
             "Per-joint weights (dimensionless, >= 0; default 1), joint names of the stage's "
             "variables, virtual joints included (a spherical joint weighs its 3 components)."
         ),
     )
-
-    @field_validator("joint_weights")
-    @classmethod
-    def _nonneg(cls, weights: dict[str, float]) -> dict[str, float]:
-        for joint, value in weights.items():
-            if value < 0:
-                raise PydanticCustomError(
-                    "weight_nonneg",
-                    "weight of `{joint}` must be >= 0 (got {value})",
-                    {"joint": joint, "value": value},
-                )
-        return weights
 
 
 class ManipulabilityObjective(_Model):
@@ -793,7 +769,9 @@ class Spec(_Model):
         default=None, description="The virtual kinematic chain (required by method vkc)."
     )
     controller: ControllerSpec = Field(description="The controller.")
-    simulation: SimulationSpec = Field(description="The simulated scenario.")
+    simulation: SimulationSpec = Field(
+        description="The simulated scenario: duration, wrench, obstacles."
+    )
     output: OutputSpec = Field(default_factory=OutputSpec, description="Log output.")
     expect: list[ExpectSpec] = Field(
         default=[], description="Regression assertions on run metrics."

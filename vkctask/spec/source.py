@@ -92,7 +92,21 @@ def _tab_issues(text: str, file: str) -> list[SpecIssue]:
     return issues
 
 
-def _yaml_error(err: yaml.YAMLError, file: str) -> SpecIssue:
+def _compose_node(text: str) -> yaml.Node | None:
+    """Compose one YAML document (safe loader); raises :class:`yaml.YAMLError`."""
+    loader = yaml.SafeLoader(text)  # the reader already rejects unprintable characters
+    try:
+        return loader.get_single_node()
+    finally:
+        loader.dispose()
+
+
+def _yaml_error(err: yaml.YAMLError, file: str, text: str) -> SpecIssue:
+    if isinstance(err, yaml.reader.ReaderError):
+        before = text[: err.position]
+        line, col = before.count("\n") + 1, len(before) - (before.rfind("\n") + 1) + 1
+        msg = f"character #x{err.character:04x} is not allowed in YAML"
+        return SpecIssue(file, "", f"YAML syntax error: {msg}", line, col)
     if isinstance(err, yaml.MarkedYAMLError) and err.problem_mark is not None:
         line, col = _pos(err.problem_mark)
         msg = err.problem or str(err)
@@ -100,6 +114,14 @@ def _yaml_error(err: yaml.YAMLError, file: str) -> SpecIssue:
             msg = f"{err.context}: {msg}"
         return SpecIssue(file, "", f"YAML syntax error: {msg}", line, col)
     return SpecIssue(file, "", f"YAML syntax error: {err}")
+
+
+#: Most nodes a spec may expand to (aliases included): stops "billion laughs" documents.
+MAX_NODES = 100_000
+
+
+class _TooBig(Exception):
+    pass
 
 
 class _Walker:
@@ -110,15 +132,20 @@ class _Walker:
         self.smap = smap
         self.issues: list[SpecIssue] = []
         self._ctor = yaml.SafeLoader("")
+        self.count = 0
 
     def _issue(self, node: yaml.Node, path: Path, message: str) -> None:
         line, col = _pos(node.start_mark)
         self.issues.append(SpecIssue(self.file, format_path(path), message, line, col))
 
     def walk(self, node: yaml.Node, path: Path) -> Any:
+        self.count += 1
+        if self.count > MAX_NODES:
+            raise _TooBig
         self.smap.values[path] = _pos(node.start_mark)
         if node.tag not in _STD_TAGS:
-            self._issue(node, path, f"unsupported YAML tag `{node.tag}` (a spec is plain data)")
+            tag = node.tag.replace("tag:yaml.org,2002:", "!!")
+            self._issue(node, path, f"unsupported YAML tag `{tag}` (a spec is plain data)")
             return None
         if isinstance(node, yaml.MappingNode):
             out: dict[str, Any] = {}
@@ -157,17 +184,18 @@ def compose(text: str, file: str) -> tuple[Any, SourceMap, list[SpecIssue]]:
     issues = _tab_issues(text, file)
     if issues:
         return None, smap, issues
-    loader = yaml.SafeLoader(text)
     try:
-        node = loader.get_single_node()
+        node = _compose_node(text)
     except yaml.YAMLError as err:
-        return None, smap, [_yaml_error(err, file)]
-    finally:
-        loader.dispose()
+        return None, smap, [_yaml_error(err, file, text)]
     if node is None:
         return None, smap, [SpecIssue(file, "", "empty spec: expected a mapping with `version: 1`")]
     walker = _Walker(file, smap)
-    data = walker.walk(node, ())
+    try:
+        data = walker.walk(node, ())
+    except _TooBig:
+        msg = f"the document expands to more than {MAX_NODES} values (alias recursion?)"
+        return None, smap, [SpecIssue(file, "", msg)]
     if not isinstance(data, dict) and not walker.issues:
         line, col = _pos(node.start_mark)
         kind = "a list" if isinstance(data, list) else f"a scalar ({data!r})"
@@ -182,16 +210,16 @@ def parse_value(text: str, label: str) -> tuple[Any, list[SpecIssue]]:
     if "\t" in text and not text.strip().startswith(("'", '"')):
         text = text.replace("\t", " ")
     smap = SourceMap(label)
-    loader = yaml.SafeLoader(text)
     try:
-        node = loader.get_single_node()
+        node = _compose_node(text)
     except yaml.YAMLError as err:
-        issue = _yaml_error(err, label)
+        issue = _yaml_error(err, label, text)
         return None, [SpecIssue(label, "", issue.message)]
-    finally:
-        loader.dispose()
     if node is None:
         return None, []
     walker = _Walker(label, smap)
-    value = walker.walk(node, ())
+    try:
+        value = walker.walk(node, ())
+    except _TooBig:
+        return None, [SpecIssue(label, "", f"the value expands to more than {MAX_NODES} values")]
     return value, [SpecIssue(label, "", i.message) for i in walker.issues]

@@ -1,0 +1,68 @@
+# yaml-language-server: $schema=../docs/spec.schema.json
+# The naive formulation (5): both arms' end-effector twists B_i [q̇s; q̇i] follow the admittance
+# law (4) in one QP over (q̇s, q̇1, q̇2), with no VKC and no explicit closed-loop constraint.
+version: 1
+name: pr2_naive
+description: PR2, naive method (Eq. 5), six-dimensional sine wrench of 1 N
+
+robot:
+  urdf: ../robots/pr2/pr2.urdf
+  planar_base:                    # virtual x, y, θ above the URDF root: the common chain
+    linear_velocity: 1.0          # m/s, limit of each base-frame translational component
+    angular_velocity: 2.0         # rad/s
+  torso: torso_lift_link
+  arms:
+    - name: right
+      tip: r_gripper_tool_frame
+    - name: left
+      tip: l_gripper_tool_frame
+  locked:
+    torso_lift_joint: 0.1         # held fixed: 3 + 7 + 7 = 17 DOF, as in the paper
+  initial:
+    r_shoulder_pan_joint: -0.4
+    r_shoulder_lift_joint: 0.2
+    r_upper_arm_roll_joint: -1.2
+    r_elbow_flex_joint: -1.2
+    r_forearm_roll_joint: 0.0
+    r_wrist_flex_joint: -0.8
+    r_wrist_roll_joint: 0.0
+    l_shoulder_pan_joint: 0.4
+    l_shoulder_lift_joint: 0.2
+    l_upper_arm_roll_joint: 1.2
+    l_elbow_flex_joint: -1.2
+    l_forearm_roll_joint: 0.0
+    l_wrist_flex_joint: -0.8
+    l_wrist_roll_joint: 0.0
+
+vkc:                              # not used by the controller: places F_v for the metrics
+  joints:
+    - {name: vkc_x, type: prismatic, axis: [1, 0, 0]}
+    - {name: vkc_y, type: prismatic, axis: [0, 1, 0]}
+    - {name: vkc_z, type: prismatic, axis: [0, 0, 1]}
+    - {name: vkc_ball, type: spherical}
+
+controller:
+  method: naive
+  rate_hz: 200
+  solver: {name: daqp}
+  stages:
+    - name: qp                    # Eq. (5): over (q̇s, q̇1, q̇2)
+      objectives:
+        - {type: velocity_norm, weight: 1.0}
+        - {type: manipulability, chain: right, weight: 0.01}
+        - {type: manipulability, chain: left, weight: 0.01}
+      constraints:
+        - {type: admittance, damping: [20, 20, 20, 5, 5, 5], slack_weight: 1000}   # both arms
+        - {type: joint_limits, gain: 1.0, margin: 0.05}
+        - {type: velocity_limits}
+
+simulation:
+  duration: 20.0
+  wrench:                         # six-dimensional sine, 1 N (N·m) on every axis (Sec. V-B.1)
+    type: sine
+    amplitude: [1, 1, 1, 1, 1, 1]
+    frequency: [0.2, 0.2, 0.2, 0.2, 0.2, 0.2]
+    phase: [0, 0.5, 1.0, 1.5, 2.0, 2.5]
+
+output:
+  log: runs/pr2_naive.mcap
