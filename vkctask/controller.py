@@ -99,6 +99,8 @@ class Controller:
         self._initial = initial
         self._stage_of = stage_of
         self._u = np.zeros(robot.nu)
+        self.last_context: TickContext | None = None
+        self._last: tuple[FloatArray, list[StageResult]] | None = None
 
     # -- construction --------------------------------------------------------------------
     @classmethod
@@ -150,6 +152,8 @@ class Controller:
         if not np.all(np.isfinite(state.q)):
             return self._safe(state, [], "non-finite joint positions", t0)
         ctx = self.context(state, wrench, t)
+        self.last_context = ctx
+        self._last = None
         results: list[StageResult] = []
         for stage in self.stages:
             res = stage.run(ctx, u)
@@ -187,6 +191,7 @@ class Controller:
         report: bool,
     ) -> Command:
         nq = self.model.nq
+        self._last = (u, results)
         reports = self.reports(ctx, u, results) if report else []
         return Command(
             joint_names=self.joint_names,
@@ -197,6 +202,14 @@ class Controller:
             stages=self._stage_reports(results),
             tick_time=time.perf_counter() - t0,
         )
+
+    def last_reports(self) -> list[ConstraintReport]:
+        """The constraint reports of the last successful :meth:`step` (computed on demand,
+        so a loop can skip them on ticks it does not log). Empty after a fallback."""
+        if self._last is None or self.last_context is None:
+            return []
+        u, results = self._last
+        return self.reports(self.last_context, u, results)
 
     def reports(
         self, ctx: TickContext, u: FloatArray, results: list[StageResult]

@@ -1,0 +1,127 @@
+"""``vkc run SPEC [-o OUT.mcap] [--set K=V]... [--duration S] [--quiet] [--strict]``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from vkctask.cli import EXIT_INTERRUPTED, EXIT_INVALID, app
+from vkctask.cli.options import SetOption, SpecArgument, load_spec_from_cli
+from vkctask.sim.runner import RunInterrupted, RunResult, run_spec
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.3g}" if x != 0 else "0"
+
+
+def print_summary(console: Console, result: RunResult) -> None:
+    """The end-of-run table: each constraint, the closed loop, slack costs, tick times."""
+    s = result.summary
+    table = Table(title=f"{s.name}: {s.method}, {s.ticks} ticks, {s.sim_duration:g} s simulated")
+    for col in ("constraint", "kind", "stage", "satisfied", "worst violation", "final slack cost"):
+        table.add_column(col, justify="left" if col in ("constraint", "kind", "stage") else "right")
+    for cs in s.constraints:
+        ok = "[green]yes[/]" if cs.satisfied else "[red]no[/]"
+        table.add_row(
+            cs.name, cs.kind, cs.stage, ok, _fmt(cs.max_violation), _fmt(cs.final_slack_cost)
+        )
+    console.print(table)
+    m = s.metrics
+    tt = np.asarray(s.tick_times) * 1e6 if s.tick_times else np.zeros(1)
+    lines = [
+        "closed-loop error (max): "
+        f"{_fmt(m.get('closed_loop.translation_error.max', 0.0))} m, "
+        f"{_fmt(m.get('closed_loop.rotation_error.max', 0.0))} rad",
+        f"dual-arm manipulability (12): mean {_fmt(m.get('dual_arm_manipulability.mean', 0.0))}, "
+        f"CV {_fmt(m.get('dual_arm_manipulability.cv', 0.0))}",
+        f"tick time: median {np.median(tt):.0f} µs, p99 {np.percentile(tt, 99):.0f} µs; "
+        f"wall {s.wall_time:.2f} s = start-up {s.startup_time:.2f} + control "
+        f"{s.control_time:.2f} + logging {s.logging_time:.2f} "
+        f"({s.sim_duration / max(s.wall_time, 1e-9):.1f}× real time)",
+    ]
+    if s.fallbacks:
+        lines.append(f"[yellow]{s.fallbacks} solver fallback(s); first at {s.first_fallback}[/]")
+    for line in lines:
+        console.print(line)
+    for e in result.expectations:
+        mark = "[green]pass[/]" if e.ok else "[red]FAIL[/]"
+        console.print(f"expect {e.metric}: {mark} {e.message}")
+    console.print(f"log: {result.log_path}")
+
+
+@app.command("run")
+def run(
+    spec: SpecArgument,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out", "-o", help="Log path (default: the spec's output.log, else runs/NAME.mcap)."
+        ),
+    ] = None,
+    sets: SetOption = None,
+    duration: Annotated[
+        float | None,
+        typer.Option("--duration", "-d", min=0.0, help="Simulated time in s (overrides the spec)."),
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or table.")] = False,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="Stop at the first solver failure (exit 3).")
+    ] = False,
+) -> None:
+    """Simulate a spec against its wrench scenario and log everything to MCAP.
+
+    Prints a progress bar, then a summary (each constraint, closed-loop error, tick times).
+
+    Exit codes: 0 done (and every `expect:` assertion holds); 1 invalid spec or input, or an
+    `expect:` assertion failed; 2 usage error; 3 solver failure under --strict;
+    130 interrupted (the log up to then is finalized).
+    """
+    loaded = load_spec_from_cli(spec, sets)
+    console = Console(stderr=False, highlight=False)
+    if quiet:
+        progress_cb = None
+        bar = None
+    else:
+        bar = Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            TextColumn("{task.fields[sim]:>7.2f} s simulated"),
+            TextColumn("{task.fields[rate]:>8.0f} ticks/s"),
+            TimeElapsedColumn(),
+            console=console,
+            transient=True,
+        )
+        task = bar.add_task(loaded.name, total=1, sim=0.0, rate=0.0)
+        dt = 1.0 / loaded.controller.rate_hz
+
+        def progress_cb(k: int, n: int) -> None:
+            elapsed = bar.tasks[task].elapsed or 1e-9
+            bar.update(task, completed=k, total=n, sim=k * dt, rate=k / elapsed)
+
+    try:
+        if bar is not None:
+            with bar:
+                result = run_spec(
+                    loaded, log_path=out, duration=duration, strict=strict, progress=progress_cb
+                )
+        else:
+            result = run_spec(loaded, log_path=out, duration=duration, strict=strict)
+    except RunInterrupted as err:
+        typer.echo(f"interrupted after {err.ticks} ticks; log written to {err.log_path}", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    if quiet:
+        failed = [e for e in result.expectations if not e.ok]
+        for e in failed:
+            typer.echo(f"expect {e.metric}: FAIL {e.message}", err=True)
+        typer.echo(str(result.log_path))
+    else:
+        print_summary(console, result)
+    if not result.ok:
+        sys.exit(EXIT_INVALID)
