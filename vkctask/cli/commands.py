@@ -1,3 +1,5 @@
 """Imports every command module so that each registers itself on :data:`vkctask.cli.app`."""
 
+import vkctask.cli.info_cmd
+import vkctask.cli.plot_cmd  # noqa: F401
 from vkctask.cli import schema_cmd, validate_cmd, version_cmd  # noqa: F401
