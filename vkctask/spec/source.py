@@ -9,6 +9,7 @@ non-mapping root, unsupported tags) as :class:`~vkctask.errors.SpecIssue`.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -92,9 +93,21 @@ def _tab_issues(text: str, file: str) -> list[SpecIssue]:
     return issues
 
 
+class SpecLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, plus YAML 1.2's floats: ``1e-9`` is a number, not a string
+    (YAML 1.1, which PyYAML follows, needs a dot in the mantissa: ``1.0e-9``)."""
+
+
+SpecLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
 def _compose_node(text: str) -> yaml.Node | None:
     """Compose one YAML document (safe loader); raises :class:`yaml.YAMLError`."""
-    loader = yaml.SafeLoader(text)  # the reader already rejects unprintable characters
+    loader = SpecLoader(text)  # the reader already rejects unprintable characters
     try:
         return loader.get_single_node()
     finally:
@@ -131,7 +144,7 @@ class _Walker:
         self.file = file
         self.smap = smap
         self.issues: list[SpecIssue] = []
-        self._ctor = yaml.SafeLoader("")
+        self._ctor = SpecLoader("")
         self.count = 0
 
     def _issue(self, node: yaml.Node, path: Path, message: str) -> None:
