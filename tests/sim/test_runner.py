@@ -3,6 +3,7 @@ interruption (SIGINT and SIGKILL), expectations, --strict."""
 
 from __future__ import annotations
 
+import itertools
 import os
 import signal
 import subprocess
@@ -69,7 +70,7 @@ def test_logged_states_are_the_simulated_states(fig5_log) -> None:
     spec = load_spec(SPECS / "pr2_fig5.yaml")
     model = RobotModel.from_urdf(spec.urdf_path, planar_base=True, locked=dict(spec.robot.locked))
     msgs = LogReader(path).messages("/joint_states")
-    for (_, a), (_, b) in zip(msgs[:-1], msgs[1:], strict=True):
+    for (_, a), (_, b) in itertools.pairwise(msgs):
         assert a["name"] == model.joint_names
         q_next = model.integrate(np.array(a["position"]), np.array(a["velocity"]), 1 / 200)
         np.testing.assert_allclose(q_next, b["position"], atol=1e-12)
