@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from vkctask.model import RobotModel, manipulability_and_gradient
@@ -126,6 +126,8 @@ def test_manipulability_gradient_vs_fd(request, mname, frame, ref, sel, seed) ->
     jac = model.jacobian(q, frame, "spatial", joints, ref)
     k = jac @ jac.T if jac.shape[1] >= 6 else jac.T @ jac
     assert gamma == pytest.approx(np.sqrt(np.linalg.det(k)), rel=1e-9, abs=1e-14)
+    # γ has a kink (like |x|) where J loses rank: FD is only meaningful away from it
+    assume(np.linalg.svd(jac, compute_uv=False)[: min(jac.shape)].min() > 1e-3)
     fd = central_fd(lambda x: model.forward(full(x)).manipulability(frame, joints, ref)[0], q[idx])
     np.testing.assert_allclose(grad, fd, atol=1e-7 * max(1.0, gamma))
 

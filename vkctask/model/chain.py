@@ -14,16 +14,20 @@ a position (they do not depend on each other).
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vkctask.model.lie import ad_stack
+from vkctask.model.lie import bracket_table
 
 F64 = NDArray[np.float64]
 
-#: Relative threshold on the smallest Cholesky pivot below which a Jacobian is treated as rank
-#: deficient (γ = 0 and gradient 0).
-RANK_TOL = 1e-12
+#: A Jacobian is treated as rank deficient (γ = 0, gradient 0) when
+#: ``det(μ) ≤ RANK_TOL · (tr(μ)/k)^k`` (k = size of μ): the product of μ's eigenvalues relative to
+#: their mean to the k-th power, i.e. far below rounding of a well-scaled matrix.
+RANK_TOL = 1e-15
 
 _MASKS: dict[int, F64] = {}
 
@@ -56,7 +60,7 @@ def serial_jacobian_derivative(J: ArrayLike, groups: ArrayLike | None = None) ->
     """
     jac = np.asarray(J, dtype=float)
     n = jac.shape[1]
-    brackets = ad_stack(jac) @ jac  # [j, :, i] = ad(ξ'_j) ξ'_i = [ξ'_j, ξ'_i]
+    brackets = bracket_table(jac)  # [j, :, i] = ad(ξ'_j) ξ'_i = [ξ'_j, ξ'_i]
     if groups is None:
         mask = _serial_mask(n)
     else:
@@ -67,7 +71,7 @@ def serial_jacobian_derivative(J: ArrayLike, groups: ArrayLike | None = None) ->
     return np.asarray(brackets * mask)
 
 
-def manipulability_and_gradient(J: ArrayLike, dJ: ArrayLike) -> tuple[float, F64]:
+def manipulability_and_gradient(J: ArrayLike, dJ: ArrayLike) -> tuple[Any, F64]:
     """Manipulability ``γ = √det(J Jᵀ)`` and its gradient (Eq. (9)).
 
     ``∂γ/∂q_j = ½ γ tr(μ⁻¹ ∂μ/∂q_j)`` with ``μ = J Jᵀ`` and
@@ -77,31 +81,53 @@ def manipulability_and_gradient(J: ArrayLike, dJ: ArrayLike) -> tuple[float, F64
 
     A chain with fewer than 6 coordinates has ``det(J Jᵀ) ≡ 0``; for it the Gram matrix of the
     columns is used instead, ``γ = √det(Jᵀ J)`` (the volume of its n-dimensional velocity
-    ellipsoid), with the same gradient formula (``K = J (JᵀJ)⁻¹``). A rank-deficient ``J``
-    (smallest Cholesky pivot² below ``RANK_TOL`` × the largest diagonal entry) gives
-    ``γ = 0`` and a zero gradient, never NaN.
+    ellipsoid), with the same gradient formula (``K = J (JᵀJ)⁻¹``). A rank-deficient ``J`` (see
+    :data:`RANK_TOL`) gives ``γ = 0`` and a zero gradient, never NaN.
 
     Parameters
     ----------
-    J: (m, n) Jacobian (m = 6 for twists).
-    dJ: (n, m, n) with ``dJ[j] = ∂J/∂q_j`` (see :func:`serial_jacobian_derivative`).
+    J: (m, n) Jacobian (m = 6 for twists), or a stack (k, m, n) of k chains of equal size
+        (one LAPACK call for all of them — e.g. both arms in one tick).
+    dJ: (n, m, n) with ``dJ[j] = ∂J/∂q_j`` (see :func:`serial_jacobian_derivative`), or a
+        stack (k, n, m, n).
+
+    Returns
+    -------
+    ``(γ, ∇γ)``: a float and an (n,) array, or (k,) and (k, n) arrays for stacked input.
     """
     jac = np.asarray(J, dtype=float)
     djac = np.asarray(dJ, dtype=float)
+    if jac.ndim == 2:
+        return _manip_single(jac, djac)
+    nb, m, n = jac.shape
+    if djac.shape != (nb, n, m, n):
+        raise ValueError(f"dJ must have shape {(nb, n, m, n)}, got {djac.shape}")
+    wide = n >= m
+    jt = jac.transpose(0, 2, 1)
+    gram = jac @ jt if wide else jt @ jac
+    k = gram.shape[-1]
+    det = np.linalg.det(gram)
+    mean = np.trace(gram, axis1=1, axis2=2) / k
+    ok = (mean > 0.0) & (det > RANK_TOL * mean**k)
+    gamma = np.sqrt(det * ok)
+    if not ok.all():
+        gram = np.where(ok[:, None, None], gram, np.eye(k))
+    kmat = np.linalg.solve(gram, jac) if wide else np.linalg.solve(gram, jt).transpose(0, 2, 1)
+    grad = (djac.reshape(nb, n, m * n) @ kmat.reshape(nb, m * n, 1))[..., 0] * gamma[:, None]
+    return gamma, grad
+
+
+def _manip_single(jac: F64, djac: F64) -> tuple[float, F64]:
     m, n = jac.shape
+    if djac.shape != (n, m, n):
+        raise ValueError(f"dJ must have shape {(n, m, n)}, got {djac.shape}")
     wide = n >= m
     gram = jac @ jac.T if wide else jac.T @ jac
-    scale = float(np.max(np.diag(gram))) if gram.size else 0.0
-    if scale <= 0.0:
+    k = gram.shape[0]
+    det = float(np.linalg.det(gram))
+    mean = float(gram.trace()) / k
+    if not (mean > 0.0 and det > RANK_TOL * mean**k):
         return 0.0, np.zeros(n)
-    try:
-        chol = np.linalg.cholesky(gram)
-    except np.linalg.LinAlgError:
-        return 0.0, np.zeros(n)
-    piv = np.diag(chol)
-    if float(np.min(piv)) ** 2 <= RANK_TOL * scale:
-        return 0.0, np.zeros(n)
-    gamma = float(np.prod(piv))
-    k = np.linalg.solve(gram, jac) if wide else np.linalg.solve(gram, jac.T).T
-    grad = gamma * (djac.reshape(n, m * n) @ k.reshape(m * n))
-    return gamma, grad
+    gamma = math.sqrt(det)
+    kmat = np.linalg.solve(gram, jac) if wide else np.linalg.solve(gram, jac.T).T
+    return gamma, (djac.reshape(n, m * n) @ kmat.reshape(m * n)) * gamma

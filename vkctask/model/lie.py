@@ -20,10 +20,23 @@ F64 = NDArray[np.float64]
 _SMALL = 1e-8
 
 
+# skew(w).ravel() = w @ _SKEW_MAP (the Levi-Civita symbol as a 3 × 9 matrix)
+_SKEW_MAP = np.zeros((3, 9))
+for _i, _j, _k, _sgn in ((0, 1, 2, 1.0), (1, 2, 0, 1.0), (2, 0, 1, 1.0)):
+    # S(w)[j, k] = −ε_ijk w_i: S[1, 2] = −w0, S[2, 1] = w0, ...
+    _SKEW_MAP[_i, 3 * _j + _k] = -_sgn
+    _SKEW_MAP[_i, 3 * _k + _j] = _sgn
+
+
 def skew(w: ArrayLike) -> F64:
     """``S(w)``: the skew-symmetric matrix with ``S(w) x = w × x``."""
-    x, y, z = np.asarray(w, dtype=float)
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return (np.asarray(w, dtype=float) @ _SKEW_MAP).reshape(3, 3)
+
+
+def skew_stack(ws: ArrayLike) -> F64:
+    """``S(w)`` for every row of an (n, 3) array → (n, 3, 3)."""
+    a = np.asarray(ws, dtype=float)
+    return (a @ _SKEW_MAP).reshape(a.shape[0], 3, 3)
 
 
 def unskew(m: ArrayLike) -> F64:
@@ -76,13 +89,14 @@ def exp_so3(w: ArrayLike) -> F64:
 def log_so3(r: ArrayLike) -> F64:
     """Rotation vector ``w`` with ``exp(ŵ) = R``, ``|w| ∈ [0, π]``; robust near 0 and π."""
     r = np.asarray(r, dtype=float)
-    cos_th = np.clip(0.5 * (np.trace(r) - 1.0), -1.0, 1.0)
-    th = float(np.arccos(cos_th))
+    cos_th = float(np.clip(0.5 * (np.trace(r) - 1.0), -1.0, 1.0))
     s = unskew(r)  # = sin(th) * axis
-    if th < 1e-6:
+    sn = float(np.linalg.norm(s))
+    th = float(np.arctan2(sn, cos_th))  # accurate at every angle, unlike arccos near 0
+    if th < 1e-8:
         return s * (1.0 + th * th / 6.0)
     if np.pi - th > 1e-4:
-        return s * (th / np.sin(th))
+        return s * (th / sn)
     # Near π: use the symmetric part, R + Rᵀ = 2 cos(th) I + 2 (1 − cos th) k kᵀ.
     b = 0.5 * (r + r.T) - cos_th * np.eye(3)
     i = int(np.argmax(np.diag(b)))
@@ -90,14 +104,12 @@ def log_so3(r: ArrayLike) -> F64:
     axis = axis / np.linalg.norm(axis)
     if axis @ s < 0.0:
         axis = -axis
-    # refine the angle with the sine information that is still present
-    th = float(np.arctan2(np.linalg.norm(s), cos_th))
-    return axis * th
+    return np.asarray(axis * th)
 
 
 def _left_jacobian_coeffs(th2: float) -> tuple[float, float]:
     """Coefficients ``(b, c)`` of ``V = I + b ŵ + c ŵ²`` (SE(3) exponential's translation map)."""
-    if th2 < 1e-10:
+    if th2 < 1e-6:
         return 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
     th = np.sqrt(th2)
     return (1.0 - np.cos(th)) / th2, (th - np.sin(th)) / (th2 * th)
@@ -121,8 +133,8 @@ def log_se3(g: ArrayLike) -> F64:
     w = log_so3(g[:3, :3])
     th2 = float(w @ w)
     k = skew(w)
-    if th2 < 1e-10:
-        vinv = np.eye(3) - 0.5 * k + (1.0 / 12.0) * (k @ k)
+    if th2 < 1e-6:
+        vinv = np.eye(3) - 0.5 * k + (1.0 / 12.0 + th2 / 720.0) * (k @ k)
     else:
         th = np.sqrt(th2)
         coef = (1.0 - th * np.sin(th) / (2.0 * (1.0 - np.cos(th)))) / th2
@@ -179,13 +191,7 @@ Ad_inv = adjoint_inv
 
 def ad(xi: ArrayLike) -> F64:
     """``ad_ξ = [[ω̂, v̂], [0, ω̂]]`` (6×6), so that ``ad_ξa ξb = [ξa, ξb]``."""
-    x = np.asarray(xi, dtype=float)
-    out = np.zeros((6, 6))
-    w = skew(x[3:])
-    out[:3, :3] = w
-    out[3:, 3:] = w
-    out[:3, 3:] = skew(x[:3])
-    return out
+    return (np.asarray(xi, dtype=float) @ _AD_MAP).reshape(6, 6)
 
 
 def bracket(xa: ArrayLike, xb: ArrayLike) -> F64:
@@ -200,22 +206,31 @@ def bracket(xa: ArrayLike, xb: ArrayLike) -> F64:
     return np.concatenate([cross(wa, vb) - cross(wb, va), cross(wa, wb)], axis=-1)
 
 
-_SK_ROWS = np.array([0, 0, 1, 1, 2, 2])
-_SK_COLS = np.array([1, 2, 0, 2, 0, 1])
-_SK_COMP = np.array([2, 1, 2, 0, 1, 0])
-_SK_SIGN = np.array([-1.0, 1.0, 1.0, -1.0, -1.0, 1.0])
+# ad(ξ).ravel() = ξ @ _AD_MAP: ad_ξ = [[ω̂, v̂], [0, ω̂]] is linear in ξ = [v; ω].
+_AD_MAP = np.zeros((6, 36))
+for _c in range(3):
+    _blk = _SKEW_MAP[_c].reshape(3, 3)
+    _m_w = np.zeros((6, 6))
+    _m_w[:3, :3] = _blk
+    _m_w[3:, 3:] = _blk
+    _AD_MAP[3 + _c] = _m_w.ravel()
+    _m_v = np.zeros((6, 6))
+    _m_v[:3, 3:] = _blk
+    _AD_MAP[_c] = _m_v.ravel()
 
 
-def ad_stack(xis: F64) -> F64:
+def ad_stack(xis: ArrayLike) -> F64:
     """``ad_ξ`` for every column of a (6, n) twist matrix → (n, 6, 6)."""
-    n = xis.shape[1]
-    out = np.zeros((n, 6, 6))
-    w = xis[3:][_SK_COMP].T * _SK_SIGN  # (n, 6) entries of ŵ
-    v = xis[:3][_SK_COMP].T * _SK_SIGN
-    out[:, _SK_ROWS, _SK_COLS] = w
-    out[:, _SK_ROWS + 3, _SK_COLS + 3] = w
-    out[:, _SK_ROWS, _SK_COLS + 3] = v
-    return out
+    a = np.asarray(xis, dtype=float)
+    return (a.T @ _AD_MAP).reshape(a.shape[1], 6, 6)
+
+
+def bracket_table(xis: ArrayLike) -> F64:
+    """All pairwise brackets of the columns of a (6, n) twist matrix: ``out[l, :, k] =
+    [ξ_l, ξ_k]`` (n, 6, n), as two matrix products (no Python loop)."""
+    a = np.asarray(xis, dtype=float)
+    n = a.shape[1]
+    return ((a.T @ _AD_MAP).reshape(6 * n, 6) @ a).reshape(n, 6, n)
 
 
 def half_rotation(r: ArrayLike) -> F64:

@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vkctask.errors import ModelError
 from vkctask.model.chain import manipulability_and_gradient
-from vkctask.model.lie import ad_stack, cross, skew
+from vkctask.model.lie import _SKEW_MAP, bracket_table, skew
 from vkctask.urdf import UrdfJoint, UrdfTree, load_urdf
 
 F64 = NDArray[np.float64]
@@ -85,6 +85,7 @@ class JacobianHandle:
     mix_d: F64
     coef: F64
     direct: bool
+    coef3: F64  # coef shaped (p, 1, p), to scale a bracket table
 
     @property
     def n(self) -> int:
@@ -185,9 +186,11 @@ class Kinematics:
         """
         h = (
             frame
-            if isinstance(frame, JacobianHandle)
+            if type(frame) is JacobianHandle
             else self.model.jacobian_handle(frame, joints, ref)
         )
+        if kind == "spatial" and h.direct:
+            return self._inst_screws(h)
         if kind not in _KINDS:
             raise ModelError(f"unknown Jacobian kind {kind!r}; expected one of {_KINDS}")
         if h.inst.size == 0:
@@ -221,15 +224,15 @@ class Kinematics:
         """
         h = (
             frame
-            if isinstance(frame, JacobianHandle)
+            if type(frame) is JacobianHandle
             else self.model.jacobian_handle(frame, joints, ref)
         )
         n = h.n
         if h.inst.size == 0:
             return np.zeros((n, 6, n))
         eta = self._inst_screws(h)
-        br = ad_stack(eta) @ eta  # [l, :, k] = [η_l, η_k]
-        br *= h.coef[:, None, :]
+        br = bracket_table(eta)  # [l, :, k] = [η_l, η_k]
+        br *= h.coef3
         if h.direct:
             return np.asarray(br)
         return np.asarray(np.einsum("ld,lak,kc->dac", h.mix_d, br, h.mix_c))
@@ -245,10 +248,28 @@ class Kinematics:
         frame the Jacobian is expressed in (``det Ad = 1``)."""
         h = (
             frame
-            if isinstance(frame, JacobianHandle)
+            if type(frame) is JacobianHandle
             else self.model.jacobian_handle(frame, joints, ref)
         )
         return manipulability_and_gradient(self.jacobian(h), self.jacobian_derivative(h))
+
+    def manipulabilities(self, handles: Sequence[JacobianHandle]) -> list[tuple[float, F64]]:
+        """:meth:`manipulability` for several chains at once (e.g. both arms in one tick);
+        chains with the same number of joints share one batched LAPACK call."""
+        jacs = [self.jacobian(h) for h in handles]
+        djs = [self.jacobian_derivative(h) for h in handles]
+        out: list[tuple[float, F64]] = [(0.0, np.zeros(0))] * len(handles)
+        for n in {h.n for h in handles}:
+            idx = [i for i, h in enumerate(handles) if h.n == n]
+            if len(idx) == 1:
+                out[idx[0]] = manipulability_and_gradient(jacs[idx[0]], djs[idx[0]])
+                continue
+            gam, grad = manipulability_and_gradient(
+                np.array([jacs[i] for i in idx]), np.array([djs[i] for i in idx])
+            )
+            for r, i in enumerate(idx):
+                out[i] = (float(gam[r]), grad[r])
+        return out
 
 
 def _inv_times(a: F64, b: F64) -> F64:
@@ -462,22 +483,33 @@ class RobotModel:
         prism = np.array(b_prism, dtype=bool)
         self._b_prism = prism
         self._rev_col = (~prism).astype(float)[:, None]
-        self._prism_col = prism.astype(float)[:, None]
         origin = np.array(b_origin).reshape(nb, 4, 4)
         axis = np.array(b_axis).reshape(nb, 3)
         self._b_axis = axis
         k = np.array([skew(a) for a in axis]).reshape(nb, 3, 3)
         o_r = origin[:, :3, :3]
-        self._o_r = o_r.copy()
-        self._o_k = o_r @ k
-        self._o_k2 = o_r @ (k @ k)
-        self._o_t = origin[:, :3, 3].copy()
-        self._o_ra = np.einsum("nij,nj->ni", o_r, axis)
-        self._is_rev = (~prism).astype(float)
-        self._is_prism = prism.astype(float)
+        # M_b = O_b exp(ξ̂_b q_b) = O + sin θ · O_R K + (1 − cos θ) · O_R K² + d · (O_R a)
+        #     = [1, sin θ, cos θ, d] · [O + O_R K², O_R K, −O_R K², O_R a]   (per joint)
+        # with θ = d = q_b; the rows that do not apply to a joint's type are zero, so the
+        # coefficients need no masks: one batched product per tick.
+        rev = ~prism
+        ok2 = o_r @ (k @ k)
+        basis = np.zeros((nb, 4, 4, 4))
+        basis[:, 0] = origin
+        basis[rev, 0, :3, :3] += ok2[rev]
+        basis[rev, 1, :3, :3] = (o_r @ k)[rev]
+        basis[rev, 2, :3, :3] = -ok2[rev]
+        basis[prism, 3, :3, 3] = np.einsum("nij,nj->ni", o_r, axis)[prism]
+        self._basis = basis.reshape(nb, 4, 16)
+        self._coef_scale = np.array([0.0, 1.0, 1.0, 0.0])
+        self._coef_phase = np.array([np.pi / 2, 0.0, np.pi / 2, 0.0])  # sin(x + π/2) = cos x
+        self._coef_lin = np.array([0.0, 0.0, 0.0, 1.0])
         self._plan = [(b, int(p)) for b, p in enumerate(b_parent)]
-        self._m_template = np.zeros((nb, 4, 4))
-        self._m_template[:, 3, 3] = 1.0
+        self._skew_map18 = np.zeros((3, 18))
+        self._skew_map18[:, :9] = _SKEW_MAP  # top 3×3 block of a (6, 3) matrix
+        self._screw_const = np.zeros((nb, 6, 3))
+        self._screw_const[rev, 3:, :] = np.eye(3)
+        self._screw_const[prism, :3, :] = np.eye(3)
         # ancestor matrix over bodies: anc[l, k] = body l strictly above body k
         anc = np.zeros((nb, nb), dtype=bool)
         for b, p in enumerate(b_parent):
@@ -614,6 +646,7 @@ class RobotModel:
             mix_d=mix_d,
             coef=coef,
             direct=direct,
+            coef3=coef[:, None, :].copy(),
         )
         self._handles[key] = h
         return h
@@ -628,24 +661,21 @@ class RobotModel:
         (revolute) or ``(R_b a_b, 0)`` (prismatic).
         """
         qv = self.q_from(q)
-        val = qv[self._b_q] * self._b_mult + self._b_off
-        th = val * self._is_rev
-        s = np.sin(th)[:, None, None]
-        c1 = (1.0 - np.cos(th))[:, None, None]
-        m = self._m_template.copy()
-        m[:, :3, :3] = self._o_r + s * self._o_k + c1 * self._o_k2
-        m[:, :3, 3] = self._o_t + (val * self._is_prism)[:, None] * self._o_ra
-        t = np.empty_like(m)
+        val = (qv[self._b_q] * self._b_mult + self._b_off)[:, None]
+        coef = np.sin(val * self._coef_scale + self._coef_phase) + val * self._coef_lin
+        m = list((coef[:, None, :] @ self._basis).reshape(self._nb, 4, 4))
+        t = np.empty((self._nb, 4, 4))
+        tv = list(t)
+        matmul = np.matmul
         for b, p in self._plan:
             if p < 0:
-                t[b] = m[b]
+                tv[b][...] = m[b]
             else:
-                np.matmul(t[p], m[b], out=t[b])
-        w = np.einsum("nij,nj->ni", t[:, :3, :3], self._b_axis)
-        pw = cross(t[:, :3, 3], w)
-        xi = np.empty((6, self._nb))
-        xi[:3] = (pw * self._rev_col + w * self._prism_col).T
-        xi[3:] = (w * self._rev_col).T
+                matmul(tv[p], m[b], tv[b])
+        w = t[:, :3, :3] @ self._b_axis[:, :, None]  # (nb, 3, 1): R_b a_b
+        # ξ'_b = X_b w_b with X_b = [[S(t_b)], [I]] (revolute) or [[I], [0]] (prismatic)
+        x = (t[:, :3, 3] @ self._skew_map18 * self._rev_col).reshape(self._nb, 6, 3)
+        xi = ((x + self._screw_const) @ w)[:, :, 0].T
         return Kinematics(self, qv, t, xi)
 
     def fk(self, q: ArrayLike | Mapping[str, float], frame: str) -> F64:

@@ -243,29 +243,50 @@ class VirtualChain:
         return g
 
     def jacobian(self, state: VkcState) -> F64:
-        """Spatial Jacobian ``J^t_tv`` (6 × nv) in the parent frame: ``V^t_tv = J χ̇``."""
+        """Spatial Jacobian ``J^t_tv`` (6 × nv) in the parent frame: ``V^t_tv = J χ̇``.
+
+        Column(s) of joint k: ``Ad_{G_1⋯G_{k−1}} ξ_k``, i.e. the joint's axis and point carried
+        by the preceding factors (a ball: the three axes of the frame at its place, through its
+        current centre).
+        """
         self._check(state)
-        jac = np.empty((6, self.nv))
-        r, t = np.eye(3), np.zeros(3)
-        col = 0
-        for j, p, (rk, tk) in zip(self._spec, self._points, self._factors(state), strict=True):
+        jac = np.zeros((6, self.nv))
+        r: F64 | None = None  # rotation of G_1⋯G_{k−1} (None: identity, the common case)
+        t = np.zeros(3)
+        col = si = bi = 0
+        last = len(self._spec) - 1
+        for k, (j, p) in enumerate(zip(self._spec, self._points, strict=True)):
             if j.kind == "prismatic":
                 assert j.axis is not None
-                jac[:3, col] = r @ j.axis
-                jac[3:, col] = 0.0
+                a = j.axis if r is None else r @ j.axis
+                jac[:3, col] = a
+                if k < last:
+                    t = t + a * state.positions[si]
                 col += 1
+                si += 1
+                continue
+            assert p is not None
+            c = t + (p if r is None else r @ p)  # current centre / point on the axis
+            if j.kind == "revolute":
+                assert j.axis is not None
+                a = j.axis if r is None else r @ j.axis
+                jac[3:, col] = a
+                jac[:3, col] = skew(c) @ a
+                rk = exp_so3(j.axis * state.positions[si]) if k < last else None
+                col += 1
+                si += 1
             else:
-                assert p is not None
-                c = t + r @ p  # current centre / point on the axis
-                axes = r @ (
-                    j.axis[:, None] if j.kind == "revolute" and j.axis is not None else np.eye(3)
-                )
-                k = axes.shape[1]
-                jac[3:, col : col + k] = axes
-                jac[:3, col : col + k] = skew(c) @ axes
-                col += k
-            t = t + r @ tk
-            r = r @ rk
+                axes = np.eye(3) if r is None else r
+                jac[3:, col : col + 3] = axes
+                jac[:3, col : col + 3] = skew(c) @ axes
+                rk = state.rotations[bi]
+                col += 3
+                bi += 1
+            if k < last and rk is not None:
+                # G_k = (R_k, p − R_k p): t ← t + r (p − R_k p), r ← r R_k
+                rp = rk @ p
+                t = t + ((p - rp) if r is None else r @ (p - rp))
+                r = rk if r is None else r @ rk
         return jac
 
     def jacobian_derivative(self, state: VkcState) -> F64:
