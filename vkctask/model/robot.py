@@ -186,7 +186,7 @@ class Kinematics:
         """
         h = (
             frame
-            if type(frame) is JacobianHandle
+            if isinstance(frame, JacobianHandle)
             else self.model.jacobian_handle(frame, joints, ref)
         )
         if kind == "spatial" and h.direct:
@@ -224,7 +224,7 @@ class Kinematics:
         """
         h = (
             frame
-            if type(frame) is JacobianHandle
+            if isinstance(frame, JacobianHandle)
             else self.model.jacobian_handle(frame, joints, ref)
         )
         n = h.n
@@ -248,7 +248,7 @@ class Kinematics:
         frame the Jacobian is expressed in (``det Ad = 1``)."""
         h = (
             frame
-            if type(frame) is JacobianHandle
+            if isinstance(frame, JacobianHandle)
             else self.model.jacobian_handle(frame, joints, ref)
         )
         return manipulability_and_gradient(self.jacobian(h), self.jacobian_derivative(h))
