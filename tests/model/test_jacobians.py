@@ -197,3 +197,19 @@ def test_handle_reuse_matches_names(pr2: RobotModel) -> None:
     )
     fid = pr2.frame_id("l_gripper_tool_frame")
     np.testing.assert_array_equal(kin.pose(fid), kin.pose("l_gripper_tool_frame"))
+
+
+def test_batched_manipulabilities_match_single(pr2: RobotModel) -> None:
+    kin = pr2.forward(random_q(pr2, 21))
+    torso = "torso_lift_link"
+    hs = [
+        pr2.jacobian_handle(t, pr2.path_joints(torso, t), torso)
+        for t in ("r_gripper_tool_frame", "l_gripper_tool_frame")
+    ]
+    hs.append(
+        pr2.jacobian_handle("r_wrist_flex_link", pr2.path_joints(torso, "r_wrist_flex_link"), torso)
+    )
+    for h, (gamma, grad) in zip(hs, kin.manipulabilities(hs), strict=True):
+        g1, d1 = kin.manipulability(h)
+        assert gamma == pytest.approx(g1, rel=1e-12)
+        np.testing.assert_allclose(grad, d1, rtol=1e-10, atol=1e-15)

@@ -256,17 +256,23 @@ class Kinematics:
     def manipulabilities(self, handles: Sequence[JacobianHandle]) -> list[tuple[float, F64]]:
         """:meth:`manipulability` for several chains at once (e.g. both arms in one tick);
         chains with the same number of joints share one batched LAPACK call."""
-        jacs = [self.jacobian(h) for h in handles]
-        djs = [self.jacobian_derivative(h) for h in handles]
         out: list[tuple[float, F64]] = [(0.0, np.zeros(0))] * len(handles)
-        for n in {h.n for h in handles}:
-            idx = [i for i, h in enumerate(handles) if h.n == n]
+        groups: dict[int, list[int]] = {}
+        for i, h in enumerate(handles):
+            groups.setdefault(h.n, []).append(i)
+        for n, idx in groups.items():
             if len(idx) == 1:
-                out[idx[0]] = manipulability_and_gradient(jacs[idx[0]], djs[idx[0]])
+                h = handles[idx[0]]
+                out[idx[0]] = manipulability_and_gradient(
+                    self.jacobian(h), self.jacobian_derivative(h)
+                )
                 continue
-            gam, grad = manipulability_and_gradient(
-                np.array([jacs[i] for i in idx]), np.array([djs[i] for i in idx])
-            )
+            jac = np.empty((len(idx), 6, n))
+            djac = np.empty((len(idx), n, 6, n))
+            for r, i in enumerate(idx):
+                jac[r] = self.jacobian(handles[i])
+                djac[r] = self.jacobian_derivative(handles[i])
+            gam, grad = manipulability_and_gradient(jac, djac)
             for r, i in enumerate(idx):
                 out[i] = (float(gam[r]), grad[r])
         return out
