@@ -71,16 +71,21 @@ class Stage:
         for c in constraints:
             template.add_rows(c.name, c.rows, c.sense, c.slack_weight)
         self.template = template
-        self.qp: CompiledQP = template.compile()
-        self._a = [self.qp.view(f"{c.name}.A") for c in constraints]
-        self._b = [self.qp.view(f"{c.name}.b") for c in constraints]
-        self._lower = self.qp.view("lower")
-        self._upper = self.qp.view("upper")
-        self._linear = self.qp.view("linear_cost")
+        self.use(template.compile())
         self._lo = np.full(nu, -BIG)
         self._hi = np.full(nu, BIG)
         self._c = np.zeros(nu)
         self._diagnostic: CompiledQP | None = None
+
+    def use(self, qp: CompiledQP) -> None:
+        """Solve with ``qp`` (any object with the views and solves of :class:`CompiledQP`
+        for this stage's template; the benchmarks swap in baselines this way)."""
+        self.qp = qp
+        self._a = [qp.view(f"{c.name}.A") for c in self.constraints]
+        self._b = [qp.view(f"{c.name}.b") for c in self.constraints]
+        self._lower = qp.view("lower")
+        self._upper = qp.view("upper")
+        self._linear = qp.view("linear_cost")
 
     def load(self, ctx: TickContext, u: FloatArray) -> None:
         """Evaluate every term at ``ctx`` and write the QP's parameters (no modelling)."""
