@@ -105,13 +105,11 @@ def main() -> None:
     ours = np.median(results["vkctask (fast path)"])
     floor = np.median(results["(c) floor: numpy by hand + DAQP"])
     print()
+    rebuilt = np.median(results["(a) rebuilt every tick"])
+    solve = np.median(results["(b) built once, Problem.solve"])
     print(f"vkctask / floor (c)            = {ours / floor:6.2f}   (goal ≤ 2)")
-    print(
-        f"(a) rebuilt / vkctask          = {np.median(results['(a) rebuilt every tick']) / ours:6.1f}   (goal ≥ 40)"
-    )
-    print(
-        f"(b) Problem.solve / vkctask    = {np.median(results['(b) built once, Problem.solve']) / ours:6.1f}"
-    )
+    print(f"(a) rebuilt / vkctask          = {rebuilt / ours:6.1f}   (goal ≥ 40)")
+    print(f"(b) Problem.solve / vkctask    = {solve / ours:6.1f}")
     print(f"vkctask median                 = {ours:6.0f} µs (goal ≤ 250 µs, i.e. 4 kHz)")
 
 
