@@ -95,7 +95,8 @@ def build_robot(
     arms = []
     for a in spec.robot.arms:
         joints = tuple(model.path_joints(torso, a.tip))
-        arms.append(Arm(a.name, a.tip, joints, model.indices(list(joints))))
+        handle = model.jacobian_handle(a.tip, list(joints), torso)
+        arms.append(Arm(a.name, a.tip, joints, model.indices(list(joints)), handle))
     g_t1 = kin0.relative_pose(arms[0].tip, torso)
     g_t2 = kin0.relative_pose(arms[1].tip, torso)
     chain: VirtualChain | None = None

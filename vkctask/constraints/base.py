@@ -19,10 +19,13 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+
+from vkctask.model import JacobianHandle
+from vkctask.model.lie import skew
 
 if TYPE_CHECKING:
     from vkctask.model import Kinematics, RobotModel, VirtualChain, VkcState
@@ -34,12 +37,17 @@ Sense = Literal["eq", "le"]
 
 @dataclass(frozen=True)
 class Arm:
-    """One arm: its name, tool frame and joints (the path torso → tip), as model indices."""
+    """One arm: its name, tool frame and joints (the path torso → tip), as model indices.
+
+    ``handle`` is the model's resolved request for ``J^t_te`` (the tool frame in the torso
+    frame over the arm's joints), so a tick never looks names up.
+    """
 
     name: str
     tip: str
     joints: tuple[str, ...]
     index: IntArray  # columns of u
+    handle: JacobianHandle
 
 
 @dataclass
@@ -90,7 +98,7 @@ class TickContext:
     wrench: FloatArray
     g_tv: FloatArray | None = None  # VKC end-effector in the torso frame
     j_tv: FloatArray | None = None  # J^t_tv, 6 × nv
-    _memo: dict[tuple[object, ...], FloatArray] = field(default_factory=dict)
+    _memo: dict[tuple[object, ...], Any] = field(default_factory=dict)
 
     def jacobian(
         self, frame: str, kind: str, joints: tuple[str, ...], ref: str | None = None
@@ -104,6 +112,41 @@ class TickContext:
 
     def torso_pose(self) -> FloatArray:
         return self.kin.pose(self.robot.torso)
+
+    def arm_pose(self, k: int) -> FloatArray:
+        """``g_{t,e_k}``: arm k's tool frame in the torso frame (memoised)."""
+        key = ("arm_pose", k)
+        out = self._memo.get(key)
+        if out is None:
+            arm = self.robot.arms[k]
+            out = self._memo[key] = self.kin.relative_pose(arm.tip, self.robot.torso)
+        return out
+
+    def arm_jacobian(self, k: int) -> FloatArray:
+        """``J_k = J^t_te_k``, spatial, 6 × n_k (memoised)."""
+        key = ("arm_jacobian", k)
+        out = self._memo.get(key)
+        if out is None:
+            out = self._memo[key] = self.kin.jacobian(self.robot.arms[k].handle)
+        return out
+
+    def arm_point_jacobian(self, k: int) -> FloatArray:
+        """``∂t_{t,e_k}/∂q_k = J_v − S(t) J_ω``, 3 × n_k, from the spatial Jacobian."""
+        key = ("arm_point", k)
+        out = self._memo.get(key)
+        if out is None:
+            jac = self.arm_jacobian(k)
+            out = self._memo[key] = jac[:3] - skew(self.arm_pose(k)[:3, 3]) @ jac[3:]
+        return out
+
+    def arm_manipulability(self, k: int) -> tuple[float, FloatArray]:
+        """``(γ_m, ∇γ_m)`` of arm k (Eq. (9)); both arms are computed in one batched call."""
+        key = ("arm_manip",)
+        both = self._memo.get(key)
+        if both is None:
+            both = self.kin.manipulabilities([a.handle for a in self.robot.arms])
+            self._memo[key] = both
+        return both[k]
 
     def vkc_world_pose(self) -> FloatArray:
         """``g_bv``: the virtual end-effector in the base (world) frame."""

@@ -54,15 +54,12 @@ class ClosedLoop(Constraint):
     def update(self, ctx: TickContext) -> None:
         r = self.robot
         a1, a2 = r.arms
-        g1 = ctx.kin.relative_pose(a1.tip, r.torso)
-        g2 = ctx.kin.relative_pose(a2.tip, r.torso)
+        g1, g2 = ctx.arm_pose(0), ctx.arm_pose(1)
         dt, eps, eta = closed_loop_error(g1, g2, r.closed_loop_ref)
         self.last_error = (dt, eps)
         r1, t1, r2, t2 = g1[:3, :3], g1[:3, 3], g2[:3, :3], g2[:3, 3]
-        jt1 = ctx.jacobian(a1.tip, "point", a1.joints, r.torso)
-        jt2 = ctx.jacobian(a2.tip, "point", a2.joints, r.torso)
-        jw1 = ctx.jacobian(a1.tip, "spatial", a1.joints, r.torso)[3:]
-        jw2 = ctx.jacobian(a2.tip, "spatial", a2.joints, r.torso)[3:]
+        jt1, jt2 = ctx.arm_point_jacobian(0), ctx.arm_point_jacobian(1)
+        jw1, jw2 = ctx.arm_jacobian(0)[3:], ctx.arm_jacobian(1)[3:]
         self.A[:] = 0.0
         self.A[:3, a1.index] = r1.T @ (-jt1 + skew(t2 - t1) @ jw1)
         self.A[:3, a2.index] = r1.T @ jt2

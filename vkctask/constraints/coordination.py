@@ -37,8 +37,8 @@ class Coordination(Constraint):
         """The two spatial error twists (12,) between the tool frames and their VKC targets."""
         assert ctx.g_tv is not None
         r = self.robot
-        for k, arm in enumerate(r.arms):
-            g_te = ctx.kin.relative_pose(arm.tip, r.torso)
+        for k in range(2):
+            g_te = ctx.arm_pose(k)
             g_star = ctx.g_tv @ r.offsets[k]
             self._error[6 * k : 6 * k + 6] = log_se3(g_star @ inv_se3(g_te))
         return self._error
@@ -49,6 +49,6 @@ class Coordination(Constraint):
         self.A[:] = 0.0
         for k, arm in enumerate(r.arms):
             rows = slice(6 * k, 6 * k + 6)
-            self.A[rows, arm.index] = ctx.jacobian(arm.tip, "spatial", arm.joints, r.torso)
+            self.A[rows, arm.index] = ctx.arm_jacobian(k)
             self.A[rows, r.vkc_index] = -ctx.j_tv
         self.b[:] = self.gain * self.pose_errors(ctx) if self.gain > 0 else 0.0

@@ -53,6 +53,7 @@ class Manipulability(Objective):
             )
         else:
             self.arm = robot.arm(chain)
+            self.arm_k = [a.name for a in robot.arms].index(chain)
             self.index = self.arm.index
 
     def update(self, ctx: TickContext) -> FloatArray:
@@ -71,7 +72,7 @@ class Manipulability(Objective):
                 jac, serial_jacobian_derivative(jac, self._groups)
             )
         else:
-            gamma, grad = ctx.kin.manipulability(self.arm.tip, list(self.arm.joints), r.torso)
+            gamma, grad = ctx.arm_manipulability(self.arm_k)
         self.gamma = float(gamma)
         self._c[:] = 0.0
         self._c[self.index] = -self.weight * np.asarray(grad)

@@ -238,19 +238,15 @@ class _Recorder:
         assert ctx is not None
         r = self.c.robot
         jac, twist, gamma = [], {}, {}
-        for arm in r.arms:
-            j = ctx.jacobian(arm.tip, "spatial", arm.joints, r.torso)
+        for k, arm in enumerate(r.arms):
+            j = ctx.arm_jacobian(k)
             jac.append(j)
             v = j @ cmd.qdot[arm.index]
             twist[arm.name] = (float(np.linalg.norm(v)), v)
             gamma[arm.name] = manipulability(j)
         a1, a2 = r.arms
         dual = dual_arm_manipulability(jac[0], jac[1])
-        et, er = closed_loop_error(
-            ctx.kin.relative_pose(a1.tip, r.torso),
-            ctx.kin.relative_pose(a2.tip, r.torso),
-            r.closed_loop_ref,
-        )
+        et, er = closed_loop_error(ctx.arm_pose(0), ctx.arm_pose(1), r.closed_loop_ref)
         diff = float(np.linalg.norm(twist[a1.name][1] - twist[a2.name][1]))
         self.log.write(
             "/metrics",
