@@ -68,7 +68,9 @@ controller:
         - {type: manipulability, chain: right, weight: 0.01}
         - {type: manipulability, chain: left, weight: 0.01}
       constraints:
-        - {type: coordination, gain: 1.0, slack_weight: 1000}
+        # The paper's form (gain 0): while the height task moves the right tool, the arms
+        # leave the VKC through this slack; once (11) holds, the slack returns to zero.
+        - {type: coordination, gain: 0.0, slack_weight: 100}
         - {type: closed_loop, gain: 1.0}
         - type: height
           frame: r_gripper_tool_frame
@@ -78,7 +80,7 @@ controller:
           target: -0.05
           gain: 1.0
           margin: 0.01
-          slack_weight: 100
+          slack_weight: 1000
         - {type: joint_limits, gain: 1.0, margin: 0.05}
         - {type: velocity_limits}
 

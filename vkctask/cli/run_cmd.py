@@ -25,13 +25,14 @@ def print_summary(console: Console, result: RunResult) -> None:
     """The end-of-run table: each constraint, the closed loop, slack costs, tick times."""
     s = result.summary
     table = Table(title=f"{s.name}: {s.method}, {s.ticks} ticks, {s.sim_duration:g} s simulated")
-    for col in ("constraint", "kind", "stage", "satisfied", "worst violation", "final slack cost"):
-        table.add_column(col, justify="left" if col in ("constraint", "kind", "stage") else "right")
+    width = max([len("constraint"), *(len(c.name) for c in s.constraints)])
+    table.add_column("constraint", min_width=width, no_wrap=True)
+    table.add_column("stage", no_wrap=True)
+    for col in ("satisfied", "worst violation", "final slack cost"):
+        table.add_column(col, justify="right")
     for cs in s.constraints:
         ok = "[green]yes[/]" if cs.satisfied else "[red]no[/]"
-        table.add_row(
-            cs.name, cs.kind, cs.stage, ok, _fmt(cs.max_violation), _fmt(cs.final_slack_cost)
-        )
+        table.add_row(cs.name, cs.stage, ok, _fmt(cs.max_violation), _fmt(cs.final_slack_cost))
     console.print(table)
     m = s.metrics
     tt = np.asarray(s.tick_times) * 1e6 if s.tick_times else np.zeros(1)
