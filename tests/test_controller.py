@@ -8,12 +8,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.constraints.conftest import controller, random_state
+from tests.constraints.conftest import SPECS, controller, random_state
 from vkctask.constraints.closed_loop import ClosedLoop
 from vkctask.constraints.coordination import Coordination
 from vkctask.constraints.limits import VelocityLimits
 from vkctask.controller import Controller, State
 from vkctask.model.lie import exp_se3
+from vkctask.spec import load_spec
 
 seeds = st.integers(0, 2**32 - 1)
 wrenches = st.lists(st.floats(-5, 5), min_size=6, max_size=6).map(np.array)
@@ -119,14 +120,17 @@ def test_a_satisfied_task_gives_zero_velocity() -> None:
 @settings(max_examples=10, deadline=None)
 def test_scaling_all_weights_of_a_stage_changes_nothing(seed: int, wrench: np.ndarray) -> None:
     base = controller("pr2_fig5")
-    scaled = controller(
-        "pr2_fig5",
-        "controller.stages[1].objectives[0].weight=7",
-        "controller.stages[1].objectives[1].weight=0.07",
-        "controller.stages[1].objectives[2].weight=0.07",
-        "controller.stages[1].constraints[0].slack_weight=7000",
-        "controller.stages[1].constraints[2].slack_weight=700",
-    )
+    stage = load_spec(SPECS / "pr2_fig5.yaml").controller.stages[1]
+    factor = 7.0
+    sets = [
+        f"controller.stages[1].objectives[{i}].weight={factor * o.weight}"
+        for i, o in enumerate(stage.objectives)
+    ] + [
+        f"controller.stages[1].constraints[{i}].slack_weight={factor * c.slack_weight}"
+        for i, c in enumerate(stage.constraints)
+        if c.slack_weight is not None
+    ]
+    scaled = controller("pr2_fig5", *sets)
     state = random_state(base, np.random.default_rng(seed))
     a = base.step(state, wrench, 0.0, report=False)
     b = scaled.step(state, wrench, 0.0, report=False)
