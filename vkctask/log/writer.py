@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any, BinaryIO, cast
@@ -307,6 +307,26 @@ class LogWriter:
             channel_id = self._channel("/tf")
         sec, nsec = divmod(ns, _NS_PER_S)
         self._add(channel_id, ns, encode_json(_frame_transforms(frames, sec, nsec, values)))
+
+    def write_transform_stack(
+        self, t: float, frames: Sequence[tuple[str, str]], poses: np.ndarray
+    ) -> None:
+        """:meth:`write_frame_transforms` for ``poses`` stacked as an ``(n, 4, 4)`` array, one per
+        ``(parent, child)`` in ``frames`` (one conversion to Python floats for the whole stack;
+        for a few dozen small matrices that beats vectorising Shepperd's branches)."""
+        poses = np.asarray(poses, dtype=float)
+        if poses.shape != (len(frames), 4, 4):
+            raise LogError(f"/tf: expected {len(frames)} poses of shape (4, 4), got {poses.shape}")
+        ns = _to_ns(t)
+        values: list[float] = []
+        rot = poses[:, :3, :3].reshape(len(frames), 9).tolist()
+        for (tx, ty, tz), r in zip(poses[:, :3, 3].tolist(), rot, strict=True):
+            values += (tx, ty, tz, *quaternion_from_rotation(*r))
+        channel_id = self._channels.get("/tf")
+        if channel_id is None:
+            channel_id = self._channel("/tf")
+        sec, nsec = divmod(ns, _NS_PER_S)
+        self._add(channel_id, ns, encode_json(_frame_transforms(list(frames), sec, nsec, values)))
 
     def add_metadata(self, name: str, data: Mapping[str, object]) -> None:
         """Add one more Metadata record (values converted with ``str``)."""

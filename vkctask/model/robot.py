@@ -135,12 +135,17 @@ class Kinematics:
         rid = ref if isinstance(ref, int) else m.frame_id(ref)
         return _inv_times(self._pose_id(rid), self._pose_id(fid))
 
-    def all_poses(self) -> dict[str, F64]:
-        """Pose in the root frame of every link (for logging)."""
+    def link_poses(self) -> F64:
+        """Pose in the root frame of every link, stacked ``(len(model.links), 4, 4)`` in
+        ``model.links`` order (for logging)."""
         m = self.model
         ext = np.concatenate([np.eye(4)[None], self.body_poses], axis=0)
-        allp = ext[m._link_body + 1] @ m._link_offset
-        return {name: allp[i] for i, name in enumerate(m.links)}
+        return np.asarray(ext[m._link_body + 1] @ m._link_offset)
+
+    def all_poses(self) -> dict[str, F64]:
+        """Pose in the root frame of every link, by name (for logging)."""
+        allp = self.link_poses()
+        return {name: allp[i] for i, name in enumerate(self.model.links)}
 
     # -- Jacobians -----------------------------------------------------------------------
     def _adinv(self, rid: int) -> F64 | None:

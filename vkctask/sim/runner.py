@@ -28,7 +28,6 @@ from vkctask.metrics import (
     closed_loop_error,
     coefficient_of_variation,
     dual_arm_manipulability,
-    manipulability,
 )
 from vkctask.sim.scenario import wrench_scenario
 from vkctask.spec.models import Spec
@@ -132,23 +131,24 @@ class _TfTree:
         order = {name: k for k, name in enumerate(model.links)}
         self._parent = np.array([order[p] for p, _ in self.pairs])
         self._child = np.array([order[c] for _, c in self.pairs])
-        self.torso = controller.robot.torso
+        self.frames = [*self.pairs, (controller.robot.torso, "vkc")]
 
-    def transforms(self, controller: Controller) -> list[tuple[str, str, np.ndarray]]:
+    def write(self, log: LogWriter, t: float, controller: Controller) -> None:
+        """Every link relative to its parent (and F_v under the torso) on ``/tf``."""
         ctx = controller.last_context
         assert ctx is not None
-        poses = ctx.kin.all_poses()
-        stack = np.stack(list(poses.values()))
+        stack = ctx.kin.link_poses()
         gp, gc = stack[self._parent], stack[self._child]
-        rel = np.zeros_like(gc)
+        n = len(self.pairs) + (1 if ctx.g_tv is not None else 0)
+        rel = np.zeros((n, 4, 4))
         rpt = np.transpose(gp[:, :3, :3], (0, 2, 1))
-        rel[:, :3, :3] = rpt @ gc[:, :3, :3]
-        rel[:, :3, 3] = np.einsum("kij,kj->ki", rpt, gc[:, :3, 3] - gp[:, :3, 3])
-        rel[:, 3, 3] = 1.0
-        out = [(p, c, rel[k]) for k, (p, c) in enumerate(self.pairs)]
+        m = len(self.pairs)
+        rel[:m, :3, :3] = rpt @ gc[:, :3, :3]
+        rel[:m, :3, 3] = np.einsum("kij,kj->ki", rpt, gc[:, :3, 3] - gp[:, :3, 3])
+        rel[:m, 3, 3] = 1.0
         if ctx.g_tv is not None:
-            out.append((self.torso, "vkc", ctx.g_tv))
-        return out
+            rel[m] = ctx.g_tv
+        log.write_transform_stack(t, self.frames[:n], rel)
 
 
 class _Recorder:
@@ -231,7 +231,7 @@ class _Recorder:
             s.max_slack_cost = max(s.max_slack_cost, r.slack_cost)
             s.final_slack_cost = r.slack_cost
         self._metrics(t, cmd)
-        log.write_frame_transforms(t, self.tf.transforms(c))
+        self.tf.write(log, t, c)
 
     def _metrics(self, t: float, cmd: Command) -> None:
         ctx = self.c.last_context
@@ -243,7 +243,7 @@ class _Recorder:
             jac.append(j)
             v = j @ cmd.qdot[arm.index]
             twist[arm.name] = (float(np.linalg.norm(v)), v)
-            gamma[arm.name] = manipulability(j)
+            gamma[arm.name] = ctx.arm_manipulability(k)[0]  # Eq. (9), shared with the objectives
         a1, a2 = r.arms
         dual = dual_arm_manipulability(jac[0], jac[1])
         et, er = closed_loop_error(ctx.arm_pose(0), ctx.arm_pose(1), r.closed_loop_ref)
