@@ -76,15 +76,21 @@ def test_bounds_hold_and_commands_are_finite(name: str, seed: int, wrench: np.nd
 @given(seed=seeds, wrench=wrenches)
 @settings(max_examples=20, deadline=None)
 def test_stage_two_never_changes_stage_one(seed: int, wrench: np.ndarray) -> None:
+    """q̇s and χ̇ are applied exactly as stage 1 solved them in that tick, and equal an
+    independent solve of stage 1 alone (to solver precision: DAQP's warm start differs)."""
     c = controller("pr2_fig5")
     state = random_state(c, np.random.default_rng(seed))
     cmd = c.step(state, wrench, 0.0)
     if cmd.fallback:
         return
+    assert c._last is not None
+    stage1 = c._last[1][0]
+    cols = c.stages[0].columns
+    applied = np.concatenate([cmd.qdot, cmd.chi_dot])[cols]
+    np.testing.assert_array_equal(applied, stage1.qp.u)
     u = np.zeros(c.robot.nu)
     c.stages[0].run(c.context(state, wrench, 0.0), u)
-    cols = c.stages[0].columns
-    np.testing.assert_array_equal(np.concatenate([cmd.qdot, cmd.chi_dot])[cols], u[cols])
+    np.testing.assert_allclose(applied, u[cols], atol=1e-9)
 
 
 @given(seed=seeds, wrench=wrenches)
