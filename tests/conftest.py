@@ -1,0 +1,19 @@
+"""Test-wide settings.
+
+Hypothesis explores new examples on every local run. Under CI (``CI`` set) it is
+derandomised, so that a red CI means the change broke something rather than that a new random
+example was drawn; a failure found locally is reproduced with the seed hypothesis prints.
+"""
+
+from __future__ import annotations
+
+import os
+
+import matplotlib
+from hypothesis import settings
+
+matplotlib.use("Agg")
+
+settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
