@@ -57,11 +57,20 @@ def test_plot_compare_and_usage_errors(make_log: MakeLog, tmp_path: Path) -> Non
 
 
 def test_plot_of_a_file_that_is_not_mcap(tmp_path: Path) -> None:
+    """One error line (not one per figure), exit 1, no traceback."""
     bogus = tmp_path / "x.mcap"
     bogus.write_text("hello")
-    result = runner.invoke(app, ["plot", str(bogus), "-o", str(tmp_path / "o")])
-    assert result.exit_code == 1
-    assert "not an MCAP file" in result.stderr and result.stdout == ""
+    proc = subprocess.run(
+        [sys.executable, "-m", "vkctask", "plot", str(bogus), "-o", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+        timeout=60,
+    )
+    assert proc.returncode == 1 and proc.stdout == ""
+    assert proc.stderr.strip().splitlines() == [
+        f"error: {bogus} is not an MCAP file (its first bytes are not the MCAP magic)"
+    ]
 
 
 def test_info_describes_the_log(make_log: MakeLog) -> None:

@@ -12,9 +12,9 @@ from matplotlib.axes import Axes
 from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 
-from vkctask.errors import VkcError
+from vkctask.errors import LogError, VkcError
 from vkctask.log import LogReader
-from vkctask.plot import FIGURES, build_figures, make_runs, plot_log
+from vkctask.plot import build_figures, make_runs, plot_log
 
 
 def _build(paths: list[Path], name: str) -> tuple[Figure, list[str]]:
@@ -267,13 +267,11 @@ def test_truncated_log_is_plotted(make_log: MakeLog, tmp_path: Path) -> None:
     assert result.ok and set(result.written) == {"fig4", "fig5"}
 
 
-def test_not_mcap_fails_every_figure_with_a_clear_message(tmp_path: Path) -> None:
+def test_not_mcap_is_one_clear_error(tmp_path: Path) -> None:
     bogus = tmp_path / "bogus.mcap"
     bogus.write_text("not a log")
-    result = plot_log(bogus, tmp_path / "none")
-    assert result.written == {}
-    assert set(result.errors) == set(FIGURES)
-    assert all("not an MCAP file" in m for m in result.errors.values())
+    with pytest.raises(LogError, match="not an MCAP file"):
+        plot_log(bogus, tmp_path / "none")
     assert not (tmp_path / "none").exists()
 
 

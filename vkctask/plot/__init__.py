@@ -106,7 +106,8 @@ def plot_log(
 
     Files are named ``<log stem>_<figure>.<format>`` (``<log stem>_compare_<figure>...`` when
     comparing); ``out_dir`` defaults to ``plots/`` beside the log and is created if needed.
-    A log that cannot be opened (not MCAP, missing) makes every figure fail with its message.
+    A log that cannot be opened (not MCAP, missing) raises :class:`LogError`: no figure can
+    be drawn, so it is one error, not one per figure.
     """
     names = _check_names(figures)
     bad = [f for f in formats if f not in FORMATS]
@@ -114,11 +115,7 @@ def plot_log(
         raise VkcError(f"unknown format {', '.join(bad)}; choose from {', '.join(FORMATS)}")
     result = PlotResult()
     paths = [Path(log), *(Path(p) for p in compare)]
-    try:
-        readers = [LogReader(p) for p in paths]
-    except LogError as err:
-        result.errors = {name: str(err) for name in names}
-        return result
+    readers = [LogReader(p) for p in paths]
     runs = make_runs(readers)
     out = Path(out_dir) if out_dir is not None else paths[0].parent / "plots"
     stem = paths[0].stem + ("_compare" if compare else "")
