@@ -80,9 +80,13 @@ def run(
 
     Prints a progress bar, then a summary (each constraint, closed-loop error, tick times).
 
-    Exit codes: 0 done (and every `expect:` assertion holds); 1 invalid spec or input, or an
-    `expect:` assertion failed; 2 usage error; 3 solver failure under --strict;
-    130 interrupted (the log up to then is finalized).
+    Exit codes:
+
+    0 done, and every `expect:` assertion holds
+
+    1 invalid spec or input, or a failed `expect:` assertion
+
+    2 usage error · 3 solver failure under --strict · 130 interrupted (log finalized)
     """
     loaded = load_spec_from_cli(spec, sets)
     console = Console(stderr=False, highlight=False)
