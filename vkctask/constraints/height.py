@@ -61,11 +61,21 @@ class Height(Constraint):
         )
         self.index = robot.model.indices(list(self.joints))
         self.gamma = 0.0
+        # An arm's tool frame in the torso frame (the paper's case): reuse the arm's memoised
+        # point Jacobian instead of asking the model again.
+        self._arm: int | None = None
+        for k, arm in enumerate(robot.arms):
+            if frame == arm.tip and reference == robot.torso and self.joints == arm.joints:
+                self._arm = k
 
     def update(self, ctx: TickContext) -> None:
-        g = ctx.kin.relative_pose(self.frame, self.reference)
+        if self._arm is not None:
+            g = ctx.arm_pose(self._arm)
+            jt = ctx.arm_point_jacobian(self._arm)
+        else:
+            g = ctx.kin.relative_pose(self.frame, self.reference)
+            jt = ctx.jacobian(self.frame, "point", self.joints, self.reference)
         self.gamma = float(g[self.axis, 3])
-        jt = ctx.jacobian(self.frame, "point", self.joints, self.reference)
         s = self.sign
         self.A[:] = 0.0
         self.A[0, self.index] = s * jt[self.axis]

@@ -36,15 +36,18 @@ class JointLimits(BoundConstraint):
         self._lower = np.asarray(robot.model.lower, dtype=float)
         self._upper = np.asarray(robot.model.upper, dtype=float)
         self._nq = nq
+        # Unlimited joints: a finite stand-in at build time, so a tick needs no masks; the
+        # stage replaces anything beyond its own "unbounded" value.
+        self._lo_idx = np.flatnonzero(np.isfinite(self._lower))
+        self._hi_idx = np.flatnonzero(np.isfinite(self._upper))
+        self._lower_f = self._lower[self._lo_idx]
+        self._upper_f = self._upper[self._hi_idx]
 
     def update(self, ctx: TickContext) -> None:
         q = ctx.q
-        k, m, nq = self.gain, self.margin, self._nq
-        with np.errstate(invalid="ignore"):
-            self.lo[:nq] = -k * ((q - self._lower) - m)
-            self.hi[:nq] = -k * ((q - self._upper) + m)
-        self.lo[:nq][~np.isfinite(self._lower)] = -np.inf
-        self.hi[:nq][~np.isfinite(self._upper)] = np.inf
+        k, m = self.gain, self.margin
+        self.lo[self._lo_idx] = -k * ((q[self._lo_idx] - self._lower_f) - m)
+        self.hi[self._hi_idx] = -k * ((q[self._hi_idx] - self._upper_f) + m)
 
     def task_value(
         self, ctx: TickContext, u: FloatArray, columns: IntArray
