@@ -12,10 +12,13 @@ Every function here works on plain numpy arrays:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 F64 = NDArray[np.float64]
+Quaternion = tuple[float, float, float, float]
 
 _SMALL = 1e-8
 
@@ -272,35 +275,50 @@ def quat_to_matrix(q: ArrayLike) -> F64:
     )
 
 
-def matrix_to_quat(r: ArrayLike) -> F64:
-    """Rotation matrix → unit quaternion ``(x, y, z, w)`` with ``w ≥ 0`` (Shepperd's method)."""
-    m = np.asarray(r, dtype=float)
-    tr = m[0, 0] + m[1, 1] + m[2, 2]
-    diag = (m[0, 0], m[1, 1], m[2, 2])
-    i = int(np.argmax((tr, *diag)))
-    if i == 0:
-        s = 2.0 * np.sqrt(max(1.0 + tr, 0.0))
-        q = np.array(
-            [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-        )
-    elif i == 1:
-        s = 2.0 * np.sqrt(max(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 0.0))
-        q = np.array(
-            [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-        )
-    elif i == 2:
-        s = 2.0 * np.sqrt(max(1.0 + m[1, 1] - m[0, 0] - m[2, 2], 0.0))
-        q = np.array(
-            [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
-        )
+def quaternion_from_rotation(
+    r00: float,
+    r01: float,
+    r02: float,
+    r10: float,
+    r11: float,
+    r12: float,
+    r20: float,
+    r21: float,
+    r22: float,
+) -> Quaternion:
+    """Unit quaternion ``(x, y, z, w)`` of a rotation matrix, by Shepperd's method.
+
+    Shepperd (1978): of the four squared components, ``4w² = 1 + tr R``, ``4x² = 1 + 2R00 − tr R``
+    (and likewise for y, z), take the square root of the largest one and get the other three from
+    the off-diagonal sums and differences. The divisor is then at least 1/2, so the result is
+    accurate for every rotation, including half-turns where the trace formula alone loses all
+    precision. The result is normalised (a slightly non-orthonormal input still gives a unit
+    quaternion) and has ``w ≥ 0`` (``q`` and ``−q`` are the same rotation).
+    """
+    trace = r00 + r11 + r22
+    if trace >= r00 and trace >= r11 and trace >= r22:
+        s = 2.0 * math.sqrt(max(1.0 + trace, 0.0))
+        w, x, y, z = 0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s
+    elif r00 >= r11 and r00 >= r22:
+        s = 2.0 * math.sqrt(max(1.0 + 2.0 * r00 - trace, 0.0))
+        w, x, y, z = (r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s
+    elif r11 >= r22:
+        s = 2.0 * math.sqrt(max(1.0 + 2.0 * r11 - trace, 0.0))
+        w, x, y, z = (r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s
     else:
-        s = 2.0 * np.sqrt(max(1.0 + m[2, 2] - m[0, 0] - m[1, 1], 0.0))
-        q = np.array(
-            [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
-        )
-    if q[3] < 0.0:
-        q = -q
-    return q / np.linalg.norm(q)
+        s = 2.0 * math.sqrt(max(1.0 + 2.0 * r22 - trace, 0.0))
+        w, x, y, z = (r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        norm = -norm
+    return x / norm, y / norm, z / norm, w / norm
+
+
+def matrix_to_quat(r: ArrayLike) -> F64:
+    """Rotation matrix → unit quaternion ``(x, y, z, w)`` with ``w ≥ 0`` (Shepperd's method,
+    :func:`quaternion_from_rotation` on the matrix's nine entries)."""
+    m = np.asarray(r, dtype=float)
+    return np.array(quaternion_from_rotation(*m[:3, :3].ravel().tolist()))
 
 
 def orthonormalize(r: F64) -> F64:
