@@ -87,7 +87,6 @@ class Controller:
         *,
         method: str,
         rate_hz: float,
-        stage_of: dict[str, str],
     ) -> None:
         self.robot = robot
         self.model: RobotModel = robot.model
@@ -97,7 +96,6 @@ class Controller:
         self.rate_hz = rate_hz
         self.dt = 1.0 / rate_hz
         self._initial = initial
-        self._stage_of = stage_of
         self._u = np.zeros(robot.nu)
         self.last_context: TickContext | None = None
         self._last: tuple[FloatArray, list[StageResult]] | None = None

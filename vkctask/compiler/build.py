@@ -258,7 +258,6 @@ def build_controller(spec: Spec) -> Controller:
             f"got {len(spec.controller.stages)}"
         )
     stages: list[Stage] = []
-    stage_of: dict[str, str] = {}
     solver = spec.controller.solver
     for sspec, (blocks, known) in zip(spec.controller.stages, layout, strict=True):
         columns = np.concatenate([idx for _, idx in blocks]).astype(np.int64)
@@ -270,7 +269,6 @@ def build_controller(spec: Spec) -> Controller:
                     bounds.append(obj)
                 else:
                     rows.append(obj)
-                stage_of[obj.name] = sspec.name
         objectives = [_objective(o, robot) for o in sspec.objectives]
         stages.append(
             Stage(
@@ -292,5 +290,4 @@ def build_controller(spec: Spec) -> Controller:
         State(q0, chi0),
         method=spec.controller.method,
         rate_hz=spec.controller.rate_hz,
-        stage_of=stage_of,
     )

@@ -307,7 +307,6 @@ class CompiledQP:
         for piece in pieces[1:]:
             total = total + piece
         self._map = sp.csr_array(total)
-        self._out = np.zeros(size)
 
     def _mul(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         out = self._map @ self.theta
