@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from vkctask.cli import EXIT_INVALID, app
-from vkctask.plot import FIGURES, plot_log
+from vkctask.plot.catalog import FIGURE_DESCRIPTIONS as FIGURES
 
 
 class Format(StrEnum):
@@ -20,7 +20,7 @@ class Format(StrEnum):
     pdf = "pdf"
 
 
-_FIGURE_HELP = "; ".join(f"{spec.name}: {spec.description}" for spec in FIGURES.values())
+_FIGURE_HELP = "; ".join(f"{name}: {description}" for name, description in FIGURES.items())
 
 
 def _figure_names(values: list[str] | None) -> list[str] | None:
@@ -92,6 +92,8 @@ def plot(
     """
     if len(logs) > 1 and not compare:
         raise typer.BadParameter("give one LOG, or overlay others with --compare", param_hint="LOG")
+    from vkctask.plot import plot_log  # matplotlib only when plotting
+
     names = _figure_names(figures)
     result = plot_log(
         logs[0],

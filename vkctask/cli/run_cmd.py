@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import numpy as np
 import typer
@@ -14,7 +14,9 @@ from rich.table import Table
 
 from vkctask.cli import EXIT_INTERRUPTED, EXIT_INVALID, app
 from vkctask.cli.options import SetOption, SpecArgument, load_spec_from_cli
-from vkctask.sim.runner import RunInterrupted, RunResult, run_spec
+
+if TYPE_CHECKING:
+    from vkctask.sim.runner import RunResult
 
 
 def _fmt(x: float) -> str:
@@ -88,6 +90,8 @@ def run(
 
     2 usage error · 3 solver failure under --strict · 130 interrupted (log finalized)
     """
+    from vkctask.sim.runner import RunInterrupted, run_spec  # cvxpy only when running
+
     loaded = load_spec_from_cli(spec, sets)
     console = Console(stderr=False, highlight=False)
     if quiet:

@@ -2,27 +2,37 @@
 
 :func:`plot_log` writes the figures of one log (or several overlaid with ``compare``) and
 returns a :class:`PlotResult`: the files written and, per figure, the error that stopped it
-(a log that cannot be read, a channel the figure needs that the log lacks). One figure's
-failure never stops the others. :func:`build_figures` returns the matplotlib figures
-themselves (used by the tests). Nothing here prints; matplotlib is used without pyplot, so
-no display and no global state are involved.
+(a channel the figure needs that the log lacks). One figure's failure never stops the
+others; a log that cannot be read at all raises :class:`~vkctask.errors.LogError`.
+:func:`build_figures` returns the matplotlib figures themselves (used by the tests). Nothing
+here prints; matplotlib is used without pyplot, so no display and no global state are
+involved.
+
+The names below load on first use (PEP 562), so that importing :mod:`vkctask.plot.catalog`
+(the figure names, for the CLI's help) does not import matplotlib.
 """
 
 from __future__ import annotations
 
-import os
-from collections.abc import Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
+import importlib
+from typing import TYPE_CHECKING, Any
 
-from matplotlib.figure import Figure
+if TYPE_CHECKING:
+    from vkctask.plot.data import Run, make_runs, run_label
+    from vkctask.plot.figures import FIGURES, FigureSpec
+    from vkctask.plot.render import FORMATS, PlotResult, build_figures, plot_log
 
-from vkctask.errors import LogError, VkcError
-from vkctask.log import LogReader
-from vkctask.plot.data import Run, make_runs, run_label
-from vkctask.plot.figures import FIGURES, FigureSpec
-
-FORMATS = ("png", "svg", "pdf")
+_WHERE = {
+    "FIGURES": "vkctask.plot.figures",
+    "FigureSpec": "vkctask.plot.figures",
+    "FORMATS": "vkctask.plot.render",
+    "PlotResult": "vkctask.plot.render",
+    "build_figures": "vkctask.plot.render",
+    "plot_log": "vkctask.plot.render",
+    "Run": "vkctask.plot.data",
+    "make_runs": "vkctask.plot.data",
+    "run_label": "vkctask.plot.data",
+}
 
 __all__ = [
     "FIGURES",
@@ -37,104 +47,8 @@ __all__ = [
 ]
 
 
-@dataclass
-class PlotResult:
-    """What :func:`plot_log` did: files per figure, errors per figure, warnings per figure."""
-
-    written: dict[str, list[Path]] = field(default_factory=dict)
-    errors: dict[str, str] = field(default_factory=dict)
-    warnings: dict[str, list[str]] = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        """True if every requested figure was written."""
-        return not self.errors
-
-
-def _check_names(names: Sequence[str] | None) -> list[str]:
-    if not names:
-        return list(FIGURES)
-    unknown = [n for n in names if n not in FIGURES]
-    if unknown:
-        raise VkcError(f"unknown figure {', '.join(unknown)}; choose from {', '.join(FIGURES)}")
-    return list(dict.fromkeys(names))
-
-
-def build_figures(
-    runs: Sequence[Run], names: Sequence[str] | None = None
-) -> tuple[dict[str, Figure], dict[str, str], dict[str, list[str]]]:
-    """Build the figures ``names`` (default: all) for ``runs``.
-
-    Returns the figures, the error message of each figure that could not be built (it names
-    the missing channel and the log), and the warnings of each built figure.
-    """
-    figures: dict[str, Figure] = {}
-    errors: dict[str, str] = {}
-    warnings: dict[str, list[str]] = {}
-    for name in _check_names(names):
-        spec = FIGURES[name]
-        missing = [
-            f"{run.log.path} has no channel {topic}"
-            for run in runs
-            for topic in spec.needs
-            if not run.log.has_topic(topic)
-        ]
-        if missing:
-            errors[name] = f"{name} needs {', '.join(spec.needs)}: " + "; ".join(missing)
-            continue
-        try:
-            fig, warns = spec.build(runs)
-        except LogError as err:
-            errors[name] = f"{name}: {err}"
-            continue
-        figures[name] = fig
-        if warns:
-            warnings[name] = warns
-    return figures, errors, warnings
-
-
-def plot_log(
-    log: str | os.PathLike[str],
-    out_dir: str | os.PathLike[str] | None = None,
-    *,
-    formats: Sequence[str] = ("png",),
-    figures: Sequence[str] | None = None,
-    compare: Sequence[str | os.PathLike[str]] = (),
-    dpi: int = 120,
-) -> PlotResult:
-    """Write the figures of ``log`` (overlaid with the runs of ``compare``) to ``out_dir``.
-
-    Files are named ``<log stem>_<figure>.<format>`` (``<log stem>_compare_<figure>...`` when
-    comparing); ``out_dir`` defaults to ``plots/`` beside the log and is created if needed.
-    A log that cannot be opened (not MCAP, missing) raises :class:`LogError`: no figure can
-    be drawn, so it is one error, not one per figure.
-    """
-    names = _check_names(figures)
-    bad = [f for f in formats if f not in FORMATS]
-    if bad or not formats:
-        raise VkcError(f"unknown format {', '.join(bad)}; choose from {', '.join(FORMATS)}")
-    result = PlotResult()
-    paths = [Path(log), *(Path(p) for p in compare)]
-    readers = [LogReader(p) for p in paths]
-    runs = make_runs(readers)
-    out = Path(out_dir) if out_dir is not None else paths[0].parent / "plots"
-    stem = paths[0].stem + ("_compare" if compare else "")
-    built, result.errors, result.warnings = build_figures(runs, names)
-    if built:
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise VkcError(f"cannot create {out}: {err.strerror or err}") from err
-    for name, fig in built.items():
-        files = []
-        for fmt in formats:
-            path = out / f"{stem}_{name}.{fmt}"
-            try:
-                fig.savefig(path, format=fmt, dpi=dpi)
-            except OSError as err:
-                result.errors[name] = f"{name}: cannot write {path}: {err.strerror or err}"
-                break
-            files.append(path)
-        if name not in result.errors:
-            result.written[name] = files
-    return result
+def __getattr__(name: str) -> Any:
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'vkctask.plot' has no attribute {name!r}")
+    return getattr(importlib.import_module(module), name)

@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 
 from vkctask.errors import LogError
 from vkctask.metrics import coefficient_of_variation
+from vkctask.plot.catalog import FIGURE_DESCRIPTIONS
 from vkctask.plot.data import (
     ConstraintSeries,
     Run,
@@ -375,24 +376,17 @@ def solver(runs: Sequence[Run]) -> tuple[Figure, list[str]]:
 
 
 #: Every figure, in the order ``vkc plot`` writes them.
+_BUILDERS: dict[str, tuple[tuple[str, ...], Builder]] = {
+    "fig3": (("/metrics",), fig3),
+    "fig4": (("/metrics",), fig4),
+    "fig5": (("/vkc", "/constraints"), fig5),
+    "constraints": (("/constraints",), constraints),
+    "closed_loop": (("/metrics",), closed_loop),
+    "solver": (("/solver",), solver),
+}
+assert set(_BUILDERS) == set(FIGURE_DESCRIPTIONS), "every catalogued figure needs a builder"
+
 FIGURES: dict[str, FigureSpec] = {
-    spec.name: spec
-    for spec in (
-        FigureSpec("fig3", "‖J_i q̇_i‖ of both arms (paper Fig. 3)", ("/metrics",), fig3),
-        FigureSpec("fig4", "γ_m (9) and γ_dm (12) over time (paper Fig. 4)", ("/metrics",), fig4),
-        FigureSpec(
-            "fig5",
-            "χ̇, slack costs, height (11), obstacle distance (10) (paper Fig. 5)",
-            ("/vkc", "/constraints"),
-            fig5,
-        ),
-        FigureSpec(
-            "constraints",
-            "one panel per constraint: value, bound, margin, slack",
-            ("/constraints",),
-            constraints,
-        ),
-        FigureSpec("closed_loop", "closed-loop error (2)-(3)", ("/metrics",), closed_loop),
-        FigureSpec("solver", "QP solve time per stage", ("/solver",), solver),
-    )
+    name: FigureSpec(name, FIGURE_DESCRIPTIONS[name], *_BUILDERS[name])
+    for name in FIGURE_DESCRIPTIONS
 }
