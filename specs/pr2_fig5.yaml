@@ -97,3 +97,13 @@ simulation:
 output:
   log: runs/pr2_fig5.mcap
   decimation: 1
+
+expect:                           # the paper's Fig. 5 claims, checked at the end of vkc run
+  - {metric: fallbacks, max: 0}
+  - {metric: constraint.obstacle.final_violation, max: 1.0e-3}     # (10) satisfied
+  - {metric: constraint.height.final_violation, max: 1.0e-3}       # (11) satisfied
+  - {metric: constraint.height.final_slack_cost, max: 1.0e-3}      # slack costs -> 0
+  - {metric: constraint.obstacle.final_slack_cost, max: 1.0e-3}
+  - {metric: constraint.coordination.final_slack_cost, max: 1.0e-2}
+  - {metric: closed_loop.translation_error.max, max: 1.0e-3}       # the grasp holds
+  - {metric: chi_dot_norm.max, max: 0.5}                          # χ̇ stays small
