@@ -232,3 +232,20 @@ def test_manipulability_costs_are_minus_weighted_gradients(name: str, seed: int)
             else:
                 fd = chi_fd(c, state, int(col) - c.model.nq, gamma)
             np.testing.assert_allclose(cost[col], -term.weight * fd, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["pr2_fig5", "pr2_fig4_master_slave", "pr2_naive", "twoarm_vkc"])
+@given(seed=seeds)
+@settings(max_examples=5, deadline=None)
+def test_rows_stay_within_their_declared_columns(name: str, seed: int) -> None:
+    """A stage moves only the declared support's decided columns to the right side, so no row
+    may have a nonzero outside it."""
+    c = controller(name)
+    ctx = ctx_at(c, random_state(c, np.random.default_rng(seed)))
+    for stage in c.stages:
+        for k in stage.constraints:
+            k.update(ctx)
+            if k.support is None:
+                continue
+            outside = np.setdiff1d(np.arange(c.robot.nu), k.support)
+            assert np.all(k.A[:, outside] == 0.0), k.name

@@ -76,6 +76,11 @@ class Stage:
         self._hi = np.full(nu, BIG)
         self._c = np.zeros(nu)
         self._diagnostic: CompiledQP | None = None
+        # Per constraint: the earlier-decided columns its rows can touch (often none).
+        self._known = [
+            self.known if c.support is None else np.intersect1d(self.known, c.support)
+            for c in constraints
+        ]
 
     def use(self, qp: CompiledQP) -> None:
         """Solve with ``qp`` (any object with the views and solves of :class:`CompiledQP`
@@ -89,12 +94,11 @@ class Stage:
 
     def load(self, ctx: TickContext, u: FloatArray) -> None:
         """Evaluate every term at ``ctx`` and write the QP's parameters (no modelling)."""
-        cols, known = self.columns, self.known
-        uk = u[known]
-        for c, a, b in zip(self.constraints, self._a, self._b, strict=True):
+        cols = self.columns
+        for c, a, b, known in zip(self.constraints, self._a, self._b, self._known, strict=True):
             c.update(ctx)
             a[:] = c.A[:, cols]
-            rhs = c.b - c.A[:, known] @ uk if known.size else c.b
+            rhs = c.b - c.A[:, known] @ u[known] if known.size else c.b
             if c.sense == "le" and c.slack_weight is None:
                 rhs = np.maximum(rhs, 0.0)  # u = 0 stays feasible for hard inequalities
             b[:] = rhs

@@ -54,6 +54,10 @@ class Admittance(Constraint):
         self._root = robot.model.root
         if through == "vkc" and robot.chain is None:
             raise ValueError("admittance through the VKC needs a VKC")
+        self.support = np.concatenate(
+            [robot.base_index, robot.vkc_index if through == "vkc" else np.zeros(0, np.int64)]
+            + [a.index for a in arms]
+        )
 
     def update(self, ctx: TickContext) -> None:
         r = self.robot
@@ -62,7 +66,7 @@ class Admittance(Constraint):
         if self.through == "vkc":
             assert ctx.j_tv is not None
             self.A[:, r.base_index] = ctx.jacobian(r.torso, "spatial", r.base_joints, self._root)
-            self.A[:, r.vkc_index] = adjoint(ctx.torso_pose()) @ ctx.j_tv
+            self.A[:, r.vkc_index] = ctx.vkc_in_base()
             self.b[:] = v_des
             return
         for k, arm in enumerate(self._arms):

@@ -25,7 +25,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vkctask.model import JacobianHandle
-from vkctask.model.lie import skew
+from vkctask.model.chain import manipulability_and_gradient, serial_jacobian_derivative
+from vkctask.model.lie import adjoint, skew
 
 if TYPE_CHECKING:
     from vkctask.model import Kinematics, RobotModel, VirtualChain, VkcState
@@ -140,13 +141,36 @@ class TickContext:
         return out
 
     def arm_manipulability(self, k: int) -> tuple[float, FloatArray]:
-        """``(γ_m, ∇γ_m)`` of arm k (Eq. (9)); both arms are computed in one batched call."""
+        """``(γ_m, ∇γ_m)`` of arm k (Eq. (9)); both arms are computed in one batched call.
+
+        For arms without mimic joints (``handle.direct``) the torso is an ancestor of the tip,
+        so ``∂J/∂q`` is Lemma 1's serial form on the memoised ``J^t_te`` itself.
+        """
         key = ("arm_manip",)
         both = self._memo.get(key)
         if both is None:
-            both = self.kin.manipulabilities([a.handle for a in self.robot.arms])
+            arms = self.robot.arms
+            if (
+                arms[0].handle.direct
+                and arms[1].handle.direct
+                and len(arms[0].joints) == len(arms[1].joints)
+            ):
+                jac = np.stack([self.arm_jacobian(0), self.arm_jacobian(1)])
+                djac = np.stack([serial_jacobian_derivative(j) for j in jac])
+                gamma, grad = manipulability_and_gradient(jac, djac)
+                both = [(float(gamma[0]), grad[0]), (float(gamma[1]), grad[1])]
+            else:
+                both = self.kin.manipulabilities([a.handle for a in arms])
             self._memo[key] = both
         return both[k]
+
+    def vkc_in_base(self) -> FloatArray:
+        """``Ad_{g_bt} J^t_tv``: the VKC's columns of ``C`` (Eq. (7)), 6 × nv (memoised)."""
+        out = self._memo.get(("vkc_in_base",))
+        if out is None:
+            assert self.j_tv is not None
+            out = self._memo[("vkc_in_base",)] = adjoint(self.torso_pose()) @ self.j_tv
+        return out
 
     def vkc_world_pose(self) -> FloatArray:
         """``g_bv``: the virtual end-effector in the base (world) frame."""
@@ -203,6 +227,9 @@ class Constraint(ABC):
         self.slack_weight = slack_weight
         self.A = np.zeros((rows, nu))
         self.b = np.zeros(rows)
+        #: Columns of ``u`` the rows can touch (``None``: any). Fixed at build time, so a stage
+        #: knows which earlier-decided columns can contribute to the right side.
+        self.support: IntArray | None = None
 
     @abstractmethod
     def update(self, ctx: TickContext) -> None:

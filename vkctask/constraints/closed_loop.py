@@ -50,6 +50,7 @@ class ClosedLoop(Constraint):
         super().__init__(name, 6, robot.nu, gain=gain, slack_weight=slack_weight)
         self.robot = robot
         self.last_error = (np.zeros(3), np.zeros(3))
+        self.support = np.concatenate([a.index for a in robot.arms])
 
     def update(self, ctx: TickContext) -> None:
         r = self.robot

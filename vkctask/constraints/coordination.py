@@ -32,6 +32,7 @@ class Coordination(Constraint):
             raise ValueError("coordination needs a VKC")
         self.robot = robot
         self._error = np.zeros(12)
+        self.support = np.concatenate([*(a.index for a in robot.arms), robot.vkc_index])
 
     def pose_errors(self, ctx: TickContext) -> FloatArray:
         """The two spatial error twists (12,) between the tool frames and their VKC targets."""

@@ -60,6 +60,7 @@ class Height(Constraint):
             else tuple(robot.model.joint_names)
         )
         self.index = robot.model.indices(list(self.joints))
+        self.support = self.index
         self.gamma = 0.0
         # An arm's tool frame in the torso frame (the paper's case): reuse the arm's memoised
         # point Jacobian instead of asking the model again.

@@ -103,6 +103,7 @@ class BaseTwistLimits(Constraint):
     ) -> None:
         super().__init__(name, 4, robot.nu)
         self.index = robot.model.indices(list(base_joints))
+        self.support = self.index[:2]
         self.linear = float(linear)
         self.b[:] = self.linear
 

@@ -6,7 +6,6 @@ import numpy as np
 
 from vkctask.constraints.base import DualArm, FloatArray, IntArray, Objective, TickContext
 from vkctask.model.chain import manipulability_and_gradient, serial_jacobian_derivative
-from vkctask.model.lie import adjoint
 
 
 class VelocityNorm(Objective):
@@ -67,7 +66,7 @@ class Manipulability(Objective):
         elif self.chain == "extended":
             assert ctx.j_tv is not None
             jb = ctx.jacobian(r.torso, "spatial", r.base_joints, r.model.root)
-            jac = np.hstack([jb, adjoint(ctx.torso_pose()) @ ctx.j_tv])
+            jac = np.hstack([jb, ctx.vkc_in_base()])
             gamma, grad = manipulability_and_gradient(
                 jac, serial_jacobian_derivative(jac, self._groups)
             )

@@ -56,6 +56,7 @@ class ObstacleAvoidance(Constraint):
         self.distance = float(distance)
         self.joints = tuple(robot.model.path_joints(robot.model.root, frame))
         self.index = robot.model.indices(list(self.joints))
+        self.support = self.index
         self.distances = np.zeros(len(obstacles))
 
     def update(self, ctx: TickContext) -> None:
