@@ -135,12 +135,6 @@ class CompiledQP:
         if n == 0:
             raise CompileError(f"stage {template.name!r} has no decision variables")
         self.n = n
-        self.block_slices: dict[str, slice] = {}
-        start = 0
-        for bname, size in template.blocks:
-            self.block_slices[bname] = slice(start, start + size)
-            start += size
-
         # --- the cvxpy problem, with a name on everything ------------------------------------
         variables = [cp.Variable(size, name=bname) for bname, size in template.blocks]
         u = variables[0] if len(variables) == 1 else cp.hstack(variables)

@@ -68,8 +68,8 @@ CONSTRAINT: JsonSchema = _object(
     "vkctask.Constraint",
     "One constraint row group (Sec. IV-D). 'value' and 'bound' are in the task's natural units "
     "(obstacle distance in m, height in m, joint position in rad or m); 'margin' is in the same "
-    "units; 'slack' is ν and 'slack_cost' is ‖w ν‖²; 'violation' ≥ 0 is how far 'value' is on "
-    "the wrong side of 'bound'.",
+    "units; 'slack' is ν and 'slack_cost' is w‖ν‖² (the objective term); 'violation' ≥ 0 is "
+    "how far 'value' is on the wrong side of 'bound'.",
     {
         "name": {"type": "string"},
         "stage": {"type": "string"},

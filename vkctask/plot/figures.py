@@ -178,7 +178,7 @@ def _plot_against_bound(
 
 
 def fig5(runs: Sequence[Run]) -> tuple[Figure, list[str]]:
-    """χ̇, slack costs ‖w_i ν_i‖², height vs bound (11), obstacle distance vs bound (10): Fig. 5."""
+    """χ̇, slack costs w_i‖ν_i‖², height vs bound (11), obstacle distance vs bound (10): Fig. 5."""
     warnings: list[str] = []
     fig = Figure(figsize=(9, 11), layout="constrained")
     ax_chi, ax_slack, ax_height, ax_obst = fig.subplots(4, 1, sharex=True)
@@ -219,7 +219,7 @@ def fig5(runs: Sequence[Run]) -> tuple[Figure, list[str]]:
                 _plot_against_bound(ax, runs, i, run, items, what)
     chi_label = "‖χ̇‖ [m/s, rad/s]" if len(runs) > 1 else "χ̇ [m/s, rad/s]"
     _finish(ax_chi, chi_label, "Virtual chain velocity χ̇ (from QP1, Eq. (7))")
-    _finish(ax_slack, "‖w ν‖² [cost]", "Slack costs ‖w_i ν_i‖² (Tables I and II)")
+    _finish(ax_slack, "w‖ν‖² [cost]", "Slack costs w_i‖ν_i‖² (Tables I and II)")
     _finish(ax_height, "height [m]", "End-effector height and its bound, Eq. (11)")
     _finish(ax_obst, "clearance [m]", "Base–obstacle distance and its bound, Eq. (10)")
     ax_obst.set_xlabel(TIME_LABEL)
