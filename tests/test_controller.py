@@ -255,3 +255,18 @@ def test_velocity_limits_cap_a_huge_wrench() -> None:
     assert max(twist.value) <= 1.0 + 1e-9 and max(twist.value) > 0.5
     vl = [b for s in c.stages for b in s.bounds if isinstance(b, VelocityLimits)]
     assert vl
+
+
+@pytest.mark.parametrize(("solver", "tol"), [("clarabel", 1e-5), ("osqp", 1e-2)])
+def test_other_solvers_agree_with_daqp(solver: str, tol: float) -> None:
+    """solver.name osqp/clarabel take the reference path; same QP, same answer (to the
+    solver's accuracy: Clarabel is interior-point, OSQP first-order)."""
+    daqp = controller("twoarm_vkc")
+    other = controller("twoarm_vkc", f"controller.solver.name={solver}")
+    state = daqp.initial_state()
+    w = np.array([1.0, -0.5, 0.5, 0.0, 0.0, 0.2])
+    a, b = daqp.step(state, w, 0.0), other.step(state, w, 0.0)
+    assert not a.fallback and not b.fallback
+    assert b.stages[0].status.startswith("optimal")
+    np.testing.assert_allclose(b.qdot, a.qdot, atol=tol)
+    np.testing.assert_allclose(b.chi_dot, a.chi_dot, atol=tol)
