@@ -147,8 +147,10 @@ def test_scaling_all_weights_of_a_stage_changes_nothing(seed: int, wrench: np.nd
 def test_non_finite_inputs_give_the_safe_command() -> None:
     c = controller("pr2_fig5")
     state = c.initial_state()
+    assert c.step(state, np.zeros(6), 0.0).ok and c.last_reports()
     cmd = c.step(state, np.array([np.nan, 0, 0, 0, 0, 0]), 0.0)
     assert cmd.fallback and "wrench" in (cmd.reason or "")
+    assert c.last_reports() == []  # nothing left over from the previous tick
     assert np.all(cmd.qdot == 0) and np.all(cmd.chi_dot == 0)
     bad = State(state.q.copy(), state.chi)
     bad.q[0] = np.inf

@@ -142,6 +142,7 @@ class Controller:
         constraints that needed slack, largest first.
         """
         t0 = time.perf_counter()
+        self.last_context, self._last = None, None  # nothing stale after an early fallback
         u = self._u
         u[:] = 0.0
         wrench = np.asarray(wrench, dtype=float)
@@ -151,7 +152,6 @@ class Controller:
             return self._safe(state, [], "non-finite joint positions", t0)
         ctx = self.context(state, wrench, t)
         self.last_context = ctx
-        self._last = None
         results: list[StageResult] = []
         for stage in self.stages:
             res = stage.run(ctx, u)
