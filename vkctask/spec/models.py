@@ -510,19 +510,35 @@ class ObstacleConstraint(_InequalityBase):
     distance: float = Field(gt=0, description="Minimum distance d (m).")
 
 
+def _no_slack(weight: float | None) -> float | None:
+    if weight is not None:
+        raise PydanticCustomError(
+            "hard_bounds",
+            "not allowed: this kind is enforced as hard bounds (q̇ = 0 always satisfies "
+            "them); remove `slack_weight`",
+            {},
+        )
+    return weight
+
+
 class JointLimitsConstraint(_InequalityBase):
-    """Joint position limits of the stage's variables (γ = q), URDF limits."""
+    """Joint position limits of the stage's variables (γ = q), URDF limits. Hard bounds,
+    clamped so that q̇ = 0 is always feasible: ``slack_weight`` is not allowed."""
 
     type: Literal["joint_limits"] = Field(description="Constraint kind.")
+
+    _hard = field_validator("slack_weight")(_no_slack)
 
 
 class VelocityLimitsConstraint(_ConstraintBase):
     """Joint velocity bounds (URDF or robot.velocity_limits, planar base and VKC limits).
 
-    Plain bounds: ``gain`` and ``slack_weight`` are not used.
+    Plain hard bounds: ``gain`` is not used and ``slack_weight`` is not allowed.
     """
 
     type: Literal["velocity_limits"] = Field(description="Constraint kind.")
+
+    _hard = field_validator("slack_weight")(_no_slack)
     scale: float = Field(
         default=1.0, gt=0, le=1, description="Fraction of each limit used, in (0, 1]."
     )

@@ -176,3 +176,7 @@
   at: '6:5'
   message: '`right_finger_joint` mimics `right_wrist_roll_joint`; set `right_wrist_roll_joint` instead'
   path: robot.initial.right_finger_joint
+45_soft_joint_limits.yaml:
+  at: '20:60'
+  message: 'not allowed: this kind is enforced as hard bounds'
+  path: controller.stages[0].constraints[1].slack_weight
