@@ -101,44 +101,58 @@ class TickContext:
     j_tv: FloatArray | None = None  # J^t_tv, 6 × nv
     _memo: dict[tuple[object, ...], Any] = field(default_factory=dict)
 
+    def relative_pose(self, frame: str, ref: str | None = None) -> FloatArray:
+        """``g_{ref,frame}`` (``ref`` default: the root), memoised."""
+        key = ("pose", frame, ref)
+        out = self._memo.get(key)
+        if out is None:
+            out = self._memo[key] = (
+                self.kin.pose(frame) if ref is None else self.kin.relative_pose(frame, ref)
+            )
+        return out
+
     def jacobian(
         self, frame: str, kind: str, joints: tuple[str, ...], ref: str | None = None
     ) -> FloatArray:
+        """Jacobian of ``g_{ref,frame}`` over ``joints``, memoised per tick.
+
+        A point Jacobian is derived from the memoised spatial one and pose,
+        ``∂t/∂q = J_v − S(t) J_ω``, so a frame asked for both kinds costs one model query.
+        """
         key = (frame, kind, joints, ref)
         out = self._memo.get(key)
         if out is None:
-            out = self.kin.jacobian(frame, kind=kind, joints=list(joints), ref=ref)
+            if kind == "point":
+                jac = self.jacobian(frame, "spatial", joints, ref)
+                t = self.relative_pose(frame, ref)[:3, 3]
+                out = jac[:3] - skew(t) @ jac[3:]
+            else:
+                out = self.kin.jacobian(frame, kind=kind, joints=list(joints), ref=ref)
             self._memo[key] = out
         return out
 
     def torso_pose(self) -> FloatArray:
-        return self.kin.pose(self.robot.torso)
+        return self.relative_pose(self.robot.torso)
 
     def arm_pose(self, k: int) -> FloatArray:
-        """``g_{t,e_k}``: arm k's tool frame in the torso frame (memoised)."""
-        key = ("arm_pose", k)
-        out = self._memo.get(key)
-        if out is None:
-            arm = self.robot.arms[k]
-            out = self._memo[key] = self.kin.relative_pose(arm.tip, self.robot.torso)
-        return out
+        """``g_{t,e_k}``: arm k's tool frame in the torso frame."""
+        arm = self.robot.arms[k]
+        return self.relative_pose(arm.tip, self.robot.torso)
 
     def arm_jacobian(self, k: int) -> FloatArray:
-        """``J_k = J^t_te_k``, spatial, 6 × n_k (memoised)."""
-        key = ("arm_jacobian", k)
+        """``J_k = J^t_te_k``, spatial, 6 × n_k: the same memo entry as :meth:`jacobian`, filled
+        through the arm's handle resolved at build time."""
+        arm = self.robot.arms[k]
+        key = (arm.tip, "spatial", arm.joints, self.robot.torso)
         out = self._memo.get(key)
         if out is None:
-            out = self._memo[key] = self.kin.jacobian(self.robot.arms[k].handle)
+            out = self._memo[key] = self.kin.jacobian(arm.handle)
         return out
 
     def arm_point_jacobian(self, k: int) -> FloatArray:
-        """``∂t_{t,e_k}/∂q_k = J_v − S(t) J_ω``, 3 × n_k, from the spatial Jacobian."""
-        key = ("arm_point", k)
-        out = self._memo.get(key)
-        if out is None:
-            jac = self.arm_jacobian(k)
-            out = self._memo[key] = jac[:3] - skew(self.arm_pose(k)[:3, 3]) @ jac[3:]
-        return out
+        """``∂t_{t,e_k}/∂q_k``, 3 × n_k."""
+        arm = self.robot.arms[k]
+        return self.jacobian(arm.tip, "point", arm.joints, self.robot.torso)
 
     def arm_manipulability(self, k: int) -> tuple[float, FloatArray]:
         """``(γ_m, ∇γ_m)`` of arm k (Eq. (9)); both arms are computed in one batched call.
@@ -178,7 +192,7 @@ class TickContext:
             return self.torso_pose() @ self.g_tv
         # No VKC: F_v rides on the first arm's tool frame, at its starting offset.
         arm = self.robot.arms[0]
-        return self.kin.pose(arm.tip) @ np.linalg.inv(self.robot.offsets[0])
+        return self.relative_pose(arm.tip) @ np.linalg.inv(self.robot.offsets[0])
 
 
 @dataclass

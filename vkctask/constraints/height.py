@@ -54,28 +54,19 @@ class Height(Constraint):
         self.sign = 1.0 if sense == "<=" else -1.0
         self.report_sense = "le" if sense == "<=" else "ge"
         self.target = target
-        self.joints = (
-            tuple(robot.model.path_joints(reference, frame))
-            if _is_ancestor(robot, reference, frame)
-            else tuple(robot.model.joint_names)
+        model = robot.model
+        self.joints = tuple(
+            model.path_joints(reference, frame)
+            if model.is_ancestor(reference, frame)
+            else model.joint_names
         )
         self.index = robot.model.indices(list(self.joints))
         self.support = self.index
         self.gamma = 0.0
-        # An arm's tool frame in the torso frame (the paper's case): reuse the arm's memoised
-        # point Jacobian instead of asking the model again.
-        self._arm: int | None = None
-        for k, arm in enumerate(robot.arms):
-            if frame == arm.tip and reference == robot.torso and self.joints == arm.joints:
-                self._arm = k
 
     def update(self, ctx: TickContext) -> None:
-        if self._arm is not None:
-            g = ctx.arm_pose(self._arm)
-            jt = ctx.arm_point_jacobian(self._arm)
-        else:
-            g = ctx.kin.relative_pose(self.frame, self.reference)
-            jt = ctx.jacobian(self.frame, "point", self.joints, self.reference)
+        g = ctx.relative_pose(self.frame, self.reference)
+        jt = ctx.jacobian(self.frame, "point", self.joints, self.reference)
         self.gamma = float(g[self.axis, 3])
         s = self.sign
         self.A[:] = 0.0
@@ -86,11 +77,3 @@ class Height(Constraint):
     def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Height (m) against the target (m)."""
         return np.array([self.gamma]), np.array([self.target.value(ctx.t)])
-
-
-def _is_ancestor(robot: DualArm, ancestor: str, frame: str) -> bool:
-    try:
-        robot.model.path_joints(ancestor, frame)
-    except Exception:
-        return False
-    return True

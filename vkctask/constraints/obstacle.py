@@ -60,7 +60,7 @@ class ObstacleAvoidance(Constraint):
         self.distances = np.zeros(len(obstacles))
 
     def update(self, ctx: TickContext) -> None:
-        t = ctx.kin.pose(self.frame)[:3, 3]
+        t = ctx.relative_pose(self.frame)[:3, 3]
         jt = ctx.jacobian(self.frame, "point", self.joints, None)
         self.A[:] = 0.0
         for k, ob in enumerate(self.obstacles):
