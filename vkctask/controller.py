@@ -97,6 +97,8 @@ class Controller:
         self.dt = 1.0 / rate_hz
         self._initial = initial
         self._u = np.zeros(robot.nu)
+        self._joint_names = list(self.model.joint_names)
+        self._vkc_names = [] if self.chain is None else list(self.chain.names)
         self.last_context: TickContext | None = None
         self._last: tuple[FloatArray, list[StageResult]] | None = None
 
@@ -110,11 +112,13 @@ class Controller:
 
     @property
     def joint_names(self) -> list[str]:
-        return list(self.model.joint_names)
+        """Names of ``Command.qdot``'s entries (fixed for the controller's life)."""
+        return self._joint_names
 
     @property
     def vkc_names(self) -> list[str]:
-        return [] if self.chain is None else list(self.chain.names)
+        """Names of ``Command.chi_dot``'s entries."""
+        return self._vkc_names
 
     def initial_state(self) -> State:
         """The spec's initial configuration and the VKC at the midpoint frame F_v."""

@@ -160,6 +160,7 @@ class _Recorder:
         self.tf = _TfTree(controller, spec)
         self.joint_names = controller.joint_names
         self.vkc_names = controller.vkc_names
+        self.command_names = self.joint_names + self.vkc_names
         self.cons: dict[str, ConstraintSummary] = {}
         self.series: dict[str, list[float]] = {}
 
@@ -188,7 +189,7 @@ class _Recorder:
             "/command",
             t,
             {
-                "name": self.joint_names + self.vkc_names,
+                "name": self.command_names,
                 "velocity": np.concatenate([cmd.qdot, cmd.chi_dot]),
                 "fallback": cmd.fallback,
                 "reason": cmd.reason,
