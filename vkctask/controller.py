@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from vkctask.compiler.build import build
 from vkctask.compiler.stage import Stage, StageResult
 from vkctask.constraints.base import ConstraintReport, DualArm, FloatArray, TickContext
 from vkctask.model import RobotModel, VirtualChain, VkcState
@@ -106,9 +107,8 @@ class Controller:
     @classmethod
     def from_spec(cls, spec: Spec) -> Controller:
         """Build everything a spec describes (robot model, VKC, constraints, compiled QPs)."""
-        from vkctask.compiler.build import build_controller
-
-        return build_controller(spec)
+        b = build(spec)
+        return cls(b.robot, b.stages, State(b.q0, b.chi0), method=b.method, rate_hz=b.rate_hz)
 
     @property
     def joint_names(self) -> list[str]:

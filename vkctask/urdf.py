@@ -41,9 +41,12 @@ class UrdfJoint:
         return self.type in MOVABLE_TYPES
 
 
-@dataclass
+@dataclass(frozen=True)
 class UrdfTree:
-    """A URDF's kinematic tree: links, joints by name, and the parent joint of each child link."""
+    """A URDF's kinematic tree: links, joints by name, and the parent joint of each child link.
+
+    Frozen: parsed once per spec (:meth:`vkctask.spec.Spec.urdf_tree`) and passed on.
+    """
 
     name: str
     root: str

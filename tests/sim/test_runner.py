@@ -234,3 +234,21 @@ def test_cli_bad_wrench_file_is_a_clear_error(tmp_path: Path) -> None:
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 1
     assert b"w.csv:2: NaN or infinite" in err and b"Traceback" not in err
+
+
+def test_the_urdf_is_parsed_once_per_spec(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """load → checks → model → run → /tf tree: one parse of the URDF file, passed on."""
+    import yourdfpy
+
+    calls: list[object] = []
+    original = yourdfpy.URDF.load
+
+    def counting(*args: object, **kwargs: object) -> object:
+        calls.append(args)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(yourdfpy.URDF, "load", counting)
+    spec = load_spec(SPECS / "pr2_fig5.yaml")
+    assert len(calls) == 1
+    run_spec(spec, log_path=tmp_path / "once.mcap", duration=0.02)
+    assert len(calls) == 1

@@ -10,12 +10,11 @@ import yaml
 from vkctask.cli import app
 from vkctask.cli.options import SetOption, SpecArgument, load_spec_from_cli
 from vkctask.spec import Spec, chains
-from vkctask.urdf import load_urdf
 
 
 def summary(spec: Spec) -> str:
     """One line describing a valid spec: method, stages and the DOF split."""
-    ch = chains(spec, load_urdf(spec.urdf_path))
+    ch = chains(spec, spec.urdf_tree())
     arms = " + ".join(f"{name} {len(joints)}" for name, joints in ch.arms)
     n = len(spec.controller.stages)
     parts = [

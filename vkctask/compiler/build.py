@@ -1,12 +1,15 @@
-"""Spec → controller: the robot model, the VKC, one object per constraint, the compiled stages.
+"""Spec → the parts of a controller: the robot model, the VKC, one object per constraint, the
+compiled stages.
 
 This is the only place that reads spec objects on the way to a controller: the constraint
-classes take plain parameters, so they can be built and tested without a spec.
+classes take plain parameters, so they can be built and tested without a spec. It returns a
+:class:`Built` (plain parts); :meth:`vkctask.controller.Controller.from_spec` assembles the
+controller from it, so this module never imports the controller (data flows one way).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,6 +30,7 @@ from vkctask.constraints.height import Height
 from vkctask.constraints.limits import BaseTwistLimits, JointLimits, VelocityLimits
 from vkctask.constraints.objectives import Manipulability, VelocityNorm
 from vkctask.constraints.obstacle import Obstacle, ObstacleAvoidance
+from vkctask.conventions import PLANAR_BASE_JOINTS
 from vkctask.errors import CompileError, ModelError
 from vkctask.model import RobotModel, VirtualChain, VirtualJoint, VkcState, midpoint_frame
 from vkctask.model import prismatic as v_prismatic
@@ -48,22 +52,22 @@ from vkctask.spec.models import (
     VelocityLimitsConstraint,
     VelocityNormObjective,
 )
-from vkctask.urdf import load_urdf
+from vkctask.urdf import UrdfTree
 
-if TYPE_CHECKING:
-    from vkctask.controller import Controller
-
-PLANAR = ("base_x", "base_y", "base_theta")
+PLANAR = PLANAR_BASE_JOINTS
 
 
-def build_model(spec: Spec) -> RobotModel:
-    """The robot model a spec describes: its URDF, the planar base, locked joints, limits."""
+def build_model(spec: Spec, tree: UrdfTree | None = None) -> RobotModel:
+    """The robot model a spec describes: its URDF, the planar base, locked joints, limits.
+
+    ``tree`` is the spec's parsed URDF (default: :meth:`Spec.urdf_tree`, parsed once per spec).
+    """
     limits: dict[str, float] = {}
     if spec.robot.planar_base is not None:
         limits["base_theta"] = spec.robot.planar_base.angular_velocity
     limits.update(spec.robot.velocity_limits)
-    return RobotModel.from_urdf(
-        spec.urdf_path,
+    return RobotModel.from_tree(
+        spec.urdf_tree() if tree is None else tree,
         planar_base=spec.robot.planar_base is not None,
         locked=dict(spec.robot.locked),
         velocity_limits=limits,
@@ -242,15 +246,26 @@ def stage_blocks(spec: Spec, robot: DualArm) -> list[tuple[list[tuple[str, IntAr
     return [([*base, *arms], np.zeros(0, dtype=np.int64))]
 
 
-def build_controller(spec: Spec) -> Controller:
-    """Everything for one run of a spec, built once (see :class:`vkctask.controller.Controller`)."""
-    from vkctask.controller import Controller, State
+@dataclass(frozen=True)
+class Built:
+    """The parts of a controller built from a spec (see :meth:`Controller.from_spec`)."""
 
+    robot: DualArm
+    stages: list[Stage]
+    q0: FloatArray
+    chi0: VkcState | None
+    method: str
+    rate_hz: float
+
+
+def build(spec: Spec) -> Built:
+    """Everything for one run of a spec, built once (see :class:`vkctask.controller.Controller`)."""
+    tree = spec.urdf_tree()
     try:
-        robot, q0, chi0 = build_robot(spec)
+        robot, q0, chi0 = build_robot(spec, build_model(spec, tree))
     except ModelError as err:
         raise CompileError(str(err)) from err
-    urdf_root = load_urdf(spec.urdf_path).root  # the base link, below a planar base
+    urdf_root = tree.root  # the base link, below a planar base
     layout = stage_blocks(spec, robot)
     if len(layout) != len(spec.controller.stages):
         raise CompileError(
@@ -284,10 +299,4 @@ def build_controller(spec: Spec) -> Controller:
                 options=dict(solver.options),
             )
         )
-    return Controller(
-        robot,
-        stages,
-        State(q0, chi0),
-        method=spec.controller.method,
-        rate_hz=spec.controller.rate_hz,
-    )
+    return Built(robot, stages, q0, chi0, spec.controller.method, spec.controller.rate_hz)

@@ -37,9 +37,9 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from vkctask.errors import CompileError
+from vkctask.types import FloatArray
 
 Sense = Literal["eq", "le"]
-FloatArray = NDArray[np.float64]
 
 #: DAQP exit flags (https://darnstrom.github.io/daqp/parameters) → status names.
 DAQP_STATUS = {

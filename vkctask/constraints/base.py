@@ -22,17 +22,15 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
 from vkctask.model import JacobianHandle
 from vkctask.model.chain import manipulability_and_gradient, serial_jacobian_derivative
 from vkctask.model.lie import adjoint, skew
+from vkctask.types import FloatArray, IntArray
 
 if TYPE_CHECKING:
     from vkctask.model import Kinematics, RobotModel, VirtualChain, VkcState
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 Sense = Literal["eq", "le"]
 
 

@@ -3,7 +3,8 @@ derivatives (Appendix II, Lemma 1), manipulability and its gradient (Eq. (9)), t
 kinematic chain, configuration integration. Conventions: Murray–Li–Sastry, twist ``[v; ω]``."""
 
 from vkctask.model.chain import manipulability_and_gradient, serial_jacobian_derivative
-from vkctask.model.robot import JacobianHandle, Kinematics, RobotModel, wrap_angle
+from vkctask.model.kinematics import JacobianHandle, Kinematics
+from vkctask.model.robot import RobotModel, wrap_angle
 from vkctask.model.vkc import (
     VirtualChain,
     VirtualJoint,

@@ -18,11 +18,10 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from vkctask.model.lie import bracket_table
-
-F64 = NDArray[np.float64]
+from vkctask.types import FloatArray as F64
 
 #: A Jacobian is treated as rank deficient (γ = 0, gradient 0) when
 #: ``det(μ) ≤ RANK_TOL · (tr(μ)/k)^k`` (k = size of μ): the product of μ's eigenvalues relative to

@@ -15,9 +15,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-F64 = NDArray[np.float64]
+from vkctask.types import FloatArray as F64
+
 Quaternion = tuple[float, float, float, float]
 
 _SMALL = 1e-8

@@ -1,4 +1,4 @@
-"""The robot model: URDF joint tree → forward kinematics and Jacobians by product of exponentials.
+"""The robot model: the body table → forward kinematics by product of exponentials.
 
 Conventions (Murray–Li–Sastry, see ``docs/math.md``): a pose ``g_ab`` maps frame-b coordinates
 to frame a; a twist is ``[v; ω]`` (translation first); the spatial velocity of ``g_ab`` is
@@ -8,289 +8,36 @@ along world y) and ``base_theta`` (revolute about z, wrapped like a continuous j
 URDF's root link, through the intermediate links ``base_x_link`` and ``base_y_link``.
 
 Build-time work (everything that does not depend on ``q``) is done once in
-:meth:`RobotModel.from_tree`: fixed and locked joints are folded into constant transforms, each
-movable joint keeps its axis, its constant "origin" transform from its parent moving body, and
-the Rodrigues terms of its axis. :meth:`RobotModel.forward` then computes, in one pass per tick,
-all moving-body poses (the exponentials of all joints batched) and all joint screws in the root
-frame; every Jacobian, derivative and manipulability is a few small matrix products on top.
+:meth:`RobotModel.from_tree`: :func:`vkctask.model.tree.body_table` folds fixed and locked
+joints into constant transforms (each movable joint keeps its axis and its constant "origin"
+transform from its parent moving body); the constructor then precomputes the Rodrigues terms
+of each axis. :meth:`RobotModel.forward` computes, in one pass per tick, all moving-body
+poses (the exponentials of all joints batched) and all joint screws in the root frame; every
+Jacobian, derivative and manipulability is a few small matrix products on top.
 """
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from vkctask.conventions import PLANAR_BASE_JOINTS
 from vkctask.errors import ModelError
-from vkctask.model.chain import manipulability_and_gradient
-from vkctask.model.lie import _SKEW_MAP, bracket_table, skew
-from vkctask.urdf import UrdfJoint, UrdfTree, load_urdf
-
-F64 = NDArray[np.float64]
-I64 = NDArray[np.int64]
-
-PLANAR_BASE_JOINTS = ("base_x", "base_y", "base_theta")
-PLANAR_BASE_LINKS = ("world", "base_x_link", "base_y_link")
-
-JacobianKind = str  # "spatial" | "body" | "point"
-_KINDS = ("spatial", "body", "point")
-
-
-def _unknown(kind: str, name: str, candidates: Iterable[str]) -> ModelError:
-    cands = list(candidates)
-    close = difflib.get_close_matches(str(name), cands, n=3, cutoff=0.5)
-    hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-    return ModelError(f"unknown {kind} {name!r}{hint}")
-
-
-def _local_motion(joint_type: str, axis: F64, value: float) -> F64:
-    """``exp(ξ̂_local value)`` of a joint about/along its axis in its own frame."""
-    out = np.eye(4)
-    if joint_type == "prismatic":
-        out[:3, 3] = axis * value
-    else:
-        k = skew(axis)
-        out[:3, :3] = np.eye(3) + np.sin(value) * k + (1.0 - np.cos(value)) * (k @ k)
-    return out
+from vkctask.model.kinematics import JacobianHandle, JacobianKind, Kinematics
+from vkctask.model.lie import _SKEW_MAP, skew
+from vkctask.model.tree import body_table, unknown
+from vkctask.types import FloatArray as F64
+from vkctask.types import IntArray as I64
+from vkctask.urdf import UrdfTree, load_urdf
 
 
 def wrap_angle(x: ArrayLike) -> F64:
     """Wrap angles to ``(−π, π]``."""
     a = np.asarray(x, dtype=float)
     return np.asarray(np.pi - np.mod(np.pi - a, 2.0 * np.pi))
-
-
-@dataclass(frozen=True)
-class JacobianHandle:
-    """A Jacobian request resolved to indices once (no name lookups per tick).
-
-    ``inst`` are the moving bodies (joint instances, mimic joints included) on the path between
-    ``ref`` and ``frame``; column ``c`` of the Jacobian is ``Σ_k mix_c[k, c] η_k`` where ``η_k``
-    is body k's screw expressed in ``ref`` (sign −1 for bodies on the ``ref`` side of the path,
-    mimic multiplier included). ``coef[l, k]`` is ``A(l, k) − A(l, ref)`` (A = "is an ancestor
-    of"), the tree form of Appendix II, Lemma 1: ``∂η_k/∂(body l) = coef[l, k] [η_l, η_k]``.
-    """
-
-    frame: str
-    ref: str
-    joints: tuple[str, ...]
-    frame_id: int
-    ref_id: int
-    inst: I64
-    mix_c: F64
-    mix_d: F64
-    coef: F64
-    direct: bool
-    coef3: F64  # coef shaped (p, 1, p), to scale a bracket table
-
-    @property
-    def n(self) -> int:
-        return len(self.joints)
-
-
-class Kinematics:
-    """Everything computed once per tick by :meth:`RobotModel.forward` for one ``q``.
-
-    ``body_poses[b]`` is the pose in the root frame of moving body b (the child frame of its
-    joint); ``screws[:, b]`` its joint's spatial screw ``ξ'_b = Ad_{g_{root,b}} ξ_b`` in the
-    root frame (MLS spatial Jacobian column, Appendix II, Eq. (15)).
-    """
-
-    def __init__(self, model: RobotModel, q: F64, body_poses: F64, screws: F64):
-        self.model = model
-        self.q = q
-        self.body_poses = body_poses
-        self.screws = screws
-        self._pose_cache: dict[int, F64] = {}
-        self._adinv_cache: dict[int, F64] = {}
-
-    # -- poses ---------------------------------------------------------------------------
-    def _pose_id(self, fid: int) -> F64:
-        g = self._pose_cache.get(fid)
-        if g is None:
-            m = self.model
-            b = int(m._link_body[fid])
-            if b < 0:
-                g = m._link_offset[fid]
-            elif m._link_identity[fid]:
-                g = self.body_poses[b]
-            else:
-                g = self.body_poses[b] @ m._link_offset[fid]
-            self._pose_cache[fid] = g
-        return g
-
-    def pose(self, frame: str | int) -> F64:
-        """``g_{root,frame}`` (4×4). ``frame`` is a link name or :meth:`RobotModel.frame_id`."""
-        fid = frame if isinstance(frame, int) else self.model.frame_id(frame)
-        return self._pose_id(fid).copy()
-
-    def relative_pose(self, frame: str | int, ref: str | int) -> F64:
-        """``g_{ref,frame} = g_{root,ref}⁻¹ g_{root,frame}``."""
-        m = self.model
-        fid = frame if isinstance(frame, int) else m.frame_id(frame)
-        rid = ref if isinstance(ref, int) else m.frame_id(ref)
-        return _inv_times(self._pose_id(rid), self._pose_id(fid))
-
-    def link_poses(self) -> F64:
-        """Pose in the root frame of every link, stacked ``(len(model.links), 4, 4)`` in
-        ``model.links`` order (for logging)."""
-        m = self.model
-        ext = np.concatenate([np.eye(4)[None], self.body_poses], axis=0)
-        return np.asarray(ext[m._link_body + 1] @ m._link_offset)
-
-    def all_poses(self) -> dict[str, F64]:
-        """Pose in the root frame of every link, by name (for logging)."""
-        allp = self.link_poses()
-        return {name: allp[i] for i, name in enumerate(self.model.links)}
-
-    # -- Jacobians -----------------------------------------------------------------------
-    def _adinv(self, rid: int) -> F64 | None:
-        if rid == self.model._root_id:
-            return None
-        a = self._adinv_cache.get(rid)
-        if a is None:
-            g = self._pose_id(rid)
-            rt = g[:3, :3].T
-            a = np.zeros((6, 6))
-            a[:3, :3] = rt
-            a[3:, 3:] = rt
-            a[:3, 3:] = -rt @ skew(g[:3, 3])
-            self._adinv_cache[rid] = a
-        return a
-
-    def _inst_screws(self, h: JacobianHandle) -> F64:
-        """Screws of the handle's bodies expressed in ``ref`` (6, p)."""
-        eta = self.screws[:, h.inst]
-        a = self._adinv(h.ref_id)
-        return eta if a is None else a @ eta
-
-    def jacobian(
-        self,
-        frame: str | JacobianHandle,
-        kind: JacobianKind = "spatial",
-        joints: Sequence[str] | None = None,
-        ref: str | None = None,
-    ) -> F64:
-        """Jacobian of ``g_{ref,frame}`` over ``joints`` (default: all of ``q``; ``ref``: root).
-
-        ``kind``:
-
-        * ``"spatial"`` (6×n): MLS spatial Jacobian, ``V^ref_{ref,frame} = J q̇`` with
-          ``V = ((d/dt g_{ref,frame}) g_{ref,frame}⁻¹)^∨`` — valid also when ``ref`` is not an
-          ancestor of ``frame`` (``J = Ad_{g_ref}⁻¹ (J_frame − J_ref)``, Eq. (1));
-        * ``"body"`` (6×n): ``V^frame_{ref,frame} = (g⁻¹ ġ)^∨ = Ad_g⁻¹ J_spatial``;
-        * ``"point"`` (3×n): ``d t_{ref,frame}/dq`` in ``ref`` (velocity of the frame's origin),
-          ``J_v − S(t) J_ω``.
-
-        Columns of joints not on the path between ``ref`` and ``frame`` are zero. A mimic
-        joint adds ``multiplier ×`` its screw to its master's column.
-        """
-        h = (
-            frame
-            if isinstance(frame, JacobianHandle)
-            else self.model.jacobian_handle(frame, joints, ref)
-        )
-        if kind == "spatial" and h.direct:
-            return self._inst_screws(h)
-        if kind not in _KINDS:
-            raise ModelError(f"unknown Jacobian kind {kind!r}; expected one of {_KINDS}")
-        if h.inst.size == 0:
-            jac = np.zeros((6, h.n))
-        else:
-            eta = self._inst_screws(h)
-            jac = eta if h.direct else eta @ h.mix_c
-        if kind == "spatial":
-            return jac
-        g = _inv_times(self._pose_id(h.ref_id), self._pose_id(h.frame_id))
-        if kind == "point":
-            return np.asarray(jac[:3] - skew(g[:3, 3]) @ jac[3:])
-        rt = g[:3, :3].T
-        out = np.empty_like(jac)
-        out[3:] = rt @ jac[3:]
-        out[:3] = rt @ (jac[:3] - skew(g[:3, 3]) @ jac[3:])
-        return out
-
-    def jacobian_derivative(
-        self,
-        frame: str | JacobianHandle,
-        joints: Sequence[str] | None = None,
-        ref: str | None = None,
-    ) -> F64:
-        """``∂J/∂q`` of the spatial Jacobian of ``g_{ref,frame}`` over ``joints``: (n, 6, n),
-        ``[j] = ∂J/∂q_j``, by Lie brackets (Appendix II, Lemma 1), not finite differences.
-
-        Tree form of the lemma: with ``η_k`` the screws in ``ref``,
-        ``∂η_k/∂q_l = ([l before k] − [l above ref]) [η_l, η_k]``; for a serial chain with
-        ``ref`` an ancestor this is ``[ξ'_l, ξ'_k]`` for ``l < k`` and 0 otherwise.
-        """
-        h = (
-            frame
-            if isinstance(frame, JacobianHandle)
-            else self.model.jacobian_handle(frame, joints, ref)
-        )
-        n = h.n
-        if h.inst.size == 0:
-            return np.zeros((n, 6, n))
-        eta = self._inst_screws(h)
-        br = bracket_table(eta)  # [l, :, k] = [η_l, η_k]
-        br *= h.coef3
-        if h.direct:
-            return np.asarray(br)
-        return np.asarray(np.einsum("ld,lak,kc->dac", h.mix_d, br, h.mix_c))
-
-    def manipulability(
-        self,
-        frame: str | JacobianHandle,
-        joints: Sequence[str] | None = None,
-        ref: str | None = None,
-    ) -> tuple[float, F64]:
-        """``(γ, ∂γ/∂q)`` of the spatial Jacobian of ``g_{ref,frame}`` over ``joints`` (Eq. (9);
-        see :func:`vkctask.model.chain.manipulability_and_gradient`). γ does not depend on the
-        frame the Jacobian is expressed in (``det Ad = 1``)."""
-        h = (
-            frame
-            if isinstance(frame, JacobianHandle)
-            else self.model.jacobian_handle(frame, joints, ref)
-        )
-        return manipulability_and_gradient(self.jacobian(h), self.jacobian_derivative(h))
-
-    def manipulabilities(self, handles: Sequence[JacobianHandle]) -> list[tuple[float, F64]]:
-        """:meth:`manipulability` for several chains at once (e.g. both arms in one tick);
-        chains with the same number of joints share one batched LAPACK call."""
-        out: list[tuple[float, F64]] = [(0.0, np.zeros(0))] * len(handles)
-        groups: dict[int, list[int]] = {}
-        for i, h in enumerate(handles):
-            groups.setdefault(h.n, []).append(i)
-        for n, idx in groups.items():
-            if len(idx) == 1:
-                h = handles[idx[0]]
-                out[idx[0]] = manipulability_and_gradient(
-                    self.jacobian(h), self.jacobian_derivative(h)
-                )
-                continue
-            jac = np.empty((len(idx), 6, n))
-            djac = np.empty((len(idx), n, 6, n))
-            for r, i in enumerate(idx):
-                jac[r] = self.jacobian(handles[i])
-                djac[r] = self.jacobian_derivative(handles[i])
-            gam, grad = manipulability_and_gradient(jac, djac)
-            for r, i in enumerate(idx):
-                out[i] = (float(gam[r]), grad[r])
-        return out
-
-
-def _inv_times(a: F64, b: F64) -> F64:
-    """``a⁻¹ b`` for poses."""
-    rt = a[:3, :3].T
-    out = np.empty((4, 4))
-    out[:3, :3] = rt @ b[:3, :3]
-    out[:3, 3] = rt @ (b[:3, 3] - a[:3, 3])
-    out[3] = (0.0, 0.0, 0.0, 1.0)
-    return out
 
 
 class RobotModel:
@@ -346,118 +93,20 @@ class RobotModel:
         """Build the model (prefer :meth:`from_urdf` / :meth:`from_tree`)."""
         self.name = tree.name
         self.planar_base = planar_base
-        locked = dict(locked or {})
-        for jn in locked:
-            j = tree.joints.get(jn)
-            if j is None:
-                raise _unknown("locked joint", jn, tree.joints)
-            if not j.movable:
-                raise ModelError(f"cannot lock joint {jn!r}: it is {j.type}, not movable")
-            if j.mimic_joint is not None:
-                raise ModelError(f"cannot lock mimic joint {jn!r}; lock its master instead")
-        self.locked = {k: float(v) for k, v in locked.items()}
-        if planar_base:
-            clash = [n for n in PLANAR_BASE_JOINTS if n in tree.joints]
-            clash += [n for n in PLANAR_BASE_LINKS if n in tree.links]
-            if clash:
-                raise ModelError(
-                    f"URDF {tree.source or tree.name!r} already has {clash}; planar_base adds them"
-                )
-
-        # Resolve mimic chains to (ultimate master, multiplier, offset).
-        def resolve(j: UrdfJoint) -> tuple[str, float, float]:
-            mult, off, seen = 1.0, 0.0, {j.name}
-            cur = j
-            while cur.mimic_joint is not None:
-                # q_j = mult q_cur + off and q_cur = m q_master + o
-                off += mult * cur.mimic_offset
-                mult *= cur.mimic_multiplier
-                master = tree.joints[cur.mimic_joint]
-                if master.name in seen:
-                    raise ModelError(f"mimic cycle through joint {j.name!r}")
-                seen.add(master.name)
-                if not master.movable:
-                    raise ModelError(f"joint {j.name!r} mimics non-movable joint {master.name!r}")
-                cur = master
-            return cur.name, mult, off
-
-        children: dict[str, list[UrdfJoint]] = {}
-        for j in tree.joints.values():
-            children.setdefault(j.parent, []).append(j)
-
-        # Moving bodies (joint instances). Body = (name, urdf type, parent body, origin, axis).
-        b_name: list[str] = []
-        b_prism: list[bool] = []
-        b_parent: list[int] = []
-        b_origin: list[F64] = []
-        b_axis: list[F64] = []
-        b_master: list[str] = []
-        b_mult: list[float] = []
-        b_off: list[float] = []
-        link_body: dict[str, int] = {}
-        link_offset: dict[str, F64] = {}
-        link_parent: dict[str, str | None] = {}
-        link_order: list[str] = []
-
-        def add_body(name: str, prism: bool, parent: int, origin: F64, axis: F64) -> int:
-            b_name.append(name)
-            b_prism.append(prism)
-            b_parent.append(parent)
-            b_origin.append(origin)
-            b_axis.append(axis)
-            b_master.append(name)
-            b_mult.append(1.0)
-            b_off.append(0.0)
-            return len(b_name) - 1
-
-        root_body = -1
-        if planar_base:
-            ex, ey, ez = np.eye(3)
-            link_order += list(PLANAR_BASE_LINKS)
-            link_body["world"], link_offset["world"], link_parent["world"] = -1, np.eye(4), None
-            bx = add_body("base_x", True, -1, np.eye(4), ex)
-            link_body["base_x_link"], link_offset["base_x_link"] = bx, np.eye(4)
-            link_parent["base_x_link"] = "world"
-            by = add_body("base_y", True, bx, np.eye(4), ey)
-            link_body["base_y_link"], link_offset["base_y_link"] = by, np.eye(4)
-            link_parent["base_y_link"] = "base_x_link"
-            root_body = add_body("base_theta", False, by, np.eye(4), ez)
-            link_parent[tree.root] = "base_y_link"
-        else:
-            link_parent[tree.root] = None
-
-        # Depth-first (preorder) over the URDF tree, children in declaration order; a joint's
-        # body is created when its child link is visited, so q follows each branch in turn.
-        link_order.append(tree.root)
-        link_body[tree.root], link_offset[tree.root] = root_body, np.eye(4)
-        stack: list[UrdfJoint] = list(reversed(children.get(tree.root, [])))
-        while stack:
-            j = stack.pop()
-            body, offset = link_body[j.parent], link_offset[j.parent]
-            link_parent[j.child] = j.parent
-            master, mult, off = resolve(j) if j.movable else (j.name, 1.0, 0.0)
-            if not j.movable or master in self.locked:
-                value = mult * self.locked[master] + off if j.movable else 0.0
-                fixed = offset @ j.origin
-                if j.movable and value != 0.0:
-                    fixed = fixed @ _local_motion(j.type, j.axis, value)
-                child_body, child_offset = body, fixed
-            else:
-                child_body = add_body(
-                    j.name, j.type == "prismatic", body, offset @ j.origin, j.axis
-                )
-                b_master[child_body], b_mult[child_body], b_off[child_body] = master, mult, off
-                child_offset = np.eye(4)
-            link_order.append(j.child)
-            link_body[j.child], link_offset[j.child] = child_body, child_offset
-            stack.extend(reversed(children.get(j.child, [])))
+        bt = body_table(tree, planar_base, locked)
+        self.locked = bt.locked
+        b_name, b_master, b_parent = bt.b_name, bt.b_master, bt.b_parent
+        b_mult, b_off, b_prism = bt.b_mult, bt.b_off, bt.b_prism
+        b_origin, b_axis = bt.b_origin, bt.b_axis
+        link_order, link_body, link_offset = bt.link_order, bt.link_body, bt.link_offset
+        link_parent = bt.link_parent
 
         # q coordinates: non-mimic bodies in body order.
         self.joint_names = [n for n, m in zip(b_name, b_master, strict=True) if n == m]
         self._index = {n: i for i, n in enumerate(self.joint_names)}
         self.links = link_order
         self._frame_index = {n: i for i, n in enumerate(link_order)}
-        self.root = "world" if planar_base else tree.root
+        self.root = bt.root
         self._root_id = self._frame_index[self.root]
         self._link_parent = link_parent
         self._body_names = b_name
@@ -478,7 +127,7 @@ class RobotModel:
             vel[i] = j.velocity
         for n, v in (velocity_limits or {}).items():
             if n not in self._index:
-                raise _unknown("joint (velocity limit)", n, self.joint_names)
+                raise unknown("joint (velocity limit)", n, self.joint_names)
             if not v > 0:
                 raise ModelError(f"velocity limit of {n!r} must be positive, got {v}")
             vel[self._index[n]] = float(v)
@@ -553,14 +202,14 @@ class RobotModel:
             return ModelError(f"joint {name!r} is a mimic joint and not part of q")
         if name in self.locked:
             return ModelError(f"joint {name!r} is locked and not part of q")
-        return _unknown("joint", name, self.joint_names)
+        return unknown("joint", name, self.joint_names)
 
     def frame_id(self, name: str) -> int:
         """Index of link ``name`` (resolve once, then pass the int to :class:`Kinematics`)."""
         try:
             return self._frame_index[name]
         except KeyError:
-            raise _unknown("frame", name, self.links) from None
+            raise unknown("frame", name, self.links) from None
 
     def q_from(self, q: ArrayLike | Mapping[str, float], default: ArrayLike | None = None) -> F64:
         """A ``q`` vector from an array (length ``nq``) or a dict by joint name (missing → the
@@ -580,6 +229,11 @@ class RobotModel:
         while (p := self._link_parent.get(out[-1])) is not None:
             out.append(p)
         return out
+
+    def parent_link(self, link: str) -> str | None:
+        """The parent link of ``link`` in the model's tree (``None`` for the root)."""
+        self.frame_id(link)
+        return self._link_parent.get(link)
 
     def is_ancestor(self, ancestor: str, descendant: str) -> bool:
         self.frame_id(ancestor)

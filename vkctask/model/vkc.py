@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from vkctask.errors import ModelError
 from vkctask.model.chain import serial_jacobian_derivative
@@ -40,8 +40,7 @@ from vkctask.model.lie import (
     quat_to_matrix,
     skew,
 )
-
-F64 = NDArray[np.float64]
+from vkctask.types import FloatArray as F64
 
 _KINDS = ("prismatic", "revolute", "spherical")
 

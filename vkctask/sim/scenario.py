@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 
 from vkctask.errors import ScenarioError
 from vkctask.spec.models import (
@@ -28,8 +27,7 @@ from vkctask.spec.models import (
     WrenchSpec,
     ZeroWrench,
 )
-
-FloatArray = NDArray[np.float64]
+from vkctask.types import FloatArray
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 They run only on a structurally valid :class:`~vkctask.spec.models.Spec` and report every
 problem as a located :class:`~vkctask.errors.SpecIssue`. The URDF is read with
-:func:`vkctask.urdf.load_urdf` (the spec sits below the robot model).
+:meth:`Spec.urdf_tree` (parsed once per spec and passed on; the spec sits below the model).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from vkctask.spec.models import (
     VelocityNormObjective,
 )
 from vkctask.spec.source import Path, SourceMap, format_path
-from vkctask.urdf import UrdfTree, load_urdf
+from vkctask.urdf import UrdfTree
 
 _STAGE_VARS = {
     "vkc": ("(q̇s, χ̇)", "(q̇1, q̇2)"),
@@ -240,9 +240,8 @@ class _Checker:
     def urdf(self) -> None:
         spec = self.spec
         robot = spec.robot
-        path = spec.urdf_path
         try:
-            tree = load_urdf(path)
+            tree = spec.urdf_tree()
         except ModelError as err:
             self.err(("robot", "urdf"), str(err))
             return

@@ -1,0 +1,122 @@
+"""The run's metrics: per-tick values (``/metrics``), per-constraint outcome, flat summary."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vkctask.constraints.base import ConstraintReport
+from vkctask.controller import Command, Controller
+from vkctask.metrics import (
+    closed_loop_error,
+    coefficient_of_variation,
+    dual_arm_manipulability,
+)
+
+
+@dataclass
+class ConstraintSummary:
+    """How one constraint fared over the logged ticks."""
+
+    name: str
+    kind: str
+    stage: str
+    max_violation: float
+    final_violation: float
+    max_slack_cost: float
+    final_slack_cost: float
+
+    @property
+    def satisfied(self) -> bool:
+        """Satisfied at the end of the run (to 1e-3 in the constraint's units)."""
+        return self.final_violation <= 1e-3
+
+
+def tick_metrics(controller: Controller, cmd: Command) -> tuple[dict[str, Any], dict[str, float]]:
+    """The ``/metrics`` message of the last solved tick and its scalar series values.
+
+    γ_m of each arm (Eq. 9, shared with the objectives), the dual-arm manipulability (12), the
+    closed-loop error against the start relative pose, the arms' twist norms and difference.
+    """
+    ctx = controller.last_context
+    assert ctx is not None
+    r = controller.robot
+    jac, twist, gamma = [], {}, {}
+    for k, arm in enumerate(r.arms):
+        j = ctx.arm_jacobian(k)  # (6, n_k)
+        jac.append(j)
+        v = j @ cmd.qdot[arm.index]
+        twist[arm.name] = (float(np.linalg.norm(v)), v)
+        gamma[arm.name] = ctx.arm_manipulability(k)[0]
+    a1, a2 = r.arms
+    dual = dual_arm_manipulability(jac[0], jac[1])
+    et, er = closed_loop_error(ctx.arm_pose(0), ctx.arm_pose(1), r.closed_loop_ref)
+    diff = float(np.linalg.norm(twist[a1.name][1] - twist[a2.name][1]))
+    payload = {
+        "manipulability": gamma,
+        "dual_arm_manipulability": dual,
+        "closed_loop_translation_error": et,
+        "closed_loop_rotation_error": er,
+        "twist_norm": {k: v[0] for k, v in twist.items()},
+        "twist_difference_norm": diff,
+    }
+    series = {f"manipulability.{name}": g for name, g in gamma.items()}
+    series.update(
+        {
+            "dual_arm_manipulability": dual,
+            "closed_loop.translation_error": et,
+            "closed_loop.rotation_error": er,
+            "twist_difference_norm": diff,
+            "chi_dot_norm": float(np.linalg.norm(cmd.chi_dot)),
+        }
+    )
+    return payload, series
+
+
+class RunStats:
+    """Accumulates the constraint reports and metric series of the logged ticks."""
+
+    def __init__(self) -> None:
+        self.cons: dict[str, ConstraintSummary] = {}
+        self.series: dict[str, list[float]] = {}
+
+    def add_reports(self, reports: list[ConstraintReport]) -> None:
+        """Fold one tick's constraint reports into each constraint's summary."""
+        for r in reports:
+            s = self.cons.get(r.name)
+            if s is None:
+                s = self.cons[r.name] = ConstraintSummary(
+                    r.name, r.kind, r.stage, 0.0, 0.0, 0.0, 0.0
+                )
+            s.max_violation = max(s.max_violation, r.violation)
+            s.final_violation = r.violation
+            s.max_slack_cost = max(s.max_slack_cost, r.slack_cost)
+            s.final_slack_cost = r.slack_cost
+
+    def add_series(self, values: dict[str, float]) -> None:
+        """Append one tick's scalar metrics."""
+        for key, value in values.items():
+            self.series.setdefault(key, []).append(value)
+
+    def metrics(self) -> dict[str, float]:
+        """Flat metrics (``docs/run.md``): per constraint, then max/min/mean/final per series."""
+        out: dict[str, float] = {}
+        for s in self.cons.values():
+            p = f"constraint.{s.name}"
+            out[f"{p}.max_violation"] = s.max_violation
+            out[f"{p}.final_violation"] = s.final_violation
+            out[f"{p}.max_slack_cost"] = s.max_slack_cost
+            out[f"{p}.final_slack_cost"] = s.final_slack_cost
+        for key, values in self.series.items():
+            a = np.asarray(values)
+            out[f"{key}.max"] = float(a.max())
+            out[f"{key}.min"] = float(a.min())
+            out[f"{key}.mean"] = float(a.mean())
+            out[f"{key}.final"] = float(a[-1])
+        if "dual_arm_manipulability" in self.series:
+            out["dual_arm_manipulability.cv"] = coefficient_of_variation(
+                self.series["dual_arm_manipulability"]
+            )
+        return out

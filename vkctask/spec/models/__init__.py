@@ -1,0 +1,139 @@
+"""The spec language: pydantic v2 models of a ``version: 1`` YAML spec, one module per section.
+
+Every model forbids unknown keys, every field has a description with its unit, and every
+default lives in these modules (nowhere else). Kinds are discriminated unions on ``type``.
+Structural rules local to one mapping are validated here; rules spanning sections and the URDF
+cross-checks are in :mod:`vkctask.spec.checks` and run only once the structure is valid.
+
+Sections: :mod:`.robot`, :mod:`.vkc`, :mod:`.controller` (with :mod:`.objectives`,
+:mod:`.constraints` and :mod:`.targets`), :mod:`.simulation`, :mod:`.expect`, :mod:`.root`.
+"""
+
+from vkctask.conventions import PLANAR_BASE_JOINTS, WORLD_LINK
+from vkctask.spec.models.base import (
+    Axis3,
+    NonNeg6,
+    Pos6,
+    Vec2,
+    Vec3,
+    Vec6,
+)
+from vkctask.spec.models.constraints import (
+    AdmittanceConstraint,
+    ClosedLoopConstraint,
+    ConstraintSpec,
+    CoordinationConstraint,
+    HeightConstraint,
+    JointLimitsConstraint,
+    ObstacleConstraint,
+    VelocityLimitsConstraint,
+)
+from vkctask.spec.models.controller import (
+    ControllerSpec,
+    SolverSpec,
+    StageSpec,
+)
+from vkctask.spec.models.expect import (
+    ExpectSpec,
+)
+from vkctask.spec.models.objectives import (
+    ManipulabilityObjective,
+    ObjectiveSpec,
+    VelocityNormObjective,
+)
+from vkctask.spec.models.robot import (
+    ArmSpec,
+    PlanarBaseSpec,
+    RobotSpec,
+)
+from vkctask.spec.models.root import (
+    OutputSpec,
+    Spec,
+)
+from vkctask.spec.models.simulation import (
+    WRENCH_AXES,
+    ConstantWrench,
+    CsvWrench,
+    CylinderObstacle,
+    NoiseWrench,
+    ObstacleSpec,
+    PointObstacle,
+    RampWrench,
+    SimulationSpec,
+    SineWrench,
+    StepWrench,
+    SumWrench,
+    WrenchSpec,
+    ZeroWrench,
+)
+from vkctask.spec.models.targets import (
+    ConstantTarget,
+    PiecewiseLinearTarget,
+    RampTarget,
+    SineTarget,
+    TargetSpec,
+)
+from vkctask.spec.models.vkc import (
+    PoseSpec,
+    PrismaticJointSpec,
+    RevoluteJointSpec,
+    SphericalJointSpec,
+    VirtualJointSpec,
+    VkcSpec,
+)
+
+__all__ = [
+    "PLANAR_BASE_JOINTS",
+    "WORLD_LINK",
+    "WRENCH_AXES",
+    "AdmittanceConstraint",
+    "ArmSpec",
+    "Axis3",
+    "ClosedLoopConstraint",
+    "ConstantTarget",
+    "ConstantWrench",
+    "ConstraintSpec",
+    "ControllerSpec",
+    "CoordinationConstraint",
+    "CsvWrench",
+    "CylinderObstacle",
+    "ExpectSpec",
+    "HeightConstraint",
+    "JointLimitsConstraint",
+    "ManipulabilityObjective",
+    "NoiseWrench",
+    "NonNeg6",
+    "ObjectiveSpec",
+    "ObstacleConstraint",
+    "ObstacleSpec",
+    "OutputSpec",
+    "PiecewiseLinearTarget",
+    "PlanarBaseSpec",
+    "PointObstacle",
+    "Pos6",
+    "PoseSpec",
+    "PrismaticJointSpec",
+    "RampTarget",
+    "RampWrench",
+    "RevoluteJointSpec",
+    "RobotSpec",
+    "SimulationSpec",
+    "SineTarget",
+    "SineWrench",
+    "SolverSpec",
+    "Spec",
+    "SphericalJointSpec",
+    "StageSpec",
+    "StepWrench",
+    "SumWrench",
+    "TargetSpec",
+    "Vec2",
+    "Vec3",
+    "Vec6",
+    "VelocityLimitsConstraint",
+    "VelocityNormObjective",
+    "VirtualJointSpec",
+    "VkcSpec",
+    "WrenchSpec",
+    "ZeroWrench",
+]

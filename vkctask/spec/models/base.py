@@ -1,0 +1,67 @@
+"""Shared pieces of the spec models: the strict base model and fixed-length vectors."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    WithJsonSchema,
+)
+from pydantic_core import PydanticCustomError
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(
+        extra="forbid", strict=True, allow_inf_nan=False, validate_default=False
+    )
+
+
+def _vector_check(
+    n: int, *, nonzero: bool = False, positive: bool = False, nonneg: bool = False
+) -> AfterValidator:
+    """Validator: exactly ``n`` entries, with an optional sign rule."""
+
+    def check(v: list[float]) -> list[float]:
+        if len(v) != n:
+            raise PydanticCustomError(
+                "vector_length",
+                "must have exactly {n} entries (got {got})",
+                {"n": n, "got": len(v)},
+            )
+        if nonzero and all(x == 0 for x in v):
+            raise PydanticCustomError("vector_zero", "must not be the zero vector", {})
+        if positive and any(x <= 0 for x in v):
+            bad = [x for x in v if x <= 0]
+            raise PydanticCustomError(
+                "vector_positive", "every entry must be > 0 (got {bad})", {"bad": bad}
+            )
+        if nonneg and any(x < 0 for x in v):
+            bad = [x for x in v if x < 0]
+            raise PydanticCustomError(
+                "vector_nonneg", "every entry must be >= 0 (got {bad})", {"bad": bad}
+            )
+        return v
+
+    return AfterValidator(check)
+
+
+def _vector_schema(n: int, *, positive: bool = False, nonneg: bool = False) -> WithJsonSchema:
+    """JSON Schema of a vector of ``n`` numbers."""
+    item: dict[str, Any] = {"type": "number"}
+    if positive:
+        item["exclusiveMinimum"] = 0
+    elif nonneg:
+        item["minimum"] = 0
+    return WithJsonSchema({"type": "array", "items": item, "minItems": n, "maxItems": n})
+
+
+Vec2 = Annotated[list[float], _vector_check(2), _vector_schema(2)]
+Vec3 = Annotated[list[float], _vector_check(3), _vector_schema(3)]
+Axis3 = Annotated[list[float], _vector_check(3, nonzero=True), _vector_schema(3)]
+Vec6 = Annotated[list[float], _vector_check(6), _vector_schema(6)]
+Pos6 = Annotated[list[float], _vector_check(6, positive=True), _vector_schema(6, positive=True)]
+NonNeg6 = Annotated[list[float], _vector_check(6, nonneg=True), _vector_schema(6, nonneg=True)]
+_ZEROS6 = [0.0] * 6

@@ -1,0 +1,59 @@
+"""``controller:``: method, rate, solver and the stages (objectives and constraints)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import (
+    Field,
+)
+
+from vkctask.spec.models.base import _Model
+from vkctask.spec.models.constraints import ConstraintSpec
+from vkctask.spec.models.objectives import ObjectiveSpec
+
+
+class StageSpec(_Model):
+    """One QP: its objective terms and constraints."""
+
+    name: str = Field(min_length=1, description="Stage name, unique.")
+    objectives: list[ObjectiveSpec] = Field(default=[], description="Objective terms (summed).")
+    constraints: list[ConstraintSpec] = Field(
+        default=[], description="Constraints, typed on `type`."
+    )
+
+
+class SolverSpec(_Model):
+    """The QP solver."""
+
+    name: Literal["daqp", "osqp", "clarabel"] = Field(default="daqp", description="QP solver.")
+    options: dict[str, Any] = Field(default={}, description="Options passed to the solver as is.")
+    path: Literal["fast", "reference"] = Field(
+        default="fast",
+        description=(
+            "`fast`: affine parameter map + persistent solver; `reference`: cvxpy Problem.solve."
+        ),
+    )
+
+
+class ControllerSpec(_Model):
+    """The controller: method, rate, solver and its stages."""
+
+    method: Literal["vkc", "master_slave", "naive"] = Field(
+        description=(
+            "`vkc`: Algorithm 1 (two stages, Tables I–II); `master_slave`: Eq. (6) (Table III); "
+            "`naive`: Eq. (5). The last two have one stage."
+        )
+    )
+    rate_hz: float = Field(default=200.0, gt=0, description="Control rate (Hz).")
+    master: str | None = Field(
+        default=None,
+        description="Master arm name, method master_slave only (default: the first arm).",
+    )
+    solver: SolverSpec = Field(default_factory=SolverSpec, description="QP solver settings.")
+    stages: list[StageSpec] = Field(
+        description=(
+            "vkc: exactly 2 (stage 1 over (q̇s, χ̇), stage 2 over (q̇1, q̇2)); master_slave and "
+            "naive: exactly 1 over (q̇s, q̇1, q̇2)."
+        )
+    )

@@ -1,0 +1,129 @@
+"""The root of a spec (``version: 1``): its sections, derived defaults and resolved paths."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import (
+    Field,
+    PrivateAttr,
+    ValidationInfo,
+    model_validator,
+)
+
+from vkctask.spec.models.base import _Model
+from vkctask.spec.models.controller import ControllerSpec
+from vkctask.spec.models.expect import ExpectSpec
+from vkctask.spec.models.robot import RobotSpec
+from vkctask.spec.models.simulation import SimulationSpec
+from vkctask.spec.models.vkc import VkcSpec
+from vkctask.urdf import UrdfTree, load_urdf
+
+
+def default_log(name: str) -> str:
+    """The default log path of a spec named ``name`` (the one place it is written)."""
+    return f"runs/{name}.mcap"
+
+
+class OutputSpec(_Model):
+    """Where the run log goes."""
+
+    log: str | None = Field(
+        default=None,
+        description="MCAP log path, relative to the current directory (default runs/<name>.mcap).",
+    )
+    decimation: int = Field(default=1, ge=1, description="Log every n-th control tick.")
+
+
+class Spec(_Model):
+    """A complete vkctask spec (``version: 1``)."""
+
+    version: Literal[1] = Field(description="Spec language version; must be 1.")
+    name: str = Field(
+        default="spec", min_length=1, description="Run name (default: the spec file's stem)."
+    )
+    description: str = Field(default="", description="Free text.")
+    robot: RobotSpec = Field(description="The robot.")
+    vkc: VkcSpec | None = Field(
+        default=None, description="The virtual kinematic chain (required by method vkc)."
+    )
+    controller: ControllerSpec = Field(description="The controller.")
+    simulation: SimulationSpec = Field(
+        description="The simulated scenario: duration, wrench, obstacles."
+    )
+    output: OutputSpec = Field(default_factory=OutputSpec, description="Log output.")
+    expect: list[ExpectSpec] = Field(
+        default=[], description="Regression assertions on run metrics."
+    )
+
+    _source: Path | None = PrivateAttr(None)
+    _urdf: tuple[Path, UrdfTree] | None = PrivateAttr(None)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _default_name(cls, data: Any, info: ValidationInfo) -> Any:
+        ctx = info.context or {}
+        if isinstance(data, dict) and "name" not in data and ctx.get("source") is not None:
+            data = {**data, "name": Path(ctx["source"]).stem or "spec"}
+        return data
+
+    @model_validator(mode="after")
+    def _derive_defaults(self) -> Spec:
+        # Constraint names: the type, then type_2, type_3, ... by occurrence in the spec.
+        explicit = {c.name for s in self.controller.stages for c in s.constraints if c.name}
+        counts: dict[str, int] = {}
+        for stage in self.controller.stages:
+            for c in stage.constraints:
+                counts[c.type] = counts.get(c.type, 0) + 1
+                if c.name is None:
+                    n = counts[c.type]
+                    cand = c.type if n == 1 else f"{c.type}_{n}"
+                    while cand in explicit:
+                        n += 1
+                        cand = f"{c.type}_{n}"
+                    c.name = cand
+                    explicit.add(cand)
+        if self.controller.method == "master_slave" and self.controller.master is None:
+            self.controller.master = self.robot.arms[0].name
+        if self.vkc is not None and self.vkc.parent is None:
+            self.vkc.parent = self.robot.torso
+        if self.output.log is None:
+            self.output.log = default_log(self.name)
+        return self
+
+    @property
+    def source(self) -> Path | None:
+        """The spec file this was loaded from (``None`` for text without a file)."""
+        return self._source
+
+    def resolve(self, path_str: str) -> Path:
+        """Resolve a path written in the spec relative to the spec file's folder."""
+        p = Path(path_str)
+        if p.is_absolute():
+            return p
+        base = self._source.parent if self._source is not None else Path.cwd()
+        return Path(os.path.normpath(base / p))
+
+    @property
+    def urdf_path(self) -> Path:
+        """The URDF file, resolved relative to the spec file."""
+        return self.resolve(self.robot.urdf)
+
+    def urdf_tree(self) -> UrdfTree:
+        """The spec's URDF as a frozen joint tree, parsed once per spec and passed on (the spec
+        checks, the model, the log's ``/tf`` tree all use this one). Raises
+        :class:`~vkctask.errors.ModelError` when it cannot be read."""
+        path = self.urdf_path
+        if self._urdf is None or self._urdf[0] != path:
+            self._urdf = (path, load_urdf(path))
+        return self._urdf[1]
+
+    @property
+    def log_path(self) -> Path:
+        """The log file (relative paths are relative to the current directory)."""
+        return Path(self.output.log or default_log(self.name))
+
+
+Spec.model_rebuild()
