@@ -8,6 +8,10 @@ computing the same robot quantities in the same run as the reference (``computeJ
 Eq. (9) algebra in numpy; the VKC Jacobian is not a pinocchio model, so both sides use
 ``VirtualChain.jacobian``).
 
+The vkctask tick runs twice, on the pinocchio engine (the run-time default) and on the numpy
+reference engine (``RobotModel(engine="numpy")``); both compute Eq. (9) the controller's way,
+Lemma 1 folded into the gradient (:func:`vkctask.model.chain.serial_manipulability`).
+
 Run: ``python benchmarks/bench_kinematics.py [--reps N]``. Prints median and p90 in µs.
 """
 
@@ -25,8 +29,10 @@ from vkctask.model import (
     VirtualChain,
     manipulability_and_gradient,
     prismatic,
+    serial_jacobian_derivative,
     spherical,
 )
+from vkctask.model.chain import serial_manipulability
 
 ROOT = Path(__file__).resolve().parents[1]
 PR2 = ROOT / "robots" / "pr2" / "pr2.urdf"
@@ -60,8 +66,8 @@ def vkctask_tick(model: RobotModel, chain: VirtualChain):
         j1 = kin.jacobian(h_e[0])
         j2 = kin.jacobian(h_e[1])
         j_tv = chain.jacobian(state)
-        m1, m2 = kin.manipulabilities(h_e)  # both arms: one batched LAPACK call
-        return j_bt, j1, j2, j_tv, m1, m2
+        gamma, grad = serial_manipulability(np.stack([j1, j2]))  # both arms in one call
+        return j_bt, j1, j2, j_tv, (gamma[0], grad[0]), (gamma[1], grad[1])
 
     return tick
 
@@ -155,6 +161,10 @@ def main() -> None:
     )
 
     ours = vkctask_tick(model, chain)
+    reference = RobotModel.from_urdf(
+        PR2, planar_base=True, locked={"torso_lift_joint": TORSO_Q}, engine="numpy"
+    )
+    ours_numpy = vkctask_tick(reference, chain)
     # same answers (sanity check before timing)
     try:
         ref_tick, to_pin = pinocchio_tick(model, chain)
@@ -176,21 +186,32 @@ def main() -> None:
     pieces = {}
     kin = model.forward(qs[0])
     h1 = model.jacobian_handle(TOOLS[0], model.path_joints(TORSO, TOOLS[0]), TORSO)
-    pieces["forward(q) (all poses + screws)"] = timeit(lambda: model.forward(qs[0]), reps)
+    pieces["forward(q), pinocchio engine"] = timeit(lambda: model.forward(qs[0]), reps)
+    pieces["forward(q), numpy reference"] = timeit(lambda: reference.forward(qs[0]), reps)
     pieces["one arm J^t_te"] = timeit(lambda: kin.jacobian(h1), reps)
     pieces["one arm dJ (Lemma 1)"] = timeit(lambda: kin.jacobian_derivative(h1), reps)
     j1, dj1 = kin.jacobian(h1), kin.jacobian_derivative(h1)
-    pieces["one arm γ, ∇γ (Eq. 9)"] = timeit(lambda: manipulability_and_gradient(j1, dj1), reps)
+    pieces["one arm γ, ∇γ (Eq. 9 on dJ)"] = timeit(
+        lambda: manipulability_and_gradient(j1, dj1), reps
+    )
+    pieces["one arm γ, ∇γ (Lemma 1 folded)"] = timeit(lambda: serial_manipulability(j1), reps)
+    pieces["  (dJ by Lemma 1 + Eq. 9 on it)"] = timeit(
+        lambda: manipulability_and_gradient(j1, serial_jacobian_derivative(j1)), reps
+    )
     st0 = chain.zero_state()
     pieces["VKC J^t_tv"] = timeit(lambda: chain.jacobian(st0), reps)
     total = timeit(run_ours, reps)
+    it3 = iter(range(10**9))
+    total_np = timeit(lambda: ours_numpy(qs[next(it3) % n]), reps)
 
     print(f"PR2 + planar base, {model.nq} DOF (torso locked at {TORSO_Q}); {reps} reps")
     print(f"{'':36s} {'median µs':>10s} {'p90 µs':>8s}")
     for name, t in pieces.items():
         print(f"  {name:34s} {np.median(t):10.1f} {np.percentile(t, 90):8.1f}")
     med = float(np.median(total))
-    print(f"{'vkctask tick':36s} {med:10.1f} {np.percentile(total, 90):8.1f}")
+    print(f"{'vkctask tick (pinocchio engine)':36s} {med:10.1f} {np.percentile(total, 90):8.1f}")
+    nmed = float(np.median(total_np))
+    print(f"{'vkctask tick (numpy reference)':36s} {nmed:10.1f} {np.percentile(total_np, 90):8.1f}")
     if ref_tick is not None and to_pin is not None:
         qps = [to_pin(q) for q in qs]
         it2 = iter(range(10**9))
@@ -199,7 +220,8 @@ def main() -> None:
         print(
             f"{'pinocchio tick (same quantities)':36s} {pmed:10.1f} {np.percentile(ref, 90):8.1f}"
         )
-        print(f"ratio vkctask / pinocchio: {med / pmed:.2f}")
+        print(f"ratio vkctask / pinocchio-only tick: {med / pmed:.2f}")
+    print(f"ratio pinocchio engine / numpy reference: {med / nmed:.2f}")
     print(f"goal ≤ 60 µs median: {'met' if med <= 60.0 else 'missed'}")
 
 

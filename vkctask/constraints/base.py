@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 import numpy as np
 
 from vkctask.model import JacobianHandle
-from vkctask.model.chain import manipulability_and_gradient, serial_jacobian_derivative
+from vkctask.model.chain import serial_manipulability
 from vkctask.model.lie import adjoint, skew
 from vkctask.types import FloatArray, IntArray
 
@@ -153,24 +153,18 @@ class TickContext:
         return self.jacobian(arm.tip, "point", arm.joints, self.robot.torso)
 
     def arm_manipulability(self, k: int) -> tuple[float, FloatArray]:
-        """``(γ_m, ∇γ_m)`` of arm k (Eq. (9)); both arms are computed in one batched call.
+        """``(γ_m, ∇γ_m)`` of arm k (Eq. (9)); both arms are computed together, once per tick.
 
         For arms without mimic joints (``handle.direct``) the torso is an ancestor of the tip,
-        so ``∂J/∂q`` is Lemma 1's serial form on the memoised ``J^t_te`` itself.
+        so Lemma 1's serial form applies to the memoised ``J^t_te`` itself, folded into the
+        gradient (:func:`vkctask.model.chain.serial_manipulability`).
         """
         key = ("arm_manip",)
         both = self._memo.get(key)
         if both is None:
             arms = self.robot.arms
-            if (
-                arms[0].handle.direct
-                and arms[1].handle.direct
-                and len(arms[0].joints) == len(arms[1].joints)
-            ):
-                jac = np.stack([self.arm_jacobian(0), self.arm_jacobian(1)])
-                djac = np.stack([serial_jacobian_derivative(j) for j in jac])
-                gamma, grad = manipulability_and_gradient(jac, djac)
-                both = [(float(gamma[0]), grad[0]), (float(gamma[1]), grad[1])]
+            if arms[0].handle.direct and arms[1].handle.direct:
+                both = [serial_manipulability(self.arm_jacobian(i)) for i in (0, 1)]
             else:
                 both = self.kin.manipulabilities([a.handle for a in arms])
             self._memo[key] = both

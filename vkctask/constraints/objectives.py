@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from vkctask.constraints.base import DualArm, FloatArray, IntArray, Objective, TickContext
-from vkctask.model.chain import manipulability_and_gradient, serial_jacobian_derivative
+from vkctask.model.chain import serial_manipulability
 
 
 class VelocityNorm(Objective):
@@ -60,16 +60,12 @@ class Manipulability(Objective):
         if self.chain == "vkc":
             assert ctx.j_tv is not None
             jac = ctx.j_tv
-            gamma, grad = manipulability_and_gradient(
-                jac, serial_jacobian_derivative(jac, self._groups)
-            )
+            gamma, grad = serial_manipulability(jac, self._groups)
         elif self.chain == "extended":
             assert ctx.j_tv is not None
             jb = ctx.jacobian(r.torso, "spatial", r.base_joints, r.model.root)
             jac = np.hstack([jb, ctx.vkc_in_base()])
-            gamma, grad = manipulability_and_gradient(
-                jac, serial_jacobian_derivative(jac, self._groups)
-            )
+            gamma, grad = serial_manipulability(jac, self._groups)
         else:
             gamma, grad = ctx.arm_manipulability(self.arm_k)
         self.gamma = float(gamma)

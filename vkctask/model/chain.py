@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from vkctask.model.lie import bracket_table
+from vkctask.model.lie import _AD_MAP, bracket_table
 from vkctask.types import FloatArray as F64
 
 #: A Jacobian is treated as rank deficient (γ = 0, gradient 0) when
@@ -130,3 +130,82 @@ def _manip_single(jac: F64, djac: F64) -> tuple[float, F64]:
     gamma = math.sqrt(det)
     kmat = np.linalg.solve(gram, jac) if wide else np.linalg.solve(gram, jac.T).T
     return gamma, (djac.reshape(n, m * n) @ kmat.reshape(m * n)) * gamma
+
+
+# (ad_ξᵀ k)_c = Σ_ab _ADT[c, 6a + b] ξ_a k_b: ad_ξ[b, c] = Σ_a ξ_a _AD_MAP[a, 6b + c].
+_ADT = np.ascontiguousarray(_AD_MAP.reshape(6, 6, 6).transpose(2, 0, 1).reshape(6, 36))
+
+_LATER: dict[tuple[int, ...], F64] = {}
+
+
+def _later_mask(n: int, groups: ArrayLike | None) -> F64:
+    """``L[i, j] = 1`` when column i sits at a later chain position than column j (cached)."""
+    key = (n,) if groups is None else (n, *np.asarray(groups).tolist())
+    m = _LATER.get(key)
+    if m is None:
+        g = np.arange(n) if groups is None else np.asarray(groups)
+        if g.shape != (n,):
+            raise ValueError(f"groups must have shape ({n},), got {g.shape}")
+        m = (g[:, None] > g[None, :]).astype(float)
+        _LATER[key] = m
+    return m
+
+
+def serial_manipulability(J: ArrayLike, groups: ArrayLike | None = None) -> tuple[Any, F64]:
+    """``(γ, ∇γ)`` of a serial chain's spatial Jacobian: Eq. (9) with Appendix II, Lemma 1
+    folded in, without forming ``∂J/∂q``.
+
+    Same value as ``manipulability_and_gradient(J, serial_jacobian_derivative(J, groups))``.
+    With ``K = μ⁻¹ J`` (``K = J (JᵀJ)⁻¹`` for a chain of fewer than 6 columns),
+    ``∂γ/∂q_j = γ Σ_i K_i · ∂ξ'_i/∂q_j`` and Lemma 1 gives ``∂ξ'_i/∂q_j = [ξ'_j, ξ'_i] =
+    −ad_{ξ'_i} ξ'_j`` for columns i after j, so
+
+        ``∂γ/∂q_j = −γ ξ'_j · Σ_{i after j} ad_{ξ'_i}ᵀ K_i``,
+
+    one 6-vector per column and a suffix sum: O(n) products instead of the (n, 6, n) table.
+    ``μ`` is factored once by LAPACK's Cholesky (``γ = Π diag(L)``, ``K`` by two triangular
+    solves): on 6×6 matrices the call overhead of ``det`` and ``solve`` is the cost.
+    ``J`` may be a stack (k, 6, n) of chains of equal size (e.g. both arms), giving (k,) and
+    (k, n). Rank deficiency (see :data:`RANK_TOL`) gives ``γ = 0`` and a zero gradient.
+    """
+    jac = np.asarray(J, dtype=float)
+    if jac.ndim == 3:
+        out = [_serial_single(j, groups) for j in jac]
+        return np.array([g for g, _ in out]), np.array([d for _, d in out]).reshape(
+            jac.shape[0], -1
+        )
+    return _serial_single(jac, groups)
+
+
+_LAPACK: list[Any] = []
+
+
+def _lapack() -> Any:
+    """scipy's LAPACK wrappers, imported on first use (not at start-up)."""
+    if not _LAPACK:
+        from scipy.linalg import lapack
+
+        _LAPACK.append(lapack)
+    return _LAPACK[0]
+
+
+def _serial_single(jac: F64, groups: ArrayLike | None) -> tuple[float, F64]:
+    lapack = _LAPACK[0] if _LAPACK else _lapack()
+    m, n = jac.shape
+    if m != 6:
+        raise ValueError(f"a spatial Jacobian has 6 rows, got {m}")
+    later = _later_mask(n, groups)
+    wide = n >= m
+    gram = jac @ jac.T if wide else jac.T @ jac
+    k = gram.shape[0]
+    chol, info = lapack.dpotrf(gram)
+    mean = float(gram.trace()) / k
+    gamma = float(chol.diagonal().prod()) if info == 0 else 0.0
+    if not (mean > 0.0 and gamma * gamma > RANK_TOL * mean**k):
+        return 0.0, np.zeros(n)
+    if wide:
+        kmat, _ = lapack.dpotrs(chol, jac)
+    else:
+        kmat = lapack.dpotrs(chol, jac.T)[0].T
+    outer = (jac[:, None, :] * kmat[None, :, :]).reshape(36, n)
+    return gamma, ((_ADT @ outer) @ later * jac).sum(axis=0) * -gamma

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -32,6 +33,12 @@ from vkctask.model.tree import body_table, unknown
 from vkctask.types import FloatArray as F64
 from vkctask.types import IntArray as I64
 from vkctask.urdf import UrdfTree, load_urdf
+
+if TYPE_CHECKING:
+    from vkctask.model.pin_engine import PinEngine
+
+#: Kinematics engines of :meth:`RobotModel.forward`.
+ENGINES = ("pinocchio", "numpy")
 
 
 def wrap_angle(x: ArrayLike) -> F64:
@@ -61,6 +68,7 @@ class RobotModel:
         planar_base: bool = False,
         locked: Mapping[str, float] | None = None,
         velocity_limits: Mapping[str, float] | None = None,
+        engine: str = "pinocchio",
     ) -> RobotModel:
         """Load a URDF (through :func:`vkctask.urdf.load_urdf`) and build the model.
 
@@ -69,7 +77,11 @@ class RobotModel:
         (e.g. the planar base's, which the URDF does not have: default unbounded).
         """
         return cls.from_tree(
-            load_urdf(path), planar_base=planar_base, locked=locked, velocity_limits=velocity_limits
+            load_urdf(path),
+            planar_base=planar_base,
+            locked=locked,
+            velocity_limits=velocity_limits,
+            engine=engine,
         )
 
     @classmethod
@@ -79,9 +91,16 @@ class RobotModel:
         planar_base: bool = False,
         locked: Mapping[str, float] | None = None,
         velocity_limits: Mapping[str, float] | None = None,
+        engine: str = "pinocchio",
     ) -> RobotModel:
         """Build the model from a parsed :class:`~vkctask.urdf.UrdfTree` (see :meth:`from_urdf`)."""
-        return cls(tree, planar_base=planar_base, locked=locked, velocity_limits=velocity_limits)
+        return cls(
+            tree,
+            planar_base=planar_base,
+            locked=locked,
+            velocity_limits=velocity_limits,
+            engine=engine,
+        )
 
     def __init__(
         self,
@@ -89,8 +108,15 @@ class RobotModel:
         planar_base: bool = False,
         locked: Mapping[str, float] | None = None,
         velocity_limits: Mapping[str, float] | None = None,
+        engine: str = "pinocchio",
     ) -> None:
-        """Build the model (prefer :meth:`from_urdf` / :meth:`from_tree`)."""
+        """Build the model (prefer :meth:`from_urdf` / :meth:`from_tree`).
+
+        ``engine`` computes :meth:`forward` at run time: ``"pinocchio"`` (default,
+        :mod:`vkctask.model.pin_engine`) or ``"numpy"`` (:meth:`forward_reference`, the readable
+        reference the tests compare the engine with)."""
+        if engine not in ENGINES:
+            raise ModelError(f"unknown kinematics engine {engine!r}; expected one of {ENGINES}")
         self.name = tree.name
         self.planar_base = planar_base
         bt = body_table(tree, planar_base, locked)
@@ -144,6 +170,7 @@ class RobotModel:
         self._b_prism = prism
         self._rev_col = (~prism).astype(float)[:, None]
         origin = np.array(b_origin).reshape(nb, 4, 4)
+        self._b_origin = origin
         axis = np.array(b_axis).reshape(nb, 3)
         self._b_axis = axis
         k = np.array([skew(a) for a in axis]).reshape(nb, 3, 3)
@@ -181,6 +208,12 @@ class RobotModel:
         self._link_offset = np.array([link_offset[n] for n in link_order]).reshape(-1, 4, 4)
         self._link_identity = [bool(np.array_equal(f, np.eye(4))) for f in self._link_offset]
         self._handles: dict[tuple[str, str, tuple[str, ...] | None], JacobianHandle] = {}
+        self.engine = engine
+        self._pin: PinEngine | None = None
+        if engine == "pinocchio":
+            from vkctask.model.pin_engine import PinEngine
+
+            self._pin = PinEngine(self)
 
     # -- names and indices ---------------------------------------------------------------
     @property
@@ -318,6 +351,17 @@ class RobotModel:
 
     # -- kinematics ----------------------------------------------------------------------
     def forward(self, q: ArrayLike | Mapping[str, float]) -> Kinematics:
+        """All moving-body poses and joint screws for ``q``, by the model's engine: one
+        pinocchio ``computeJointJacobians`` call (:mod:`vkctask.model.pin_engine`), or
+        :meth:`forward_reference` with ``engine="numpy"``. Both give the same
+        :class:`Kinematics` (to rounding; tests compare them)."""
+        if self._pin is not None:
+            from vkctask.model.pin_engine import PinKinematics
+
+            return PinKinematics(self, self.q_from(q), self._pin)
+        return self.forward_reference(q)
+
+    def forward_reference(self, q: ArrayLike | Mapping[str, float]) -> Kinematics:
         """All moving-body poses and joint screws for ``q``, in one pass (see the module doc).
 
         Per joint: ``M_b = O_b exp(ξ̂_b,local q_b)`` with Rodrigues batched over all joints
