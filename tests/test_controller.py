@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from tests.constraints.conftest import SPECS, controller, random_state
 from vkctask.constraints.closed_loop import ClosedLoop
 from vkctask.constraints.coordination import Coordination
-from vkctask.constraints.limits import VelocityLimits
+from vkctask.constraints.velocity_limits import VelocityLimits
 from vkctask.controller import Controller, State
 from vkctask.model.lie import exp_se3
 from vkctask.spec import load_spec

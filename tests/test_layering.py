@@ -17,10 +17,11 @@ PACKAGE = Path(__file__).resolve().parents[1] / "vkctask"
 #: Lowest first. A module's layer is the longest prefix of its dotted name listed here.
 LAYERS: list[tuple[str, ...]] = [
     ("vkctask.types", "vkctask.errors", "vkctask.conventions", "vkctask.urdf", "vkctask.metrics"),
-    ("vkctask.spec",),
+    ("vkctask.schema", "vkctask.layout"),
     ("vkctask.model",),
     ("vkctask.log",),
     ("vkctask.constraints",),
+    ("vkctask.spec",),
     ("vkctask.compiler",),
     ("vkctask.controller",),
     ("vkctask.sim",),

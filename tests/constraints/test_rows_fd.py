@@ -53,7 +53,7 @@ def test_closed_loop_rows_are_the_derivative_of_the_error(name: str, seed: int) 
     state = random_state(c, np.random.default_rng(seed))
     (cl,) = find(c, ClosedLoop)
     ctx = ctx_at(c, state)
-    cl.update(ctx)
+    cl_A, cl_b = cl.evaluate(ctx)
     r = c.robot
     a1, a2 = r.arms
 
@@ -67,8 +67,8 @@ def test_closed_loop_rows_are_the_derivative_of_the_error(name: str, seed: int) 
         return np.concatenate([dt, eps])
 
     for j in np.concatenate([a1.index, a2.index]):
-        np.testing.assert_allclose(cl.A[:, j], q_fd(err, state.q, int(j)), atol=1e-6)
-    np.testing.assert_allclose(cl.b, -cl.gain * err(state.q), atol=1e-12)
+        np.testing.assert_allclose(cl_A[:, j], q_fd(err, state.q, int(j)), atol=1e-6)
+    np.testing.assert_allclose(cl_b, -cl.gain * err(state.q), atol=1e-12)
 
 
 @pytest.mark.parametrize("name", SPECS)
@@ -79,7 +79,7 @@ def test_admittance_rows_are_the_twist_of_the_virtual_end_effector(name: str, se
     c = controller(name)
     state = random_state(c, np.random.default_rng(seed))
     (adm,) = find(c, Admittance)
-    adm.update(ctx_at(c, state))
+    adm_A, adm_b = adm.evaluate(ctx_at(c, state))
     r = c.robot
 
     def g_bv(s: State) -> np.ndarray:
@@ -93,7 +93,7 @@ def test_admittance_rows_are_the_twist_of_the_virtual_end_effector(name: str, se
             q[j] += h
             return g_bv(State(q, state.chi))
 
-        np.testing.assert_allclose(adm.A[:, j], twist_fd(path), atol=1e-6)
+        np.testing.assert_allclose(adm_A[:, j], twist_fd(path), atol=1e-6)
     assert c.chain is not None
     for k, col in enumerate(r.vkc_index):
 
@@ -102,10 +102,10 @@ def test_admittance_rows_are_the_twist_of_the_virtual_end_effector(name: str, se
             e[k] = 1.0
             return g_bv(State(state.q, c.chain.integrate(state.chi, e, h)))  # type: ignore[union-attr,arg-type]
 
-        np.testing.assert_allclose(adm.A[:, col], twist_fd(vpath), atol=1e-6)
+        np.testing.assert_allclose(adm_A[:, col], twist_fd(vpath), atol=1e-6)
     # The right side is Eq. (4): Ad_{g_bv} D⁻¹ h_v.
     w = np.array([1.0, -2.0, 0.5, 0.3, -0.2, 0.1])
-    np.testing.assert_allclose(adm.b, adjoint(g_bv(state)) @ (w / adm.damping), atol=1e-12)
+    np.testing.assert_allclose(adm_b, adjoint(g_bv(state)) @ (w / adm.damping), atol=1e-12)
 
 
 @pytest.mark.parametrize("name", SPECS)
@@ -116,7 +116,7 @@ def test_coordination_rows_match_arm_and_vkc_twists(name: str, seed: int) -> Non
     c = controller(name)
     state = random_state(c, np.random.default_rng(seed))
     (co,) = find(c, Coordination)
-    co.update(ctx_at(c, state))
+    co_A, _ = co.evaluate(ctx_at(c, state))
     r = c.robot
     for k, arm in enumerate(r.arms):
         rows = slice(6 * k, 6 * k + 6)
@@ -127,7 +127,7 @@ def test_coordination_rows_match_arm_and_vkc_twists(name: str, seed: int) -> Non
                 q[j] += h
                 return c.model.forward(q).relative_pose(arm.tip, r.torso)
 
-            np.testing.assert_allclose(co.A[rows, j], twist_fd(path), atol=1e-6)
+            np.testing.assert_allclose(co_A[rows, j], twist_fd(path), atol=1e-6)
         assert c.chain is not None
         for kk, col in enumerate(r.vkc_index):
 
@@ -136,7 +136,7 @@ def test_coordination_rows_match_arm_and_vkc_twists(name: str, seed: int) -> Non
                 e[kk] = 1.0
                 return c.chain.pose(c.chain.integrate(state.chi, e, h))  # type: ignore[union-attr,arg-type]
 
-            np.testing.assert_allclose(co.A[rows, col], -twist_fd(vpath), atol=1e-6)
+            np.testing.assert_allclose(co_A[rows, col], -twist_fd(vpath), atol=1e-6)
 
 
 def test_coordination_gain_reduces_the_pose_error() -> None:
@@ -145,11 +145,11 @@ def test_coordination_gain_reduces_the_pose_error() -> None:
     state = random_state(c, np.random.default_rng(3))
     (co,) = find(c, Coordination)
     ctx = ctx_at(c, state)
-    co.update(ctx)
+    co_A, co_b = co.evaluate(ctx)
     e0 = np.linalg.norm(co.pose_errors(ctx))
     r = c.robot
     cols = np.concatenate([a.index for a in r.arms])
-    du, *_ = np.linalg.lstsq(co.A[:, cols], co.b, rcond=None)
+    du, *_ = np.linalg.lstsq(co_A[:, cols], co_b, rcond=None)
     q = state.q.copy()
     q[cols] += 1e-3 * du
     e1 = np.linalg.norm(co.pose_errors(ctx_at(c, State(q, state.chi))))
@@ -163,16 +163,16 @@ def test_height_row_is_the_derivative_of_the_height(seed: int) -> None:
     state = random_state(c, np.random.default_rng(seed))
     (ht,) = find(c, Height)
     ctx = ctx_at(c, state, t=0.7)
-    ht.update(ctx)
+    ht_A, ht_b = ht.evaluate(ctx)
 
     def height(q: np.ndarray) -> float:
         return float(c.model.forward(q).relative_pose(ht.frame, ht.reference)[ht.axis, 3])
 
     for j in range(c.model.nq):
-        np.testing.assert_allclose(ht.A[0, j], ht.sign * q_fd(height, state.q, j), atol=1e-6)
+        np.testing.assert_allclose(ht_A[0, j], ht.sign * q_fd(height, state.q, j), atol=1e-6)
     gd, rate = ht.target.value(0.7), ht.target.rate(0.7)
     expect = -ht.gain * (ht.sign * (height(state.q) - gd) + ht.margin) + ht.sign * rate
-    assert ht.b[0] == pytest.approx(expect, abs=1e-12)
+    assert ht_b[0] == pytest.approx(expect, abs=1e-12)
 
 
 @given(seed=seeds)
@@ -181,7 +181,7 @@ def test_obstacle_row_is_minus_the_gradient_of_the_squared_distance(seed: int) -
     c = controller("pr2_fig5")
     state = random_state(c, np.random.default_rng(seed))
     (ob,) = find(c, ObstacleAvoidance)
-    ob.update(ctx_at(c, state))
+    ob_A, ob_b = ob.evaluate(ctx_at(c, state))
     o = ob.obstacles[0]
 
     def gamma(q: np.ndarray) -> float:
@@ -191,9 +191,9 @@ def test_obstacle_row_is_minus_the_gradient_of_the_squared_distance(seed: int) -
         return float(d @ d)
 
     for j in range(c.model.nq):
-        np.testing.assert_allclose(ob.A[0, j], -q_fd(gamma, state.q, j), atol=1e-6)
+        np.testing.assert_allclose(ob_A[0, j], -q_fd(gamma, state.q, j), atol=1e-6)
     gd = (o.radius + ob.distance + ob.margin) ** 2
-    assert ob.b[0] == pytest.approx(ob.gain * (gamma(state.q) - gd), abs=1e-12)
+    assert ob_b[0] == pytest.approx(ob.gain * (gamma(state.q) - gd), abs=1e-12)
 
 
 @pytest.mark.parametrize("name", SPECS)
@@ -237,15 +237,20 @@ def test_manipulability_costs_are_minus_weighted_gradients(name: str, seed: int)
 @pytest.mark.parametrize("name", ["pr2_fig5", "pr2_fig4_master_slave", "pr2_naive", "twoarm_vkc"])
 @given(seed=seeds)
 @settings(max_examples=5, deadline=None)
-def test_rows_stay_within_their_declared_columns(name: str, seed: int) -> None:
-    """A stage moves only the declared support's decided columns to the right side, so no row
-    may have a nonzero outside it."""
+def test_stage_writes_each_kinds_block_where_its_support_columns_are(name: str, seed: int) -> None:
+    """The stage maps each kind's (k, support) block into its QP: the row matrix is the full
+    rows on the stage's columns, the right side ``b − A[:, decided] u[decided]`` (clamped ≥ 0
+    for hard inequalities), for any decided values of earlier stages."""
     c = controller(name)
-    ctx = ctx_at(c, random_state(c, np.random.default_rng(seed)))
+    rng = np.random.default_rng(seed)
+    ctx = ctx_at(c, random_state(c, rng))
+    u = rng.standard_normal(c.robot.nu)
     for stage in c.stages:
+        stage.load(ctx, u)
         for k in stage.constraints:
-            k.update(ctx)
-            if k.support is None:
-                continue
-            outside = np.setdiff1d(np.arange(c.robot.nu), k.support)
-            assert np.all(k.A[:, outside] == 0.0), k.name
+            a_full, b_full = k.evaluate(ctx)
+            rhs = b_full - a_full[:, stage.known] @ u[stage.known]
+            if k.sense == "le" and k.slack_weight is None:
+                rhs = np.maximum(rhs, 0.0)
+            np.testing.assert_array_equal(stage.qp.view(f"{k.name}.A"), a_full[:, stage.columns])
+            np.testing.assert_allclose(stage.qp.view(f"{k.name}.b"), rhs, rtol=0, atol=1e-12)

@@ -14,47 +14,26 @@ from dataclasses import dataclass
 import numpy as np
 
 from vkctask.compiler.stage import Stage
-from vkctask.constraints.admittance import Admittance
 from vkctask.constraints.base import (
     Arm,
     BoundConstraint,
     Constraint,
     DualArm,
-    FloatArray,
-    IntArray,
     Objective,
 )
-from vkctask.constraints.closed_loop import ClosedLoop
-from vkctask.constraints.coordination import Coordination
-from vkctask.constraints.height import Height
-from vkctask.constraints.limits import BaseTwistLimits, JointLimits, VelocityLimits
+from vkctask.constraints.kind import BuildEnv
 from vkctask.constraints.objectives import Manipulability, VelocityNorm
-from vkctask.constraints.obstacle import Obstacle, ObstacleAvoidance
-from vkctask.conventions import PLANAR_BASE_JOINTS
+from vkctask.constraints.registry import kind
 from vkctask.errors import CompileError, ModelError
+from vkctask.layout import Layout, layout
 from vkctask.model import RobotModel, VirtualChain, VirtualJoint, VkcState, midpoint_frame
 from vkctask.model import prismatic as v_prismatic
 from vkctask.model import revolute as v_revolute
 from vkctask.model import spherical as v_spherical
 from vkctask.model.lie import inv_se3, make_pose, rpy_to_matrix
-from vkctask.spec.models import (
-    AdmittanceConstraint,
-    ClosedLoopConstraint,
-    ConstraintSpec,
-    CoordinationConstraint,
-    CylinderObstacle,
-    HeightConstraint,
-    JointLimitsConstraint,
-    ObjectiveSpec,
-    ObstacleConstraint,
-    PointObstacle,
-    Spec,
-    VelocityLimitsConstraint,
-    VelocityNormObjective,
-)
+from vkctask.spec.models import ObjectiveSpec, Spec, VelocityNormObjective
+from vkctask.types import FloatArray, IntArray
 from vkctask.urdf import UrdfTree
-
-PLANAR = PLANAR_BASE_JOINTS
 
 
 def build_model(spec: Spec, tree: UrdfTree | None = None) -> RobotModel:
@@ -106,7 +85,7 @@ def build_robot(
     chain: VirtualChain | None = None
     chi0: VkcState | None = None
     nv = 0
-    if spec.controller.method == "vkc":
+    if layout(spec.controller.method).uses_vkc:
         if spec.vkc is None:
             raise CompileError("method vkc needs a `vkc` section")
         parent = spec.vkc.parent or torso
@@ -142,76 +121,6 @@ def build_robot(
     return robot, q0, chi0
 
 
-def _constraint(
-    c: ConstraintSpec, spec: Spec, robot: DualArm, columns: IntArray, urdf_root: str
-) -> list[Constraint | BoundConstraint]:
-    """The run-time objects of one spec constraint entry."""
-    model = robot.model
-    name = c.name or c.type
-    method = spec.controller.method
-    if isinstance(c, AdmittanceConstraint):
-        through = {"vkc": "vkc", "naive": "arms"}.get(method, spec.controller.master or "")
-        return [Admittance(name, robot, np.asarray(c.damping), through, c.slack_weight)]
-    if isinstance(c, CoordinationConstraint):
-        return [Coordination(name, robot, c.gain, c.slack_weight)]
-    if isinstance(c, ClosedLoopConstraint):
-        return [ClosedLoop(name, robot, c.gain, c.slack_weight)]
-    if isinstance(c, HeightConstraint):
-        ref = c.reference or model.root
-        return [
-            Height(
-                name,
-                robot,
-                c.frame,
-                ref,
-                c.axis,
-                c.sense,
-                c.target,
-                c.gain,
-                c.margin,
-                c.slack_weight,
-            )
-        ]
-    if isinstance(c, ObstacleConstraint):
-        wanted = c.obstacles
-        obstacles = [
-            _obstacle(o) for o in spec.simulation.obstacles if wanted is None or o.name in wanted
-        ]
-        if not obstacles:
-            raise CompileError(f"constraint {name!r}: no obstacles (simulation.obstacles)")
-        frame = c.frame or urdf_root
-        return [
-            ObstacleAvoidance(
-                name, robot, frame, obstacles, c.distance, c.gain, c.margin, c.slack_weight
-            )
-        ]
-    if isinstance(c, JointLimitsConstraint):
-        if c.slack_weight is not None:
-            raise CompileError(
-                f"constraint {name!r}: joint limits are hard bounds; remove `slack_weight`"
-            )
-        return [JointLimits(name, robot, c.gain, c.margin)]
-    assert isinstance(c, VelocityLimitsConstraint)
-    vkc_limit = spec.vkc.velocity_limit if spec.vkc is not None else None
-    out: list[Constraint | BoundConstraint] = [VelocityLimits(name, robot, c.scale, vkc_limit)]
-    pb = spec.robot.planar_base
-    if pb is not None and all(j in model.joint_names for j in PLANAR):
-        base_cols = set(model.indices(list(PLANAR)).tolist())
-        if base_cols <= set(columns.tolist()):
-            twist = BaseTwistLimits(
-                f"{name}.base_twist", robot, c.scale * pb.linear_velocity, PLANAR
-            )
-            out.append(twist)
-    return out
-
-
-def _obstacle(o: PointObstacle | CylinderObstacle) -> Obstacle:
-    if isinstance(o, PointObstacle):
-        return Obstacle(o.name, np.asarray(o.position, dtype=np.float64))
-    cx, cy = o.center
-    return Obstacle(o.name, np.array([cx, cy, 0.0]), float(o.radius), vertical_cylinder=True)
-
-
 def _objective(o: ObjectiveSpec, robot: DualArm) -> Objective:
     if isinstance(o, VelocityNormObjective):
         per = np.ones(robot.nu)
@@ -234,16 +143,22 @@ def _objective(o: ObjectiveSpec, robot: DualArm) -> Objective:
     return Manipulability(robot, o.chain, o.weight)
 
 
-def stage_blocks(spec: Spec, robot: DualArm) -> list[tuple[list[tuple[str, IntArray]], IntArray]]:
-    """Each stage's variable blocks and the columns decided by earlier stages."""
+def stage_blocks(lay: Layout, robot: DualArm) -> list[tuple[list[tuple[str, IntArray]], IntArray]]:
+    """Each stage's variable blocks (named) and the columns decided by earlier stages, from
+    the layout's declaration of which blocks each stage solves."""
     a1, a2 = robot.arms
-    arms = [(f"qdot_{a1.name}", a1.index), (f"qdot_{a2.name}", a2.index)]
-    base = [("qdot_base", robot.base_index)] if robot.base_index.size else []
-    if spec.controller.method == "vkc":
-        first = [*base, ("chidot", robot.vkc_index)]
-        known = np.concatenate([robot.base_index, robot.vkc_index]).astype(np.int64)
-        return [(first, np.zeros(0, dtype=np.int64)), (arms, known)]
-    return [([*base, *arms], np.zeros(0, dtype=np.int64))]
+    named: dict[str, list[tuple[str, IntArray]]] = {
+        "base": [("qdot_base", robot.base_index)] if robot.base_index.size else [],
+        "vkc": [("chidot", robot.vkc_index)],
+        "arms": [(f"qdot_{a1.name}", a1.index), (f"qdot_{a2.name}", a2.index)],
+    }
+    out = []
+    for i, stage in enumerate(lay.stages):
+        blocks = [b for block in stage.variables for b in named[block]]
+        decided = [idx for block in lay.decided_before(i) for _, idx in named[block]]
+        known = np.concatenate(decided).astype(np.int64) if decided else np.zeros(0, np.int64)
+        out.append((blocks, known))
+    return out
 
 
 @dataclass(frozen=True)
@@ -266,20 +181,22 @@ def build(spec: Spec) -> Built:
     except ModelError as err:
         raise CompileError(str(err)) from err
     urdf_root = tree.root  # the base link, below a planar base
-    layout = stage_blocks(spec, robot)
-    if len(layout) != len(spec.controller.stages):
+    lay = layout(spec.controller.method)
+    plan = stage_blocks(lay, robot)
+    if len(plan) != len(spec.controller.stages):
         raise CompileError(
-            f"method {spec.controller.method} needs {len(layout)} stage(s), "
+            f"method {spec.controller.method} needs {len(plan)} stage(s), "
             f"got {len(spec.controller.stages)}"
         )
     stages: list[Stage] = []
     solver = spec.controller.solver
-    for sspec, (blocks, known) in zip(spec.controller.stages, layout, strict=True):
+    for i, (sspec, (blocks, known)) in enumerate(zip(spec.controller.stages, plan, strict=True)):
         columns = np.concatenate([idx for _, idx in blocks]).astype(np.int64)
+        env = BuildEnv(spec, robot, lay, i, columns, urdf_root)
         rows: list[Constraint] = []
         bounds: list[BoundConstraint] = []
         for entry in sspec.constraints:
-            for obj in _constraint(entry, spec, robot, columns, urdf_root):
+            for obj in kind(entry.type).build(entry, env):
                 if isinstance(obj, BoundConstraint):
                     bounds.append(obj)
                 else:

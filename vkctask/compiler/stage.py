@@ -76,11 +76,20 @@ class Stage:
         self._hi = np.full(nu, BIG)
         self._c = np.zeros(nu)
         self._diagnostic: CompiledQP | None = None
-        # Per constraint: the earlier-decided columns its rows can touch (often none).
-        self._known = [
-            self.known if c.support is None else np.intersect1d(self.known, c.support)
-            for c in constraints
-        ]
+        # Per constraint, once: where its support columns sit among this stage's columns
+        # (``pos``: stage positions, ``sel``: block columns) and which are decided earlier
+        # (``known_sel`` block columns of ``known_cols``, in column order).
+        where = {int(col): k for k, col in enumerate(self.columns)}
+        decided = set(self.known.tolist())
+        self._map: list[tuple[IntArray, IntArray, IntArray, IntArray]] = []
+        for c in constraints:
+            sup = c.support.tolist()
+            sel = np.array([j for j, col in enumerate(sup) if col in where], dtype=np.int64)
+            pos = np.array([where[sup[j]] for j in sel], dtype=np.int64)
+            kn = sorted((col, j) for j, col in enumerate(sup) if col in decided)
+            known_cols = np.array([col for col, _ in kn], dtype=np.int64)
+            known_sel = np.array([j for _, j in kn], dtype=np.int64)
+            self._map.append((pos, sel, known_cols, known_sel))
 
     def use(self, qp: CompiledQP) -> None:
         """Solve with ``qp`` (any object with the views and solves of :class:`CompiledQP`
@@ -88,6 +97,8 @@ class Stage:
         self.qp = qp
         self._a = [qp.view(f"{c.name}.A") for c in self.constraints]
         self._b = [qp.view(f"{c.name}.b") for c in self.constraints]
+        for a in self._a:
+            a[:] = 0.0  # columns outside a constraint's support stay zero
         self._lower = qp.view("lower")
         self._upper = qp.view("upper")
         self._linear = qp.view("linear_cost")
@@ -95,10 +106,13 @@ class Stage:
     def load(self, ctx: TickContext, u: FloatArray) -> None:
         """Evaluate every term at ``ctx`` and write the QP's parameters (no modelling)."""
         cols = self.columns
-        for c, a, b, known in zip(self.constraints, self._a, self._b, self._known, strict=True):
-            c.update(ctx)
-            a[:] = c.A[:, cols]
-            rhs = c.b - c.A[:, known] @ u[known] if known.size else c.b
+        for c, a, b, (pos, sel, known_cols, known_sel) in zip(
+            self.constraints, self._a, self._b, self._map, strict=True
+        ):
+            blk = c.block
+            c.fill(ctx, blk)  # (k, s) and (k,), in place
+            a[:, pos] = blk.A[:, sel]
+            rhs = blk.b - blk.A[:, known_sel] @ u[known_cols] if known_cols.size else blk.b
             if c.sense == "le" and c.slack_weight is None:
                 rhs = np.maximum(rhs, 0.0)  # u = 0 stays feasible for hard inequalities
             b[:] = rhs

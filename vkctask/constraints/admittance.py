@@ -2,12 +2,30 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
-from vkctask.constraints.base import Constraint, DualArm, FloatArray, TickContext
+from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
+from vkctask.constraints.kind import BuildEnv, Issue, Kind, Placement
 from vkctask.model.lie import adjoint
+from vkctask.schema.base import Pos6
+from vkctask.schema.constraint import ConstraintBase
+from vkctask.types import FloatArray
+
+
+class AdmittanceConstraint(ConstraintBase):
+    """Follow the admittance law (4) V = D⁻¹ h_v: Eq. (7) (vkc), (6) (master_slave), (5) (naive).
+
+    A velocity-level task: ``gain`` is not used (kept for uniformity).
+    """
+
+    type: Literal["admittance"] = Field(description="Constraint kind.")
+    damping: Pos6 = Field(
+        description="Diagonal of D: 3 translational (N·s/m) then 3 rotational (N·m·s/rad), > 0."
+    )
 
 
 def admittance_twist(g_bv: FloatArray, damping: FloatArray, wrench: FloatArray) -> FloatArray:
@@ -30,6 +48,7 @@ class Admittance(Constraint):
     """
 
     kind = "admittance"
+    unit = "m/s, rad/s"
     sense = "eq"
 
     def __init__(
@@ -46,33 +65,67 @@ class Admittance(Constraint):
             else ([] if through == "vkc" else [robot.arm(through)])
         )
         rows = 6 if through != "arms" else 12
-        super().__init__(name, rows, robot.nu, slack_weight=slack_weight)
+        if through == "vkc" and robot.chain is None:
+            raise ValueError("admittance through the VKC needs a VKC")
+        support = np.concatenate(
+            [robot.base_index, robot.vkc_index if through == "vkc" else np.zeros(0, np.int64)]
+            + [a.index for a in arms]
+        )
+        super().__init__(name, rows, robot.nu, support, slack_weight=slack_weight)
         self.robot = robot
         self.damping = np.asarray(damping, dtype=float)
         self.through = through
         self._arms = arms
         self._root = robot.model.root
-        if through == "vkc" and robot.chain is None:
-            raise ValueError("admittance through the VKC needs a VKC")
-        self.support = np.concatenate(
-            [robot.base_index, robot.vkc_index if through == "vkc" else np.zeros(0, np.int64)]
-            + [a.index for a in arms]
-        )
+        nb = robot.base_index.size
+        self._nb = nb
+        # Where each arm's columns sit in the block (after the base's).
+        offsets = np.cumsum([nb] + [a.index.size for a in arms])
+        self._arm_cols = [
+            slice(int(o), int(o) + a.index.size) for o, a in zip(offsets, arms, strict=False)
+        ]
 
-    def update(self, ctx: TickContext) -> None:
+    def fill(self, ctx: TickContext, out: RowBlock) -> None:
+        """Rows ``C`` (or ``B_i``) over (base, χ or arms) and the commanded twist of F_v."""
         r = self.robot
         v_des = admittance_twist(ctx.vkc_world_pose(), self.damping, ctx.wrench)
-        self.A[:] = 0.0
+        nb = self._nb
         if self.through == "vkc":
             assert ctx.j_tv is not None
-            self.A[:, r.base_index] = ctx.jacobian(r.torso, "spatial", r.base_joints, self._root)
-            self.A[:, r.vkc_index] = ctx.vkc_in_base()
-            self.b[:] = v_des
+            out.A[:, :nb] = ctx.jacobian(r.torso, "spatial", r.base_joints, self._root)  # (6, nb)
+            out.A[:, nb:] = ctx.vkc_in_base()  # (6, nv)
+            out.b[:] = v_des
             return
         for k, arm in enumerate(self._arms):
             joints = r.base_joints + arm.joints
-            jac = ctx.jacobian(arm.tip, "spatial", joints, self._root)
+            jac = ctx.jacobian(arm.tip, "spatial", joints, self._root)  # (6, nb + n_k)
             rows = slice(6 * k, 6 * k + 6)
-            self.A[rows, r.base_index] = jac[:, : len(r.base_joints)]
-            self.A[rows, arm.index] = jac[:, len(r.base_joints) :]
-            self.b[rows] = v_des
+            out.A[rows, :nb] = jac[:, :nb]
+            out.A[rows, self._arm_cols[k]] = jac[:, nb:]
+            out.b[rows] = v_des
+
+
+class AdmittanceKind(Kind):
+    """``type: admittance``: the wrench → motion task, through the layout's route to F_v."""
+
+    name = "admittance"
+    spec = AdmittanceConstraint
+    unit = Admittance.unit
+    per_spec = (
+        1,
+        "needs exactly one `admittance` constraint (got {n}): it turns the wrench into motion",
+    )
+
+    def check(self, entry: AdmittanceConstraint, where: Placement) -> Iterable[Issue]:
+        """Through the VKC (Eq. (7)) the task is over (q̇s, χ̇): it belongs where χ̇ is solved."""
+        if where.layout.admittance == "vkc" and not where.solves("vkc"):
+            yield (), "admittance (7) belongs in stage 1 of method vkc"
+
+    def build(
+        self, entry: AdmittanceConstraint, env: BuildEnv
+    ) -> list[Constraint | BoundConstraint]:
+        """Rows through the VKC, the master arm or both arms (the layout's ``admittance``)."""
+        route = env.layout.admittance
+        through = {"vkc": "vkc", "arms": "arms"}.get(route, env.spec.controller.master or "")
+        name = entry.name or entry.type
+        return [Admittance(name, env.robot, np.asarray(entry.damping), through, entry.slack_weight)]

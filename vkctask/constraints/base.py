@@ -204,15 +204,41 @@ class ConstraintReport:
     violation: float
 
 
-class Constraint(ABC):
-    """A group of rows ``A u (+ ν) {=, ≤} b`` over the full velocity vector.
+@dataclass
+class RowBlock:
+    """A constraint's block of rows, filled in place every tick (no allocation).
 
-    Subclasses implement :meth:`update`, which fills :attr:`A` (``rows × nu``) and :attr:`b`
-    for the current tick, and :meth:`task_value`, the task's value and bound in natural units
-    for logs and dashboards.
+    ``A`` is ``(rows, len(support))``: the rows restricted to the constraint's support columns
+    (in :attr:`Constraint.support` order); ``b`` is ``(rows,)``. Entries a constraint never
+    writes stay as they were at bind time (zero), so a sparse pattern is filled once.
+    """
+
+    A: FloatArray  # (k, s)
+    b: FloatArray  # (k,)
+
+    @classmethod
+    def zeros(cls, rows: int, width: int) -> RowBlock:
+        """A zero block of ``rows`` rows over ``width`` support columns."""
+        return cls(np.zeros((rows, width)), np.zeros(rows))
+
+
+class Constraint(ABC):
+    """A group of rows ``A u (+ ν) {=, ≤} b`` over the columns :attr:`support` of ``u``.
+
+    The contract (docs/architecture.md, "The kind interface"):
+
+    * :attr:`support` — the columns of ``u`` the rows can touch, declared once at build;
+    * :meth:`fill` — fill ``out.A`` (``rows × len(support)``) and ``out.b`` in place for this
+      tick, reading only the tick context (no state kept between ticks);
+    * :meth:`task_value` — the task's value and bound in natural units (:attr:`unit`) for logs
+      and dashboards, recomputed from the tick context.
+
+    :attr:`block` is the block the stage binds (:meth:`bind`) and fills through :meth:`fill`.
     """
 
     kind: ClassVar[str]
+    #: Unit of :meth:`task_value` (what the reports and plots show).
+    unit: ClassVar[str] = ""
     sense: Sense = "eq"
     report_sense: Literal["eq", "le", "ge"] = "eq"
 
@@ -221,6 +247,7 @@ class Constraint(ABC):
         name: str,
         rows: int,
         nu: int,
+        support: IntArray,
         *,
         gain: float = 1.0,
         margin: float = 0.0,
@@ -228,22 +255,46 @@ class Constraint(ABC):
     ) -> None:
         self.name = name
         self.rows = rows
+        self.nu = nu
         self.gain = float(gain)
         self.margin = float(margin)
         self.slack_weight = slack_weight
-        self.A = np.zeros((rows, nu))
-        self.b = np.zeros(rows)
-        #: Columns of ``u`` the rows can touch (``None``: any). Fixed at build time, so a stage
-        #: knows which earlier-decided columns can contribute to the right side.
-        self.support: IntArray | None = None
+        #: Columns of ``u`` the rows can touch, fixed at build time (no duplicates), so a stage
+        #: knows which of its own and which earlier-decided columns the block maps to.
+        self.support: IntArray = np.asarray(support, dtype=np.int64)
+        if len(set(self.support.tolist())) != self.support.size:
+            raise ValueError(f"constraint {name!r}: duplicate support columns")
+        self.block = RowBlock.zeros(rows, self.support.size)
+
+    def bind(self, block: RowBlock) -> None:
+        """Use ``block`` (e.g. views of a stage's arrays) as the block :meth:`fill` writes."""
+        assert block.A.shape == (self.rows, self.support.size), (self.name, block.A.shape)
+        block.A[:] = 0.0
+        block.b[:] = 0.0
+        self.block = block
 
     @abstractmethod
-    def update(self, ctx: TickContext) -> None:
-        """Fill :attr:`A` and :attr:`b` for this tick."""
+    def fill(self, ctx: TickContext, out: RowBlock) -> None:
+        """Write this tick's rows into ``out.A`` (k, s) and ``out.b`` (k,) in place."""
+
+    def update(self, ctx: TickContext) -> RowBlock:
+        """Fill the bound block for this tick and return it."""
+        self.fill(ctx, self.block)
+        return self.block
+
+    def evaluate(self, ctx: TickContext) -> tuple[FloatArray, FloatArray]:
+        """This tick's rows over the full ``u``: ``(A (k, nu), b (k,))`` (new arrays; for tests
+        and tools, not the hot path)."""
+        block = RowBlock.zeros(self.rows, self.support.size)
+        self.fill(ctx, block)
+        full = np.zeros((self.rows, self.nu))
+        full[:, self.support] = block.A
+        return full, block.b.copy()
 
     def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """The task's value and bound for reports; default: achieved ``A u`` against ``b``."""
-        return self.A @ u, self.b.copy()
+        """The task's value and bound for reports; default: achieved ``A u`` against ``b``
+        of the last filled block."""
+        return self.block.A @ u[self.support], self.block.b.copy()
 
     def violation(self, value: FloatArray, bound: FloatArray) -> float:
         """How far the task is from satisfied, ≥ 0, in the units of :meth:`task_value`."""
@@ -259,6 +310,8 @@ class BoundConstraint(ABC):
     """A limit that acts as per-variable bounds ``lo ≤ u ≤ hi`` (hard)."""
 
     kind: ClassVar[str]
+    #: Unit of :meth:`task_value`.
+    unit: ClassVar[str] = ""
 
     def __init__(self, name: str, nu: int) -> None:
         self.name = name

@@ -2,10 +2,23 @@
 
 from __future__ import annotations
 
-import numpy as np
+from collections.abc import Iterable
+from typing import Literal
 
-from vkctask.constraints.base import Constraint, DualArm, FloatArray, TickContext
+import numpy as np
+from pydantic import Field
+
+from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
+from vkctask.constraints.kind import BuildEnv, Issue, Kind, Placement
 from vkctask.model.lie import matrix_to_quat, skew
+from vkctask.schema.constraint import ConstraintBase
+from vkctask.types import FloatArray
+
+
+class ClosedLoopConstraint(ConstraintBase):
+    """Hold the relative pose of tool frame 2 seen from tool frame 1 at its start value (2)–(3)."""
+
+    type: Literal["closed_loop"] = Field(description="Constraint kind.")
 
 
 def closed_loop_error(
@@ -42,36 +55,59 @@ class ClosedLoop(Constraint):
     """
 
     kind = "closed_loop"
+    unit = "m, rad"
     sense = "eq"
 
     def __init__(
         self, name: str, robot: DualArm, gain: float = 1.0, slack_weight: float | None = None
     ) -> None:
-        super().__init__(name, 6, robot.nu, gain=gain, slack_weight=slack_weight)
+        support = np.concatenate([a.index for a in robot.arms])
+        super().__init__(name, 6, robot.nu, support, gain=gain, slack_weight=slack_weight)
         self.robot = robot
-        self.last_error = (np.zeros(3), np.zeros(3))
-        self.support = np.concatenate([a.index for a in robot.arms])
+        n1 = robot.arms[0].index.size
+        self._a1, self._a2 = slice(0, n1), slice(n1, support.size)
 
-    def update(self, ctx: TickContext) -> None:
-        r = self.robot
-        a1, a2 = r.arms
+    def errors(self, ctx: TickContext) -> tuple[FloatArray, FloatArray, float]:
+        """``(Δt, ε, η)`` of Eqs. (2)–(3) at this tick (see :func:`closed_loop_error`)."""
+        return closed_loop_error(ctx.arm_pose(0), ctx.arm_pose(1), self.robot.closed_loop_ref)
+
+    def fill(self, ctx: TickContext, out: RowBlock) -> None:
+        """Rows ``[ṗ; ε̇]`` over (q̇1, q̇2) and the right side ``−k [Δt; ε]``."""
         g1, g2 = ctx.arm_pose(0), ctx.arm_pose(1)
-        dt, eps, eta = closed_loop_error(g1, g2, r.closed_loop_ref)
-        self.last_error = (dt, eps)
+        dt, eps, eta = self.errors(ctx)
         r1, t1, r2, t2 = g1[:3, :3], g1[:3, 3], g2[:3, :3], g2[:3, 3]
-        jt1, jt2 = ctx.arm_point_jacobian(0), ctx.arm_point_jacobian(1)
-        jw1, jw2 = ctx.arm_jacobian(0)[3:], ctx.arm_jacobian(1)[3:]
-        self.A[:] = 0.0
-        self.A[:3, a1.index] = r1.T @ (-jt1 + skew(t2 - t1) @ jw1)
-        self.A[:3, a2.index] = r1.T @ jt2
+        jt1, jt2 = ctx.arm_point_jacobian(0), ctx.arm_point_jacobian(1)  # (3, n_k)
+        jw1, jw2 = ctx.arm_jacobian(0)[3:], ctx.arm_jacobian(1)[3:]  # (3, n_k)
+        out.A[:3, self._a1] = r1.T @ (-jt1 + skew(t2 - t1) @ jw1)
+        out.A[:3, self._a2] = r1.T @ jt2
         e = 0.5 * (eta * np.eye(3) + skew(eps)) @ r2.T
-        self.A[3:, a1.index] = -e @ jw1
-        self.A[3:, a2.index] = e @ jw2
-        self.b[:3] = -self.gain * dt
-        self.b[3:] = -self.gain * eps
+        out.A[3:, self._a1] = -e @ jw1
+        out.A[3:, self._a2] = e @ jw2
+        out.b[:3] = -self.gain * dt
+        out.b[3:] = -self.gain * eps
 
     def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Translation error norm (m) and rotation error angle (rad), against 0."""
-        dt, eps = self.last_error
+        dt, eps, _ = self.errors(ctx)
         angle = 2.0 * float(np.arcsin(min(1.0, float(np.linalg.norm(eps)))))
         return np.array([float(np.linalg.norm(dt)), angle]), np.zeros(2)
+
+
+class ClosedLoopKind(Kind):
+    """``type: closed_loop``: Eqs. (2)–(3), in a stage that solves the arms."""
+
+    name = "closed_loop"
+    spec = ClosedLoopConstraint
+    unit = ClosedLoop.unit
+    max_per_stage = 1
+
+    def check(self, entry: ClosedLoopConstraint, where: Placement) -> Iterable[Issue]:
+        """The rows act on (q̇1, q̇2) only."""
+        if not where.solves("arms"):
+            yield (), "closed_loop acts on (q̇1, q̇2): put it in stage 2"
+
+    def build(
+        self, entry: ClosedLoopConstraint, env: BuildEnv
+    ) -> list[Constraint | BoundConstraint]:
+        """Six rows over both arms."""
+        return [ClosedLoop(entry.name or entry.type, env.robot, entry.gain, entry.slack_weight)]

@@ -2,10 +2,28 @@
 
 from __future__ import annotations
 
-import numpy as np
+from collections.abc import Iterable
+from typing import Literal
 
-from vkctask.constraints.base import Constraint, DualArm, FloatArray, TickContext
+import numpy as np
+from pydantic import Field
+
+from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
+from vkctask.constraints.kind import BuildEnv, Issue, Kind, Placement
 from vkctask.model.lie import inv_se3, log_se3
+from vkctask.schema.constraint import ConstraintBase
+from vkctask.types import FloatArray
+
+
+class CoordinationConstraint(ConstraintBase):
+    """Both arms follow the virtual end-effector: J_i q̇_i = J^t_tv χ̇ (Eq. 8), vkc stage 2 only."""
+
+    type: Literal["coordination"] = Field(description="Constraint kind.")
+    gain: float = Field(
+        default=0.0,
+        ge=0,
+        description="Gain k on the tool-frame/VKC pose error (1/s); 0 is the paper's form.",
+    )
 
 
 class Coordination(Constraint):
@@ -22,17 +40,21 @@ class Coordination(Constraint):
     """
 
     kind = "coordination"
+    unit = "m/s, rad/s"
     sense = "eq"
 
     def __init__(
         self, name: str, robot: DualArm, gain: float = 0.0, slack_weight: float | None = None
     ) -> None:
-        super().__init__(name, 12, robot.nu, gain=gain, slack_weight=slack_weight)
         if robot.chain is None:
             raise ValueError("coordination needs a VKC")
+        support = np.concatenate([*(a.index for a in robot.arms), robot.vkc_index])
+        super().__init__(name, 12, robot.nu, support, gain=gain, slack_weight=slack_weight)
         self.robot = robot
         self._error = np.zeros(12)
-        self.support = np.concatenate([*(a.index for a in robot.arms), robot.vkc_index])
+        n1, n2 = (a.index.size for a in robot.arms)
+        self._cols = (slice(0, n1), slice(n1, n1 + n2))
+        self._vkc = slice(n1 + n2, support.size)
 
     def pose_errors(self, ctx: TickContext) -> FloatArray:
         """The two spatial error twists (12,) between the tool frames and their VKC targets."""
@@ -44,12 +66,31 @@ class Coordination(Constraint):
             self._error[6 * k : 6 * k + 6] = log_se3(g_star @ inv_se3(g_te))
         return self._error
 
-    def update(self, ctx: TickContext) -> None:
+    def fill(self, ctx: TickContext, out: RowBlock) -> None:
+        """Rows ``[J_i, −J^t_tv]`` per arm over (q̇_i, χ̇); right side ``k`` times the errors."""
         assert ctx.j_tv is not None
-        r = self.robot
-        self.A[:] = 0.0
-        for k, arm in enumerate(r.arms):
+        for k in range(2):
             rows = slice(6 * k, 6 * k + 6)
-            self.A[rows, arm.index] = ctx.arm_jacobian(k)
-            self.A[rows, r.vkc_index] = -ctx.j_tv
-        self.b[:] = self.gain * self.pose_errors(ctx) if self.gain > 0 else 0.0
+            out.A[rows, self._cols[k]] = ctx.arm_jacobian(k)  # (6, n_k)
+            out.A[rows, self._vkc] = -ctx.j_tv  # (6, nv)
+        out.b[:] = self.gain * self.pose_errors(ctx) if self.gain > 0 else 0.0
+
+
+class CoordinationKind(Kind):
+    """``type: coordination``: Eq. (8), in the stage that solves the arms after χ̇ is decided."""
+
+    name = "coordination"
+    spec = CoordinationConstraint
+    unit = Coordination.unit
+    max_per_stage = 1
+
+    def check(self, entry: CoordinationConstraint, where: Placement) -> Iterable[Issue]:
+        """The arms follow a VKC decided by an earlier stage."""
+        if not (where.solves("arms") and where.decided("vkc")):
+            yield (), "coordination (8) is only for stage 2 of method vkc"
+
+    def build(
+        self, entry: CoordinationConstraint, env: BuildEnv
+    ) -> list[Constraint | BoundConstraint]:
+        """The 12 rows of both arms."""
+        return [Coordination(entry.name or entry.type, env.robot, entry.gain, entry.slack_weight)]

@@ -2,13 +2,40 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Literal, Protocol
 
 import numpy as np
+from pydantic import Field
 
-from vkctask.constraints.base import Constraint, DualArm, FloatArray, TickContext
+from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
+from vkctask.constraints.kind import BuildEnv, Kind
+from vkctask.schema.constraint import InequalityBase
+from vkctask.schema.targets import TargetSpec
+from vkctask.types import FloatArray
 
 AXES = {"x": 0, "y": 1, "z": 2}
+
+
+class HeightConstraint(InequalityBase):
+    """Bound the height of a frame's origin along an axis of a reference frame (Eq. 11)."""
+
+    type: Literal["height"] = Field(description="Constraint kind.")
+    frame: str = Field(min_length=1, description="Link whose origin is constrained.")
+    reference: str | None = Field(
+        default=None,
+        description=(
+            "Link whose axes measure the height (default: the root, i.e. `world` with a planar "
+            "base, else the URDF root link)."
+        ),
+    )
+    axis: Literal["x", "y", "z"] = Field(default="z", description="Axis of the reference frame.")
+    sense: Literal["<=", ">="] = Field(
+        default="<=", description="Keep the height below or above target."
+    )
+    target: TargetSpec = Field(
+        description="Target height γ_dh (m): a number or a typed time-varying target."
+    )
 
 
 class Target(Protocol):
@@ -31,6 +58,7 @@ class Height(Constraint):
     """
 
     kind = "height"
+    unit = "m"
     sense = "le"
 
     def __init__(
@@ -46,34 +74,74 @@ class Height(Constraint):
         margin: float = 0.0,
         slack_weight: float | None = None,
     ) -> None:
-        super().__init__(name, 1, robot.nu, gain=gain, margin=margin, slack_weight=slack_weight)
+        model = robot.model
+        joints = tuple(
+            model.path_joints(reference, frame)
+            if model.is_ancestor(reference, frame)
+            else model.joint_names
+        )
+        index = model.indices(list(joints))
+        super().__init__(
+            name, 1, robot.nu, index, gain=gain, margin=margin, slack_weight=slack_weight
+        )
         self.robot = robot
+        self.joints = joints
+        self.index = index
         self.frame = frame
         self.reference = reference
         self.axis = AXES[axis]
         self.sign = 1.0 if sense == "<=" else -1.0
         self.report_sense = "le" if sense == "<=" else "ge"
         self.target = target
-        model = robot.model
-        self.joints = tuple(
-            model.path_joints(reference, frame)
-            if model.is_ancestor(reference, frame)
-            else model.joint_names
-        )
-        self.index = robot.model.indices(list(self.joints))
-        self.support = self.index
-        self.gamma = 0.0
 
-    def update(self, ctx: TickContext) -> None:
-        g = ctx.relative_pose(self.frame, self.reference)
-        jt = ctx.jacobian(self.frame, "point", self.joints, self.reference)
-        self.gamma = float(g[self.axis, 3])
+    def height(self, ctx: TickContext) -> float:
+        """``γ_h = e_aᵀ t_{ref,frame}`` at this tick (m)."""
+        return float(ctx.relative_pose(self.frame, self.reference)[self.axis, 3])
+
+    def fill(self, ctx: TickContext, out: RowBlock) -> None:
+        """One row ``±e_aᵀ Jt`` and its right side with the target's feed-forward."""
+        jt = ctx.jacobian(self.frame, "point", self.joints, self.reference)  # (3, n)
+        gamma = self.height(ctx)
         s = self.sign
-        self.A[:] = 0.0
-        self.A[0, self.index] = s * jt[self.axis]
+        out.A[0] = s * jt[self.axis]
         gd, rate = self.target.value(ctx.t), self.target.rate(ctx.t)
-        self.b[0] = -self.gain * (s * (self.gamma - gd) + self.margin) + s * rate
+        out.b[0] = -self.gain * (s * (gamma - gd) + self.margin) + s * rate
 
     def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Height (m) against the target (m)."""
-        return np.array([self.gamma]), np.array([self.target.value(ctx.t)])
+        return np.array([self.height(ctx)]), np.array([self.target.value(ctx.t)])
+
+
+class HeightKind(Kind):
+    """``type: height``: Eq. (11) on any link, in the stage that moves it."""
+
+    name = "height"
+    spec = HeightConstraint
+    unit = Height.unit
+
+    def links(self, entry: HeightConstraint) -> Iterable[tuple[str, str]]:
+        """The constrained frame and the reference frame."""
+        yield "frame", entry.frame
+        if entry.reference is not None:
+            yield "reference", entry.reference
+
+    def moving_links(self, entry: HeightConstraint) -> Iterable[tuple[str, str]]:
+        """The constrained frame moves through the stage's variables."""
+        yield "frame", entry.frame
+
+    def build(self, entry: HeightConstraint, env: BuildEnv) -> list[Constraint | BoundConstraint]:
+        """One inequality row."""
+        return [
+            Height(
+                entry.name or entry.type,
+                env.robot,
+                entry.frame,
+                entry.reference or env.robot.model.root,
+                entry.axis,
+                entry.sense,
+                entry.target,
+                entry.gain,
+                entry.margin,
+                entry.slack_weight,
+            )
+        ]

@@ -2,11 +2,32 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
+from pydantic import Field
 
-from vkctask.constraints.base import Constraint, DualArm, FloatArray, TickContext
+from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
+from vkctask.constraints.kind import BuildEnv, Issue, Kind, Placement
+from vkctask.errors import CompileError
+from vkctask.schema.base import did_you_mean
+from vkctask.schema.constraint import InequalityBase
+from vkctask.types import FloatArray
+
+
+class ObstacleConstraint(InequalityBase):
+    """Keep a frame at least ``distance`` from obstacles: ‖t_wb − t_wo‖² ≥ d² (Eq. 10)."""
+
+    type: Literal["obstacle"] = Field(description="Constraint kind.")
+    frame: str | None = Field(
+        default=None, description="Link kept away from the obstacles (default: the URDF root link)."
+    )
+    obstacles: list[str] | None = Field(
+        default=None, description="Names from simulation.obstacles (default: all of them)."
+    )
+    distance: float = Field(gt=0, description="Minimum distance d (m).")
 
 
 @dataclass(frozen=True)
@@ -33,6 +54,7 @@ class ObstacleAvoidance(Constraint):
     """
 
     kind = "obstacle"
+    unit = "m"
     sense = "le"
     report_sense = "ge"
 
@@ -47,33 +69,112 @@ class ObstacleAvoidance(Constraint):
         margin: float = 0.0,
         slack_weight: float | None = None,
     ) -> None:
+        joints = tuple(robot.model.path_joints(robot.model.root, frame))
+        index = robot.model.indices(list(joints))
         super().__init__(
-            name, len(obstacles), robot.nu, gain=gain, margin=margin, slack_weight=slack_weight
+            name,
+            len(obstacles),
+            robot.nu,
+            index,
+            gain=gain,
+            margin=margin,
+            slack_weight=slack_weight,
         )
         self.robot = robot
         self.frame = frame
         self.obstacles = obstacles
         self.distance = float(distance)
-        self.joints = tuple(robot.model.path_joints(robot.model.root, frame))
-        self.index = robot.model.indices(list(self.joints))
-        self.support = self.index
-        self.distances = np.zeros(len(obstacles))
+        self.joints = joints
+        self.index = index
+        self._center = np.array([ob.center for ob in obstacles]).reshape(-1, 3)
+        self._radius = np.array([ob.radius for ob in obstacles])
+        # P: identity for a point, the horizontal projection for a vertical cylinder.
+        self._planar = np.array([ob.vertical_cylinder for ob in obstacles], dtype=bool)
 
-    def update(self, ctx: TickContext) -> None:
+    def _diffs(self, ctx: TickContext) -> FloatArray:
+        """``P (t_wf − t_wo)`` per obstacle, (m, 3)."""
         t = ctx.relative_pose(self.frame)[:3, 3]
-        jt = ctx.jacobian(self.frame, "point", self.joints, None)
-        self.A[:] = 0.0
-        for k, ob in enumerate(self.obstacles):
-            diff = t - ob.center
-            if ob.vertical_cylinder:
-                diff = diff.copy()
-                diff[2] = 0.0
+        diff = t[None, :] - self._center
+        diff[self._planar, 2] = 0.0
+        return diff
+
+    def fill(self, ctx: TickContext, out: RowBlock) -> None:
+        """One row per obstacle: ``−∂γ_o/∂q`` and ``k(γ_o − γ_d)``."""
+        jt = ctx.jacobian(self.frame, "point", self.joints, None)  # (3, n)
+        for k, diff in enumerate(self._diffs(ctx)):
             gamma = float(diff @ diff)
-            self.distances[k] = np.sqrt(gamma) - ob.radius
-            gamma_d = (ob.radius + self.distance + self.margin) ** 2
-            self.A[k, self.index] = -2.0 * diff @ jt
-            self.b[k] = self.gain * (gamma - gamma_d)
+            gamma_d = (self._radius[k] + self.distance + self.margin) ** 2
+            out.A[k] = -2.0 * diff @ jt
+            out.b[k] = self.gain * (gamma - gamma_d)
 
     def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Clearance to each obstacle's surface (m) against the required distance (m)."""
-        return self.distances.copy(), np.full(len(self.obstacles), self.distance)
+        diffs = self._diffs(ctx)
+        clearance = np.sqrt(np.einsum("ki,ki->k", diffs, diffs)) - self._radius
+        return clearance, np.full(len(self.obstacles), self.distance)
+
+
+class ObstacleKind(Kind):
+    """``type: obstacle``: Eq. (10) against named ``simulation.obstacles``."""
+
+    name = "obstacle"
+    spec = ObstacleConstraint
+    unit = ObstacleAvoidance.unit
+
+    def check(self, entry: ObstacleConstraint, where: Placement) -> Iterable[Issue]:
+        """The obstacles exist; the base (the default frame) is moved where q̇s is solved."""
+        names = list(where.obstacle_names)
+        if entry.obstacles is None and not names:
+            yield (), "no obstacles to avoid: simulation.obstacles is empty"
+        for m, name in enumerate(entry.obstacles or []):
+            if name not in names:
+                listed = ", ".join(f"`{n}`" for n in names) if names else "none"
+                yield (
+                    ("obstacles", m),
+                    f"unknown obstacle `{name}`; simulation.obstacles has "
+                    f"{listed}{did_you_mean(name, names)}",
+                )
+        if entry.frame is None and not where.solves("base") and where.layout.uses_vkc:
+            yield (), "obstacle avoidance of the base acts on q̇s: put it in stage 1"
+
+    def links(self, entry: ObstacleConstraint) -> Iterable[tuple[str, str]]:
+        """The frame kept away (when named)."""
+        if entry.frame is not None:
+            yield "frame", entry.frame
+
+    def moving_links(self, entry: ObstacleConstraint) -> Iterable[tuple[str, str]]:
+        """The frame kept away moves through the stage's variables."""
+        if entry.frame is not None:
+            yield "frame", entry.frame
+
+    def build(self, entry: ObstacleConstraint, env: BuildEnv) -> list[Constraint | BoundConstraint]:
+        """One row per obstacle."""
+        name = entry.name or entry.type
+        wanted = entry.obstacles
+        obstacles = [
+            _obstacle(o)
+            for o in env.spec.simulation.obstacles
+            if wanted is None or o.name in wanted
+        ]
+        if not obstacles:
+            raise CompileError(f"constraint {name!r}: no obstacles (simulation.obstacles)")
+        return [
+            ObstacleAvoidance(
+                name,
+                env.robot,
+                entry.frame or env.urdf_root,
+                obstacles,
+                entry.distance,
+                entry.gain,
+                entry.margin,
+                entry.slack_weight,
+            )
+        ]
+
+
+def _obstacle(o: Any) -> Obstacle:
+    """The run-time obstacle of a ``simulation.obstacles`` entry (point or cylinder)."""
+    if o.type == "point":
+        return Obstacle(o.name, np.asarray(o.position, dtype=np.float64))
+    cx, cy = o.center
+    return Obstacle(o.name, np.array([cx, cy, 0.0]), float(o.radius), vertical_cylinder=True)

@@ -30,16 +30,14 @@ from vkctask.plot.data import (
 TIME_LABEL = "time [s]"
 _STYLES = ("-", "--", ":", "-.")
 _SENSE = {"eq": "=", "le": "≤", "ge": "≥"}
-#: Units of a constraint's value and bound, by constraint kind (``vkctask.constraints``).
-KIND_UNITS = {
-    "obstacle": "m",
-    "height": "m",
-    "joint_limits": "rad or m",
-    "velocity_limits": "rad/s or m/s",
-    "admittance": "m/s, rad/s",
-    "coordination": "m/s, rad/s",
-    "closed_loop": "m, rad",
-}
+
+
+def kind_unit(kind: str) -> str:
+    """Unit of a constraint kind's reported value and bound, from the kind registry."""
+    from vkctask.constraints.registry import kinds
+
+    return next((k.unit for k in kinds() if k.name == kind), "task units")
+
 
 Builder = Callable[[Sequence[Run]], tuple[Figure, list[str]]]
 
@@ -298,7 +296,7 @@ def constraints(runs: Sequence[Run]) -> tuple[Figure, list[str]]:
                         linewidth=1.0,
                         label=_label(runs, run, "slack ν") if j == 0 else None,
                     )
-        units = KIND_UNITS.get(kind, "task units")
+        units = kind_unit(kind)
         title = f"{key} ({kind}, value {_SENSE.get(sense, sense)} bound)"
         _finish(ax, f"value [{units}]", title, legend=False)
         handles, labels = ax.get_legend_handles_labels()

@@ -10,30 +10,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from vkctask.constraints.kind import Placement
+from vkctask.constraints.registry import kind, kinds
 from vkctask.errors import ModelError, SpecIssue
+from vkctask.layout import layout
 from vkctask.spec.messages import did_you_mean
 from vkctask.spec.models import (
     PLANAR_BASE_JOINTS,
     WORLD_LINK,
-    AdmittanceConstraint,
-    ClosedLoopConstraint,
-    CoordinationConstraint,
     CsvWrench,
-    HeightConstraint,
     ManipulabilityObjective,
-    ObstacleConstraint,
     Spec,
     SumWrench,
     VelocityNormObjective,
 )
 from vkctask.spec.source import Path, SourceMap, format_path
 from vkctask.urdf import UrdfTree
-
-_STAGE_VARS = {
-    "vkc": ("(q̇s, χ̇)", "(q̇1, q̇2)"),
-    "master_slave": ("(q̇s, q̇1, q̇2)",),
-    "naive": ("(q̇s, q̇1, q̇2)",),
-}
 
 
 @dataclass(frozen=True)
@@ -56,11 +48,13 @@ class Chains:
         return len(self.common) + sum(len(j) for _, j in self.arms)
 
     def stage_variables(self, method: str, stage: int) -> tuple[str, ...]:
-        """Joint names whose velocities are the variables of stage ``stage``."""
-        arm_joints = self.arms[0][1] + self.arms[1][1]
-        if method == "vkc":
-            return self.common + self.virtual if stage == 0 else arm_joints
-        return self.common + arm_joints
+        """Joint names whose velocities are the variables of stage ``stage`` (its layout)."""
+        names = {
+            "base": self.common,
+            "vkc": self.virtual,
+            "arms": self.arms[0][1] + self.arms[1][1],
+        }
+        return tuple(n for b in layout(method).stages[stage].variables for n in names[b])
 
 
 def _controlled(tree: UrdfTree, joints: list[str], locked: set[str]) -> tuple[str, ...]:
@@ -100,18 +94,20 @@ class _Checker:
         spec = self.spec
         ctl = spec.controller
         method = ctl.method
-        want = 2 if method == "vkc" else 1
-        if len(ctl.stages) != want:
+        lay = layout(method)
+        if len(ctl.stages) != len(lay.stages):
             self.err(
                 ("controller", "stages"),
-                f"method {method} needs exactly {want} stage{'s' if want > 1 else ''} "
-                f"({', '.join(_STAGE_VARS[method])}) (got {len(ctl.stages)})",
+                f"method {method} needs {lay.counts()} (got {len(ctl.stages)})",
             )
-        if method == "vkc" and spec.vkc is None:
-            self.err(("controller", "method"), "method vkc needs a `vkc` section (the VKC joints)")
+        if lay.uses_vkc and spec.vkc is None:
+            self.err(
+                ("controller", "method"),
+                f"method {method} needs a `vkc` section (the VKC joints)",
+            )
         arm_names = [a.name for a in spec.robot.arms]
         if ctl.master is not None:
-            if method != "master_slave":
+            if lay.admittance != "master":
                 self.err(("controller", "master"), "only used by method master_slave")
             elif ctl.master not in arm_names:
                 self.err(
@@ -156,69 +152,50 @@ class _Checker:
                 first[name] = path
 
     def _placement(self, arm_names: list[str], obstacle_names: list[str]) -> None:
+        """Each entry's kind checks its place; per-stage and per-spec counts; the layout's
+        required kinds."""
         ctl = self.spec.controller
-        method = ctl.method
-        n_adm = 0
-        for i, stage in enumerate(ctl.stages):
+        lay = layout(ctl.method)
+        per_spec: dict[str, int] = {}
+        for i, stage in enumerate(ctl.stages[: len(lay.stages)]):
             sp: Path = ("controller", "stages", i)
+            where = Placement(lay, i, tuple(arm_names), tuple(obstacle_names), ctl.master)
             counts: dict[str, int] = {}
             for k, c in enumerate(stage.constraints):
                 cp: Path = (*sp, "constraints", k)
                 counts[c.type] = counts.get(c.type, 0) + 1
-                if isinstance(c, AdmittanceConstraint):
-                    n_adm += 1
-                    if method == "vkc" and i != 0:
-                        self.err(cp, "admittance (7) belongs in stage 1 of method vkc")
-                elif isinstance(c, CoordinationConstraint):
-                    if method != "vkc" or i != 1:
-                        self.err(cp, "coordination (8) is only for stage 2 of method vkc")
-                elif isinstance(c, ClosedLoopConstraint):
-                    if method == "vkc" and i == 0:
-                        self.err(cp, "closed_loop acts on (q̇1, q̇2): put it in stage 2")
-                elif isinstance(c, ObstacleConstraint):
-                    if c.obstacles is None and not obstacle_names:
-                        self.err(cp, "no obstacles to avoid: simulation.obstacles is empty")
-                    for m, name in enumerate(c.obstacles or []):
-                        if name not in obstacle_names:
-                            self.err(
-                                (*cp, "obstacles", m),
-                                f"unknown obstacle `{name}`; simulation.obstacles has "
-                                f"{_names(obstacle_names)}{did_you_mean(name, obstacle_names)}",
-                            )
-                    if method == "vkc" and i == 1 and c.frame is None:
-                        self.err(
-                            cp,
-                            "obstacle avoidance of the base acts on q̇s: put it in stage 1",
-                        )
-            for kind in ("joint_limits", "velocity_limits", "closed_loop", "coordination"):
-                if counts.get(kind, 0) > 1:
-                    self.err((*sp, "constraints"), f"at most one `{kind}` per stage")
-            if method == "vkc" and i == 1 and counts.get("coordination", 0) == 0:
-                self.err((*sp, "constraints"), "stage 2 of method vkc needs `coordination` (8)")
-            if method == "master_slave" and counts.get("closed_loop", 0) == 0:
-                self.err(
-                    (*sp, "constraints"),
-                    "method master_slave needs `closed_loop` (2)–(3) to move the slave arm",
-                )
+                per_spec[c.type] = per_spec.get(c.type, 0) + 1
+                for sub, message in kind(c.type).check(c, where):
+                    self.err((*cp, *sub), message)
+            for kd in kinds():
+                if kd.max_per_stage is not None and counts.get(kd.name, 0) > kd.max_per_stage:
+                    many = "one" if kd.max_per_stage == 1 else str(kd.max_per_stage)
+                    self.err((*sp, "constraints"), f"at most {many} `{kd.name}` per stage")
+            for required, message in lay.stages[i].requires:
+                if counts.get(required, 0) == 0:
+                    self.err((*sp, "constraints"), message)
             for k, o in enumerate(stage.objectives):
                 if isinstance(o, ManipulabilityObjective):
                     self._chain_name(o.chain, (*sp, "objectives", k, "chain"), i, arm_names)
-        if n_adm != 1:
-            self.err(
-                ("controller", "stages"),
-                f"needs exactly one `admittance` constraint (got {n_adm}): it turns the wrench "
-                "into motion",
-            )
+        for kd in kinds():
+            if kd.per_spec is not None and per_spec.get(kd.name, 0) != kd.per_spec[0]:
+                self.err(
+                    ("controller", "stages"),
+                    kd.per_spec[1].format(n=per_spec.get(kd.name, 0)),
+                )
 
     def _chain_name(self, chain: str, path: Path, stage: int, arm_names: list[str]) -> None:
         method = self.spec.controller.method
-        if method == "vkc" and stage == 0:
-            allowed = ["vkc", "extended"]
-            why = "stage 1 of method vkc is over (q̇s, χ̇)"
+        lay = layout(method)
+        allowed: list[str] = []
+        if lay.solves(stage, "vkc"):
+            allowed += ["vkc", "extended"] if lay.solves(stage, "base") else ["vkc"]
+        if lay.solves(stage, "arms"):
+            allowed += list(arm_names)
+        if lay.solves(stage, "vkc") and not lay.solves(stage, "arms"):
+            why = f"stage {stage + 1} of method {method} is over {lay.stages[stage].label}"
         else:
-            allowed = list(arm_names)
-            over = _STAGE_VARS[method][min(stage, len(_STAGE_VARS[method]) - 1)]
-            why = f"this stage is over {over}"
+            why = f"this stage is over {lay.stages[stage].label}"
         if chain not in allowed:
             self.err(
                 path,
@@ -289,12 +266,8 @@ class _Checker:
         for i, stage in enumerate(spec.controller.stages):
             for k, c in enumerate(stage.constraints):
                 cp: Path = ("controller", "stages", i, "constraints", k)
-                if isinstance(c, HeightConstraint):
-                    frames_ok &= self._link(c.frame, (*cp, "frame"), links)
-                    if c.reference is not None:
-                        frames_ok &= self._link(c.reference, (*cp, "reference"), links)
-                elif isinstance(c, ObstacleConstraint) and c.frame is not None:
-                    frames_ok &= self._link(c.frame, (*cp, "frame"), links)
+                for field, link in kind(c.type).links(c):
+                    frames_ok &= self._link(link, (*cp, field), links)
         if ok and tips_ok and frames_ok:
             try:
                 ch = chains(spec, tree)
@@ -416,8 +389,13 @@ class _Checker:
         return True
 
     def _stage_frames(self, tree: UrdfTree, ch: Chains) -> None:
-        if self.spec.controller.method != "vkc":
-            return
+        """A link a constraint moves must move with the stage's variables: an arm link in the
+        stage that solves the arms, a base link in the stage that solves the base."""
+        method = self.spec.controller.method
+        lay = layout(method)
+        arm_stage, base_stage = lay.stage_of("arms"), lay.stage_of("base")
+        if arm_stage == base_stage:
+            return  # one stage moves everything
         torso = self.spec.robot.torso
         arm_joints = set(ch.arms[0][1]) | set(ch.arms[1][1])
 
@@ -426,23 +404,25 @@ class _Checker:
                 return False
             return bool(set(tree.path_joints(torso, link)) & arm_joints)
 
-        for i, stage in enumerate(self.spec.controller.stages[:2]):
+        for i, stage in enumerate(self.spec.controller.stages[: len(lay.stages)]):
+            label = lay.stages[i].label
             for k, c in enumerate(stage.constraints):
-                if not isinstance(c, HeightConstraint | ObstacleConstraint) or c.frame is None:
-                    continue
-                fp: Path = ("controller", "stages", i, "constraints", k, "frame")
-                if i == 0 and on_arm(c.frame):
-                    self.err(
-                        fp,
-                        f"`{c.frame}` moves with an arm, but stage 1 of method vkc is over "
-                        "(q̇s, χ̇): put this constraint in stage 2",
-                    )
-                elif i == 1 and not on_arm(c.frame):
-                    self.err(
-                        fp,
-                        f"`{c.frame}` does not move with an arm, but stage 2 of method vkc is "
-                        "over (q̇1, q̇2): put this constraint in stage 1",
-                    )
+                for field, link in kind(c.type).moving_links(c):
+                    fp: Path = ("controller", "stages", i, "constraints", k, field)
+                    arm = on_arm(link)
+                    if arm and not lay.solves(i, "arms") and arm_stage is not None:
+                        self.err(
+                            fp,
+                            f"`{link}` moves with an arm, but stage {i + 1} of method {method} "
+                            f"is over {label}: put this constraint in stage {arm_stage + 1}",
+                        )
+                    elif not arm and not lay.solves(i, "base") and base_stage is not None:
+                        self.err(
+                            fp,
+                            f"`{link}` does not move with an arm, but stage {i + 1} of method "
+                            f"{method} is over {label}: put this constraint in stage "
+                            f"{base_stage + 1}",
+                        )
 
     def _joint_weights(self, ch: Chains) -> None:
         method = self.spec.controller.method

@@ -7,24 +7,17 @@ keys of the data; they are dropped by walking the ``loc`` against the data. Unkn
 
 from __future__ import annotations
 
-import difflib
 import re
 import types
 import typing
-from collections.abc import Iterable
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
 from pydantic_core import ErrorDetails
 
 from vkctask.errors import SpecIssue
+from vkctask.schema.base import did_you_mean
 from vkctask.spec.source import Path, SourceMap
-
-
-def did_you_mean(word: str, candidates: Iterable[str]) -> str:
-    """``"; did you mean `x`?"`` for the closest candidate, or ``""``."""
-    match = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
-    return f"; did you mean `{match[0]}`?" if match else ""
 
 
 def _num(value: Any) -> str:
@@ -72,6 +65,11 @@ def _unwrap(ann: Any) -> Any:
 
 
 def _members(ann: Any) -> list[Any]:
+    if typing.get_origin(ann) is typing.Annotated:
+        for meta in typing.get_args(ann)[1:]:
+            members = getattr(meta, "members", None)
+            if callable(members):  # a union assembled at schema time (the kind registry)
+                return list(members())
     ann = _unwrap(ann)
     origin = typing.get_origin(ann)
     if origin is typing.Union or origin is types.UnionType:

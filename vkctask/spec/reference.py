@@ -11,6 +11,7 @@ import annotated_types
 from pydantic import BaseModel, WithJsonSchema
 from pydantic_core import PydanticUndefined
 
+from vkctask.constraints.registry import kinds
 from vkctask.spec import models as m
 
 #: Sections of the reference: (heading, models in order).
@@ -23,18 +24,7 @@ SECTIONS: list[tuple[str, list[type[BaseModel]]]] = [
     ),
     ("controller", [m.ControllerSpec, m.SolverSpec, m.StageSpec]),
     ("Objectives (`type`)", [m.VelocityNormObjective, m.ManipulabilityObjective]),
-    (
-        "Constraints (`type`)",
-        [
-            m.AdmittanceConstraint,
-            m.CoordinationConstraint,
-            m.ClosedLoopConstraint,
-            m.HeightConstraint,
-            m.ObstacleConstraint,
-            m.JointLimitsConstraint,
-            m.VelocityLimitsConstraint,
-        ],
-    ),
+    ("Constraints (`type`)", [k.spec for k in kinds()]),
     (
         "Targets (a number, or `type`)",
         [m.ConstantTarget, m.SineTarget, m.RampTarget, m.PiecewiseLinearTarget],
@@ -71,6 +61,11 @@ def _type(ann: Any) -> str:
     while typing.get_origin(ann) is typing.Annotated:
         args = typing.get_args(ann)
         ann, meta = args[0], [*meta, *args[1:]]
+    for item in meta:
+        members = getattr(item, "members", None)
+        if callable(members):  # the union of the registered kinds
+            ann = typing.Union[tuple(members())]  # noqa: UP007
+            break
     for item in meta:
         if isinstance(item, WithJsonSchema) and item.json_schema:
             n = item.json_schema.get("minItems")

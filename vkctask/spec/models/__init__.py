@@ -9,8 +9,16 @@ Sections: :mod:`.robot`, :mod:`.vkc`, :mod:`.controller` (with :mod:`.objectives
 :mod:`.constraints` and :mod:`.targets`), :mod:`.simulation`, :mod:`.expect`, :mod:`.root`.
 """
 
+from vkctask.constraints.admittance import AdmittanceConstraint
+from vkctask.constraints.closed_loop import ClosedLoopConstraint
+from vkctask.constraints.coordination import CoordinationConstraint
+from vkctask.constraints.height import HeightConstraint
+from vkctask.constraints.joint_limits import JointLimitsConstraint
+from vkctask.constraints.obstacle import ObstacleConstraint
+from vkctask.constraints.registry import on_change
+from vkctask.constraints.velocity_limits import VelocityLimitsConstraint
 from vkctask.conventions import PLANAR_BASE_JOINTS, WORLD_LINK
-from vkctask.spec.models.base import (
+from vkctask.schema.base import (
     Axis3,
     NonNeg6,
     Pos6,
@@ -18,17 +26,16 @@ from vkctask.spec.models.base import (
     Vec3,
     Vec6,
 )
-from vkctask.spec.models.constraints import (
-    AdmittanceConstraint,
-    ClosedLoopConstraint,
-    ConstraintSpec,
-    CoordinationConstraint,
-    HeightConstraint,
-    JointLimitsConstraint,
-    ObstacleConstraint,
-    VelocityLimitsConstraint,
+from vkctask.schema.constraint import ConstraintBase, InequalityBase
+from vkctask.schema.targets import (
+    ConstantTarget,
+    PiecewiseLinearTarget,
+    RampTarget,
+    SineTarget,
+    TargetSpec,
 )
 from vkctask.spec.models.controller import (
+    ConstraintSpec,
     ControllerSpec,
     SolverSpec,
     StageSpec,
@@ -66,13 +73,6 @@ from vkctask.spec.models.simulation import (
     WrenchSpec,
     ZeroWrench,
 )
-from vkctask.spec.models.targets import (
-    ConstantTarget,
-    PiecewiseLinearTarget,
-    RampTarget,
-    SineTarget,
-    TargetSpec,
-)
 from vkctask.spec.models.vkc import (
     PoseSpec,
     PrismaticJointSpec,
@@ -81,6 +81,15 @@ from vkctask.spec.models.vkc import (
     VirtualJointSpec,
     VkcSpec,
 )
+
+
+def rebuild_models() -> None:
+    """Rebuild the models that hold constraint entries after the kind registry changed."""
+    for model in (StageSpec, ControllerSpec, Spec):
+        model.model_rebuild(force=True)
+
+
+on_change(rebuild_models)
 
 __all__ = [
     "PLANAR_BASE_JOINTS",
@@ -92,6 +101,7 @@ __all__ = [
     "ClosedLoopConstraint",
     "ConstantTarget",
     "ConstantWrench",
+    "ConstraintBase",
     "ConstraintSpec",
     "ControllerSpec",
     "CoordinationConstraint",
@@ -99,6 +109,7 @@ __all__ = [
     "CylinderObstacle",
     "ExpectSpec",
     "HeightConstraint",
+    "InequalityBase",
     "JointLimitsConstraint",
     "ManipulabilityObjective",
     "NoiseWrench",
@@ -136,4 +147,5 @@ __all__ = [
     "VkcSpec",
     "WrenchSpec",
     "ZeroWrench",
+    "rebuild_models",
 ]

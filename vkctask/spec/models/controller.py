@@ -2,15 +2,35 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import (
-    Field,
-)
+from pydantic import Field, GetCoreSchemaHandler
+from pydantic_core import CoreSchema
 
-from vkctask.spec.models.base import _Model
-from vkctask.spec.models.constraints import ConstraintSpec
+from vkctask.constraints.registry import kinds
+from vkctask.schema.base import _Model
+from vkctask.schema.constraint import ConstraintBase
 from vkctask.spec.models.objectives import ObjectiveSpec
+
+
+class _RegisteredKinds:
+    """Pydantic marker: validate as the union of the registered kinds' spec models,
+    discriminated on ``type`` (read from the registry each time the schema is built)."""
+
+    def members(self) -> list[type[ConstraintBase]]:
+        """The registered kinds' spec models (for messages that look up keys)."""
+        return [k.spec for k in kinds()]
+
+    def __get_pydantic_core_schema__(
+        self, source: Any, handler: GetCoreSchemaHandler
+    ) -> CoreSchema:
+        specs = tuple(self.members())
+        union = Annotated[Union[specs], Field(discriminator="type")]  # type: ignore[valid-type]  # noqa: UP007
+        return handler.generate_schema(union)
+
+
+#: One constraint entry: any registered kind's spec model (see :mod:`vkctask.constraints`).
+ConstraintSpec = Annotated[ConstraintBase, _RegisteredKinds()]
 
 
 class StageSpec(_Model):

@@ -8,7 +8,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from vkctask.spec.models.base import _Model
+from vkctask.schema.base import _Model
 
 
 class ExpectSpec(_Model):

@@ -8,7 +8,7 @@ from pydantic import (
     Field,
 )
 
-from vkctask.spec.models.base import _Model
+from vkctask.schema.base import _Model
 
 
 class VelocityNormObjective(_Model):

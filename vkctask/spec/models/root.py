@@ -13,7 +13,7 @@ from pydantic import (
     model_validator,
 )
 
-from vkctask.spec.models.base import _Model
+from vkctask.schema.base import _Model
 from vkctask.spec.models.controller import ControllerSpec
 from vkctask.spec.models.expect import ExpectSpec
 from vkctask.spec.models.robot import RobotSpec

@@ -11,7 +11,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from vkctask.spec.models.base import _ZEROS6, NonNeg6, Vec2, Vec3, Vec6, _Model
+from vkctask.schema.base import _ZEROS6, NonNeg6, Vec2, Vec3, Vec6, _Model
 
 #: The order of the six wrench/twist components.
 WRENCH_AXES = ("fx", "fy", "fz", "tx", "ty", "tz")

@@ -10,7 +10,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from vkctask.spec.models.base import Axis3, Vec3, _Model
+from vkctask.schema.base import Axis3, Vec3, _Model
 
 
 class PrismaticJointSpec(_Model):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable
 from typing import Annotated, Any
 
 from pydantic import (
@@ -65,3 +67,9 @@ Vec6 = Annotated[list[float], _vector_check(6), _vector_schema(6)]
 Pos6 = Annotated[list[float], _vector_check(6, positive=True), _vector_schema(6, positive=True)]
 NonNeg6 = Annotated[list[float], _vector_check(6, nonneg=True), _vector_schema(6, nonneg=True)]
 _ZEROS6 = [0.0] * 6
+
+
+def did_you_mean(word: str, candidates: Iterable[str]) -> str:
+    """``"; did you mean `x`?"`` for the closest candidate, or ``""``."""
+    match = difflib.get_close_matches(word, list(candidates), n=1, cutoff=0.6)
+    return f"; did you mean `{match[0]}`?" if match else ""

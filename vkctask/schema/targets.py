@@ -14,7 +14,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from vkctask.spec.models.base import Vec2, _Model
+from vkctask.schema.base import Vec2, _Model
 
 
 class ConstantTarget(_Model):

@@ -1,0 +1,83 @@
+"""Joint position limits (the "joint limit constraints" of Tables I–III), as hard bounds."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, TickContext
+from vkctask.constraints.kind import BuildEnv, Kind
+from vkctask.schema.constraint import InequalityBase, no_slack
+from vkctask.types import FloatArray, IntArray
+
+
+class JointLimitsConstraint(InequalityBase):
+    """Joint position limits of the stage's variables (γ = q), URDF limits. Hard bounds,
+    clamped so that q̇ = 0 is always feasible: ``slack_weight`` is not allowed."""
+
+    type: Literal["joint_limits"] = Field(description="Constraint kind.")
+
+    _hard = field_validator("slack_weight")(no_slack)
+
+
+class JointLimits(BoundConstraint):
+    """Position limits in the row form of Sec. IV-D with ``γ = q`` (per joint, hard bounds):
+
+        ``−k((q − q_min) − m) ≤ q̇ ≤ −k((q − q_max) + m)``
+
+    Joints without limits (continuous, virtual) are unbounded. The controller clamps every
+    bound so that ``q̇ = 0`` stays feasible (a joint past its limit is allowed back, not forced).
+    """
+
+    kind = "joint_limits"
+    unit = "rad or m"
+
+    def __init__(self, name: str, robot: DualArm, gain: float = 1.0, margin: float = 0.0) -> None:
+        super().__init__(name, robot.nu)
+        self.robot = robot
+        self.gain = float(gain)
+        self.margin = float(margin)
+        nq = robot.nq
+        self._lower = np.asarray(robot.model.lower, dtype=float)
+        self._upper = np.asarray(robot.model.upper, dtype=float)
+        self._nq = nq
+        # Unlimited joints: a finite stand-in at build time, so a tick needs no masks; the
+        # stage replaces anything beyond its own "unbounded" value.
+        self._lo_idx = np.flatnonzero(np.isfinite(self._lower))
+        self._hi_idx = np.flatnonzero(np.isfinite(self._upper))
+        self._lower_f = self._lower[self._lo_idx]
+        self._upper_f = self._upper[self._hi_idx]
+
+    def update(self, ctx: TickContext) -> None:
+        q = ctx.q
+        k, m = self.gain, self.margin
+        self.lo[self._lo_idx] = -k * ((q[self._lo_idx] - self._lower_f) - m)
+        self.hi[self._hi_idx] = -k * ((q[self._hi_idx] - self._upper_f) + m)
+
+    def task_value(
+        self, ctx: TickContext, u: FloatArray, columns: IntArray
+    ) -> tuple[list[float], list[float], Literal["le", "ge"]]:
+        """The smallest distance of a stage joint to its nearer limit (rad or m) against 0."""
+        cols = columns[columns < self._nq]
+        q = ctx.q[cols]
+        with np.errstate(invalid="ignore"):
+            dist = np.minimum(q - self._lower[cols], self._upper[cols] - q)
+        dist = dist[np.isfinite(dist)]
+        return [float(dist.min()) if dist.size else float("inf")], [0.0], "ge"
+
+
+class JointLimitsKind(Kind):
+    """``type: joint_limits``: per-variable bounds of the stage's joints."""
+
+    name = "joint_limits"
+    spec = JointLimitsConstraint
+    unit = JointLimits.unit
+    max_per_stage = 1
+
+    def build(
+        self, entry: JointLimitsConstraint, env: BuildEnv
+    ) -> list[Constraint | BoundConstraint]:
+        """Bounds on every joint (the stage takes its own columns)."""
+        return [JointLimits(entry.name or entry.type, env.robot, entry.gain, entry.margin)]

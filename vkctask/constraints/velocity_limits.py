@@ -1,0 +1,127 @@
+"""Joint velocity limits (URDF or spec, planar base and VKC) as bounds, and the planar base's
+base-frame twist limits as rows."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
+from vkctask.constraints.kind import BuildEnv, Kind
+from vkctask.conventions import PLANAR_BASE_JOINTS
+from vkctask.schema.constraint import ConstraintBase, no_slack
+from vkctask.types import FloatArray, IntArray
+
+
+class VelocityLimitsConstraint(ConstraintBase):
+    """Joint velocity bounds (URDF or robot.velocity_limits, planar base and VKC limits).
+
+    Plain hard bounds: ``gain`` is not used and ``slack_weight`` is not allowed.
+    """
+
+    type: Literal["velocity_limits"] = Field(description="Constraint kind.")
+
+    _hard = field_validator("slack_weight")(no_slack)
+    scale: float = Field(
+        default=1.0, gt=0, le=1, description="Fraction of each limit used, in (0, 1]."
+    )
+
+
+class VelocityLimits(BoundConstraint):
+    """Joint velocity limits ``|q̇_j| ≤ s · v_j`` (URDF or spec), and the VKC's, as bounds."""
+
+    kind = "velocity_limits"
+    unit = "fraction of the limit"
+
+    def __init__(
+        self, name: str, robot: DualArm, scale: float = 1.0, vkc_limit: float | None = None
+    ) -> None:
+        super().__init__(name, robot.nu)
+        v = scale * np.asarray(robot.model.velocity_limit, dtype=float)
+        self.hi[: robot.nq] = v
+        self.lo[: robot.nq] = -v
+        if vkc_limit is not None:
+            self.hi[robot.vkc_index] = scale * vkc_limit
+            self.lo[robot.vkc_index] = -scale * vkc_limit
+
+    def update(self, ctx: TickContext) -> None:
+        """Constant bounds: nothing to do per tick."""
+
+    def task_value(
+        self, ctx: TickContext, u: FloatArray, columns: IntArray
+    ) -> tuple[list[float], list[float], Literal["le", "ge"]]:
+        """The largest ratio |u_j| / limit_j over the stage's bounded variables, against 1."""
+        hi = self.hi[columns]
+        bounded = np.isfinite(hi) & (hi > 0)
+        ratio = np.abs(u[columns][bounded]) / hi[bounded]
+        return [float(ratio.max()) if ratio.size else 0.0], [1.0], "le"
+
+
+class BaseTwistLimits(Constraint):
+    """Limits of the planar base's twist in the base frame (the PR2's base controller limits):
+    ``|R(θ)ᵀ (ẋ, ẏ)|_∞ ≤ v`` (4 rows; the θ rate is a bound of :class:`VelocityLimits`)."""
+
+    kind = "velocity_limits"
+    unit = "m/s"
+    sense = "le"
+    report_sense = "le"
+
+    def __init__(
+        self, name: str, robot: DualArm, linear: float, base_joints: tuple[str, str, str]
+    ) -> None:
+        index = robot.model.indices(list(base_joints))
+        super().__init__(name, 4, robot.nu, index[:2])
+        self.index = index
+        self.linear = float(linear)
+
+    def fill(self, ctx: TickContext, out: RowBlock) -> None:
+        """Rows ``±R(θ)ᵀ`` over (ẋ, ẏ), right side the limit."""
+        th = float(ctx.q[self.index[2]])
+        c, s = np.cos(th), np.sin(th)
+        rt = np.array([[c, s], [-s, c]])  # R(θ)ᵀ
+        out.A[:2] = rt
+        out.A[2:] = -rt
+        out.b[:] = self.linear
+
+    def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Base-frame translational speeds (m/s) against the limit."""
+        th = float(ctx.q[self.index[2]])
+        c, s = np.cos(th), np.sin(th)
+        v = np.array([[c, s], [-s, c]]) @ u[self.support]
+        return np.abs(v), np.full(2, self.linear)
+
+
+class VelocityLimitsKind(Kind):
+    """``type: velocity_limits``: bounds, plus the base twist rows when the stage moves the
+    planar base."""
+
+    name = "velocity_limits"
+    spec = VelocityLimitsConstraint
+    unit = VelocityLimits.unit
+    max_per_stage = 1
+
+    def build(
+        self, entry: VelocityLimitsConstraint, env: BuildEnv
+    ) -> list[Constraint | BoundConstraint]:
+        """The bounds; the base-frame twist rows if the stage solves the planar base."""
+        spec, robot, name = env.spec, env.robot, entry.name or entry.type
+        vkc_limit = spec.vkc.velocity_limit if spec.vkc is not None else None
+        out: list[Constraint | BoundConstraint] = [
+            VelocityLimits(name, robot, entry.scale, vkc_limit)
+        ]
+        pb = spec.robot.planar_base
+        model = robot.model
+        if pb is not None and all(j in model.joint_names for j in PLANAR_BASE_JOINTS):
+            base_cols = set(model.indices(list(PLANAR_BASE_JOINTS)).tolist())
+            if base_cols <= set(env.columns.tolist()):
+                out.append(
+                    BaseTwistLimits(
+                        f"{name}.base_twist",
+                        robot,
+                        entry.scale * pb.linear_velocity,
+                        PLANAR_BASE_JOINTS,
+                    )
+                )
+        return out

@@ -1,0 +1,118 @@
+"""Stage layouts as data: which variable blocks each QP stage solves, in priority order.
+
+A controller method is a named preset of a layout (``vkc``, ``master_slave``, ``naive``), not
+a branch in the code: the spec checks, the compiler and the reports all derive a stage's
+variables, the variables decided before it, and the stage's required kinds from here.
+
+Variable blocks: ``base`` (the common chain q̇s, planar base included), ``vkc`` (the virtual
+chain χ̇) and ``arms`` (q̇1 and q̇2, the two branches).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+Block = Literal["base", "vkc", "arms"]
+
+#: How each block is written in messages and docs.
+BLOCK_SYMBOLS: dict[str, tuple[str, ...]] = {
+    "base": ("q̇s",),
+    "vkc": ("χ̇",),
+    "arms": ("q̇1", "q̇2"),
+}
+
+
+@dataclass(frozen=True)
+class StageLayout:
+    """One stage: the blocks it solves and the kinds it must hold (kind, message if missing)."""
+
+    variables: tuple[Block, ...]
+    requires: tuple[tuple[str, str], ...] = ()
+
+    @property
+    def label(self) -> str:
+        """The stage's variables as the paper writes them, e.g. ``(q̇s, χ̇)``."""
+        return "(" + ", ".join(s for b in self.variables for s in BLOCK_SYMBOLS[b]) + ")"
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A method: its stages in priority order and how the admittance task reaches F_v.
+
+    ``admittance`` is ``vkc`` (Eq. (7): through the VKC), ``master`` (Eq. (6): through the
+    master arm) or ``arms`` (Eq. (5): through both arms).
+    """
+
+    name: str
+    stages: tuple[StageLayout, ...]
+    admittance: Literal["vkc", "master", "arms"]
+    description: str = ""
+
+    @property
+    def uses_vkc(self) -> bool:
+        """Whether some stage solves χ̇ (the spec then needs a ``vkc`` section)."""
+        return any("vkc" in s.variables for s in self.stages)
+
+    def solves(self, stage: int, block: Block) -> bool:
+        """Whether stage ``stage`` solves ``block``."""
+        return block in self.stages[stage].variables
+
+    def decided_before(self, stage: int) -> tuple[Block, ...]:
+        """The blocks solved by the stages before ``stage`` (data for it)."""
+        return tuple(b for s in self.stages[:stage] for b in s.variables)
+
+    def stage_of(self, block: Block) -> int | None:
+        """The stage that solves ``block`` (``None``: no stage does)."""
+        for i, s in enumerate(self.stages):
+            if block in s.variables:
+                return i
+        return None
+
+    def counts(self) -> str:
+        """``exactly 2 stages ((q̇s, χ̇), (q̇1, q̇2))``-style text for messages."""
+        n = len(self.stages)
+        labels = ", ".join(s.label for s in self.stages)
+        return f"exactly {n} stage{'s' if n > 1 else ''} ({labels})"
+
+
+PRESETS: dict[str, Layout] = {
+    "vkc": Layout(
+        "vkc",
+        (
+            StageLayout(("base", "vkc")),
+            StageLayout(
+                ("arms",), (("coordination", "stage 2 of method vkc needs `coordination` (8)"),)
+            ),
+        ),
+        admittance="vkc",
+        description="Algorithm 1: stage 1 over (q̇s, χ̇), stage 2 over (q̇1, q̇2) (Tables I–II)",
+    ),
+    "master_slave": Layout(
+        "master_slave",
+        (
+            StageLayout(
+                ("base", "arms"),
+                (
+                    (
+                        "closed_loop",
+                        "method master_slave needs `closed_loop` (2)–(3) to move the slave arm",
+                    ),
+                ),
+            ),
+        ),
+        admittance="master",
+        description="Eq. (6): one stage over (q̇s, q̇1, q̇2) (Table III)",
+    ),
+    "naive": Layout(
+        "naive",
+        (StageLayout(("base", "arms")),),
+        admittance="arms",
+        description="Eq. (5): one stage over (q̇s, q̇1, q̇2)",
+    ),
+}
+
+
+def layout(method: str) -> Layout:
+    """The layout of a method (a preset name); raises ``KeyError`` for an unknown one."""
+    return PRESETS[method]
