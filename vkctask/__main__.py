@@ -1,6 +1,6 @@
 """``python -m vkctask`` is the same as the ``vkc`` command."""
 
-from vkctask.cli import main
+from vkctask.launch import main
 
 if __name__ == "__main__":
     main()

@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from vkctask.spec import Spec, load_spec
+from vkctask.spec.overrides import Override
 
 #: ``--set PATH=VALUE`` (repeatable): override a spec value, parsed as YAML and validated.
 SetOption = Annotated[
@@ -37,6 +38,14 @@ SpecArgument = Annotated[
 ]
 
 
-def load_spec_from_cli(path: Path | str, sets: Sequence[str] | None) -> Spec:
-    """Load ``path`` with the ``--set`` overrides; raises :class:`SpecError` (printed by main)."""
-    return load_spec(path, overrides=list(sets or ()))
+def load_spec_from_cli(
+    path: Path | str, sets: Sequence[str] | None, *, duration: float | None = None
+) -> Spec:
+    """Load ``path`` with the ``--set`` overrides, then ``--duration`` (as
+    ``simulation.duration``, so the spec's rules apply to it); raises :class:`SpecError`
+    (printed by main)."""
+    overrides: list[str] = list(sets or ())
+    if duration is not None:
+        label = f"<--duration {duration:g}>"
+        overrides.append(Override(f"simulation.duration={duration!r}", label))
+    return load_spec(path, overrides=overrides)

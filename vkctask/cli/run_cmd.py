@@ -71,7 +71,11 @@ def run(
     sets: SetOption = None,
     duration: Annotated[
         float | None,
-        typer.Option("--duration", "-d", min=0.0, help="Simulated time in s (overrides the spec)."),
+        typer.Option(
+            "--duration",
+            "-d",
+            help="Simulated time in s: overrides simulation.duration, under the same rules.",
+        ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or table.")] = False,
     strict: Annotated[
@@ -90,14 +94,15 @@ def run(
 
     2 usage error · 3 solver failure under --strict · 130 interrupted (log finalized)
     """
+    from vkctask.launch import INTERRUPT
     from vkctask.sim.runner import RunInterrupted, run_spec  # cvxpy only when running
 
-    loaded = load_spec_from_cli(spec, sets)
+    loaded = load_spec_from_cli(spec, sets, duration=duration)
     console = Console(stderr=False, highlight=False)
-    if quiet:
-        progress_cb = None
-        bar = None
-    else:
+    progress_cb = None
+    bar: Progress | None = None
+    if not quiet:
+        # Started at the first tick (when Ctrl-C no longer exits at once), stopped after the run.
         bar = Progress(
             TextColumn("[bold]{task.description}"),
             BarColumn(),
@@ -107,23 +112,31 @@ def run(
             console=console,
             transient=True,
         )
-        task = bar.add_task(loaded.name, total=1, sim=0.0, rate=0.0)
+        task = bar.add_task(loaded.name, total=1, sim=0.0, rate=0.0, start=False)
         dt = 1.0 / loaded.controller.rate_hz
 
         def progress_cb(k: int, n: int) -> None:
+            assert bar is not None
+            if not bar.live.is_started:
+                bar.start()
+                bar.start_task(task)
             elapsed = bar.tasks[task].elapsed or 1e-9
             bar.update(task, completed=k, total=n, sim=k * dt, rate=k / elapsed)
 
+    stop = INTERRUPT if INTERRUPT.installed else None
     try:
-        if bar is not None:
-            with bar:
-                result = run_spec(
-                    loaded, log_path=out, duration=duration, strict=strict, progress=progress_cb
-                )
-        else:
-            result = run_spec(loaded, log_path=out, duration=duration, strict=strict)
+        with INTERRUPT.run_scope():
+            result = run_spec(loaded, log_path=out, strict=strict, progress=progress_cb, stop=stop)
     except RunInterrupted as err:
+        if bar is not None:
+            bar.stop()  # before printing (stopping twice is harmless)
         typer.echo(f"interrupted after {err.ticks} ticks; log written to {err.log_path}", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    finally:
+        if bar is not None:
+            bar.stop()
+    if INTERRUPT.requested():  # pressed while the log was being finalized: the run is complete
+        typer.echo(f"interrupted; the run was complete, log written to {result.log_path}", err=True)
         sys.exit(EXIT_INTERRUPTED)
     if quiet:
         failed = [e for e in result.expectations if not e.ok]

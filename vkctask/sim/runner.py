@@ -15,12 +15,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
 from vkctask import __version__
 from vkctask.controller import Command, Controller, State
-from vkctask.errors import SolverError, VkcError
+from vkctask.errors import ScenarioError, SolverError, VkcError
 from vkctask.log import LogWriter
 from vkctask.sim.expect import ExpectResult, check_expectations
 from vkctask.sim.kinematic import integrate_kinematic
@@ -44,6 +45,19 @@ __all__ = [
 ]
 
 Progress = Callable[[int, int], None]
+
+
+class StopRequest(Protocol):
+    """How a caller asks a run to stop early (the CLI's Ctrl-C handler, :mod:`vkctask.launch`).
+
+    :meth:`begin` is called just before the log is opened; from then on the runner polls
+    :meth:`requested` once per tick and, when it is true, stops after that tick, finalizes the
+    log and raises :class:`RunInterrupted`.
+    """
+
+    def begin(self) -> None: ...
+
+    def requested(self) -> bool: ...
 
 
 class RunInterrupted(VkcError):
@@ -118,14 +132,18 @@ def run_spec(
     strict: bool = False,
     progress: Progress | None = None,
     controller: Controller | None = None,
+    stop: StopRequest | None = None,
 ) -> RunResult:
     """Run a spec's simulation to its log. Raises :class:`SolverError` at the first fallback
-    under ``strict``, :class:`RunInterrupted` on Ctrl-C; the log is finalized either way."""
+    under ``strict``, :class:`RunInterrupted` on Ctrl-C (a ``KeyboardInterrupt`` in the loop,
+    or ``stop`` requesting it); the log is finalized either way."""
     t_start = time.perf_counter()
     c = controller if controller is not None else Controller.from_spec(spec)
     dt = c.dt
     duration = spec.simulation.duration if duration is None else duration
     n = round(duration / dt)
+    if n < 1:
+        raise ScenarioError(f"duration {duration:g} s is shorter than one control tick ({dt:g} s)")
     scenario = wrench_scenario(spec, dt, duration)
     path = Path(log_path) if log_path is not None else spec.log_path
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -148,11 +166,17 @@ def run_spec(
     control, logging_t = 0.0, 0.0
     tick_times: list[float] = []
     k = 0
+    stopped = False
+    if stop is not None:
+        stop.begin()
     with LogWriter(path, metadata=metadata, attachments=attachments) as log:
         rec = _Recorder(c, log)
         startup = time.perf_counter() - t_start
         try:
             for k in range(n):
+                if stop is not None and stop.requested():
+                    stopped = True
+                    break
                 t = k * dt
                 wrench = scenario.at_tick(k)
                 t0 = time.perf_counter()
@@ -180,6 +204,8 @@ def run_spec(
             log.close()
             raise RunInterrupted(path, k) from None
         t_close = time.perf_counter()
+    if stopped:
+        raise RunInterrupted(path, k)
     logging_t += time.perf_counter() - t_close
     metrics = rec.stats.metrics()
     tt = np.asarray(tick_times) if tick_times else np.zeros(1)

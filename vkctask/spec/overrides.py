@@ -14,6 +14,19 @@ from typing import Any
 from vkctask.errors import SpecIssue
 from vkctask.spec.source import Path, SourceMap, format_path, parse_value
 
+
+class Override(str):
+    """A ``PATH=VALUE`` override that a command-line option stands for (``--duration 5`` is
+    ``simulation.duration=5``): validated like ``--set``, but messages name the option."""
+
+    label: str
+
+    def __new__(cls, text: str, label: str) -> Override:
+        obj = super().__new__(cls, text)
+        obj.label = label
+        return obj
+
+
 _TOKEN = re.compile(r"([A-Za-z_][A-Za-z0-9_\-]*)|\[(\d+)\]")
 
 
@@ -49,7 +62,7 @@ def apply_overrides(data: Any, smap: SourceMap, overrides: list[str]) -> list[Sp
     """Apply each ``PATH=VALUE`` in order to ``data`` (a dict, changed in place)."""
     issues: list[SpecIssue] = []
     for text in overrides:
-        label = f"<--set {text}>"
+        label = text.label if isinstance(text, Override) else f"<--set {text}>"
         if "=" not in text:
             issues.append(SpecIssue(label, "", "expected PATH=VALUE, e.g. controller.rate_hz=100"))
             continue

@@ -1,0 +1,90 @@
+"""The ``vkc`` entry point: Ctrl-C is handled from the first moment, before anything heavy loads.
+
+Python's default turns SIGINT into a ``KeyboardInterrupt`` wherever the main thread happens to
+be: inside an import (where some libraries swallow it, or turn it into another exception),
+inside a write to the log. So this module, which imports nothing but the standard library,
+installs its own handler *before* the CLI and its dependencies are imported, with two modes:
+
+* **immediate** (the default): nothing needs finishing, so print ``interrupted`` and exit 130
+  at once, whatever is being imported or computed;
+* **deferred** (from the moment a run is about to open its log, see
+  :class:`vkctask.sim.runner.StopRequest`): record the request; the runner stops after the
+  current tick and finalizes the log, and the CLI prints one line and exits 130.
+
+A SIGINT that the parent process ignores (a background job of a non-interactive shell) stays
+ignored, as it would without vkctask.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
+from types import FrameType
+
+EXIT_INTERRUPTED = 130
+
+
+class Interrupt:
+    """The process's Ctrl-C state (one per process: :data:`INTERRUPT`)."""
+
+    def __init__(self) -> None:
+        self._requested = False
+        self._deferred = False
+        self.installed = False
+
+    def install(self) -> bool:
+        """Take over SIGINT unless it is ignored; returns whether the handler is installed."""
+        if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+            return False
+        signal.signal(signal.SIGINT, self._handle)
+        self.installed = True
+        return True
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self._requested = True
+        if not self._deferred:
+            exit_interrupted()
+
+    # -- the StopRequest protocol of the runner --------------------------------------------
+
+    def begin(self) -> None:
+        """A run is opening its log: from now on a Ctrl-C only asks it to stop."""
+        self._deferred = True
+
+    def requested(self) -> bool:
+        """Whether Ctrl-C was pressed."""
+        return self._requested
+
+    @contextmanager
+    def run_scope(self) -> Iterator[Interrupt]:
+        """The span of one run: immediate until :meth:`begin`, immediate again afterwards."""
+        try:
+            yield self
+        finally:
+            self._deferred = False
+
+
+def exit_interrupted(message: str = "interrupted") -> None:
+    """Flush what was printed, print ``message`` as one line on stderr, exit 130 at once."""
+    for stream in (sys.stdout, sys.stderr):
+        with suppress(Exception):  # a flush interrupted mid-write may refuse; go on
+            stream.flush()
+    try:
+        os.write(2, (message + "\n").encode())
+    finally:
+        os._exit(EXIT_INTERRUPTED)
+
+
+#: The process's interrupt state, installed by :func:`main`.
+INTERRUPT = Interrupt()
+
+
+def main() -> None:
+    """``vkc``: install the Ctrl-C handler, then import and run the CLI."""
+    INTERRUPT.install()
+    from vkctask.cli import main as cli_main
+
+    cli_main()
