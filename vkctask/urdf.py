@@ -6,9 +6,9 @@ This is the lowest layer: both the spec cross-checks and the robot model read a 
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -81,6 +81,46 @@ class UrdfTree:
         return True
 
 
+def _parse_xml(data: bytes, name: str) -> Any:
+    """The ``<robot>`` element of a URDF document, or one :class:`ModelError` line saying what
+    is wrong: an empty file, not XML (with line and column), or another root element."""
+    from lxml import etree
+
+    if not data.strip():
+        raise ModelError(f"URDF {name} is empty")
+    parser = etree.XMLParser(remove_blank_text=True, resolve_entities=False, no_network=True)
+    try:
+        root = etree.fromstring(data, parser=parser)
+    except etree.XMLSyntaxError as err:
+        line, column = err.position
+        reason = err.error_log.last_error.message if err.error_log else err.msg
+        raise ModelError(
+            f"URDF {name} is not well-formed XML: line {line}, column {column}: {reason}"
+        ) from None
+    except ValueError as err:  # e.g. an encoding declaration lxml cannot honour
+        raise ModelError(f"URDF {name} is not XML: {err}") from None
+    etree.strip_tags(root, etree.Comment)
+    tag = etree.QName(root).localname if isinstance(root.tag, str) else str(root.tag)
+    if tag != "robot":
+        raise ModelError(f"URDF {name}: the root element is <{tag}>, expected <robot>")
+    if "name" not in root.attrib:
+        raise ModelError(f"URDF {name}: <robot> needs a name attribute")
+    for elem in root:
+        if elem.tag not in ("link", "joint"):
+            continue
+        where = f"URDF {name}:{elem.sourceline}: <{elem.tag}>"
+        if "name" not in elem.attrib:
+            raise ModelError(f"{where} needs a name attribute")
+        if elem.tag == "joint":
+            if "type" not in elem.attrib:
+                raise ModelError(f"{where} {elem.attrib['name']!r} needs a type attribute")
+            for part in ("parent", "child"):
+                sub = elem.find(part)
+                if sub is None or "link" not in sub.attrib:
+                    raise ModelError(f'{where} {elem.attrib["name"]!r} needs <{part} link="..."/>')
+    return root
+
+
 def load_urdf(source: str | Path, *, text: str | None = None) -> UrdfTree:
     """Parse a URDF file (or ``text``) without loading meshes.
 
@@ -92,19 +132,24 @@ def load_urdf(source: str | Path, *, text: str | None = None) -> UrdfTree:
 
     name = str(source)
     try:
-        if text is None:
-            text = Path(source).read_text(encoding="utf-8")
-        robot = yourdfpy.URDF.load(
-            io.StringIO(text),
+        data = Path(source).read_bytes() if text is None else text.encode("utf-8")
+    except FileNotFoundError as err:
+        raise ModelError(f"URDF file not found: {name}") from err
+    except OSError as err:
+        raise ModelError(f"cannot read URDF {name}: {err.strerror or err}") from err
+    root = _parse_xml(data, name)
+    try:
+        robot = yourdfpy.URDF(
+            robot=yourdfpy.URDF._parse_robot(xml_element=root),
             build_scene_graph=False,
             load_meshes=False,
             build_collision_scene_graph=False,
             load_collision_meshes=False,
         ).robot
-    except FileNotFoundError as err:
-        raise ModelError(f"URDF file not found: {name}") from err
-    except Exception as err:  # yourdfpy raises assorted lxml/value errors
-        raise ModelError(f"cannot parse URDF {name}: {err}") from err
+    except KeyError as err:  # yourdfpy reads required attributes as dict keys
+        raise ModelError(f"URDF {name}: an element lacks its required attribute {err}") from err
+    except Exception as err:  # yourdfpy raises assorted value errors
+        raise ModelError(f"URDF {name}: {err}") from err
 
     joints: dict[str, UrdfJoint] = {}
     parent_joint: dict[str, str] = {}
