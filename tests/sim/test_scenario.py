@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vkctask.errors import ScenarioError
-from vkctask.sim.scenario import wrench_scenario
+from vkctask.errors import ScenarioError, SpecError
+from vkctask.sim.scenario import read_wrench_csv, wrench_scenario
 from vkctask.spec import load_spec
 
 SPEC = Path(__file__).resolve().parents[2] / "specs" / "twoarm_vkc.yaml"
@@ -76,18 +76,42 @@ def test_csv_is_interpolated(tmp_path: Path) -> None:
     np.testing.assert_allclose(s.at_tick(25), [2.5, 0, 0, 0, 0, -0.25])
 
 
-@pytest.mark.parametrize(
-    ("content", "message"),
-    [
-        ("0,0,0,0,0,0,0\n0.5,1,nan,0,0,0,0\n", "w.csv:2: NaN or infinite"),
-        ("0,0,0,0,0,0,0\n0.5,1,0,0,0\n", "w.csv:2: expected 7 columns"),
-        ("0,0,0,0,0,0,0\n0.5,abc,0,0,0,0,0\n", "w.csv:2: not a number"),
-        ("0,0,0,0,0,0,0\n0,1,0,0,0,0,0\n", "w.csv:2: time 0.0 does not increase"),
-        ("t,fx,fy,fz,tx,ty,tz\n", "no wrench samples"),
-    ],
-)
+BAD_CSV = [
+    ("0,0,0,0,0,0,0\n0.5,1,nan,0,0,0,0\n", "w.csv:2: NaN or infinite"),
+    ("0,0,0,0,0,0,0\n0.5,1,0,0,0\n", "w.csv:2: expected 7 columns"),
+    ("0,0,0,0,0,0,0\n0.5,abc,0,0,0,0,0\n", "w.csv:2: not a number"),
+    ("0,x,0,0,0,0,0\n0.5,1,0,0,0,0,0\n", "w.csv:1: not a number"),  # not a header: t is a number
+    ("0,0,0,0,0,0,0\n0,1,0,0,0,0,0\n", "w.csv:2: time 0.0 does not increase"),
+    ("t,fx,fy,fz,tx,ty,tz\n", "no wrench samples"),
+    ("", "no wrench samples"),
+]
+
+
+@pytest.mark.parametrize(("content", "message"), BAD_CSV)
 def test_bad_csv_files_get_clear_errors(tmp_path: Path, content: str, message: str) -> None:
     (tmp_path / "w.csv").write_text(content)
     with pytest.raises(ScenarioError) as err:
-        scenario("{type: csv, path: w.csv}", tmp_path)
+        read_wrench_csv(tmp_path / "w.csv")
     assert message in str(err.value)
+
+
+@pytest.mark.parametrize(("content", "message"), BAD_CSV)
+def test_the_spec_checks_reject_every_file_the_run_rejects(
+    tmp_path: Path, content: str, message: str
+) -> None:
+    """``vkc validate`` and ``vkc run`` load a spec the same way, and the spec's cross-checks
+    read the file with the run's own reader: a bad file is a located spec issue."""
+    (tmp_path / "w.csv").write_text(content)
+    with pytest.raises(SpecError) as err:
+        scenario("{type: csv, path: w.csv}", tmp_path)
+    (issue,) = err.value.issues
+    assert issue.path == "simulation.wrench.path" and message in issue.message
+    assert issue.file.startswith("<--set")
+
+
+def test_a_bad_csv_inside_a_sum_is_found(tmp_path: Path) -> None:
+    (tmp_path / "w.csv").write_text("0,0,0,0,0,0,0\n1,1,0,0,0,0,0,0\n")
+    with pytest.raises(SpecError) as err:
+        scenario("{type: sum, parts: [{type: zero}, {type: csv, path: w.csv}]}", tmp_path)
+    assert err.value.issues[0].path == "simulation.wrench.parts[1].path"
+    assert "w.csv:2: expected 7 columns" in err.value.issues[0].message

@@ -143,3 +143,72 @@ def test_every_bad_spec_exits_1_without_traceback() -> None:
     assert proc.stdout.strip() == str([1] * len(files))
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.splitlines()) == len(files)
+
+
+def _spec_with(tmp_path: Path, old: str, new: str) -> Path:
+    text = GOOD_BASE.read_text(encoding="utf-8").replace("../../robots", str(ROOT / "robots"))
+    assert old in text
+    path = tmp_path / "spec.yaml"
+    path.write_text(text.replace(old, new), encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ("", "is empty"),
+        ("not xml at all", "is not well-formed XML: line 1, column 1: Start tag expected"),
+        ("<robot name='x'>\n<link name='a'>\n", "is not well-formed XML: line 3, column 1"),
+    ],
+)
+def test_a_broken_urdf_is_one_line_and_nothing_else(
+    tmp_path: Path, content: str, message: str
+) -> None:
+    (tmp_path / "r.urdf").write_text(content)
+    spec = _spec_with(tmp_path, f"{ROOT / 'robots'}/twoarm/twoarm.urdf", "r.urdf")
+    proc = _vkc("validate", str(spec))
+    assert proc.returncode == 1 and proc.stdout == ""
+    (line,) = proc.stderr.splitlines()
+    assert line.startswith(f"{spec}:3:") and "robot.urdf: URDF " in line and message in line
+
+
+def test_validate_rejects_the_wrench_files_run_rejects(tmp_path: Path) -> None:
+    (tmp_path / "w.csv").write_text("t,fx,fy,fz,tx,ty,tz\n0,0,0,0,0,0,0\n0.5,1,0,0,0,0\n")
+    spec = _spec_with(
+        tmp_path, "  duration: 1.0", "  duration: 1.0\n  wrench: {type: csv, path: w.csv}"
+    )
+    for command in ("validate", "run"):
+        proc = (
+            _vkc(command, str(spec), "-o", str(tmp_path / "x.mcap"))
+            if command == "run"
+            else (_vkc(command, str(spec)))
+        )
+        assert proc.returncode == 1, command
+        (line,) = proc.stderr.splitlines()
+        assert line == (
+            f"{spec}:27:29: simulation.wrench.path: {tmp_path / 'w.csv'}:3: expected 7 columns "
+            "(t, fx, fy, fz, tx, ty, tz), got 6"
+        )
+    assert not (tmp_path / "x.mcap").exists()
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        ("0", "simulation.duration: must be > 0 (got 0)"),
+        ("-2", "simulation.duration: must be > 0 (got -2)"),
+        ("0.001", "simulation.duration: must cover at least one control tick of 1/rate_hz"),
+    ],
+)
+def test_duration_on_the_command_line_obeys_the_spec_rules(value: str, message: str) -> None:
+    proc = _vkc("run", str(GOOD_BASE), "-q", "--duration", value)
+    assert proc.returncode == 1
+    (line,) = proc.stderr.splitlines()
+    assert line.startswith(f"<--duration {float(value):g}>: {message}")
+
+
+def test_the_same_rule_holds_in_a_spec_file(tmp_path: Path) -> None:
+    spec = _spec_with(tmp_path, "duration: 1.0", "duration: 0.001")
+    proc = _vkc("validate", str(spec))
+    assert proc.returncode == 1
+    assert "simulation.duration: must cover at least one control tick" in proc.stderr

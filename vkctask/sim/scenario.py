@@ -8,7 +8,7 @@ is drawn from its own seeded generator, one sample per tick). Order of the 6 com
 
 from __future__ import annotations
 
-import csv
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +28,9 @@ from vkctask.spec.models import (
     ZeroWrench,
 )
 from vkctask.types import FloatArray
+from vkctask.wrench_csv import read_wrench_csv
+
+__all__ = ["WrenchScenario", "read_wrench_csv", "wrench_scenario"]
 
 
 @dataclass(frozen=True)
@@ -41,7 +44,9 @@ class WrenchScenario:
         return self.samples[min(k, len(self.samples) - 1)]
 
 
-def _sample(w: WrenchSpec, t: FloatArray, base: Path | None, seed_offset: int) -> FloatArray:
+def _sample(
+    w: WrenchSpec, t: FloatArray, resolve: Callable[[str], Path], seed_offset: int
+) -> FloatArray:
     n = t.size
     tt = t[:, None]
     if isinstance(w, ZeroWrench):
@@ -63,58 +68,19 @@ def _sample(w: WrenchSpec, t: FloatArray, base: Path | None, seed_offset: int) -
     if isinstance(w, SumWrench):
         total = np.zeros((n, 6))
         for k, part in enumerate(w.parts):
-            total += _sample(part, t, base, seed_offset + 7919 * (k + 1))
+            total += _sample(part, t, resolve, seed_offset + 7919 * (k + 1))
         return total
     if isinstance(w, CsvWrench):
-        path = Path(w.path) if base is None else base / w.path
-        times, values = read_wrench_csv(path)
+        times, values = read_wrench_csv(resolve(w.path))  # the file the spec checks read
         return np.stack([np.interp(t, times, values[:, j]) for j in range(6)], axis=1)
     raise ScenarioError(f"unknown wrench type {type(w).__name__}")
-
-
-def read_wrench_csv(path: Path) -> tuple[FloatArray, FloatArray]:
-    """Read ``t, fx, fy, fz, tx, ty, tz`` rows (a header row is optional).
-
-    Times must strictly increase; every value must be a finite number. Errors name the file
-    and line.
-    """
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ScenarioError(f"{path}: cannot read wrench file ({err.strerror})") from err
-    rows: list[list[float]] = []
-    for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
-        if not row or all(not c.strip() for c in row):
-            continue
-        if len(row) != 7:
-            raise ScenarioError(
-                f"{path}:{lineno}: expected 7 columns (t, fx, fy, fz, tx, ty, tz), got {len(row)}"
-            )
-        try:
-            values = [float(c) for c in row]
-        except ValueError as err:
-            if lineno == 1 and not rows:
-                continue  # a header row
-            raise ScenarioError(f"{path}:{lineno}: not a number: {err}") from err
-        if not all(np.isfinite(values)):
-            raise ScenarioError(f"{path}:{lineno}: NaN or infinite value in {row}")
-        if rows and values[0] <= rows[-1][0]:
-            raise ScenarioError(
-                f"{path}:{lineno}: time {values[0]} does not increase (previous {rows[-1][0]})"
-            )
-        rows.append(values)
-    if len(rows) < 1:
-        raise ScenarioError(f"{path}: no wrench samples")
-    data = np.asarray(rows)
-    return data[:, 0], data[:, 1:]
 
 
 def wrench_scenario(spec: Spec, dt: float, duration: float) -> WrenchScenario:
     """Sample the spec's wrench on ``t_k = k·dt`` for ``0 ≤ t_k ≤ duration``."""
     n = round(duration / dt)
     t = np.arange(n + 1, dtype=np.float64) * dt
-    base = spec.source.parent if spec.source is not None else None
-    samples = _sample(spec.simulation.wrench, t, base, 0)
+    samples = _sample(spec.simulation.wrench, t, spec.resolve, 0)
     bad = ~np.isfinite(samples)
     if bad.any():
         k = int(np.argwhere(bad)[0][0])

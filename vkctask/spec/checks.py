@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from vkctask.constraints.kind import Placement
 from vkctask.constraints.registry import kind, kinds
-from vkctask.errors import ModelError, SpecIssue
+from vkctask.errors import ModelError, ScenarioError, SpecIssue
 from vkctask.layout import layout
 from vkctask.spec.messages import did_you_mean
 from vkctask.spec.models import (
@@ -26,6 +26,7 @@ from vkctask.spec.models import (
 )
 from vkctask.spec.source import Path, SourceMap, format_path
 from vkctask.urdf import UrdfTree
+from vkctask.wrench_csv import read_wrench_csv
 
 
 @dataclass(frozen=True)
@@ -142,6 +143,13 @@ class _Checker:
             )
         self._placement(arm_names, obstacle_names)
         self._wrench_files(spec.simulation.wrench, ("simulation", "wrench"))
+        ticks = round(spec.simulation.duration * ctl.rate_hz)
+        if ticks < 1:
+            self.err(
+                ("simulation", "duration"),
+                f"must cover at least one control tick of 1/rate_hz = {1 / ctl.rate_hz:g} s "
+                f"(got {spec.simulation.duration:g} s)",
+            )
 
     def _unique(self, items: list[tuple[Path, str]], what: str) -> None:
         first: dict[str, Path] = {}
@@ -208,6 +216,11 @@ class _Checker:
             p = self.spec.resolve(wrench.path)
             if not p.is_file():
                 self.err((*path, "path"), f"wrench file not found: {p}")
+                return
+            try:
+                read_wrench_csv(p)  # the run's own reader: validate rejects what run rejects
+            except ScenarioError as err:
+                self.err((*path, "path"), str(err))
         elif isinstance(wrench, SumWrench):
             for i, part in enumerate(wrench.parts):
                 self._wrench_files(part, (*path, "parts", i))
