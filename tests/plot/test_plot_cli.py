@@ -41,6 +41,28 @@ def test_plot_reports_missing_channels_and_exits_1(make_log: MakeLog, tmp_path: 
     assert "has no channel /metrics" in result.stderr
 
 
+def test_plot_by_default_draws_what_the_log_supports(make_log: MakeLog, tmp_path: Path) -> None:
+    """A master-slave run has no /vkc: fig5 is skipped with the reason, the rest is drawn."""
+    topics = ("/joint_states", "/command", "/constraints", "/metrics", "/solver")
+    path = make_log("ms.mcap", topics=topics)
+    result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert len(result.stdout.splitlines()) == 5
+    assert result.stderr.splitlines() == [
+        f"skipped: fig5 needs /vkc, /constraints: {path} has no channel /vkc "
+        "(a run without a VKC: method master_slave or naive)"
+    ]
+
+
+def test_plot_fails_when_nothing_can_be_drawn(make_log: MakeLog, tmp_path: Path) -> None:
+    path = make_log("bare.mcap", topics=("/joint_states",))
+    result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path / "none")])
+    assert result.exit_code == 1
+    assert result.stdout == "" and len(result.stderr.splitlines()) == 6
+    assert all(line.startswith("error: ") for line in result.stderr.splitlines())
+    assert not (tmp_path / "none").exists()
+
+
 def test_plot_compare_and_usage_errors(make_log: MakeLog, tmp_path: Path) -> None:
     a, b = make_log("a.mcap"), make_log("b.mcap", spec_name="master_slave")
     result = runner.invoke(

@@ -174,10 +174,13 @@ def test_log_without_metrics_still_writes_fig5_and_reports_the_others(
     path = make_log("nometrics.mcap", topics=topics)
     result = plot_log(path, tmp_path / "out")
     assert set(result.written) == {"fig5", "constraints", "solver"}
-    assert set(result.errors) == {"fig3", "fig4", "closed_loop"}
-    for message in result.errors.values():
+    # By default what the log cannot support is skipped, with the reason, and is no error.
+    assert set(result.skipped) == {"fig3", "fig4", "closed_loop"} and not result.errors
+    for message in result.skipped.values():
         assert "/metrics" in message and "nometrics.mcap" in message
-    assert not result.ok
+    assert result.ok
+    asked = plot_log(path, tmp_path / "out", figures=["fig3", "fig5"])
+    assert set(asked.errors) == {"fig3"} and not asked.skipped and not asked.ok
     for files in result.written.values():
         assert all(p.is_file() and p.stat().st_size > 0 for p in files)
     assert result.written["fig5"] == [tmp_path / "out" / "nometrics_fig5.png"]

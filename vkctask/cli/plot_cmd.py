@@ -87,8 +87,10 @@ def plot(
     Figures: fig3 (‖J_i q̇_i‖, Fig. 3), fig4 (γ_m (9) and γ_dm (12), Fig. 4), fig5 (χ̇, slack
     costs, height (11), obstacle distance (10), Fig. 5), constraints, closed_loop, solver.
 
-    Prints each file written. A figure whose log lacks a channel it needs is reported on
-    stderr while the others are still written; the exit code is then 1.
+    Prints each file written. By default every figure the log supports is written and each
+    other one is reported on stderr as skipped, with the reason (a master-slave run has no
+    /vkc for fig5); exit 0. A figure asked for with --figure that cannot be drawn is an
+    error, and so is a log from which nothing can be drawn: exit 1.
     """
     if len(logs) > 1 and not compare:
         raise typer.BadParameter("give one LOG, or overlay others with --compare", param_hint="LOG")
@@ -105,6 +107,8 @@ def plot(
     for files in result.written.values():
         for path in files:
             typer.echo(f"wrote {path}")
+    for reason in result.skipped.values():
+        typer.echo(f"skipped: {reason}", err=True)
     for name, warns in result.warnings.items():
         for warning in warns:
             typer.echo(f"warning: {name}: {warning}", err=True)

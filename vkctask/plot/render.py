@@ -1,11 +1,14 @@
 """Writing figures from run logs (see :mod:`vkctask.plot`).
 
 :func:`plot_log` writes the figures of one log (or several overlaid with ``compare``) and
-returns a :class:`PlotResult`: the files written and, per figure, the error that stopped it
-(a log that cannot be read, a channel the figure needs that the log lacks). One figure's
-failure never stops the others. :func:`build_figures` returns the matplotlib figures
-themselves (used by the tests). Nothing here prints; matplotlib is used without pyplot, so
-no display and no global state are involved.
+returns a :class:`PlotResult`: the files written and, per figure, why it was not drawn (a
+channel the figure needs that the log lacks, e.g. ``/vkc`` in a master-slave run). By
+default every figure the log supports is drawn and the others are *skipped* with the
+reason; a figure asked for by name that cannot be drawn is an *error*, and so is a log from
+which no figure at all can be drawn. One figure's failure never stops the others.
+:func:`build_figures` returns the matplotlib figures themselves (used by the tests).
+Nothing here prints; matplotlib is used without pyplot, so no display and no global state
+are involved.
 """
 
 from __future__ import annotations
@@ -23,19 +26,23 @@ from vkctask.plot.data import Run, make_runs
 from vkctask.plot.figures import FIGURES
 
 FORMATS = ("png", "svg", "pdf")
+#: Why a run log may lack a channel (said when a figure is skipped or fails for it).
+_WHY_ABSENT = {"/vkc": " (a run without a VKC: method master_slave or naive)"}
 
 
 @dataclass
 class PlotResult:
-    """What :func:`plot_log` did: files per figure, errors per figure, warnings per figure."""
+    """What :func:`plot_log` did: files per figure; per figure not drawn, the error (asked
+    for by name) or the reason it was skipped (default set); warnings per figure."""
 
     written: dict[str, list[Path]] = field(default_factory=dict)
     errors: dict[str, str] = field(default_factory=dict)
     warnings: dict[str, list[str]] = field(default_factory=dict)
+    skipped: dict[str, str] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
-        """True if every requested figure was written."""
+        """True if every requested figure was written (skipped defaults are fine)."""
         return not self.errors
 
 
@@ -62,7 +69,7 @@ def build_figures(
     for name in _check_names(names):
         spec = FIGURES[name]
         missing = [
-            f"{run.log.path} has no channel {topic}"
+            f"{run.log.path} has no channel {topic}" + _WHY_ABSENT.get(topic, "")
             for run in runs
             for topic in spec.needs
             if not run.log.has_topic(topic)
@@ -98,6 +105,7 @@ def plot_log(
     be drawn, so it is one error, not one per figure.
     """
     names = _check_names(figures)
+    explicit = bool(figures)
     bad = [f for f in formats if f not in FORMATS]
     if bad or not formats:
         raise VkcError(f"unknown format {', '.join(bad)}; choose from {', '.join(FORMATS)}")
@@ -107,7 +115,11 @@ def plot_log(
     runs = make_runs(readers)
     out = Path(out_dir) if out_dir is not None else paths[0].parent / "plots"
     stem = paths[0].stem + ("_compare" if compare else "")
-    built, result.errors, result.warnings = build_figures(runs, names)
+    built, failed, result.warnings = build_figures(runs, names)
+    if explicit or not built:  # asked for by name, or nothing at all can be drawn
+        result.errors = failed
+    else:
+        result.skipped = failed
     if built:
         try:
             out.mkdir(parents=True, exist_ok=True)
