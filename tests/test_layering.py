@@ -16,7 +16,14 @@ PACKAGE = Path(__file__).resolve().parents[1] / "vkctask"
 
 #: Lowest first. A module's layer is the longest prefix of its dotted name listed here.
 LAYERS: list[tuple[str, ...]] = [
-    ("vkctask.types", "vkctask.errors", "vkctask.conventions", "vkctask.urdf", "vkctask.metrics"),
+    (
+        "vkctask.types",
+        "vkctask.errors",
+        "vkctask.conventions",
+        "vkctask.urdf",
+        "vkctask.wrench_csv",
+        "vkctask.metrics",
+    ),
     ("vkctask.schema", "vkctask.layout"),
     ("vkctask.model",),
     ("vkctask.log",),

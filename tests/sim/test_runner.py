@@ -238,16 +238,16 @@ def test_cli_bad_wrench_file_is_a_clear_error(tmp_path: Path) -> None:
 
 def test_the_urdf_is_parsed_once_per_spec(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """load → checks → model → run → /tf tree: one parse of the URDF file, passed on."""
-    import yourdfpy
+    import vkctask.urdf
 
     calls: list[object] = []
-    original = yourdfpy.URDF.load
+    original = vkctask.urdf._parse_xml  # every parse of a URDF document goes through it
 
     def counting(*args: object, **kwargs: object) -> object:
         calls.append(args)
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(yourdfpy.URDF, "load", counting)
+    monkeypatch.setattr(vkctask.urdf, "_parse_xml", counting)
     spec = load_spec(SPECS / "pr2_fig5.yaml")
     assert len(calls) == 1
     run_spec(spec, log_path=tmp_path / "once.mcap", duration=0.02)
