@@ -59,3 +59,7 @@ class SolverError(VkcError):
 
 class LogError(VkcError):
     """A log file cannot be read or lacks what was asked of it."""
+
+
+class StudyError(VkcError):
+    """A study cannot be run (an executor that cannot start, a scheduler that cannot be reached)."""

@@ -2,4 +2,4 @@
 
 import vkctask.cli.info_cmd
 import vkctask.cli.plot_cmd  # noqa: F401
-from vkctask.cli import run_cmd, schema_cmd, validate_cmd, version_cmd  # noqa: F401
+from vkctask.cli import run_cmd, schema_cmd, sweep_cmd, validate_cmd, version_cmd  # noqa: F401
