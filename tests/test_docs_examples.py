@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCS = ["docs/controller.md"]
+DOCS = ["docs/controller.md", "docs/study.md"]
 
 
 def python_blocks(path: Path) -> list[str]:

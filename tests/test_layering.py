@@ -32,6 +32,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("vkctask.compiler",),
     ("vkctask.controller",),
     ("vkctask.sim",),
+    ("vkctask.study",),
     ("vkctask.plot",),
     ("vkctask.cli", "vkctask.__main__", "vkctask"),
 ]

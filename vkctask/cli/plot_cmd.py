@@ -41,8 +41,9 @@ def plot(
     logs: Annotated[
         list[Path],
         typer.Argument(
-            metavar="LOG",
-            help="The run log (.mcap). More logs after it are overlaid like --compare.",
+            metavar="LOG|DIR",
+            help="The run log (.mcap), or a study folder written by `vkc sweep`. More after it "
+            "are overlaid like --compare.",
             show_default=False,
         ),
     ],
@@ -73,11 +74,51 @@ def plot(
         list[Path] | None,
         typer.Option(
             "--compare",
-            metavar="LOG",
+            metavar="LOG|DIR",
             help=(
                 "Another run log to overlay (e.g. master_slave against vkc); repeatable. "
+                "A study folder adds all its finished runs (with a study: another study). "
                 "Legends name each run by its spec name, else its file name."
             ),
+            show_default=False,
+        ),
+    ] = None,
+    metrics: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--metric",
+            "-m",
+            metavar="NAME",
+            help="Study plots: a metric to draw (repeatable). Default: the study's metrics.",
+            show_default=False,
+        ),
+    ] = None,
+    x: Annotated[
+        str | None,
+        typer.Option(
+            "--x",
+            metavar="AXIS",
+            help="Study plots: the axis on x (default: the first with several values).",
+            show_default=False,
+        ),
+    ] = None,
+    by: Annotated[
+        str | None,
+        typer.Option(
+            "--by",
+            metavar="AXIS",
+            help="Study plots: one line per value of this axis (default: the next axis); "
+            "other varying axes get a panel each.",
+            show_default=False,
+        ),
+    ] = None,
+    where: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--where",
+            "-w",
+            metavar="AXIS=LABEL",
+            help="Study plots: only runs with this axis value; repeatable.",
             show_default=False,
         ),
     ] = None,
@@ -87,6 +128,10 @@ def plot(
     Figures: fig3 (‖J_i q̇_i‖, Fig. 3), fig4 (γ_m (9) and γ_dm (12), Fig. 4), fig5 (χ̇, slack
     costs, height (11), obstacle distance (10), Fig. 5), constraints, closed_loop, solver.
 
+    With a study folder (`vkc sweep -o DIR`): one figure per metric against an axis (--x),
+    one line per value of another (--by), a panel per value of any other varying axis;
+    repeats are drawn as their mean and a min-max band.
+
     Prints each file written. By default every figure the log supports is written and each
     other one is reported on stderr as skipped, with the reason (a master-slave run has no
     /vkc for fig5); exit 0. A figure asked for with --figure that cannot be drawn is an
@@ -95,15 +140,24 @@ def plot(
     if len(logs) > 1 and not compare:
         raise typer.BadParameter("give one LOG, or overlay others with --compare", param_hint="LOG")
     from vkctask.plot import plot_log  # matplotlib only when plotting
+    from vkctask.plot.study import is_study_dir, plot_study, study_logs
 
-    names = _figure_names(figures)
-    result = plot_log(
-        logs[0],
-        out,
-        formats=[f.value for f in (formats or [Format.png])],
-        figures=names,
-        compare=[*logs[1:], *(compare or [])],
-    )
+    others = [*logs[1:], *(compare or [])]
+    fmts = [f.value for f in (formats or [Format.png])]
+    if is_study_dir(logs[0]):
+        filters = {}
+        for text in where or []:
+            col, sep, label = text.partition("=")
+            if not sep:
+                raise typer.BadParameter(f"expected AXIS=LABEL, got {text!r}", param_hint="--where")
+            filters[col.strip()] = label.strip()
+        result = plot_study(
+            logs[0], out, metrics=metrics, x=x, by=by, where=filters, formats=fmts, compare=others
+        )
+    else:
+        names = _figure_names(figures)
+        expanded = [p for o in others for p in (study_logs(o) if is_study_dir(o) else [o])]
+        result = plot_log(logs[0], out, formats=fmts, figures=names, compare=expanded)
     for files in result.written.values():
         for path in files:
             typer.echo(f"wrote {path}")

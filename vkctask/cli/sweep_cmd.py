@@ -69,6 +69,25 @@ def print_table(console: Console, plan: Plan, result: StudyResult) -> None:
     console.print(f"summary: {result.summary}{reused}")
 
 
+def _select(plan: Plan, where: list[str]) -> Plan:
+    labels = {}
+    for text in where:
+        col, sep, label = text.partition("=")
+        if not sep:
+            raise typer.BadParameter(f"expected COLUMN=LABEL, got {text!r}", param_hint="--where")
+        labels[col.strip()] = label.strip()
+    try:
+        selected = plan.where(**labels)
+    except KeyError as err:
+        raise typer.BadParameter(
+            f"no axis {err.args[0]!r} (the study's axes: {', '.join(plan.columns) or 'none'})",
+            param_hint="--where",
+        ) from None
+    if not selected.tasks:
+        raise typer.BadParameter(f"no run has {', '.join(where)}", param_hint="--where")
+    return selected
+
+
 @app.command("sweep")
 def sweep(
     target: Annotated[
@@ -124,6 +143,16 @@ def sweep(
             "-m",
             metavar="NAME",
             help="A metric to tabulate (repeatable); default: the study's.",
+            show_default=False,
+        ),
+    ] = None,
+    where: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--where",
+            "-w",
+            metavar="COLUMN=LABEL",
+            help="Run only the runs with this axis value, e.g. --where method=vkc; repeatable.",
             show_default=False,
         ),
     ] = None,
@@ -193,6 +222,8 @@ def sweep(
         load_spec(target, list(sets or ()))  # a bad spec is reported as a spec, with its own lines
         loaded = study_from_spec(target, cli)
     plan = plan_study(loaded, out or Path("sweeps") / loaded.name, resume=not force)
+    if where:
+        plan = _select(plan, where)
     console = Console(highlight=False)
     if list_only:
         for task in plan.tasks:

@@ -39,7 +39,7 @@ def short_hash(text: str, n: int = 8) -> str:
 
 def file_safe(text: str) -> str:
     """``text`` with every run of characters unsafe in file names replaced by ``-``."""
-    return _UNSAFE.sub("-", text).strip("-") or "-"
+    return _UNSAFE.sub("-", text) or "-"
 
 
 def run_name(cells: list[tuple[str, str]], repeat: int | None) -> str:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -66,6 +66,18 @@ class Plan:
     metrics: tuple[str, ...]
     repeats: int
     tasks: tuple[RunTask, ...]
+
+    def where(self, **labels: str) -> Plan:
+        """The runs whose axis columns have the given labels (``plan.where(method="vkc")``).
+
+        Raises :class:`KeyError` for a column the study does not have.
+        """
+        for col in labels:
+            if col not in self.columns:
+                raise KeyError(col)
+        kept = [t for t in self.tasks if all(dict(t.cells).get(c) == v for c, v in labels.items())]
+        tasks = tuple(replace(t, index=i) for i, t in enumerate(kept))
+        return replace(self, tasks=tasks)
 
     def describe(self) -> dict[str, Any]:
         """What ``study.json`` records: enough to read the summary without the study file."""

@@ -21,6 +21,7 @@ from typing import Any
 from vkctask import __version__
 from vkctask.errors import SpecError, VkcError
 from vkctask.spec import load_spec
+from vkctask.spec.digest import spec_hash
 from vkctask.study.plan import RunTask
 
 #: Statuses of a run that finished (its log and metrics are complete).
@@ -110,7 +111,7 @@ def run_task(task: RunTask) -> RunRecord:
 
 
 def _run(task: RunTask) -> RunRecord:
-    from vkctask.sim.runner import RunInterrupted, run_spec, spec_hash
+    from vkctask.sim.runner import RunInterrupted, run_spec
 
     t0 = time.perf_counter()
     log = task.log_path
