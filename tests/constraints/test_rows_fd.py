@@ -254,3 +254,72 @@ def test_stage_writes_each_kinds_block_where_its_support_columns_are(name: str, 
                 rhs = np.maximum(rhs, 0.0)
             np.testing.assert_array_equal(stage.qp.view(f"{k.name}.A"), a_full[:, stage.columns])
             np.testing.assert_allclose(stage.qp.view(f"{k.name}.b"), rhs, rtol=0, atol=1e-12)
+
+
+def _point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    d = b - a
+    t = 0.0 if d @ d < 1e-24 else float(np.clip((p - a) @ d / (d @ d), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + t * d)))
+
+
+def _segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
+    """Segment-segment distance, independently of the kind's closest-point routine: the
+    interior critical point of ‖p(s) − q(t)‖² when it lies in [0, 1]², else the best of the
+    four endpoint-to-segment distances."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    m = np.array([[d1 @ d1, -d1 @ d2], [-d1 @ d2, d2 @ d2]])
+    cands = [
+        _point_segment(p0, q0, q1),
+        _point_segment(p1, q0, q1),
+        _point_segment(q0, p0, p1),
+        _point_segment(q1, p0, p1),
+    ]
+    if abs(np.linalg.det(m)) > 1e-12:
+        s, t = np.linalg.solve(m, [-(d1 @ r), d2 @ r])
+        if 0 <= s <= 1 and 0 <= t <= 1:
+            cands.append(float(np.linalg.norm(p0 + s * d1 - q0 - t * d2)))
+    return min(cands)
+
+
+@given(seed=seeds)
+@settings(max_examples=50, deadline=None)
+def test_capsule_closest_points_give_the_segment_distance(seed: int) -> None:
+    from vkctask.constraints.link_distance import closest_points
+
+    rng = np.random.default_rng(seed)
+    p0, p1, q0, q1 = rng.uniform(-1, 1, (4, 3))
+    if seed % 5 == 0:
+        q1 = q0 + 0.3 * (p1 - p0)  # parallel segments
+    s, t = closest_points(p0, p1, q0, q1)
+    assert 0 <= s <= 1 and 0 <= t <= 1
+    got = float(np.linalg.norm(p0 + s * (p1 - p0) - q0 - t * (q1 - q0)))
+    assert got == pytest.approx(_segment_distance(p0, p1, q0, q1), abs=1e-9)
+
+
+@given(seed=seeds)
+@settings(max_examples=15, deadline=None)
+def test_link_distance_rows_are_minus_the_gradient_of_the_clearance(seed: int) -> None:
+    """Both capsule pairs of the shipped spec (arm/arm, arm/torso) against central finite
+    differences of the clearance computed from forward kinematics."""
+    from vkctask.constraints.link_distance import LinkDistance
+
+    c = controller("pr2_link_distance")
+    state = random_state(c, np.random.default_rng(seed))
+    kinds = find(c, LinkDistance)
+    assert len(kinds) == 2
+    for ld in kinds:
+        a_full, b = ld.evaluate(ctx_at(c, state))
+
+        def clearance(q: np.ndarray, ld: LinkDistance = ld) -> float:
+            kin = c.model.forward(q)
+            ends = []
+            for link, (s, e) in zip(ld.links, ld.segments, strict=True):
+                g = kin.pose(link)
+                ends += [g[:3, :3] @ s + g[:3, 3], g[:3, :3] @ e + g[:3, 3]]
+            return _segment_distance(*ends) - sum(ld.radii)
+
+        gamma = clearance(state.q)
+        for j in range(c.model.nq):
+            np.testing.assert_allclose(a_full[0, j], -q_fd(clearance, state.q, j), atol=1e-6)
+        assert np.all(a_full[0, c.model.nq :] == 0.0)
+        assert b[0] == pytest.approx(ld.gain * (gamma - ld.distance - ld.margin), abs=1e-9)

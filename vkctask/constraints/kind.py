@@ -77,13 +77,16 @@ class Kind(ABC):
     max_per_stage: ClassVar[int | None] = None
     #: Exactly this many entries per spec, and the message if not (``None``: any number).
     per_spec: ClassVar[tuple[int, str] | None] = None
+    #: :meth:`moving_links`: the stage must move at least one of them (not each).
+    any_moving: ClassVar[bool] = False
 
     def check(self, entry: Any, where: Placement) -> Iterable[Issue]:
         """Spec-level rules of one entry at its place (default: none)."""
         return ()
 
     def links(self, entry: Any) -> Iterable[tuple[str, str]]:
-        """``(field, link)`` for every URDF link the entry names (checked to exist)."""
+        """``(field, link)`` for every URDF link the entry names (checked to exist); ``field``
+        is the key below the entry, dotted for nested keys (``"a.link"``)."""
         return ()
 
     def moving_links(self, entry: Any) -> Iterable[tuple[str, str]]:

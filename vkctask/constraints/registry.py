@@ -15,6 +15,7 @@ from vkctask.constraints.coordination import CoordinationKind
 from vkctask.constraints.height import HeightKind
 from vkctask.constraints.joint_limits import JointLimitsKind
 from vkctask.constraints.kind import Kind
+from vkctask.constraints.link_distance import LinkDistanceKind
 from vkctask.constraints.obstacle import ObstacleKind
 from vkctask.constraints.velocity_limits import VelocityLimitsKind
 
@@ -40,6 +41,7 @@ for _kind in (
     ObstacleKind(),
     JointLimitsKind(),
     VelocityLimitsKind(),
+    LinkDistanceKind(),
 ):
     _add(_kind)
 

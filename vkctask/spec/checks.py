@@ -280,7 +280,7 @@ class _Checker:
             for k, c in enumerate(stage.constraints):
                 cp: Path = ("controller", "stages", i, "constraints", k)
                 for field, link in kind(c.type).links(c):
-                    frames_ok &= self._link(link, (*cp, field), links)
+                    frames_ok &= self._link(link, (*cp, *field.split(".")), links)
         if ok and tips_ok and frames_ok:
             try:
                 ch = chains(spec, tree)
@@ -420,22 +420,34 @@ class _Checker:
         for i, stage in enumerate(self.spec.controller.stages[: len(lay.stages)]):
             label = lay.stages[i].label
             for k, c in enumerate(stage.constraints):
-                for field, link in kind(c.type).moving_links(c):
-                    fp: Path = ("controller", "stages", i, "constraints", k, field)
+                kd = kind(c.type)
+                moving = list(kd.moving_links(c))
+                problems = []
+                for field, link in moving:
+                    fp: Path = ("controller", "stages", i, "constraints", k, *field.split("."))
                     arm = on_arm(link)
                     if arm and not lay.solves(i, "arms") and arm_stage is not None:
-                        self.err(
-                            fp,
-                            f"`{link}` moves with an arm, but stage {i + 1} of method {method} "
-                            f"is over {label}: put this constraint in stage {arm_stage + 1}",
+                        problems.append(
+                            (
+                                fp,
+                                f"`{link}` moves with an arm, but stage {i + 1} of method "
+                                f"{method} is over {label}: put this constraint in stage "
+                                f"{arm_stage + 1}",
+                            )
                         )
                     elif not arm and not lay.solves(i, "base") and base_stage is not None:
-                        self.err(
-                            fp,
-                            f"`{link}` does not move with an arm, but stage {i + 1} of method "
-                            f"{method} is over {label}: put this constraint in stage "
-                            f"{base_stage + 1}",
+                        problems.append(
+                            (
+                                fp,
+                                f"`{link}` does not move with an arm, but stage {i + 1} of method "
+                                f"{method} is over {label}: put this constraint in stage "
+                                f"{base_stage + 1}",
+                            )
                         )
+                if kd.any_moving and len(problems) < len(moving):
+                    continue  # the stage moves one of the links; the other is data
+                for fp, message in problems:
+                    self.err(fp, message)
 
     def _joint_weights(self, ch: Chains) -> None:
         method = self.spec.controller.method
