@@ -1,0 +1,189 @@
+"""vkctask's control tick against pink's ``solve_ik`` on the same PR2 model, and against the
+floor, interleaved tick by tick in one process.
+
+    pip install -e ".[bench]"        # pink (pin-pink) is a benchmark-only extra
+    python benchmarks/bench_peers.py [--spec specs/pr2_fig5.yaml] [--ticks 2000] [--repeat 2]
+
+On the recorded states of the spec's scenario (the closed-loop run replayed, so every variant
+sees the same configurations), one tick of each variant in turn:
+
+* **vkctask** — ``Controller.step(report=False)``: pinocchio kinematics, every constraint and
+  objective of the spec's two stages (Algorithm 1), two persistent DAQP solves;
+* **floor** — the same controller with each stage's QP assembled by hand in numpy and handed
+  straight to a persistent DAQP model (:class:`benchmarks.baselines.HandQP`): what is left
+  when the QP path costs nothing beyond the solver's own data;
+* **pink** — ``pink.solve_ik`` (DAQP through qpsolvers) on the same PR2 (planar base as the
+  composite PX·PY·RZ joint, torso locked through ``buildReducedModel``) with comparable work:
+  two ``FrameTask`` (the tool frames), a ``RelativeFrameTask`` (the closed loop), a
+  ``PostureTask``, ``ConfigurationLimit`` and ``VelocityLimit``; ``Configuration.update(q)``
+  (forward kinematics and Jacobians) is part of its tick, as ``forward`` is of ours.
+
+Prints medians and p90 in µs and the ratios in the issue's goals (tick ≤ 0.7 × pink, moonshot
+0.4 ×; ≤ 150 µs median). The machine is shared: the load average is printed with the result,
+and only ratios measured in this same run mean anything.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.baselines import HandQP  # noqa: E402
+from vkctask.controller import Controller, State  # noqa: E402
+from vkctask.sim.scenario import wrench_scenario  # noqa: E402
+from vkctask.spec import load_spec  # noqa: E402
+
+
+def record_states(c: Controller, spec, ticks: int) -> list[tuple[State, np.ndarray, float]]:
+    scen = wrench_scenario(spec, c.dt, ticks * c.dt)
+    state, out = c.initial_state(), []
+    for k in range(ticks):
+        w = scen.at_tick(k)
+        out.append((state, w, k * c.dt))
+        cmd = c.step(state, w, k * c.dt, report=False)
+        state = c.integrate(state, cmd)
+    return out
+
+
+class PinkTick:
+    """pink's ``solve_ik`` on the spec's robot with 4 tasks and 2 limits (see the module doc)."""
+
+    def __init__(self, spec, controller: Controller) -> None:
+        import pink
+        import pinocchio as pin
+        from pink.limits import ConfigurationLimit, VelocityLimit
+        from pink.tasks import FrameTask, PostureTask, RelativeFrameTask
+
+        self.pin, self.pink = pin, pink
+        root = pin.JointModelComposite(3)
+        for jm in (pin.JointModelPX(), pin.JointModelPY(), pin.JointModelRZ()):
+            root.addJoint(jm)
+        full = pin.buildModelFromUrdf(str(spec.urdf_path), root)
+        locked = dict(spec.robot.locked)
+        q_ref = pin.neutral(full)
+        for name, value in locked.items():
+            q_ref[full.joints[full.getJointId(name)].idx_q] = value
+        model = pin.buildReducedModel(full, [full.getJointId(n) for n in locked], q_ref)
+        self.model, self.data = model, model.createData()
+        vmax = np.asarray(model.velocityLimit, dtype=float).copy()
+        vmax[:3] = [1.0, 1.0, 2.0]  # the spec's planar base limits
+        model.velocityLimit = vmax
+        ours = controller.model
+        # our q → pink's q: the base (x, y, θ) into the composite joint, then each joint by name
+        # (continuous joints are (cos, sin) in pinocchio).
+        self._lin_dst, self._lin_src, self._cs_dst, self._cs_src = [], [], [], []
+        base = model.joints[model.getJointId("root_joint")]
+        for k, name in enumerate(("base_x", "base_y", "base_theta")):
+            self._lin_dst.append(base.idx_q + k)
+            self._lin_src.append(ours.index(name))
+        for name in ours.joint_names[3:]:
+            jm = model.joints[model.getJointId(name)]
+            if jm.nq == 2:
+                self._cs_dst.append(jm.idx_q)
+                self._cs_src.append(ours.index(name))
+            else:
+                self._lin_dst.append(jm.idx_q)
+                self._lin_src.append(ours.index(name))
+        self._q = pin.neutral(model)
+        r, left = (a.tip for a in controller.robot.arms)
+        self.tasks = [
+            FrameTask(r, position_cost=1.0, orientation_cost=1.0),
+            FrameTask(left, position_cost=1.0, orientation_cost=1.0),
+            RelativeFrameTask(left, r, position_cost=1.0, orientation_cost=1.0),
+            PostureTask(cost=1e-3),
+        ]
+        self.limits = [ConfigurationLimit(model), VelocityLimit(model)]
+        q0 = self.to_pink(controller.initial_state().q)
+        self.configuration = pink.Configuration(model, self.data, q0)
+        for task in self.tasks[:3]:
+            task.set_target_from_configuration(self.configuration)
+        self.tasks[3].set_target(q0)
+        # a target a few centimetres away, so the tasks have work to do
+        for task in self.tasks[:2]:
+            goal = task.transform_target_to_world.copy()
+            goal.translation = goal.translation + np.array([0.05, 0.0, 0.05])
+            task.set_target(goal)
+        self.dt = controller.dt
+
+    def to_pink(self, q: np.ndarray) -> np.ndarray:
+        out = self._q.copy()
+        out[self._lin_dst] = q[self._lin_src]
+        th = q[self._cs_src]
+        out[self._cs_dst] = np.cos(th)
+        out[np.asarray(self._cs_dst, dtype=int) + 1] = np.sin(th)
+        return out
+
+    def __call__(self, q_pink: np.ndarray) -> np.ndarray:
+        self.configuration.update(q_pink)
+        return self.pink.solve_ik(
+            self.configuration, self.tasks, self.dt, solver="daqp", limits=self.limits
+        )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--spec", default=str(ROOT / "specs" / "pr2_fig5.yaml"))
+    ap.add_argument("--ticks", type=int, default=2000)
+    ap.add_argument("--repeat", type=int, default=2, help="passes over the recorded ticks")
+    args = ap.parse_args()
+    try:
+        import pink  # noqa: F401
+    except ImportError:
+        sys.exit('bench_peers needs pink: pip install -e ".[bench]"')
+    spec = load_spec(args.spec)
+    ours = Controller.from_spec(spec)
+    floor = Controller.from_spec(spec)
+    for stage in floor.stages:
+        stage.use(HandQP(stage.template))
+    states = record_states(Controller.from_spec(spec), spec, args.ticks)
+    peer = PinkTick(spec, ours)
+    pink_q = [peer.to_pink(s.q) for s, _, _ in states]
+
+    clock = time.perf_counter_ns
+    names = ("vkctask", "floor (hand QP + DAQP)", "pink solve_ik")
+    times: dict[str, list[float]] = {n: [] for n in names}
+    for _ in range(30):  # warm-up: caches, DAQP workspaces
+        for s, w, t in states[:5]:
+            ours.step(s, w, t, report=False)
+            floor.step(s, w, t, report=False)
+        peer(pink_q[0])
+    for _ in range(args.repeat):
+        for (s, w, t), qp in zip(states, pink_q, strict=True):
+            t0 = clock()
+            cmd = ours.step(s, w, t, report=False)
+            t1 = clock()
+            floor.step(s, w, t, report=False)
+            t2 = clock()
+            peer(qp)
+            t3 = clock()
+            assert not cmd.fallback, cmd.reason
+            times[names[0]].append(t1 - t0)
+            times[names[1]].append(t2 - t1)
+            times[names[2]].append(t3 - t2)
+    med = {n: float(np.median(v)) / 1e3 for n, v in times.items()}
+    load = os.getloadavg()
+    print(
+        f"spec {Path(args.spec).name}: {len(states)} recorded ticks × {args.repeat}, interleaved; "
+        f"load average {load[0]:.1f} on {os.cpu_count()} cores"
+    )
+    print(f"{'':28} {'median µs':>10} {'p90 µs':>10}")
+    for n, v in times.items():
+        print(f"{n:28} {med[n]:10.1f} {np.percentile(v, 90) / 1e3:10.1f}")
+    print()
+    ratio = med[names[0]] / med[names[2]]
+    print(f"vkctask / pink   = {ratio:5.2f}   (goal ≤ 0.7, moonshot ≤ 0.4)")
+    print(f"vkctask / floor  = {med[names[0]] / med[names[1]]:5.2f}")
+    print(f"pink / floor     = {med[names[2]] / med[names[1]]:5.2f}")
+    print(f"vkctask median   = {med[names[0]]:5.0f} µs (goal ≤ 150 µs on an idle machine)")
+
+
+if __name__ == "__main__":
+    main()
