@@ -170,3 +170,54 @@ def coefficient_of_variation(values: Sequence[float] | np.ndarray) -> float:
     if mean == 0.0:
         return math.nan
     return float(x.std()) / abs(mean)
+
+
+# -- the same metrics over a block of ticks (the runner's block logger) ------------------------
+
+
+def dual_arm_manipulability_batch(J1: ArrayLike, J2: ArrayLike) -> np.ndarray:
+    """:func:`dual_arm_manipulability` (Eq. (12)) of each tick of a block: ``J1`` (B, m, n1),
+    ``J2`` (B, m, n2) → (B,). The same closed form, with LAPACK's SVD batched over the block."""
+    A1 = np.asarray(J1, dtype=float)
+    A2 = np.asarray(J2, dtype=float)
+    nb, m = A1.shape[0], A1.shape[1]
+    out = np.full(nb, math.nan)
+    finite = np.isfinite(A1).all(axis=(1, 2)) & np.isfinite(A2).all(axis=(1, 2))
+    if A1.shape[2] < m or A2.shape[2] < m:
+        out[finite] = 0.0
+        return out
+    idx = np.flatnonzero(finite)
+    if idx.size == 0:
+        return out
+    a1, a2 = A1[idx], A2[idx]
+    U, s1, _ = np.linalg.svd(a1, full_matrices=False)
+    s2 = np.linalg.svd(a2, compute_uv=False)
+    eps = np.finfo(float).eps
+    ok1 = s1.min(axis=1) > s1.max(axis=1) * max(a1.shape[1:]) * eps
+    ok2 = s2.min(axis=1) > s2.max(axis=1) * max(a2.shape[1:]) * eps
+    K = (U.transpose(0, 2, 1) @ a2) / s1[:, :, None]
+    root_lambda = np.linalg.svd(K, compute_uv=False)
+    val = np.prod(s1, axis=1) * np.prod(np.minimum(1.0, root_lambda), axis=1)
+    out[idx] = np.where(ok1 & ok2, val, 0.0)
+    return out
+
+
+def closed_loop_error_batch(
+    g_e1: ArrayLike, g_e2: ArrayLike, g_e1e2_ref: ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`closed_loop_error` of each tick of a block: ``g_e1``, ``g_e2`` (B, 4, 4) →
+    translation (B,) [m] and rotation angle (B,) [rad]."""
+    G1 = np.asarray(g_e1, dtype=float)
+    G2 = np.asarray(g_e2, dtype=float)
+    Gref = _pose(g_e1e2_ref, "g_e1e2_ref")
+    R1t = G1[:, :3, :3].transpose(0, 2, 1)
+    t_rel = (R1t @ (G2[:, :3, 3] - G1[:, :3, 3])[:, :, None])[:, :, 0]
+    translation = np.sqrt(((t_rel - Gref[:3, 3]) ** 2).sum(axis=1))
+    M = Gref[:3, :3].T @ (R1t @ G2[:, :3, :3])
+    sin = 0.5 * np.sqrt(
+        (M[:, 2, 1] - M[:, 1, 2]) ** 2
+        + (M[:, 0, 2] - M[:, 2, 0]) ** 2
+        + (M[:, 1, 0] - M[:, 0, 1]) ** 2
+    )
+    cos = 0.5 * (M[:, 0, 0] + M[:, 1, 1] + M[:, 2, 2] - 1.0)
+    return translation, np.arctan2(sin, cos)

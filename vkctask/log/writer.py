@@ -141,6 +141,7 @@ class LogWriter:
         self._file: _FlushingFile | None = None
         self._writer: Writer | None = None
         self._closed = False
+        self._tf_templates: dict[tuple[tuple[str, str], ...], list[tuple[bytes, bytes]]] = {}
 
     # -- lifecycle --------------------------------------------------------------------------
 
@@ -328,6 +329,48 @@ class LogWriter:
         sec, nsec = divmod(ns, _NS_PER_S)
         self._add(channel_id, ns, encode_json(_frame_transforms(list(frames), sec, nsec, values)))
 
+    def write_encoded(self, topic: str, t: float, data: bytes) -> None:
+        """Add one message on ``topic`` whose JSON the caller encoded (the block logger,
+        which encodes each topic's constant parts once); not checked against the schema."""
+        channel_id = self._channels.get(topic)
+        if channel_id is None:
+            channel_id = self._channel(topic)
+        self._add(channel_id, _to_ns(t), data)
+
+    def write_transform_values(
+        self, t: float, frames: Sequence[tuple[str, str]], values: np.ndarray
+    ) -> None:
+        """A ``foxglove.FrameTransforms`` message on ``/tf`` from ``values`` (n, 7): each
+        frame's translation ``x, y, z`` and unit quaternion ``x, y, z, w``, already computed
+        (e.g. for a block of ticks at once). The JSON is the same as
+        :meth:`write_frame_transforms` writes; each frame list's constant text is built once."""
+        values = np.asarray(values, dtype=float)
+        if values.shape != (len(frames), 7):
+            raise LogError(f"/tf: expected values of shape ({len(frames)}, 7), got {values.shape}")
+        ns = _to_ns(t)
+        sec, nsec = divmod(ns, _NS_PER_S)
+        key = tuple(frames)
+        pieces = self._tf_templates.get(key)
+        if pieces is None:
+            pieces = self._tf_templates[key] = _tf_template(list(frames))
+        stamp = b'{"sec":%d,"nsec":%d}' % (sec, nsec)
+        numbers = orjson.dumps(values.ravel(), option=_OPTIONS)[1:-1].split(b",")
+        out = [b'{"transforms":[']
+        for k, (pre, mid) in enumerate(pieces):
+            out += (pre, stamp, mid)
+            for number, piece in zip(numbers[7 * k : 7 * k + 7], _TF_NUMBER_PIECES, strict=True):
+                out += (number, piece)
+        out.append(b"]}")
+        channel_id = self._channels.get("/tf")
+        if channel_id is None:
+            channel_id = self._channel("/tf")
+        self._add(channel_id, ns, b"".join(out))
+
+    def flush(self) -> None:
+        """Close the MCAP chunk in progress and write it out (a block boundary: a process
+        killed after this loses nothing written before)."""
+        self._require_open().flush()
+
     def add_metadata(self, name: str, data: Mapping[str, object]) -> None:
         """Add one more Metadata record (values converted with ``str``)."""
         self._require_open().add_metadata(name, {str(k): str(v) for k, v in data.items()})
@@ -355,3 +398,23 @@ def _frame_transforms(
             }
         )
     return {"transforms": out}
+
+
+_TF_NUMBER_PIECES = (b',"y":', b',"z":', b'},"rotation":{"x":', b',"y":', b',"z":', b',"w":', b"}}")
+
+
+def _tf_template(frames: list[tuple[str, str]]) -> list[tuple[bytes, bytes]]:
+    """Per frame, the constant text before its timestamp and between the timestamp and its
+    first number (the other pieces around the numbers are :data:`_TF_NUMBER_PIECES`)."""
+    out = []
+    for k, (parent, child) in enumerate(frames):
+        pre = (b"," if k else b"") + b'{"timestamp":'
+        mid = (
+            b',"parent_frame_id":'
+            + orjson.dumps(parent)
+            + b',"child_frame_id":'
+            + orjson.dumps(child)
+            + b',"translation":{"x":'
+        )
+        out.append((pre, mid))
+    return out

@@ -330,3 +330,31 @@ def orthonormalize(r: F64) -> F64:
         u[:, -1] = -u[:, -1]
         out = u @ vt
     return np.asarray(out, dtype=float)
+
+
+def quaternions_from_rotations(r: ArrayLike) -> F64:
+    """:func:`quaternion_from_rotation` (Shepperd's method, ``w ≥ 0``, normalised) of a stack
+    of rotation matrices (…, 3, 3) → (…, 4) ``(x, y, z, w)``: the same branch per matrix,
+    chosen with masks instead of ``if``, for logging a block of ticks at once."""
+    m = np.asarray(r, dtype=float)
+    r00, r01, r02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
+    r10, r11, r12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
+    r20, r21, r22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
+    trace = r00 + r11 + r22
+    b_w = (trace >= r00) & (trace >= r11) & (trace >= r22)
+    b_x = ~b_w & (r00 >= r11) & (r00 >= r22)
+    b_y = ~b_w & ~b_x & (r11 >= r22)
+    big = np.select([b_w, b_x, b_y], [trace, 2.0 * r00 - trace, 2.0 * r11 - trace])
+    big = np.where(b_w | b_x | b_y, big, 2.0 * r22 - trace)
+    s = 2.0 * np.sqrt(np.maximum(1.0 + big, 0.0))
+    quarter = 0.25 * s
+    d21, d02, d10 = r21 - r12, r02 - r20, r10 - r01
+    s01, s02, s12 = r01 + r10, r02 + r20, r12 + r21
+    b_z = ~(b_w | b_x | b_y)
+    w = np.select([b_w, b_x, b_y, b_z], [quarter, d21 / s, d02 / s, d10 / s])
+    x = np.select([b_w, b_x, b_y, b_z], [d21 / s, quarter, s01 / s, s02 / s])
+    y = np.select([b_w, b_x, b_y, b_z], [d02 / s, s01 / s, quarter, s12 / s])
+    z = np.select([b_w, b_x, b_y, b_z], [d10 / s, s02 / s, s12 / s, quarter])
+    norm = np.sqrt(w * w + x * x + y * y + z * z)
+    norm = np.where(w < 0.0, -norm, norm)
+    return np.stack([x / norm, y / norm, z / norm, w / norm], axis=-1)

@@ -1,7 +1,7 @@
 """The fixed-step simulation loop: a spec in, an MCAP log and a summary out.
 
 Each tick at the controller rate: read the wrench ``h_v(t_k)``, :meth:`Controller.step`,
-log (every ``output.decimation``-th tick), then advance the state
+log (every ``output.decimation``-th tick, in blocks: :mod:`.blocks`), then advance the state
 (:func:`vkctask.sim.kinematic.integrate_kinematic`: ``q`` on its manifold, ``χ`` on SO(3)).
 Same spec, same data: the only values that differ between two runs are the wall-clock timings
 on ``/solver``. The loop's other jobs live in their own modules: topic payloads and ``/tf``
@@ -20,17 +20,16 @@ from typing import Protocol
 import numpy as np
 
 from vkctask import __version__
-from vkctask.controller import Command, Controller, State
+from vkctask.controller import Controller
 from vkctask.errors import ScenarioError, SolverError, VkcError
 from vkctask.log import LogWriter
+from vkctask.sim.blocks import BlockRecorder
 from vkctask.sim.expect import ExpectResult, check_expectations
 from vkctask.sim.kinematic import integrate_kinematic
 from vkctask.sim.scenario import wrench_scenario
-from vkctask.sim.summary import ConstraintSummary, RunStats, tick_metrics
-from vkctask.sim.topics import TopicWriter
+from vkctask.sim.summary import ConstraintSummary
 from vkctask.spec.digest import resolved_yaml, spec_hash
 from vkctask.spec.models import Spec
-from vkctask.types import FloatArray
 
 __all__ = [
     "ConstraintSummary",
@@ -102,28 +101,6 @@ class RunResult:
         return all(e.ok for e in self.expectations)
 
 
-class _Recorder:
-    """Logs one tick (topics, metrics) and accumulates what the summary needs."""
-
-    def __init__(self, controller: Controller, log: LogWriter) -> None:
-        self.c = controller
-        self.topics = TopicWriter(controller, log)
-        self.log = log
-        self.stats = RunStats()
-
-    def tick(self, t: float, state: State, wrench: FloatArray, cmd: Command) -> None:
-        self.topics.command(t, state, wrench, cmd)
-        if cmd.fallback:
-            return
-        reports = self.c.last_reports()
-        self.topics.constraints(t, reports)
-        self.stats.add_reports(reports)
-        payload, series = tick_metrics(self.c, cmd)
-        self.log.write("/metrics", t, payload)
-        self.stats.add_series(series)
-        self.topics.transforms(t)
-
-
 def run_spec(
     spec: Spec,
     *,
@@ -170,7 +147,7 @@ def run_spec(
     if stop is not None:
         stop.begin()
     with LogWriter(path, metadata=metadata, attachments=attachments) as log:
-        rec = _Recorder(c, log)
+        rec = BlockRecorder(c, log)
         startup = time.perf_counter() - t_start
         try:
             for k in range(n):
@@ -201,9 +178,14 @@ def run_spec(
                 if progress is not None and (k % 50 == 0 or k == n - 1):
                     progress(k + 1, n)
         except KeyboardInterrupt:
+            rec.flush()  # the block in progress too: Ctrl-C loses nothing
             log.close()
             raise RunInterrupted(path, k) from None
+        except BaseException:
+            rec.flush()
+            raise
         t_close = time.perf_counter()
+        rec.flush()
     if stopped:
         raise RunInterrupted(path, k)
     logging_t += time.perf_counter() - t_close

@@ -95,6 +95,31 @@ class RunStats:
             s.max_slack_cost = max(s.max_slack_cost, r.slack_cost)
             s.final_slack_cost = r.slack_cost
 
+    def add_constraint_block(
+        self,
+        name: str,
+        kind: str,
+        stage: str,
+        violation: np.ndarray,
+        slack_cost: np.ndarray,
+    ) -> None:
+        """Fold a block of ticks' violations and slack costs of one constraint into its
+        summary (the same maxima and final values as :meth:`add_reports` tick by tick)."""
+        if violation.size == 0:
+            return
+        s = self.cons.get(name)
+        if s is None:
+            s = self.cons[name] = ConstraintSummary(name, kind, stage, 0.0, 0.0, 0.0, 0.0)
+        s.max_violation = max(s.max_violation, float(violation.max()))
+        s.final_violation = float(violation[-1])
+        s.max_slack_cost = max(s.max_slack_cost, float(slack_cost.max()))
+        s.final_slack_cost = float(slack_cost[-1])
+
+    def add_series_block(self, values: dict[str, np.ndarray]) -> None:
+        """Append a block of ticks' scalar metrics."""
+        for key, value in values.items():
+            self.series.setdefault(key, []).extend(np.asarray(value, dtype=float).tolist())
+
     def add_series(self, values: dict[str, float]) -> None:
         """Append one tick's scalar metrics."""
         for key, value in values.items():

@@ -1,0 +1,199 @@
+"""The block logger: its messages equal the per-tick payloads (reports, metrics, /tf), its
+vectorised helpers equal their one-tick forms, and a killed run loses at most one block."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vkctask.controller import Controller
+from vkctask.errors import VkcError
+from vkctask.log import LogReader, LogWriter
+from vkctask.metrics import (
+    closed_loop_error,
+    closed_loop_error_batch,
+    dual_arm_manipulability,
+    dual_arm_manipulability_batch,
+)
+from vkctask.model import RobotModel
+from vkctask.model.batch import link_poses_batch
+from vkctask.model.lie import exp_so3, quaternion_from_rotation, quaternions_from_rotations
+from vkctask.sim import run_spec
+from vkctask.sim.blocks import BlockRecorder
+from vkctask.sim.scenario import wrench_scenario
+from vkctask.sim.summary import tick_metrics
+from vkctask.sim.topics import TfTree
+from vkctask.spec import load_spec
+
+ROOT = Path(__file__).resolve().parents[2]
+SPECS = ROOT / "specs"
+
+
+def _close(a: object, b: object) -> bool:
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_close(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b, strict=True))
+    if a is None:  # JSON has no NaN or infinity: the log writes null
+        return b is None or not math.isfinite(float(b))  # type: ignore[arg-type]
+    if isinstance(a, bool) or isinstance(b, bool) or isinstance(a, str):
+        return a == b
+    return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("spec_name", ["pr2_fig5.yaml", "pr2_fig4_master_slave.yaml"])
+def test_block_messages_equal_the_per_tick_payloads(tmp_path: Path, spec_name: str) -> None:
+    spec = load_spec(SPECS / spec_name)
+    c = Controller.from_spec(spec)
+    ticks = 45
+    scen = wrench_scenario(spec, c.dt, ticks * c.dt)
+    tf = TfTree(c)
+    expected: list[tuple[float, list[dict], dict, list[tuple[str, str]], np.ndarray]] = []
+    path = tmp_path / "blocks.mcap"
+    with LogWriter(path) as log:
+        rec = BlockRecorder(c, log, block_seconds=0.05)  # blocks of 10 ticks, one partial
+        state = c.initial_state()
+        for k in range(ticks):
+            t = k * c.dt
+            cmd = c.step(state, scen.at_tick(k), t, report=False)
+            assert not cmd.fallback
+            rec.tick(t, state, scen.at_tick(k), cmd)
+            reports = [dict(r.__dict__) for r in c.last_reports()]
+            payload, _ = tick_metrics(c, cmd)
+            ctx = c.last_context
+            assert ctx is not None
+            stack = ctx.kin.link_poses()
+            rel = [
+                np.linalg.inv(stack[p]) @ stack[q]
+                for p, q in zip(tf._parent, tf._child, strict=True)
+            ]
+            if ctx.g_tv is not None:
+                rel.append(ctx.g_tv)
+            expected.append((t, reports, payload, tf.frames[: len(rel)], np.array(rel)))
+            state = c.integrate(state, cmd)
+        rec.flush()
+    reader = LogReader(path)
+    cons = reader.messages("/constraints")
+    mets = reader.messages("/metrics")
+    tfs = reader.messages("/tf")
+    js = reader.messages("/joint_states")
+    assert len(cons) == len(mets) == len(tfs) == len(js) == ticks
+    for (t, reports, payload, frames, rel), (tc, mc), (_, mm), (_, mt) in zip(
+        expected, cons, mets, tfs, strict=True
+    ):
+        assert tc == pytest.approx(t)
+        assert _close(mc["constraints"], reports), (mc["constraints"], reports)
+        assert _close(mm, payload)
+        got = mt["transforms"]
+        assert [(f["parent_frame_id"], f["child_frame_id"]) for f in got] == frames
+        for f, g in zip(got, rel, strict=True):
+            tr, ro = f["translation"], f["rotation"]
+            np.testing.assert_allclose([tr["x"], tr["y"], tr["z"]], g[:3, 3], atol=1e-12)
+            quat = quaternion_from_rotation(*g[:3, :3].ravel().tolist())
+            np.testing.assert_allclose([ro["x"], ro["y"], ro["z"], ro["w"]], quat, atol=1e-12)
+    # the summary folded block by block equals a fold tick by tick
+    for name, s in rec.stats.cons.items():
+        per_tick = [next(r for r in reps if r["name"] == name) for _, reps, _, _, _ in expected]
+        assert s.max_violation == pytest.approx(max(r["violation"] for r in per_tick), abs=1e-15)
+        assert s.final_violation == pytest.approx(per_tick[-1]["violation"], abs=1e-15)
+        assert s.max_slack_cost == pytest.approx(
+            max(r["slack_cost"] for r in per_tick), rel=1e-12, abs=1e-18
+        )
+
+
+def test_link_poses_batch_equals_forward() -> None:
+    model = RobotModel.from_urdf(ROOT / "robots/twoarm/twoarm.urdf", planar_base=True)
+    q = np.random.default_rng(3).uniform(-3, 3, size=(20, model.nq))
+    batch = link_poses_batch(model, q)
+    for k in range(20):
+        np.testing.assert_allclose(batch[k], model.forward(q[k]).link_poses(), atol=1e-13)
+
+
+def test_quaternions_from_rotations_take_each_branch_like_the_scalar_form() -> None:
+    rng = np.random.default_rng(5)
+    rots = [exp_so3(rng.normal(size=3)) for _ in range(200)]
+    rots += [exp_so3(np.pi * e) for e in np.eye(3)]  # half-turns: the x, y, z branches
+    rots += [np.eye(3), exp_so3([0.0, 0.0, np.pi - 1e-9])]
+    stack = np.array(rots)
+    got = quaternions_from_rotations(stack)
+    want = np.array([quaternion_from_rotation(*r.ravel().tolist()) for r in rots])
+    np.testing.assert_allclose(got, want, atol=1e-15)
+    assert np.all(got[:, 3] >= 0.0)
+
+
+def test_batch_metrics_equal_the_one_tick_metrics() -> None:
+    rng = np.random.default_rng(6)
+    j1 = rng.normal(size=(30, 6, 7))
+    j2 = rng.normal(size=(30, 6, 7))
+    j2[3, :, 5:] = 0.0  # singular second arm → 0
+    j1[4, 0, 0] = np.nan  # → NaN
+    got = dual_arm_manipulability_batch(j1, j2)
+    want = [dual_arm_manipulability(a, b) for a, b in zip(j1, j2, strict=True)]
+    np.testing.assert_allclose(got, want, rtol=1e-12, equal_nan=True)
+    assert got[3] == 0.0 and math.isnan(got[4])
+    g1 = np.tile(np.eye(4), (10, 1, 1))
+    g2 = np.tile(np.eye(4), (10, 1, 1))
+    for k in range(10):
+        g1[k, :3, :3], g1[k, :3, 3] = exp_so3(rng.normal(size=3)), rng.normal(size=3)
+        g2[k, :3, :3], g2[k, :3, 3] = exp_so3(rng.normal(size=3)), rng.normal(size=3)
+    ref = np.eye(4)
+    ref[:3, :3], ref[:3, 3] = exp_so3([0.1, 0.2, 0.3]), [0.0, 0.3, 0.0]
+    et, er = closed_loop_error_batch(g1, g2, ref)
+    for k in range(10):
+        a, b = closed_loop_error(g1[k], g2[k], ref)
+        assert et[k] == pytest.approx(a, rel=1e-12) and er[k] == pytest.approx(b, rel=1e-12)
+    with pytest.raises(VkcError):
+        closed_loop_error_batch(g1, g2, np.eye(3))
+
+
+_KILL_AT = """
+import os, signal, sys
+from vkctask.sim import run_spec
+from vkctask.spec import load_spec
+def progress(done, total):
+    if done == 251:
+        {action}
+run_spec(load_spec(sys.argv[1]), log_path=sys.argv[2], duration=3.0, progress=progress)
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="SIGKILL")
+def test_sigkill_loses_at_most_the_block_in_progress(tmp_path: Path) -> None:
+    """At 200 Hz a block is 200 ticks; killed after tick 250, ticks 0–199 are on disk."""
+    out = tmp_path / "killed.mcap"
+    code = _KILL_AT.format(action="os.kill(os.getpid(), signal.SIGKILL)")
+    proc = subprocess.run(
+        [sys.executable, "-c", code, str(SPECS / "pr2_fig5.yaml"), str(out)],
+        capture_output=True,
+        timeout=300,
+    )
+    assert proc.returncode == -9, proc.stderr.decode()
+    log = LogReader(out)
+    assert log.truncated
+    times = [t for t, _ in log.messages("/joint_states")]
+    assert 200 <= len(times) <= 251
+    assert times == sorted(times) and times[199] == pytest.approx(0.995)
+    assert len(log.messages("/tf")) == len(times)
+
+
+def test_ctrl_c_loses_nothing(tmp_path: Path) -> None:
+    """Ctrl-C after tick 250: all 251 ticks, the block in progress included, are in the log."""
+    from vkctask.sim.runner import RunInterrupted
+
+    out = tmp_path / "interrupted.mcap"
+
+    def progress(done: int, total: int) -> None:
+        if done == 251:
+            raise KeyboardInterrupt
+
+    with pytest.raises(RunInterrupted):
+        run_spec(load_spec(SPECS / "pr2_fig5.yaml"), log_path=out, duration=3.0, progress=progress)
+    log = LogReader(out)
+    assert not log.truncated
+    for topic in ("/joint_states", "/constraints", "/metrics", "/tf"):
+        assert len(log.messages(topic)) == 251, topic

@@ -1,0 +1,432 @@
+"""The run's log, written in blocks: per tick only a row of numbers, per block (at most one
+simulated second) the reports, metrics and ``/tf`` computed vectorised and written.
+
+Per logged tick :meth:`BlockRecorder.tick` keeps one flat float row: ``t``, ``q``, ``χ``,
+``q̇``, ``χ̇``, the wrench, and (for a solved tick) what the reports and metrics are made from:
+each constraint's task value and bound in its own units, its slack, whether it is active, both
+arms' Jacobians and poses and their γ (Eq. (9), from the tick's memo) and ``g_tv``. The solver
+statistics stay the tick's small :class:`~vkctask.controller.StageReport` objects.
+
+Per block (:meth:`BlockRecorder.flush`, when the next tick would start a new simulated second,
+and at the end or on Ctrl-C) everything else is computed for all of the block's ticks at once:
+violations and slack costs, the dual-arm manipulability (12) with batched SVDs, the
+closed-loop error, the twists, every link's pose (:func:`vkctask.model.batch.link_poses_batch`)
+and its quaternion; then the messages of every tick are encoded (orjson, with each topic's
+constant parts encoded once) and written in time order, and the MCAP chunk is closed
+(:meth:`LogWriter.flush`). So a process killed with SIGKILL loses at most the block in
+progress; Ctrl-C flushes it first and loses nothing.
+
+The messages are exactly those of the per-tick topics (``docs/log.md``): the same JSON
+Schemas, ``/tf`` as ``foxglove.FrameTransforms``. Extra per-block writers (e.g. scene
+markers) are called after each block with the block's times and link poses (:data:`BlockHook`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import orjson
+
+from vkctask.controller import Command, Controller, State
+from vkctask.conventions import VKC_FRAME
+from vkctask.log import LogWriter
+from vkctask.metrics import closed_loop_error_batch, dual_arm_manipulability_batch
+from vkctask.model.batch import link_poses_batch
+from vkctask.model.lie import quaternions_from_rotations
+from vkctask.sim.summary import RunStats
+from vkctask.sim.topics import TfTree, solver_payload
+from vkctask.types import FloatArray
+
+#: A block holds at most this much simulated time [s].
+BLOCK_SECONDS = 1.0
+
+_OPT = orjson.OPT_SERIALIZE_NUMPY
+
+
+@dataclass(frozen=True)
+class Block:
+    """What a block hook sees: the block's tick times (B,) and link poses (B, links, 4, 4)
+    in ``controller.model.links`` order (solved ticks only)."""
+
+    times: FloatArray
+    link_poses: FloatArray
+
+
+#: Called after each block is written: ``hook(log, block)``.
+BlockHook = Callable[[LogWriter, Block], None]
+
+
+def _dumps(x: Any) -> bytes:
+    return orjson.dumps(x, option=_OPT)
+
+
+@dataclass(frozen=True)
+class _Entry:
+    """One row of the ``/constraints`` message: where its numbers sit in a tick's row."""
+
+    name: str
+    stage: str
+    kind: str
+    sense: str  # report sense: "eq", "le", "ge"
+    margin: float
+    weight: float
+    value: slice
+    bound: slice
+    slack: slice
+    active: int
+    head: bytes  # the constant start of its JSON object
+
+
+class _Layout:
+    """Where each quantity sits in a tick's row (fixed for a run, from the first solved tick)."""
+
+    def __init__(self, sizes: list[tuple[str, int]]) -> None:
+        self.slices: dict[str, slice] = {}
+        start = 0
+        for name, n in sizes:
+            self.slices[name] = slice(start, start + n)
+            start += n
+        self.width = start
+
+
+class BlockRecorder:
+    """Keeps a row per logged tick and writes the log block by block (see the module doc)."""
+
+    def __init__(
+        self,
+        controller: Controller,
+        log: LogWriter,
+        *,
+        block_seconds: float = BLOCK_SECONDS,
+        hooks: Sequence[BlockHook] = (),
+    ) -> None:
+        self.c = controller
+        self.log = log
+        self.stats = RunStats()
+        self.block_seconds = float(block_seconds)
+        self.hooks = list(hooks)
+        self.tf = TfTree(controller)
+        self.has_vkc = controller.chain is not None
+        r = controller.robot
+        nq = controller.model.nq
+        nv = len(controller.vkc_names)
+        nchi = 0
+        if self.has_vkc:
+            s0 = controller.initial_state().chi
+            nchi = 0 if s0 is None else s0.to_vector().size
+        self._base = _Layout(
+            [("t", 1), ("q", nq), ("chi", nchi), ("qdot", nq), ("chidot", nv), ("wrench", 6)]
+        )
+        self._n1, self._n2 = (len(a.joints) for a in r.arms)
+        self._solved_layout: _Layout | None = None
+        self._entries: list[_Entry] = []
+        self._rows: list[FloatArray] = []
+        self._cmds: list[Command] = []
+        self._t0 = 0.0
+        # constant parts of the messages
+        names = _dumps(controller.joint_names)
+        self._js_head = b'{"name":' + names + b',"position":'
+        self._vkc_head = b'{"name":' + _dumps(controller.vkc_names) + b',"position":'
+        self._cmd_head = (
+            b'{"name":' + _dumps(controller.joint_names + controller.vkc_names) + b',"velocity":'
+        )
+        self._wrench_head = b'{"frame":' + _dumps(VKC_FRAME) + b',"force":'
+        self._arm_names = [a.name for a in r.arms]
+
+    # -- per tick -------------------------------------------------------------------------
+    def tick(self, t: float, state: State, wrench: FloatArray, cmd: Command) -> None:
+        """Keep this tick's row (flushing the block first if ``t`` starts a new one)."""
+        if self._rows and t >= self._t0 + self.block_seconds - 1e-9:
+            self.flush()
+        if not self._rows:
+            self._t0 = t
+        chi = (
+            state.chi.to_vector()
+            if self.has_vkc and state.chi is not None
+            else np.zeros(self._base.slices["chi"].stop - self._base.slices["chi"].start)
+        )
+        parts = [np.array([t]), state.q, chi, cmd.qdot, cmd.chi_dot, np.asarray(wrench, float)]
+        if not cmd.fallback:
+            parts += self._solved_parts()
+        self._rows.append(np.concatenate(parts))
+        self._cmds.append(cmd)
+
+    def _solved_parts(self) -> list[FloatArray]:
+        """Report and metric inputs of the last solved tick (read before the next step)."""
+        c = self.c
+        ctx = c.last_context
+        assert ctx is not None and c._last is not None
+        u, results = c._last
+        slacks = {name: nu for res in results for name, nu in res.qp.slacks.items()}
+        values: list[FloatArray] = []
+        first = self._solved_layout is None
+        sizes: list[tuple[str, int]] = []
+        entries: list[tuple[str, str, str, str, float, float]] = []
+        for stage in c.stages:
+            for k, con in enumerate(stage.constraints):
+                value, bound = con.task_value(ctx, u)
+                nu = slacks.get(con.name)
+                slack = np.zeros(con.rows) if nu is None else nu
+                active = stage.active(k, u, slack)
+                values += [np.asarray(value, float), np.asarray(bound, float), slack]
+                values.append(np.array([1.0 if active else 0.0]))
+                if first:
+                    sizes += [
+                        (f"{con.name}.value", len(value)),
+                        (f"{con.name}.bound", len(bound)),
+                        (f"{con.name}.slack", len(slack)),
+                        (f"{con.name}.active", 1),
+                    ]
+                    entries.append(
+                        (
+                            con.name,
+                            stage.name,
+                            con.kind,
+                            con.report_sense,
+                            con.margin,
+                            con.slack_weight or 0.0,
+                        )
+                    )
+            cols = stage.columns
+            for bc in stage.bounds:
+                value_l, bound_l, sense = bc.task_value(ctx, u, cols)
+                lo, hi, x = bc.lo[cols], bc.hi[cols], u[cols]
+                active = bool(np.any((x <= lo + 1e-9) | (x >= hi - 1e-9)))
+                values += [np.asarray(value_l, float), np.asarray(bound_l, float)]
+                values.append(np.array([1.0 if active else 0.0]))
+                if first:
+                    sizes += [
+                        (f"{bc.name}.value", len(value_l)),
+                        (f"{bc.name}.bound", len(bound_l)),
+                        (f"{bc.name}.slack", 0),
+                        (f"{bc.name}.active", 1),
+                    ]
+                    entries.append(
+                        (bc.name, stage.name, bc.kind, sense, getattr(bc, "margin", 0.0), 0.0)
+                    )
+        j1, j2 = ctx.arm_jacobian(0), ctx.arm_jacobian(1)
+        g1, g2 = ctx.arm_pose(0), ctx.arm_pose(1)
+        gam = [ctx.arm_manipulability(0)[0], ctx.arm_manipulability(1)[0]]
+        g_tv = ctx.g_tv if ctx.g_tv is not None else np.eye(4)
+        values += [j1.ravel(), j2.ravel(), g1.ravel(), g2.ravel(), np.array(gam), g_tv.ravel()]
+        if first:
+            sizes += [
+                ("J1", j1.size),
+                ("J2", j2.size),
+                ("g1", 16),
+                ("g2", 16),
+                ("gamma", 2),
+                ("g_tv", 16),
+            ]
+            self._set_layout(sizes, entries)
+        return values
+
+    def _set_layout(
+        self, sizes: list[tuple[str, int]], entries: list[tuple[str, str, str, str, float, float]]
+    ) -> None:
+        off = self._base.width
+        layout = _Layout([("_base", off), *sizes])
+        self._solved_layout = layout
+        s = layout.slices
+        self._entries = []
+        for name, stage, kind, sense, margin, weight in entries:
+            head = (
+                b'{"name":'
+                + _dumps(name)
+                + b',"stage":'
+                + _dumps(stage)
+                + b',"kind":'
+                + _dumps(kind)
+                + b',"sense":'
+                + _dumps(sense)
+                + b',"margin":'
+                + _dumps(float(margin))
+            )
+            self._entries.append(
+                _Entry(
+                    name,
+                    stage,
+                    kind,
+                    sense,
+                    float(margin),
+                    float(weight),
+                    s[f"{name}.value"],
+                    s[f"{name}.bound"],
+                    s[f"{name}.slack"],
+                    s[f"{name}.active"].start,
+                    head,
+                )
+            )
+
+    # -- per block ------------------------------------------------------------------------
+    def flush(self) -> None:
+        """Compute and write the block's messages, then close the MCAP chunk."""
+        if not self._rows:
+            return
+        rows, cmds = self._rows, self._cmds
+        self._rows, self._cmds = [], []
+        b = self._base.slices
+        log = self.log
+        solved = [i for i, cmd in enumerate(cmds) if not cmd.fallback]
+        derived = self._derive([rows[i] for i in solved]) if solved else None
+        times = np.array([row[0] for row in rows])
+        k_solved = 0
+        for i, (row, cmd) in enumerate(zip(rows, cmds, strict=True)):
+            t = float(times[i])
+            q, qdot, chidot = row[b["q"]], row[b["qdot"]], row[b["chidot"]]
+            log.write_encoded(
+                "/joint_states",
+                t,
+                self._js_head + _dumps(q) + b',"velocity":' + _dumps(qdot) + b"}",
+            )
+            if self.has_vkc:
+                log.write_encoded(
+                    "/vkc",
+                    t,
+                    self._vkc_head
+                    + _dumps(row[b["chi"]])
+                    + b',"velocity":'
+                    + _dumps(chidot)
+                    + b"}",
+                )
+            w = row[b["wrench"]]
+            log.write_encoded(
+                "/wrench",
+                t,
+                self._wrench_head + _dumps(w[:3]) + b',"torque":' + _dumps(w[3:]) + b"}",
+            )
+            log.write_encoded(
+                "/command",
+                t,
+                self._cmd_head
+                + _dumps(np.concatenate([qdot, chidot]))
+                + b',"fallback":'
+                + _dumps(cmd.fallback)
+                + b',"reason":'
+                + _dumps(cmd.reason)
+                + b"}",
+            )
+            log.write_encoded("/solver", t, _dumps(solver_payload(cmd)))
+            if cmd.fallback:
+                log.write(
+                    "/events", t, {"kind": "fallback", "stage": None, "message": cmd.reason or ""}
+                )
+                continue
+            assert derived is not None
+            self._write_solved(t, row, derived, k_solved)
+            k_solved += 1
+        if derived is not None:
+            for hook in self.hooks:
+                hook(log, Block(times[solved], derived["links"]))
+        log.flush()
+
+    def _derive(self, rows: list[FloatArray]) -> dict[str, Any]:
+        """Everything vectorised over the block's solved ticks."""
+        assert self._solved_layout is not None
+        s = self._solved_layout.slices
+        block = np.stack(rows)
+        nb = block.shape[0]
+        out: dict[str, Any] = {"block": block}
+        # constraints: violation, slack cost; folded into the run's summary
+        viol, cost = [], []
+        for e in self._entries:
+            value, bound = block[:, e.value], block[:, e.bound]
+            diff = value - bound
+            if e.sense == "le":
+                v = np.maximum(0.0, diff.max(axis=1, initial=0.0))
+            elif e.sense == "ge":
+                v = np.maximum(0.0, (-diff).max(axis=1, initial=0.0))
+            else:
+                v = np.abs(diff).max(axis=1, initial=0.0)
+            slack = block[:, e.slack]
+            c = e.weight * (slack * slack).sum(axis=1)
+            viol.append(v)
+            cost.append(c)
+            self.stats.add_constraint_block(e.name, e.kind, e.stage, v, c)
+        out["violation"], out["slack_cost"] = viol, cost
+        # metrics
+        j1 = block[:, s["J1"]].reshape(nb, 6, self._n1)
+        j2 = block[:, s["J2"]].reshape(nb, 6, self._n2)
+        g1 = block[:, s["g1"]].reshape(nb, 4, 4)
+        g2 = block[:, s["g2"]].reshape(nb, 4, 4)
+        r = self.c.robot
+        qdot = block[:, self._base.slices["qdot"]]
+        v1 = (j1 @ qdot[:, r.arms[0].index][:, :, None])[:, :, 0]
+        v2 = (j2 @ qdot[:, r.arms[1].index][:, :, None])[:, :, 0]
+        tw1, tw2 = np.linalg.norm(v1, axis=1), np.linalg.norm(v2, axis=1)
+        diff = np.linalg.norm(v1 - v2, axis=1)
+        dual = dual_arm_manipulability_batch(j1, j2)
+        et, er = closed_loop_error_batch(g1, g2, r.closed_loop_ref)
+        gamma = block[:, s["gamma"]]
+        chidot = block[:, self._base.slices["chidot"]]
+        series = {f"manipulability.{n}": gamma[:, k] for k, n in enumerate(self._arm_names)}
+        series.update(
+            {
+                "dual_arm_manipulability": dual,
+                "closed_loop.translation_error": et,
+                "closed_loop.rotation_error": er,
+                "twist_difference_norm": diff,
+                "chi_dot_norm": np.linalg.norm(chidot, axis=1),
+            }
+        )
+        self.stats.add_series_block(series)
+        out["metrics"] = (gamma, dual, et, er, tw1, tw2, diff)
+        # /tf: every link relative to its parent, F_v under the torso
+        links = link_poses_batch(self.c.model, block[:, self._base.slices["q"]])
+        out["links"] = links
+        gp, gc = links[:, self.tf._parent], links[:, self.tf._child]
+        rpt = gp[:, :, :3, :3].transpose(0, 1, 3, 2)
+        rot = rpt @ gc[:, :, :3, :3]
+        trans = (rpt @ (gc[:, :, :3, 3] - gp[:, :, :3, 3])[..., None])[..., 0]
+        if self.has_vkc:
+            g_tv = block[:, s["g_tv"]].reshape(nb, 1, 4, 4)
+            rot = np.concatenate([rot, g_tv[:, :, :3, :3]], axis=1)
+            trans = np.concatenate([trans, g_tv[:, :, :3, 3]], axis=1)
+        quat = quaternions_from_rotations(rot)
+        out["tf"] = np.concatenate([trans, quat], axis=2)  # (B, frames, 7)
+        return out
+
+    def _write_solved(self, t: float, row: FloatArray, d: dict[str, Any], k: int) -> None:
+        log = self.log
+        parts = [b'{"constraints":[']
+        for n, e in enumerate(self._entries):
+            if n:
+                parts.append(b",")
+            parts += [
+                e.head,
+                b',"value":',
+                _dumps(row[e.value]),
+                b',"bound":',
+                _dumps(row[e.bound]),
+                b',"slack":',
+                _dumps(row[e.slack]),
+                b',"slack_cost":',
+                _dumps(float(d["slack_cost"][n][k])),
+                b',"active":',
+                b"true" if row[e.active] > 0.5 else b"false",
+                b',"violation":',
+                _dumps(float(d["violation"][n][k])),
+                b"}",
+            ]
+        parts.append(b"]}")
+        log.write_encoded("/constraints", t, b"".join(parts))
+        gamma, dual, et, er, tw1, tw2, diff = d["metrics"]
+        a1, a2 = self._arm_names
+        log.write_encoded(
+            "/metrics",
+            t,
+            _dumps(
+                {
+                    "manipulability": {a1: float(gamma[k, 0]), a2: float(gamma[k, 1])},
+                    "dual_arm_manipulability": float(dual[k]),
+                    "closed_loop_translation_error": float(et[k]),
+                    "closed_loop_rotation_error": float(er[k]),
+                    "twist_norm": {a1: float(tw1[k]), a2: float(tw2[k])},
+                    "twist_difference_norm": float(diff[k]),
+                }
+            ),
+        )
+        log.write_transform_values(t, self.tf.frames[: d["tf"].shape[1]], d["tf"][k])
