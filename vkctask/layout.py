@@ -11,7 +11,7 @@ chain χ̇) and ``arms`` (q̇1 and q̇2, the two branches).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, get_args
 
 Block = Literal["base", "vkc", "arms"]
 
@@ -59,8 +59,18 @@ class Layout:
         return block in self.stages[stage].variables
 
     def decided_before(self, stage: int) -> tuple[Block, ...]:
-        """The blocks solved by the stages before ``stage`` (data for it)."""
-        return tuple(b for s in self.stages[:stage] for b in s.variables)
+        """The blocks solved by earlier stages and not again by ``stage`` (data for it)."""
+        out: list[Block] = []
+        for s in self.stages[:stage]:
+            for b in s.variables:
+                if b not in out and b not in self.stages[stage].variables:
+                    out.append(b)
+        return tuple(out)
+
+    def refined(self, stage: int) -> tuple[Block, ...]:
+        """The blocks ``stage`` solves again after an earlier stage (under freeze rows)."""
+        before = {b for s in self.stages[:stage] for b in s.variables}
+        return tuple(b for b in self.stages[stage].variables if b in before)
 
     def stage_of(self, block: Block) -> int | None:
         """The stage that solves ``block`` (``None``: no stage does)."""
@@ -104,6 +114,22 @@ PRESETS: dict[str, Layout] = {
         admittance="master",
         description="Eq. (6): one stage over (q̇s, q̇1, q̇2) (Table III)",
     ),
+    "vkc_refine": Layout(
+        "vkc_refine",
+        (
+            StageLayout(("base", "vkc")),
+            StageLayout(
+                ("arms",),
+                (("coordination", "stage 2 of method vkc_refine needs `coordination` (8)"),),
+            ),
+            StageLayout(("arms",)),
+        ),
+        admittance="vkc",
+        description=(
+            "Algorithm 1 and a third stage over (q̇1, q̇2) for secondary tasks, under freeze rows "
+            "that keep stage 2's task values"
+        ),
+    ),
     "naive": Layout(
         "naive",
         (StageLayout(("base", "arms")),),
@@ -111,6 +137,11 @@ PRESETS: dict[str, Layout] = {
         description="Eq. (5): one stage over (q̇s, q̇1, q̇2)",
     ),
 }
+
+
+#: The preset names, as the spec language spells them (kept equal to ``PRESETS``).
+MethodName = Literal["vkc", "master_slave", "vkc_refine", "naive"]
+assert set(get_args(MethodName)) == set(PRESETS), "MethodName must list every preset"
 
 
 def layout(method: str) -> Layout:

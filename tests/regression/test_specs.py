@@ -27,6 +27,7 @@ DURATION = {
     "pr2_fig4_master_slave": 4.0,
     "pr2_naive": 2.0,
     "pr2_link_distance": 3.0,
+    "pr2_refine": 3.0,
     "twoarm_vkc": 5.0,
 }
 #: Machine-dependent metrics, never compared.

@@ -143,6 +143,15 @@ def _objective(o: ObjectiveSpec, robot: DualArm) -> Objective:
     return Manipulability(robot, o.chain, o.weight)
 
 
+def robot_block(robot: DualArm, block: str) -> IntArray:
+    """The columns of ``u`` of a layout block (``base``, ``vkc`` or ``arms``)."""
+    if block == "base":
+        return robot.base_index
+    if block == "vkc":
+        return robot.vkc_index
+    return np.concatenate([a.index for a in robot.arms]).astype(np.int64)
+
+
 def stage_blocks(lay: Layout, robot: DualArm) -> list[tuple[list[tuple[str, IntArray]], IntArray]]:
     """Each stage's variable blocks (named) and the columns decided by earlier stages, from
     the layout's declaration of which blocks each stage solves."""
@@ -190,8 +199,15 @@ def build(spec: Spec) -> Built:
         )
     stages: list[Stage] = []
     solver = spec.controller.solver
+    earlier: list[Constraint] = []  # rows of the stages solved so far
     for i, (sspec, (blocks, known)) in enumerate(zip(spec.controller.stages, plan, strict=True)):
         columns = np.concatenate([idx for _, idx in blocks]).astype(np.int64)
+        refined = (
+            set(np.concatenate([robot_block(robot, b) for b in lay.refined(i)]).tolist())
+            if lay.refined(i)
+            else set()
+        )
+        frozen = [c for c in earlier if refined & set(c.support.tolist())]
         env = BuildEnv(spec, robot, lay, i, columns, urdf_root)
         rows: list[Constraint] = []
         bounds: list[BoundConstraint] = []
@@ -214,6 +230,8 @@ def build(spec: Spec) -> Built:
                 path=solver.path,
                 solver=solver.name,
                 options=dict(solver.options),
+                frozen=frozen,
             )
         )
+        earlier += rows
     return Built(robot, stages, q0, chi0, spec.controller.method, spec.controller.rate_hz)

@@ -52,6 +52,7 @@ class Stage:
         path: str = "fast",
         solver: str = "daqp",
         options: dict[str, object] | None = None,
+        frozen: list[Constraint] | None = None,
     ) -> None:
         self.name = name
         self.columns = np.concatenate([idx for _, idx in blocks]).astype(np.int64)
@@ -70,6 +71,12 @@ class Stage:
             template.add_block(bname, len(idx), d[idx])
         for c in constraints:
             template.add_rows(c.name, c.rows, c.sense, c.slack_weight)
+        # Freeze rows (real priority): rows of earlier stages that this stage's variables can
+        # move; their achieved values are kept (equalities) or not worsened (inequalities).
+        cols = set(self.columns.tolist())
+        self.frozen = [c for c in frozen or [] if cols & set(c.support.tolist())]
+        for c in self.frozen:
+            template.add_rows(_frozen(c), c.rows, c.sense, None)
         self.template = template
         self.use(template.compile())
         self._lo = np.full(nu, -BIG)
@@ -82,7 +89,7 @@ class Stage:
         where = {int(col): k for k, col in enumerate(self.columns)}
         decided = set(self.known.tolist())
         self._map: list[tuple[IntArray, IntArray, IntArray, IntArray]] = []
-        for c in constraints:
+        for c in [*constraints, *self.frozen]:
             sup = c.support.tolist()
             sel = np.array([j for j, col in enumerate(sup) if col in where], dtype=np.int64)
             pos = np.array([where[sup[j]] for j in sel], dtype=np.int64)
@@ -97,7 +104,9 @@ class Stage:
         self.qp = qp
         self._a = [qp.view(f"{c.name}.A") for c in self.constraints]
         self._b = [qp.view(f"{c.name}.b") for c in self.constraints]
-        for a in self._a:
+        self._fa = [qp.view(f"{_frozen(c)}.A") for c in self.frozen]
+        self._fb = [qp.view(f"{_frozen(c)}.b") for c in self.frozen]
+        for a in [*self._a, *self._fa]:
             a[:] = 0.0  # columns outside a constraint's support stay zero
         self._lower = qp.view("lower")
         self._upper = qp.view("upper")
@@ -107,7 +116,7 @@ class Stage:
         """Evaluate every term at ``ctx`` and write the QP's parameters (no modelling)."""
         cols = self.columns
         for c, a, b, (pos, sel, known_cols, known_sel) in zip(
-            self.constraints, self._a, self._b, self._map, strict=True
+            self.constraints, self._a, self._b, self._map[: len(self.constraints)], strict=True
         ):
             blk = c.block
             c.fill(ctx, blk)  # (k, s) and (k,), in place
@@ -116,6 +125,14 @@ class Stage:
             if c.sense == "le" and c.slack_weight is None:
                 rhs = np.maximum(rhs, 0.0)  # u = 0 stays feasible for hard inequalities
             b[:] = rhs
+        n = len(self.constraints)
+        for k, (c, a, b) in enumerate(zip(self.frozen, self._fa, self._fb, strict=True)):
+            pos, sel, known_cols, known_sel = self._map[n + k]
+            blk = c.block  # filled by its own (earlier) stage this tick
+            achieved = blk.A @ u[c.support]  # (k,): the earlier stage's solution
+            target = achieved if c.sense == "eq" else np.maximum(blk.b, achieved)
+            a[:, pos] = blk.A[:, sel]
+            b[:] = target - blk.A[:, known_sel] @ u[known_cols] if known_cols.size else target
         lo, hi = self._lo, self._hi
         lo[:] = -BIG
         hi[:] = BIG
@@ -167,14 +184,20 @@ class Stage:
         diag = self._diagnostic
         for what in ("lower", "upper", "linear_cost"):
             diag.view(what)[:] = self.qp.view(what)
-        for c in self.constraints:
-            diag.view(f"{c.name}.A")[:] = self.qp.view(f"{c.name}.A")
-            diag.view(f"{c.name}.b")[:] = self.qp.view(f"{c.name}.b")
+        for g in self.template.groups:
+            diag.view(f"{g.name}.A")[:] = self.qp.view(f"{g.name}.A")
+            diag.view(f"{g.name}.b")[:] = self.qp.view(f"{g.name}.b")
         diag.theta[~np.isfinite(diag.theta)] = 0.0
         res = diag.solve_fast()
         if not res.ok:
             return []
         needs = [(name, float(np.linalg.norm(nu))) for name, nu in res.slacks.items()]
         hard = {c.name for c in self.constraints if c.slack_weight is None}
+        hard |= {_frozen(c) for c in self.frozen}
         needs = [(n, v) for n, v in needs if n in hard and v > 1e-9]
         return sorted(needs, key=lambda nv: -nv[1])
+
+
+def _frozen(c: Constraint) -> str:
+    """The row group name of an earlier stage's constraint frozen in a later stage."""
+    return f"{c.name}.frozen"

@@ -8,6 +8,7 @@ from pydantic import Field, GetCoreSchemaHandler
 from pydantic_core import CoreSchema
 
 from vkctask.constraints.registry import kinds
+from vkctask.layout import MethodName
 from vkctask.schema.base import _Model
 from vkctask.schema.constraint import ConstraintBase
 from vkctask.spec.models.objectives import ObjectiveSpec
@@ -59,10 +60,11 @@ class SolverSpec(_Model):
 class ControllerSpec(_Model):
     """The controller: method, rate, solver and its stages."""
 
-    method: Literal["vkc", "master_slave", "naive"] = Field(
+    method: MethodName = Field(
         description=(
             "`vkc`: Algorithm 1 (two stages, Tables I–II); `master_slave`: Eq. (6) (Table III); "
-            "`naive`: Eq. (5). The last two have one stage."
+            "`naive`: Eq. (5) (these two have one stage); `vkc_refine`: Algorithm 1 and a third "
+            "stage over (q̇1, q̇2) that cannot worsen stage 2's task values (freeze rows)."
         )
     )
     rate_hz: float = Field(default=200.0, gt=0, description="Control rate (Hz).")
