@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vkctask.compiler.direct import DirectQP
 from vkctask.compiler.qp import CompiledQP, QPResult, QPTemplate
 from vkctask.constraints.base import (
     BoundConstraint,
@@ -35,8 +36,8 @@ class StageResult:
 class Stage:
     """A QP stage over the columns ``columns`` of ``u``; columns ``known`` were decided earlier.
 
-    Built once (:meth:`__init__` compiles the QP); :meth:`run` only writes parameter views,
-    does the sparse mat-vec and calls the solver.
+    Built once (:meth:`__init__` compiles the QP); :meth:`run` only writes the rows into the
+    solver's arrays (:class:`~vkctask.compiler.direct.DirectQP` views) and calls the solver.
     """
 
     def __init__(
@@ -78,7 +79,11 @@ class Stage:
         for c in self.frozen:
             template.add_rows(_frozen(c), c.rows, c.sense, None)
         self.template = template
-        self.use(template.compile())
+        # The cvxpy problem (DPP-checked) defines the stage and is the reference path; the
+        # fast path is DAQP's own arrays, which the constraints' rows are written into.
+        direct = DirectQP(template, template.compile())
+        direct.verify(samples=1)
+        self.use(direct)
         self._lo = np.full(nu, -BIG)
         self._hi = np.full(nu, BIG)
         self._c = np.zeros(nu)
@@ -89,6 +94,9 @@ class Stage:
         where = {int(col): k for k, col in enumerate(self.columns)}
         decided = set(self.known.tolist())
         self._map: list[tuple[IntArray, IntArray, IntArray, IntArray]] = []
+        #: per constraint: its rows' destination columns as a slice when contiguous, and
+        #: whether all of its support is in this stage (no gather of ``blk.A`` then)
+        self._fast: list[tuple[slice | None, bool]] = []
         for c in [*constraints, *self.frozen]:
             sup = c.support.tolist()
             sel = np.array([j for j, col in enumerate(sup) if col in where], dtype=np.int64)
@@ -97,8 +105,11 @@ class Stage:
             known_cols = np.array([col for col, _ in kn], dtype=np.int64)
             known_sel = np.array([j for _, j in kn], dtype=np.int64)
             self._map.append((pos, sel, known_cols, known_sel))
+            contiguous = pos.size > 0 and bool(np.array_equal(pos, np.arange(pos[0], pos[-1] + 1)))
+            whole = bool(np.array_equal(sel, np.arange(len(sup))))
+            self._fast.append((slice(int(pos[0]), int(pos[-1]) + 1) if contiguous else None, whole))
 
-    def use(self, qp: CompiledQP) -> None:
+    def use(self, qp: CompiledQP | DirectQP) -> None:
         """Solve with ``qp`` (any object with the views and solves of :class:`CompiledQP`
         for this stage's template; the benchmarks swap in baselines this way)."""
         self.qp = qp
@@ -115,17 +126,23 @@ class Stage:
     def load(self, ctx: TickContext, u: FloatArray) -> None:
         """Evaluate every term at ``ctx`` and write the QP's parameters (no modelling)."""
         cols = self.columns
-        for c, a, b, (pos, sel, known_cols, known_sel) in zip(
-            self.constraints, self._a, self._b, self._map[: len(self.constraints)], strict=True
+        n = len(self.constraints)
+        for c, a, b, (pos, sel, known_cols, known_sel), (dest, whole) in zip(
+            self.constraints, self._a, self._b, self._map[:n], self._fast[:n], strict=True
         ):
             blk = c.block
             c.fill(ctx, blk)  # (k, s) and (k,), in place
-            a[:, pos] = blk.A[:, sel]
-            rhs = blk.b - blk.A[:, known_sel] @ u[known_cols] if known_cols.size else blk.b
+            rows = blk.A if whole else blk.A[:, sel]
+            if dest is not None:
+                a[:, dest] = rows  # straight into the solver's A
+            else:
+                a[:, pos] = rows
+            if known_cols.size:
+                np.subtract(blk.b, blk.A[:, known_sel] @ u[known_cols], out=b)
+            else:
+                b[:] = blk.b
             if c.sense == "le" and c.slack_weight is None:
-                rhs = np.maximum(rhs, 0.0)  # u = 0 stays feasible for hard inequalities
-            b[:] = rhs
-        n = len(self.constraints)
+                np.maximum(b, 0.0, out=b)  # u = 0 stays feasible for hard inequalities
         for k, (c, a, b) in enumerate(zip(self.frozen, self._fa, self._fb, strict=True)):
             pos, sel, known_cols, known_sel = self._map[n + k]
             blk = c.block  # filled by its own (earlier) stage this tick

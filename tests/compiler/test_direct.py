@@ -1,0 +1,67 @@
+"""The direct fast path: DAQP's arrays filled through views equal cvxpy's reference path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from vkctask.compiler.direct import DirectQP
+from vkctask.errors import CompileError
+
+from .test_qp import fill, template
+
+
+def direct() -> DirectQP:
+    t = template()
+    return DirectQP(t, t.compile())
+
+
+@given(seed=st.integers(0, 2**32 - 1))
+@settings(max_examples=30, deadline=None)
+def test_direct_path_equals_reference(seed: int) -> None:
+    qp = direct()
+    rng = np.random.default_rng(seed)
+    for _ in range(3):  # several ticks: DAQP's warm start too
+        fill(qp, rng)
+        fast, ref = qp.solve_fast(), qp.solve_reference()
+        assert fast.ok and ref.ok, (fast.status, ref.status)
+        np.testing.assert_allclose(fast.u, ref.u, atol=1e-9)
+        for name in fast.slacks:
+            np.testing.assert_allclose(fast.slacks[name], ref.slacks[name], atol=1e-9)
+
+
+def test_views_are_the_solvers_own_arrays() -> None:
+    qp = direct()
+    for g in qp.groups:
+        assert np.shares_memory(qp.view(f"{g.name}.A"), qp.A)
+        assert np.shares_memory(qp.view(f"{g.name}.b"), qp.bup)
+    assert np.shares_memory(qp.view("lower"), qp.blo)
+    assert np.shares_memory(qp.view("upper"), qp.bup)
+    assert np.shares_memory(qp.view("linear_cost"), qp.f)
+    qp.view("task.A")[1, 2] = 7.0
+    assert qp.A[1, 2] == 7.0
+
+
+def test_non_finite_input_and_infeasible_rows_are_statuses() -> None:
+    qp = direct()
+    fill(qp, np.random.default_rng(0))
+    qp.view("task.A")[0, 0] = np.inf
+    res = qp.solve_fast()
+    assert not res.ok and res.status == "non-finite input" and np.all(res.u == 0.0)
+    fill(qp, np.random.default_rng(1))
+    qp.view("hard_le.A")[:] = 0.0
+    qp.view("hard_le.A")[0, 0] = 1.0
+    qp.view("hard_le.A")[1, 0] = -1.0
+    qp.view("hard_le.b")[:] = -1.0  # x0 ≤ −1 and −x0 ≤ −1
+    res = qp.solve_fast()
+    assert not res.ok and res.status == "infeasible"
+
+
+def test_verify_catches_a_wrong_layout() -> None:
+    qp = direct()
+    qp.verify()
+    qp.H[0, 0] *= 3.0  # a cost the cvxpy problem does not have
+    with pytest.raises(CompileError, match="disagrees with the cvxpy problem"):
+        qp.verify()

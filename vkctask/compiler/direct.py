@@ -1,0 +1,180 @@
+"""The fast path of a stage: rows written where DAQP reads them.
+
+:class:`DirectQP` lays out DAQP's dense problem for a :class:`~vkctask.compiler.qp.QPTemplate`
+once, by hand, over ``x = [u; ν]`` (the stage's variables, then one slack per soft row)::
+
+    min ½ xᵀ H x + fᵀ x     H = diag(2d, 2w)           (Σ d_k u_k² + Σ w_i ‖ν_i‖²)
+    s.t. lower ≤ u ≤ upper                              (DAQP simple bounds)
+         b_low ≤ [A_i | I_i] x ≤ b_i                    (b_low = b_i for equalities, else −∞)
+
+and hands out the same views as :class:`~vkctask.compiler.qp.CompiledQP` (``"<group>.A"``,
+``"<group>.b"``, ``"lower"``, ``"upper"``, ``"linear_cost"``) — but as views into DAQP's own
+arrays (rows of ``A``, entries of ``b_upper``, ``b_lower`` and ``f``). A constraint's fill
+therefore lands where the solver reads it: no parameter vector, no parameter map, no per-tick
+allocation of the problem; a tick copies the equality rows' right side into ``b_low`` and calls
+the persistent :class:`daqp.Model`.
+
+The cvxpy problem (:class:`CompiledQP`, built once and DPP-checked) stays the definition of
+the stage: :meth:`DirectQP.solve_reference` writes the same numbers into its parameters and
+calls ``Problem.solve``; the tests compare both paths tick by tick to 1e-9, and
+:meth:`DirectQP.verify` does so on sample problems when the stage is built.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from vkctask.compiler.qp import DAQP_STATUS, CompiledQP, QPResult, QPTemplate
+from vkctask.errors import CompileError
+from vkctask.types import FloatArray
+
+#: DAQP's "no bound" value.
+_INF = 1e30
+
+
+class DirectQP:
+    """A stage's QP as DAQP's dense arrays, filled in place (see the module doc)."""
+
+    def __init__(self, template: QPTemplate, reference: CompiledQP | None = None) -> None:
+        self.template = template
+        self.name = template.name
+        self.groups = list(template.groups)
+        self.n = n = template.n
+        self.reference = reference
+        soft = [g for g in self.groups if g.soft]
+        ns = sum(g.rows for g in soft)
+        self.nx = nx = n + ns
+        self.m = m = sum(g.rows for g in self.groups)
+        h = np.zeros(nx)
+        h[:n] = 2.0 * np.asarray(template.quadratic, dtype=float)
+        self.A = np.zeros((m, nx))
+        self.f = np.zeros(nx)
+        self.bup = np.full(nx + m, _INF)
+        self.blo = np.full(nx + m, -_INF)
+        self.sense = np.zeros(nx + m, dtype=np.int32)
+        self._views: dict[str, FloatArray] = {}
+        self._slack_index: dict[str, slice] = {}
+        eq_rows: list[int] = []
+        r, s = 0, n
+        for g in self.groups:
+            rows = slice(r, r + g.rows)
+            self._views[f"{g.name}.A"] = self.A[rows, :n]
+            self._views[f"{g.name}.b"] = self.bup[nx + r : nx + r + g.rows]
+            if g.soft:
+                h[s : s + g.rows] = 2.0 * float(g.slack_weight)  # type: ignore[arg-type]
+                self.A[rows, s : s + g.rows] = np.eye(g.rows)
+                self._slack_index[g.name] = slice(s, s + g.rows)
+                s += g.rows
+            if g.sense == "eq":
+                eq_rows.extend(range(nx + r, nx + r + g.rows))
+                self.sense[nx + r : nx + r + g.rows] = 5  # equality: active and immutable
+            r += g.rows
+        self._eq = np.asarray(eq_rows, dtype=np.int64)
+        self._views["lower"] = self.blo[:n]
+        self._views["upper"] = self.bup[:n]
+        self._views["linear_cost"] = self.f[:n]
+        self.H = np.diag(h)
+        self._eps_prox = 0.0 if np.all(h > 0.0) else 1e-6
+        self._model: Any = None
+
+    # ------------------------------------------------------------------------------------------
+    def view(self, what: str) -> FloatArray:
+        """The writable view (into DAQP's arrays) of ``"<group>.A"``, ``"<group>.b"``,
+        ``"lower"``, ``"upper"`` or ``"linear_cost"``."""
+        return self._views[what]
+
+    def inputs_finite(self) -> bool:
+        return bool(
+            np.isfinite(self.A).all() and np.isfinite(self.f).all() and np.isfinite(self.bup).all()
+        )
+
+    def solve_fast(self, options: dict[str, object] | None = None) -> QPResult:
+        """One tick: equality rows' lower bounds, then the persistent DAQP model."""
+        import daqp
+
+        t0 = time.perf_counter()
+        if not self.inputs_finite() or not np.isfinite(self.blo[: self.n]).all():
+            return self._failed("non-finite input", t0)
+        self.blo[self._eq] = self.bup[self._eq]
+        if self._model is None:
+            model = daqp.Model()
+            settings: dict[str, object] = {"eps_prox": self._eps_prox}
+            settings.update(options or {})
+            model.settings = settings
+            flag, _ = model.setup(self.H, self.f, self.A, self.bup, self.blo, self.sense)
+            if flag < 0:
+                return self._failed(f"DAQP setup failed ({flag})", t0)
+            self._model = model
+        else:
+            self._model.update(f=self.f, A=self.A, bupper=self.bup, blower=self.blo)
+        x, fval, flag, info = self._model.solve()
+        if flag < 0:
+            # A failed warm start can leave a bad active set: drop the model, start cold next time.
+            self._model = None
+            return self._failed(
+                DAQP_STATUS.get(int(flag), f"daqp_{flag}"), t0, int(info["iterations"])
+            )
+        x = np.asarray(x)
+        return QPResult(
+            ok=True,
+            status=DAQP_STATUS.get(int(flag), f"daqp_{flag}"),
+            u=x[: self.n],
+            slacks={k: x[sl] for k, sl in self._slack_index.items()},
+            iterations=int(info["iterations"]),
+            solve_time=time.perf_counter() - t0,
+            objective=float(fval),
+        )
+
+    def _reference(self) -> CompiledQP:
+        if self.reference is None:
+            self.reference = self.template.compile()
+        return self.reference
+
+    def solve_reference(
+        self, solver: str = "DAQP", options: dict[str, object] | None = None
+    ) -> QPResult:
+        """The same numbers through the stage's cvxpy problem (``Problem.solve``)."""
+        ref = self._reference()
+        for what, v in self._views.items():
+            ref.view(what)[:] = v
+        return ref.solve_reference(solver, options)
+
+    def verify(self, samples: int = 2, seed: int = 0, atol: float = 1e-7) -> None:
+        """Check the hand-laid-out problem against the cvxpy problem on random feasible
+        samples (both solved with DAQP); raises :class:`CompileError` on a mismatch."""
+        rng = np.random.default_rng(seed)
+        saved = {k: v.copy() for k, v in self._views.items()}
+        try:
+            for _ in range(samples):
+                u0 = 0.1 * rng.standard_normal(self.n)
+                for g in self.groups:
+                    a = rng.standard_normal((g.rows, self.n))
+                    self.view(f"{g.name}.A")[:] = a
+                    b = a @ u0 + (np.abs(rng.standard_normal(g.rows)) if g.sense == "le" else 0)
+                    self.view(f"{g.name}.b")[:] = b
+                self.view("lower")[:] = -1.0
+                self.view("upper")[:] = 1.0
+                self.view("linear_cost")[:] = 0.1 * rng.standard_normal(self.n)
+                fast, ref = self.solve_fast(), self.solve_reference()
+                if not (fast.ok and ref.ok) or not np.allclose(fast.u, ref.u, atol=atol):
+                    raise CompileError(
+                        f"stage {self.name!r}: the fast path disagrees with the cvxpy problem "
+                        f"({fast.status} vs {ref.status}); use solver.path: reference"
+                    )
+        finally:
+            for k, v in saved.items():
+                self._views[k][:] = v
+            self._model = None
+
+    def _failed(self, status: str, t0: float, iterations: int = 0) -> QPResult:
+        return QPResult(
+            ok=False,
+            status=status,
+            u=np.zeros(self.n),
+            slacks={g.name: np.zeros(g.rows) for g in self.groups if g.soft},
+            iterations=iterations,
+            solve_time=time.perf_counter() - t0,
+        )
