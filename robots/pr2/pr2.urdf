@@ -3,24 +3,154 @@
      (numbers from ROS pr2_description, BSD licence). No base joints: a vkctask spec adds the planar base.
      Arm velocity limits are 0.6 x the tested values, as in pr2_description. -->
 <robot name="pr2">
+  <!-- Visual geometry: simple primitives for the 3D scene (sizes approximate); they do not change the kinematics. -->
+  <material name="grey"><color rgba="0.75 0.76 0.8 1"/></material>
+  <material name="dark"><color rgba="0.3 0.3 0.35 1"/></material>
+  <material name="blue"><color rgba="0.35 0.5 0.8 1"/></material>
   <link name="base_footprint"/>
-  <link name="base_link"/>
-  <link name="torso_lift_link"/>
-  <link name="r_shoulder_pan_link"/>
-  <link name="r_shoulder_lift_link"/>
-  <link name="r_upper_arm_roll_link"/>
-  <link name="r_elbow_flex_link"/>
-  <link name="r_forearm_roll_link"/>
-  <link name="r_wrist_flex_link"/>
-  <link name="r_wrist_roll_link"/>
+  <link name="base_link">
+    <visual>
+      <origin xyz="0 0 0.09" rpy="0 0 0"/>
+      <geometry><box size="0.65 0.65 0.23"/></geometry>
+      <material name="dark"/>
+    </visual>
+    <visual>
+      <origin xyz="-0.1 0 0.5" rpy="0 0 0"/>
+      <geometry><box size="0.2 0.3 0.6"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
+  <link name="torso_lift_link">
+    <visual>
+      <origin xyz="-0.05 0 -0.1" rpy="0 0 0"/>
+      <geometry><box size="0.3 0.26 0.5"/></geometry>
+      <material name="grey"/>
+    </visual>
+    <visual>
+      <origin xyz="0 0 0.38" rpy="0 0 0"/>
+      <geometry><box size="0.15 0.3 0.15"/></geometry>
+      <material name="dark"/>
+    </visual>
+  </link>
+  <link name="r_shoulder_pan_link">
+    <visual>
+      <origin xyz="0 0 -0.03" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.3"/></geometry>
+      <material name="blue"/>
+    </visual>
+  </link>
+  <link name="r_shoulder_lift_link">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.075"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
+  <link name="r_upper_arm_roll_link">
+    <visual>
+      <origin xyz="0.2 0 0" rpy="0 1.5708 0"/>
+      <geometry><cylinder radius="0.055" length="0.34"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
+  <link name="r_elbow_flex_link">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.06"/></geometry>
+      <material name="dark"/>
+    </visual>
+  </link>
+  <link name="r_forearm_roll_link">
+    <visual>
+      <origin xyz="0.16 0 0" rpy="0 1.5708 0"/>
+      <geometry><cylinder radius="0.045" length="0.28"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
+  <link name="r_wrist_flex_link">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.04"/></geometry>
+      <material name="dark"/>
+    </visual>
+  </link>
+  <link name="r_wrist_roll_link">
+    <visual>
+      <origin xyz="0.06 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.08 0.09 0.05"/></geometry>
+      <material name="dark"/>
+    </visual>
+    <visual>
+      <origin xyz="0.145 0.025 0" rpy="0 0 0"/>
+      <geometry><box size="0.07 0.012 0.025"/></geometry>
+      <material name="grey"/>
+    </visual>
+    <visual>
+      <origin xyz="0.145 -0.025 0" rpy="0 0 0"/>
+      <geometry><box size="0.07 0.012 0.025"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
   <link name="r_gripper_tool_frame"/>
-  <link name="l_shoulder_pan_link"/>
-  <link name="l_shoulder_lift_link"/>
-  <link name="l_upper_arm_roll_link"/>
-  <link name="l_elbow_flex_link"/>
-  <link name="l_forearm_roll_link"/>
-  <link name="l_wrist_flex_link"/>
-  <link name="l_wrist_roll_link"/>
+  <link name="l_shoulder_pan_link">
+    <visual>
+      <origin xyz="0 0 -0.03" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.3"/></geometry>
+      <material name="blue"/>
+    </visual>
+  </link>
+  <link name="l_shoulder_lift_link">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.075"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
+  <link name="l_upper_arm_roll_link">
+    <visual>
+      <origin xyz="0.2 0 0" rpy="0 1.5708 0"/>
+      <geometry><cylinder radius="0.055" length="0.34"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
+  <link name="l_elbow_flex_link">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.06"/></geometry>
+      <material name="dark"/>
+    </visual>
+  </link>
+  <link name="l_forearm_roll_link">
+    <visual>
+      <origin xyz="0.16 0 0" rpy="0 1.5708 0"/>
+      <geometry><cylinder radius="0.045" length="0.28"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
+  <link name="l_wrist_flex_link">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.04"/></geometry>
+      <material name="dark"/>
+    </visual>
+  </link>
+  <link name="l_wrist_roll_link">
+    <visual>
+      <origin xyz="0.06 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.08 0.09 0.05"/></geometry>
+      <material name="dark"/>
+    </visual>
+    <visual>
+      <origin xyz="0.145 0.025 0" rpy="0 0 0"/>
+      <geometry><box size="0.07 0.012 0.025"/></geometry>
+      <material name="grey"/>
+    </visual>
+    <visual>
+      <origin xyz="0.145 -0.025 0" rpy="0 0 0"/>
+      <geometry><box size="0.07 0.012 0.025"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
   <link name="l_gripper_tool_frame"/>
   <joint name="base_footprint_joint" type="fixed">
     <parent link="base_footprint"/>

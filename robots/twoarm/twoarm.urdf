@@ -3,20 +3,101 @@
      is PR2-specific. A revolute torso joint belongs to the common chain; each arm has a revolute,
      a prismatic and a continuous joint; a mimic finger hangs off each tool frame. -->
 <robot name="twoarm">
-  <link name="base_link"/>
-  <link name="torso_link"/>
-  <link name="right_shoulder_yaw_link"/>
-  <link name="right_shoulder_pitch_link"/>
-  <link name="right_elbow_slide_link"/>
-  <link name="right_wrist_roll_link"/>
+  <!-- Visual geometry: simple primitives for the 3D scene; they do not change the kinematics. -->
+  <material name="grey"><color rgba="0.75 0.76 0.8 1"/></material>
+  <material name="dark"><color rgba="0.3 0.3 0.35 1"/></material>
+  <material name="blue"><color rgba="0.35 0.5 0.8 1"/></material>
+  <link name="base_link">
+    <visual>
+      <origin xyz="0 0 0.05" rpy="0 0 0"/>
+      <geometry><box size="0.4 0.4 0.1"/></geometry>
+      <material name="dark"/>
+    </visual>
+    <visual>
+      <origin xyz="0 0 0.3" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.4"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
+  <link name="torso_link">
+    <visual>
+      <origin xyz="0 0 0.05" rpy="0 0 0"/>
+      <geometry><box size="0.15 0.5 0.2"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
+  <link name="right_shoulder_yaw_link">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.04" length="0.08"/></geometry>
+      <material name="blue"/>
+    </visual>
+  </link>
+  <link name="right_shoulder_pitch_link">
+    <visual>
+      <origin xyz="0.15 0 0" rpy="0 1.5708 0"/>
+      <geometry><cylinder radius="0.03" length="0.3"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
+  <link name="right_elbow_slide_link">
+    <visual>
+      <origin xyz="0.125 0 0" rpy="0 1.5708 0"/>
+      <geometry><cylinder radius="0.025" length="0.25"/></geometry>
+      <material name="dark"/>
+    </visual>
+  </link>
+  <link name="right_wrist_roll_link">
+    <visual>
+      <origin xyz="0.05 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.1 0.05 0.04"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
   <link name="right_tool"/>
-  <link name="right_finger"/>
-  <link name="left_shoulder_yaw_link"/>
-  <link name="left_shoulder_pitch_link"/>
-  <link name="left_elbow_slide_link"/>
-  <link name="left_wrist_roll_link"/>
+  <link name="right_finger">
+    <visual>
+      <origin xyz="0.02 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.04 0.01 0.02"/></geometry>
+      <material name="dark"/>
+    </visual>
+  </link>
+  <link name="left_shoulder_yaw_link">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.04" length="0.08"/></geometry>
+      <material name="blue"/>
+    </visual>
+  </link>
+  <link name="left_shoulder_pitch_link">
+    <visual>
+      <origin xyz="0.15 0 0" rpy="0 1.5708 0"/>
+      <geometry><cylinder radius="0.03" length="0.3"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
+  <link name="left_elbow_slide_link">
+    <visual>
+      <origin xyz="0.125 0 0" rpy="0 1.5708 0"/>
+      <geometry><cylinder radius="0.025" length="0.25"/></geometry>
+      <material name="dark"/>
+    </visual>
+  </link>
+  <link name="left_wrist_roll_link">
+    <visual>
+      <origin xyz="0.05 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.1 0.05 0.04"/></geometry>
+      <material name="grey"/>
+    </visual>
+  </link>
   <link name="left_tool"/>
-  <link name="left_finger"/>
+  <link name="left_finger">
+    <visual>
+      <origin xyz="0.02 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.04 0.01 0.02"/></geometry>
+      <material name="dark"/>
+    </visual>
+  </link>
   <joint name="torso_yaw_joint" type="revolute">
     <parent link="base_link"/>
     <child link="torso_link"/>
