@@ -25,7 +25,8 @@ def test_plot_writes_every_figure_and_prints_the_files(make_log: MakeLog, tmp_pa
     assert result.exit_code == 0, result.output
     written = sorted(line.split(" ", 1)[1] for line in result.stdout.splitlines())
     assert [Path(p).name for p in written] == sorted(
-        f"run_{n}.png" for n in ("fig3", "fig4", "fig5", "constraints", "closed_loop", "solver")
+        f"run_{n}.png"
+        for n in ("fig3", "fig4", "fig5", "constraints", "closed_loop", "solver", "scene")
     )
     assert all(Path(p).is_file() for p in written)
 
@@ -50,7 +51,8 @@ def test_plot_by_default_draws_what_the_log_supports(make_log: MakeLog, tmp_path
     assert len(result.stdout.splitlines()) == 5
     assert result.stderr.splitlines() == [
         f"skipped: fig5 needs /vkc, /constraints: {path} has no channel /vkc "
-        "(a run without a VKC: method master_slave or naive)"
+        "(a run without a VKC: method master_slave or naive)",
+        f"skipped: scene needs /tf: {path} has no channel /tf",
     ]
 
 
@@ -58,7 +60,7 @@ def test_plot_fails_when_nothing_can_be_drawn(make_log: MakeLog, tmp_path: Path)
     path = make_log("bare.mcap", topics=("/joint_states",))
     result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path / "none")])
     assert result.exit_code == 1
-    assert result.stdout == "" and len(result.stderr.splitlines()) == 6
+    assert result.stdout == "" and len(result.stderr.splitlines()) == 7
     assert all(line.startswith("error: ") for line in result.stderr.splitlines())
     assert not (tmp_path / "none").exists()
 

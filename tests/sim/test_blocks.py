@@ -23,6 +23,7 @@ from vkctask.metrics import (
 from vkctask.model import RobotModel
 from vkctask.model.batch import link_poses_batch
 from vkctask.model.lie import exp_so3, quaternion_from_rotation, quaternions_from_rotations
+from vkctask.model.vkc import midpoint_frame
 from vkctask.sim import run_spec
 from vkctask.sim.blocks import BlockRecorder
 from vkctask.sim.scenario import wrench_scenario
@@ -72,8 +73,13 @@ def test_block_messages_equal_the_per_tick_payloads(tmp_path: Path, spec_name: s
                 np.linalg.inv(stack[p]) @ stack[q]
                 for p, q in zip(tf._parent, tf._child, strict=True)
             ]
-            if ctx.g_tv is not None:
-                rel.append(ctx.g_tv)
+            # F_v under the torso (without a VKC: where the wrench acts), the object under the root
+            rel.append(
+                ctx.g_tv
+                if ctx.g_tv is not None
+                else np.linalg.inv(ctx.torso_pose()) @ ctx.vkc_world_pose()
+            )
+            rel.append(midpoint_frame(stack[tf._tips[0]], stack[tf._tips[1]]))
             expected.append((t, reports, payload, tf.frames[: len(rel)], np.array(rel)))
             state = c.integrate(state, cmd)
         rec.flush()

@@ -10,6 +10,7 @@ import typer
 
 from vkctask.cli import app
 from vkctask.log import METADATA_NAME, LogReader
+from vkctask.log.layout import layout_path
 
 
 def describe(log: LogReader) -> dict[str, Any]:
@@ -38,6 +39,7 @@ def describe(log: LogReader) -> dict[str, Any]:
             for name, data in sorted(log.attachments.items())
         },
         "writer": log.library,
+        "foxglove_layout": str(layout_path()),
     }
 
 
@@ -76,6 +78,10 @@ def _text(info: dict[str, Any]) -> str:
         lines.append(f"  {name} ({a['media_type']}, {a['bytes']} bytes)")
     if info["writer"]:
         lines.append(f"writer: {info['writer']}")
+    lines.append(
+        "view in Foxglove: open this file (Open local file), then Layout → Import from file: "
+        f"{info['foxglove_layout']}"
+    )
     return "\n".join(lines)
 
 
@@ -91,8 +97,9 @@ def info(
 ) -> None:
     """Describe a run log: topics (message counts, schemas), duration, metadata, attachments.
 
-    Also says which spec (name and hash) the run came from and whether the file was recovered
-    from truncation (a run that was killed before it could finalize its log).
+    Also says which spec (name and hash) the run came from, whether the file was recovered
+    from truncation (a run that was killed before it could finalize its log), and how to view
+    it in Foxglove with the layout vkctask ships (3D scene, the paper's plots, constraints).
     """
     data = describe(LogReader(log))
     typer.echo(json.dumps(data, indent=2) if as_json else _text(data))

@@ -36,6 +36,24 @@ def _figure_names(values: list[str] | None) -> list[str] | None:
     return names
 
 
+def _times(value: str | None) -> list[float] | None:
+    if value is None:
+        return None
+    try:
+        times = [float(v) for v in value.split(",") if v.strip()]
+    except ValueError:
+        raise typer.BadParameter(
+            f"{value!r} is not a comma-separated list of times in s (e.g. 0,10,20)",
+            param_hint="--at",
+        ) from None
+    if not times or any(not t >= 0 or t == float("inf") for t in times):
+        raise typer.BadParameter(
+            f"{value!r}: give finite times ≥ 0 in s, comma-separated (e.g. 0,10,20)",
+            param_hint="--at",
+        )
+    return times
+
+
 @app.command("plot")
 def plot(
     logs: Annotated[
@@ -122,11 +140,24 @@ def plot(
             show_default=False,
         ),
     ] = None,
+    at: Annotated[
+        str | None,
+        typer.Option(
+            "--at",
+            metavar="T,T,...",
+            help=(
+                "Times in s of the scene stills, comma-separated (e.g. 0,10,20). "
+                "Default: start, middle and end of the run."
+            ),
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Write the paper's figures and dashboards from a run log.
 
     Figures: fig3 (‖J_i q̇_i‖, Fig. 3), fig4 (γ_m (9) and γ_dm (12), Fig. 4), fig5 (χ̇, slack
-    costs, height (11), obstacle distance (10), Fig. 5), constraints, closed_loop, solver.
+    costs, height (11), obstacle distance (10), Fig. 5), constraints, closed_loop, solver,
+    scene (the robot, the held object, the obstacles and the wrench in 3D at the times --at).
 
     With a study folder (`vkc sweep -o DIR`): one figure per metric against an axis (--x),
     one line per value of another (--by), a panel per value of any other varying axis;
@@ -156,8 +187,9 @@ def plot(
         )
     else:
         names = _figure_names(figures)
+        times = _times(at)
         expanded = [p for o in others for p in (study_logs(o) if is_study_dir(o) else [o])]
-        result = plot_log(logs[0], out, formats=fmts, figures=names, compare=expanded)
+        result = plot_log(logs[0], out, formats=fmts, figures=names, compare=expanded, at=times)
     for files in result.written.values():
         for path in files:
             typer.echo(f"wrote {path}")

@@ -138,6 +138,8 @@ def run(
     if INTERRUPT.requested():  # pressed while the log was being finalized: the run is complete
         typer.echo(f"interrupted; the run was complete, log written to {result.log_path}", err=True)
         sys.exit(EXIT_INTERRUPTED)
+    for warning in result.warnings:
+        typer.echo(f"warning: {warning}", err=True)
     if quiet:
         failed = [e for e in result.expectations if not e.ok]
         for e in failed:

@@ -11,4 +11,5 @@ FIGURE_DESCRIPTIONS: dict[str, str] = {
     "constraints": "one panel per constraint: value, bound, margin, slack",
     "closed_loop": "closed-loop error (2)-(3)",
     "solver": "QP solve time per stage",
+    "scene": "the robot, held object, obstacles and wrench in 3D at the times of --at",
 }

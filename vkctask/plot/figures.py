@@ -26,6 +26,7 @@ from vkctask.plot.data import (
     keyed_series,
     solver_series,
 )
+from vkctask.plot.scene import scene
 
 TIME_LABEL = "time [s]"
 _STYLES = ("-", "--", ":", "-.")
@@ -40,6 +41,8 @@ def kind_unit(kind: str) -> str:
 
 
 Builder = Callable[[Sequence[Run]], tuple[Figure, list[str]]]
+#: A builder of stills at chosen times [s] (``None``: its default times).
+TimedBuilder = Callable[[Sequence[Run], Sequence[float] | None], tuple[Figure, list[str]]]
 
 
 @dataclass(frozen=True)
@@ -50,6 +53,7 @@ class FigureSpec:
     description: str
     needs: tuple[str, ...]
     build: Builder
+    build_at: TimedBuilder | None = None
 
 
 def _label(runs: Sequence[Run], run: Run, what: str) -> str:
@@ -382,9 +386,25 @@ _BUILDERS: dict[str, tuple[tuple[str, ...], Builder]] = {
     "closed_loop": (("/metrics",), closed_loop),
     "solver": (("/solver",), solver),
 }
-assert set(_BUILDERS) == set(FIGURE_DESCRIPTIONS), "every catalogued figure needs a builder"
+_TIMED: dict[str, tuple[tuple[str, ...], TimedBuilder]] = {"scene": (("/tf",), scene)}
+assert set(_BUILDERS) | set(_TIMED) == set(FIGURE_DESCRIPTIONS), "every figure needs a builder"
+
+
+def _untimed(build: TimedBuilder) -> Builder:
+    return lambda runs: build(runs, None)
+
 
 FIGURES: dict[str, FigureSpec] = {
-    name: FigureSpec(name, FIGURE_DESCRIPTIONS[name], *_BUILDERS[name])
+    name: (
+        FigureSpec(name, FIGURE_DESCRIPTIONS[name], *_BUILDERS[name])
+        if name in _BUILDERS
+        else FigureSpec(
+            name,
+            FIGURE_DESCRIPTIONS[name],
+            _TIMED[name][0],
+            _untimed(_TIMED[name][1]),
+            _TIMED[name][1],
+        )
+    )
     for name in FIGURE_DESCRIPTIONS
 }

@@ -56,9 +56,10 @@ def _check_names(names: Sequence[str] | None) -> list[str]:
 
 
 def build_figures(
-    runs: Sequence[Run], names: Sequence[str] | None = None
+    runs: Sequence[Run], names: Sequence[str] | None = None, *, at: Sequence[float] | None = None
 ) -> tuple[dict[str, Figure], dict[str, str], dict[str, list[str]]]:
-    """Build the figures ``names`` (default: all) for ``runs``.
+    """Build the figures ``names`` (default: all) for ``runs``; stills (``scene``) at the times
+    ``at`` [s] (default: start, middle and end of the run).
 
     Returns the figures, the error message of each figure that could not be built (it names
     the missing channel and the log), and the warnings of each built figure.
@@ -78,7 +79,7 @@ def build_figures(
             errors[name] = f"{name} needs {', '.join(spec.needs)}: " + "; ".join(missing)
             continue
         try:
-            fig, warns = spec.build(runs)
+            fig, warns = spec.build_at(runs, at) if spec.build_at else spec.build(runs)
         except LogError as err:
             errors[name] = f"{name}: {err}"
             continue
@@ -96,13 +97,15 @@ def plot_log(
     figures: Sequence[str] | None = None,
     compare: Sequence[str | os.PathLike[str]] = (),
     dpi: int = 120,
+    at: Sequence[float] | None = None,
 ) -> PlotResult:
     """Write the figures of ``log`` (overlaid with the runs of ``compare``) to ``out_dir``.
 
     Files are named ``<log stem>_<figure>.<format>`` (``<log stem>_compare_<figure>...`` when
     comparing); ``out_dir`` defaults to ``plots/`` beside the log and is created if needed.
     A log that cannot be opened (not MCAP, missing) raises :class:`LogError`: no figure can
-    be drawn, so it is one error, not one per figure.
+    be drawn, so it is one error, not one per figure. ``at`` are the times [s] of the
+    ``scene`` stills.
     """
     names = _check_names(figures)
     explicit = bool(figures)
@@ -115,7 +118,7 @@ def plot_log(
     runs = make_runs(readers)
     out = Path(out_dir) if out_dir is not None else paths[0].parent / "plots"
     stem = paths[0].stem + ("_compare" if compare else "")
-    built, failed, result.warnings = build_figures(runs, names)
+    built, failed, result.warnings = build_figures(runs, names, at=at)
     if explicit or not built:  # asked for by name, or nothing at all can be drawn
         result.errors = failed
     else:

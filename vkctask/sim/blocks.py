@@ -33,9 +33,10 @@ import orjson
 from vkctask.controller import Command, Controller, State
 from vkctask.conventions import VKC_FRAME
 from vkctask.log import LogWriter
+from vkctask.log.scene import VKC_TOPIC, WRENCH_TOPIC, RunScene, object_poses, vkc_update
 from vkctask.metrics import closed_loop_error_batch, dual_arm_manipulability_batch
 from vkctask.model.batch import link_poses_batch
-from vkctask.model.lie import quaternions_from_rotations
+from vkctask.model.lie import inv_se3, quaternions_from_rotations
 from vkctask.sim.summary import RunStats
 from vkctask.sim.topics import TfTree, solver_payload
 from vkctask.types import FloatArray
@@ -102,12 +103,14 @@ class BlockRecorder:
         *,
         block_seconds: float = BLOCK_SECONDS,
         hooks: Sequence[BlockHook] = (),
+        scene: RunScene | None = None,
     ) -> None:
         self.c = controller
         self.log = log
         self.stats = RunStats()
         self.block_seconds = float(block_seconds)
         self.hooks = list(hooks)
+        self.scene = scene  # the per-tick scene topics (/scene/wrench, /scene/vkc), if any
         self.tf = TfTree(controller)
         self.has_vkc = controller.chain is not None
         r = controller.robot
@@ -210,7 +213,10 @@ class BlockRecorder:
         j1, j2 = ctx.arm_jacobian(0), ctx.arm_jacobian(1)
         g1, g2 = ctx.arm_pose(0), ctx.arm_pose(1)
         gam = [ctx.arm_manipulability(0)[0], ctx.arm_manipulability(1)[0]]
-        g_tv = ctx.g_tv if ctx.g_tv is not None else np.eye(4)
+        # F_v in the torso frame; without a VKC, where the wrench acts (the scene draws it there)
+        g_tv = (
+            ctx.g_tv if ctx.g_tv is not None else inv_se3(ctx.torso_pose()) @ ctx.vkc_world_pose()
+        )
         values += [j1.ravel(), j2.ravel(), g1.ravel(), g2.ravel(), np.array(gam), g_tv.ravel()]
         if first:
             sizes += [
@@ -273,6 +279,11 @@ class BlockRecorder:
         solved = [i for i, cmd in enumerate(cmds) if not cmd.fallback]
         derived = self._derive([rows[i] for i in solved]) if solved else None
         times = np.array([row[0] for row in rows])
+        wrench_msgs = (
+            self.scene.wrench.updates(times, np.stack([row[b["wrench"]] for row in rows]))
+            if self.scene is not None
+            else None
+        )
         k_solved = 0
         for i, (row, cmd) in enumerate(zip(rows, cmds, strict=True)):
             t = float(times[i])
@@ -298,6 +309,8 @@ class BlockRecorder:
                 t,
                 self._wrench_head + _dumps(w[:3]) + b',"torque":' + _dumps(w[3:]) + b"}",
             )
+            if wrench_msgs is not None:
+                log.write(WRENCH_TOPIC, t, wrench_msgs[i])
             log.write_encoded(
                 "/command",
                 t,
@@ -374,17 +387,18 @@ class BlockRecorder:
         )
         self.stats.add_series_block(series)
         out["metrics"] = (gamma, dual, et, er, tw1, tw2, diff)
-        # /tf: every link relative to its parent, F_v under the torso
+        # /tf: every link relative to its parent, F_v under the torso, the object under the root
         links = link_poses_batch(self.c.model, block[:, self._base.slices["q"]])
         out["links"] = links
         gp, gc = links[:, self.tf._parent], links[:, self.tf._child]
         rpt = gp[:, :, :3, :3].transpose(0, 1, 3, 2)
         rot = rpt @ gc[:, :, :3, :3]
         trans = (rpt @ (gc[:, :, :3, 3] - gp[:, :, :3, 3])[..., None])[..., 0]
-        if self.has_vkc:
-            g_tv = block[:, s["g_tv"]].reshape(nb, 1, 4, 4)
-            rot = np.concatenate([rot, g_tv[:, :, :3, :3]], axis=1)
-            trans = np.concatenate([trans, g_tv[:, :, :3, 3]], axis=1)
+        g_tv = block[:, s["g_tv"]].reshape(nb, 1, 4, 4)
+        tip1, tip2 = self.tf._tips
+        g_obj = object_poses(links[:, tip1], links[:, tip2])[:, None]
+        rot = np.concatenate([rot, g_tv[:, :, :3, :3], g_obj[:, :, :3, :3]], axis=1)
+        trans = np.concatenate([trans, g_tv[:, :, :3, 3], g_obj[:, :, :3, 3]], axis=1)
         quat = quaternions_from_rotations(rot)
         out["tf"] = np.concatenate([trans, quat], axis=2)  # (B, frames, 7)
         return out
@@ -430,3 +444,7 @@ class BlockRecorder:
             ),
         )
         log.write_transform_values(t, self.tf.frames[: d["tf"].shape[1]], d["tf"][k])
+        if self.scene is not None and self.scene.vkc_parent is not None:
+            assert self._solved_layout is not None
+            g = row[self._solved_layout.slices["g_tv"]]  # row-major 4×4: origin at 3, 7, 11
+            log.write(VKC_TOPIC, t, vkc_update(self.scene.vkc_parent, t, g[3], g[7], g[11]))

@@ -21,8 +21,10 @@ import numpy as np
 
 from vkctask import __version__
 from vkctask.controller import Controller
+from vkctask.conventions import VKC_FRAME
 from vkctask.errors import ScenarioError, SolverError, VkcError
 from vkctask.log import LogWriter
+from vkctask.log.scene import build_run_scene
 from vkctask.sim.blocks import BlockRecorder
 from vkctask.sim.expect import ExpectResult, check_expectations
 from vkctask.sim.kinematic import integrate_kinematic
@@ -95,6 +97,8 @@ class RunResult:
     log_path: Path
     summary: RunSummary
     expectations: list[ExpectResult]
+    #: What the run could not do fully but did anyway (e.g. URDF meshes that did not load).
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -147,7 +151,22 @@ def run_spec(
     if stop is not None:
         stop.begin()
     with LogWriter(path, metadata=metadata, attachments=attachments) as log:
-        rec = BlockRecorder(c, log)
+        robot = c.robot
+        scene = build_run_scene(
+            spec.urdf_path,
+            spec.urdf_tree(),
+            obstacles=spec.simulation.obstacles,
+            root=c.model.root,
+            offsets=robot.offsets,
+            wrenches=scenario.samples,
+            wrench_frame=VKC_FRAME,
+            vkc_parent=robot.torso if c.chain is not None else None,
+        )
+        scene.register(log)
+        scene.write_static(log)
+        for warning in scene.warnings:
+            log.write("/events", 0.0, {"kind": "warning", "stage": None, "message": warning})
+        rec = BlockRecorder(c, log, scene=scene)
         startup = time.perf_counter() - t_start
         try:
             for k in range(n):
@@ -213,4 +232,4 @@ def run_spec(
         logging_time=logging_t,
         tick_times=tick_times,
     )
-    return RunResult(path, summary, check_expectations(spec, metrics))
+    return RunResult(path, summary, check_expectations(spec, metrics), scene.warnings)

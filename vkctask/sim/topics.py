@@ -11,6 +11,8 @@ from vkctask.constraints.base import ConstraintReport
 from vkctask.controller import Command, Controller, State
 from vkctask.conventions import VKC_FRAME
 from vkctask.log import LogWriter
+from vkctask.log.scene import OBJECT_FRAME, object_pose
+from vkctask.model.lie import inv_se3
 from vkctask.types import FloatArray
 
 
@@ -18,7 +20,8 @@ class TfTree:
     """Parent/child pairs of every link (as Foxglove's tf tree) and their relative poses.
 
     The pairs come from the robot model (which holds the URDF's tree, parsed once per spec),
-    plus F_v under the torso when the controller has a VKC.
+    plus F_v under the torso (with a VKC its pose ``g_tv``, else where the wrench acts) and the
+    held object (:data:`vkctask.log.scene.OBJECT_FRAME`, the tools' midpoint) under the root.
     """
 
     def __init__(self, controller: Controller) -> None:
@@ -31,24 +34,31 @@ class TfTree:
         order = {name: k for k, name in enumerate(model.links)}
         self._parent = np.array([order[p] for p, _ in self.pairs])
         self._child = np.array([order[c] for _, c in self.pairs])
-        self.frames = [*self.pairs, (controller.robot.torso, VKC_FRAME)]
+        self._tips = [order[arm.tip] for arm in controller.robot.arms]
+        self.frames = [
+            *self.pairs,
+            (controller.robot.torso, VKC_FRAME),
+            (model.root, OBJECT_FRAME),
+        ]
 
     def write(self, log: LogWriter, t: float, controller: Controller) -> None:
-        """Every link relative to its parent (and F_v under the torso) on ``/tf``."""
+        """Every link relative to its parent, F_v under the torso and the object on ``/tf``."""
         ctx = controller.last_context
         assert ctx is not None
         stack = ctx.kin.link_poses()  # (links, 4, 4)
         gp, gc = stack[self._parent], stack[self._child]
-        n = len(self.pairs) + (1 if ctx.g_tv is not None else 0)
-        rel = np.zeros((n, 4, 4))
-        rpt = np.transpose(gp[:, :3, :3], (0, 2, 1))
         m = len(self.pairs)
+        rel = np.zeros((m + 2, 4, 4))
+        rpt = np.transpose(gp[:, :3, :3], (0, 2, 1))
         rel[:m, :3, :3] = rpt @ gc[:, :3, :3]
         rel[:m, :3, 3] = np.einsum("kij,kj->ki", rpt, gc[:, :3, 3] - gp[:, :3, 3])
         rel[:m, 3, 3] = 1.0
         if ctx.g_tv is not None:
             rel[m] = ctx.g_tv
-        log.write_transform_stack(t, self.frames[:n], rel)
+        else:
+            rel[m] = inv_se3(ctx.torso_pose()) @ ctx.vkc_world_pose()
+        rel[m + 1] = object_pose(stack[self._tips[0]], stack[self._tips[1]])
+        log.write_transform_stack(t, self.frames, rel)
 
 
 class TopicWriter:
