@@ -10,7 +10,8 @@ that process:
 * start-up (spec load, controller build with its cvxpy problems, log open),
 * first tick (wall time from launching the process to the end of the first control tick),
 * control (steps and integration) and logging (block recording, reports, metrics, /tf, MCAP),
-* end to end (launch to exit, measured by this script), and the process's peak RSS.
+* end to end (launch to exit, measured by this script), the process's CPU time (on a loaded
+  machine wall time counts other people's work too) and its peak RSS.
 
 Prints medians over the repeats: seconds, × real time, logging / control, peak memory. A
 baseline measured in the same run: the same process with logging off (decimation larger than
@@ -50,6 +51,7 @@ print(json.dumps({
     "startup": s.startup_time, "control": s.control_time, "logging": s.logging_time,
     "sim": s.sim_duration, "ticks": s.ticks,
     "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    "cpu": sum(resource.getrusage(resource.RUSAGE_SELF)[:2]),
 }))
 """
 
@@ -100,6 +102,8 @@ def main() -> None:
         f"on {os.cpu_count()} cores"
     )
     print(f"end to end (launch → exit)            {wall:7.2f} s   {sim / wall:6.1f}× real time")
+    cpu = med(runs, "cpu")
+    print(f"  CPU time of the process             {cpu:7.2f} s   {sim / cpu:6.1f}× real time")
     print(f"  imports                             {med(runs, 'imports'):7.2f} s")
     print(f"  start-up (spec, build, log open)    {med(runs, 'startup'):7.2f} s")
     print(f"  first tick after launch             {med(runs, 'first_tick_latency'):7.2f} s")
