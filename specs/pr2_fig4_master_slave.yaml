@@ -70,3 +70,8 @@ simulation:
 
 output:
   log: runs/pr2_fig4_master_slave.mcap
+
+baseline:                         # pytest --vkc-update-baselines rewrites it and prints what changed
+  file: baselines/pr2_fig4_master_slave.json
+  duration: 6.0                   # the first 6 s (the project's tests run 6 s, vkc_duration)
+  trajectories: true

@@ -98,12 +98,19 @@ output:
   log: runs/pr2_fig5.mcap
   decimation: 1
 
-expect:                           # the paper's Fig. 5 claims, checked at the end of vkc run
+expect:                           # the paper's Fig. 5 claims: vkc run, vkc check and pytest check them
   - {metric: fallbacks, max: 0}
-  - {metric: constraint.obstacle.final_violation, max: 1.0e-3}     # (10) satisfied
-  - {metric: constraint.height.final_violation, max: 1.0e-3}       # (11) satisfied
-  - {metric: constraint.height.final_slack_cost, max: 1.0e-3}      # slack costs -> 0
-  - {metric: constraint.obstacle.final_slack_cost, max: 1.0e-3}
+  - {metric: constraint.obstacle.violation.max, after: 5.0, max: 1.0e-3}   # (10) holds from 5 s on
+  - {metric: constraint.height.violation.max, after: 5.0, max: 1.0e-3}     # (11) holds from 5 s on
+  - {metric: constraint.obstacle.slack_cost.max, after: 5.0, max: 1.0e-3}  # slack costs -> 0
+  - {metric: constraint.height.slack_cost.max, after: 5.0, max: 1.0e-3}
+  - {metric: constraint.obstacle.final_violation, max: 1.0e-3}     # satisfied at the end
+  - {metric: constraint.height.final_violation, max: 1.0e-3}
   - {metric: constraint.coordination.final_slack_cost, max: 1.0e-2}
   - {metric: closed_loop.translation_error.max, max: 1.0e-3}       # the grasp holds
   - {metric: chi_dot_norm.max, max: 0.5}                          # χ̇ stays small
+
+baseline:                         # pytest --vkc-update-baselines rewrites it and prints what changed
+  file: baselines/pr2_fig5.json
+  duration: 6.0                   # the first 6 s (the project's tests run 6 s, vkc_duration)
+  trajectories: true

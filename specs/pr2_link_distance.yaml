@@ -92,3 +92,8 @@ expect:
   - {metric: constraint.elbow_torso.final_slack_cost, max: 0.05}
   - {metric: constraint.forearms.max_violation, max: 1.0e-3}       # never closer
   - {metric: closed_loop.translation_error.max, max: 1.0e-3}        # the grasp holds
+
+baseline:                         # pytest --vkc-update-baselines rewrites it and prints what changed
+  file: baselines/pr2_link_distance.json
+  duration: 6.0                   # the first 6 s (the project's tests run 6 s, vkc_duration)
+  trajectories: true

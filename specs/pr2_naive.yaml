@@ -66,3 +66,8 @@ simulation:
 
 output:
   log: runs/pr2_naive.mcap
+
+baseline:                         # pytest --vkc-update-baselines rewrites it and prints what changed
+  file: baselines/pr2_naive.json
+  duration: 6.0                   # the first 6 s (the project's tests run 6 s, vkc_duration)
+  trajectories: true

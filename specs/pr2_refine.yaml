@@ -88,3 +88,8 @@ expect:
   - {metric: fallbacks, max: 0}
   - {metric: constraint.elbow_torso.final_violation, max: 1.0e-3}  # the secondary task is met
   - {metric: closed_loop.translation_error.max, max: 1.0e-3}        # qp2's grasp holds
+
+baseline:                         # pytest --vkc-update-baselines rewrites it and prints what changed
+  file: baselines/pr2_refine.json
+  duration: 6.0                   # the first 6 s (the project's tests run 6 s, vkc_duration)
+  trajectories: true

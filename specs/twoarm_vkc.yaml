@@ -59,3 +59,7 @@ simulation:
     type: sine
     amplitude: [0.5, 0.5, 0.5, 0, 0, 0.2]
     frequency: [0.5, 0.5, 0.5, 0, 0, 0.5]
+
+baseline:                         # pytest --vkc-update-baselines rewrites it and prints what changed
+  file: baselines/twoarm_vkc.json
+  trajectories: true

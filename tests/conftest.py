@@ -14,6 +14,11 @@ from hypothesis import settings
 
 matplotlib.use("Agg")
 
+#: The pytest plugin's tests drive pytest on spec folders they write.
+pytest_plugins = ["pytester"]
+#: Spec files under tests/data are inputs of tests (the bad-spec corpus), not spec tests.
+collect_ignore = ["data"]
+
 settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")

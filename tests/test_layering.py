@@ -29,12 +29,13 @@ LAYERS: list[tuple[str, ...]] = [
     ("vkctask.log",),
     ("vkctask.constraints",),
     ("vkctask.spec",),
+    ("vkctask.expect",),
     ("vkctask.compiler",),
     ("vkctask.controller",),
     ("vkctask.sim",),
     ("vkctask.study",),
     ("vkctask.plot",),
-    ("vkctask.cli", "vkctask.__main__", "vkctask"),
+    ("vkctask.cli", "vkctask.__main__", "vkctask.pytest_plugin", "vkctask"),
 ]
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vkctask.errors import SolverError
+from vkctask.errors import SolverError, SpecError
 from vkctask.log import LogReader
 from vkctask.model import RobotModel
 from vkctask.sim import run_spec
@@ -134,16 +134,27 @@ def test_expectations_pass_and_fail(tmp_path: Path) -> None:
         SPECS / "twoarm_vkc.yaml",
         overrides=[
             "expect=[{metric: fallbacks, max: 0}, {metric: closed_loop.translation_error.max, "
-            "max: 1e-9}, {metric: dual_arm_manipulabilty.mean, min: 0}]"
+            "max: 1e-9}, {metric: constraint.closed_loop.violation.max, after: 0.2, max: 1}, "
+            "{metric: dual_arm_manipulability.mean, after: 4, min: 0}]"
         ],
     )
     res = run_spec(spec, log_path=tmp_path / "e.mcap", duration=0.3)
-    ok = {e.metric: e for e in res.expectations}
-    assert ok["fallbacks"].ok
-    assert not ok["closed_loop.translation_error.max"].ok
-    typo = ok["dual_arm_manipulabilty.mean"]
-    assert not typo.ok and "did you mean `dual_arm_manipulability.mean`" in typo.message
+    fallbacks, tight, windowed, late = res.expectations
+    assert fallbacks.ok and windowed.status == "pass" and windowed.window.start == 0.2
+    assert not tight.ok and "> max 1e-09" in tight.message
+    assert late.status == "skipped"  # its window starts after this shortened run
     assert not res.ok
+
+
+def test_an_unknown_metric_is_rejected_when_the_spec_is_loaded() -> None:
+    with pytest.raises(SpecError) as info:
+        load_spec(
+            SPECS / "twoarm_vkc.yaml",
+            overrides=["expect=[{metric: dual_arm_manipulabilty.mean, min: 0}]"],
+        )
+    (issue,) = info.value.issues
+    assert issue.path == "expect[0].metric"
+    assert "did you mean `dual_arm_manipulability`" in issue.message
 
 
 INFEASIBLE = "controller.stages[1].constraints[0]={type: coordination, gain: 1.0}"

@@ -1,5 +1,6 @@
 """Imports every command module so that each registers itself on :data:`vkctask.cli.app`."""
 
+import vkctask.cli.check_cmd
 import vkctask.cli.info_cmd
 import vkctask.cli.plot_cmd  # noqa: F401
 from vkctask.cli import run_cmd, schema_cmd, sweep_cmd, validate_cmd, version_cmd  # noqa: F401

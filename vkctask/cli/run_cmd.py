@@ -53,9 +53,9 @@ def print_summary(console: Console, result: RunResult) -> None:
         lines.append(f"[yellow]{s.fallbacks} solver fallback(s); first at {s.first_fallback}[/]")
     for line in lines:
         console.print(line)
+    marks = {"pass": "[green]pass[/]", "fail": "[red]FAIL[/]", "skipped": "[yellow]skip[/]"}
     for e in result.expectations:
-        mark = "[green]pass[/]" if e.ok else "[red]FAIL[/]"
-        console.print(f"expect {e.metric}: {mark} {e.message}")
+        console.print(f"expect {e.metric} {e.window.describe()}: {marks[e.status]} {e.message}")
     console.print(f"log: {result.log_path}")
 
 
@@ -143,7 +143,7 @@ def run(
     if quiet:
         failed = [e for e in result.expectations if not e.ok]
         for e in failed:
-            typer.echo(f"expect {e.metric}: FAIL {e.message}", err=True)
+            typer.echo(f"expect {e.metric} {e.window.describe()}: FAIL {e.message}", err=True)
         typer.echo(str(result.log_path))
     else:
         print_summary(console, result)

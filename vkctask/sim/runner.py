@@ -5,8 +5,8 @@ log (every ``output.decimation``-th tick, in blocks: :mod:`.blocks`), then advan
 (:func:`vkctask.sim.kinematic.integrate_kinematic`: ``q`` on its manifold, ``χ`` on SO(3)).
 Same spec, same data: the only values that differ between two runs are the wall-clock timings
 on ``/solver``. The loop's other jobs live in their own modules: topic payloads and ``/tf``
-(:mod:`.topics`), metrics (:mod:`.summary`), ``expect:`` checks (:mod:`.expect`), the spec's
-hash (:mod:`vkctask.spec.digest`).
+(:mod:`.topics`), metrics (:mod:`.summary`), the spec's hash (:mod:`vkctask.spec.digest`);
+``expect:`` entries are evaluated on the finished log by :mod:`vkctask.expect`.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ from vkctask import __version__
 from vkctask.controller import Controller
 from vkctask.conventions import VKC_FRAME
 from vkctask.errors import ScenarioError, SolverError, VkcError
+from vkctask.expect import LogSeries, Outcome, evaluate
 from vkctask.log import LogWriter
 from vkctask.log.scene import build_run_scene
 from vkctask.sim.blocks import BlockRecorder
-from vkctask.sim.expect import ExpectResult, check_expectations
 from vkctask.sim.kinematic import integrate_kinematic
 from vkctask.sim.scenario import wrench_scenario
 from vkctask.sim.summary import ConstraintSummary
@@ -35,12 +35,10 @@ from vkctask.spec.models import Spec
 
 __all__ = [
     "ConstraintSummary",
-    "ExpectResult",
     "Progress",
     "RunInterrupted",
     "RunResult",
     "RunSummary",
-    "check_expectations",
     "run_spec",
     "spec_hash",
 ]
@@ -96,7 +94,7 @@ class RunSummary:
 class RunResult:
     log_path: Path
     summary: RunSummary
-    expectations: list[ExpectResult]
+    expectations: list[Outcome]
     #: What the run could not do fully but did anyway (e.g. URDF meshes that did not load).
     warnings: list[str] = field(default_factory=list)
 
@@ -114,10 +112,15 @@ def run_spec(
     progress: Progress | None = None,
     controller: Controller | None = None,
     stop: StopRequest | None = None,
+    expect: bool = True,
 ) -> RunResult:
     """Run a spec's simulation to its log. Raises :class:`SolverError` at the first fallback
     under ``strict``, :class:`RunInterrupted` on Ctrl-C (a ``KeyboardInterrupt`` in the loop,
-    or ``stop`` requesting it); the log is finalized either way."""
+    or ``stop`` requesting it); the log is finalized either way.
+
+    With ``expect`` (the default) the spec's ``expect:`` entries are evaluated on the finished
+    log (:func:`vkctask.expect.evaluate`); callers that check the log themselves (the pytest
+    plugin, with the baseline too) pass ``expect=False``."""
     t_start = time.perf_counter()
     c = controller if controller is not None else Controller.from_spec(spec)
     dt = c.dt
@@ -232,4 +235,7 @@ def run_spec(
         logging_time=logging_t,
         tick_times=tick_times,
     )
-    return RunResult(path, summary, check_expectations(spec, metrics), scene.warnings)
+    outcomes = []
+    if expect and spec.expect:
+        outcomes = evaluate(spec.expect, LogSeries.open(str(path)), spec.simulation.duration)
+    return RunResult(path, summary, outcomes, scene.warnings)

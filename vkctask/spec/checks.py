@@ -14,6 +14,7 @@ from vkctask.constraints.kind import Placement
 from vkctask.constraints.registry import kind, kinds
 from vkctask.errors import ModelError, ScenarioError, SpecIssue
 from vkctask.layout import layout
+from vkctask.spec import series
 from vkctask.spec.messages import did_you_mean
 from vkctask.spec.models import (
     PLANAR_BASE_JOINTS,
@@ -289,6 +290,7 @@ class _Checker:
                 return
             self._stage_frames(tree, ch)
             self._joint_weights(ch)
+            self.issues += series.name_issues(spec, self.smap, ch)
 
     def _link(self, name: str, path: Path, links: list[str]) -> bool:
         if name in links:
@@ -481,5 +483,6 @@ def check(spec: Spec, smap: SourceMap) -> list[SpecIssue]:
     """Cross-section rules and the URDF cross-checks of a structurally valid spec."""
     checker = _Checker(spec, smap)
     checker.structure()
+    checker.issues += series.window_issues(spec, smap)
     checker.urdf()
     return checker.issues

@@ -44,7 +44,10 @@ SECTIONS: list[tuple[str, list[type[BaseModel]]]] = [
         ],
     ),
     ("Obstacles (`type`)", [m.PointObstacle, m.CylinderObstacle]),
-    ("output and expect", [m.OutputSpec, m.ExpectSpec]),
+    (
+        "output, expect and baseline",
+        [m.OutputSpec, m.ExpectSpec, m.BaselineSpec, m.MetricTolerance],
+    ),
 ]
 
 _UNIONS = {

@@ -180,3 +180,27 @@
   at: '20:60'
   message: 'not allowed: this kind is enforced as hard bounds'
   path: controller.stages[0].constraints[1].slack_weight
+46_expect_unknown_series.yaml:
+  at: '28:14'
+  message: did you mean `constraint.closed_loop.violation`?
+  path: expect[0].metric
+47_expect_unknown_aggregate.yaml:
+  at: '28:14'
+  message: unknown aggregate `average` of series `dual_arm_manipulability`
+  path: expect[0].metric
+48_expect_after_end.yaml:
+  at: '28:56'
+  message: '`after: 1.5` starts at or after the end of the run (simulation.duration 1 s)'
+  path: expect[0].after
+49_expect_during_beyond.yaml:
+  at: '28:57'
+  message: '`during: [0.5, 2]` ends after the run (simulation.duration 1 s)'
+  path: expect[0].during
+50_expect_two_windows.yaml:
+  at: '28:5'
+  message: 'give one window, `during: [t0, t1]` or `after: t`, not both'
+  path: expect[0]
+51_expect_unknown_metric.yaml:
+  at: '28:14'
+  message: did you mean `fallbacks`?
+  path: expect[0].metric

@@ -41,7 +41,9 @@ from vkctask.spec.models.controller import (
     StageSpec,
 )
 from vkctask.spec.models.expect import (
+    BaselineSpec,
     ExpectSpec,
+    MetricTolerance,
 )
 from vkctask.spec.models.objectives import (
     ManipulabilityObjective,
@@ -98,6 +100,7 @@ __all__ = [
     "AdmittanceConstraint",
     "ArmSpec",
     "Axis3",
+    "BaselineSpec",
     "ClosedLoopConstraint",
     "ConstantTarget",
     "ConstantWrench",
@@ -112,6 +115,7 @@ __all__ = [
     "InequalityBase",
     "JointLimitsConstraint",
     "ManipulabilityObjective",
+    "MetricTolerance",
     "NoiseWrench",
     "NonNeg6",
     "ObjectiveSpec",

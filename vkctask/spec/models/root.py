@@ -15,7 +15,7 @@ from pydantic import (
 
 from vkctask.schema.base import _Model
 from vkctask.spec.models.controller import ControllerSpec
-from vkctask.spec.models.expect import ExpectSpec
+from vkctask.spec.models.expect import BaselineSpec, ExpectSpec
 from vkctask.spec.models.robot import RobotSpec
 from vkctask.spec.models.simulation import SimulationSpec
 from vkctask.spec.models.vkc import VkcSpec
@@ -55,7 +55,11 @@ class Spec(_Model):
     )
     output: OutputSpec = Field(default_factory=OutputSpec, description="Log output.")
     expect: list[ExpectSpec] = Field(
-        default=[], description="Regression assertions on run metrics."
+        default=[],
+        description="Claims about the run, checked by vkc run, vkc check and the pytest plugin.",
+    )
+    baseline: BaselineSpec | None = Field(
+        default=None, description="A recorded baseline of the run to compare with."
     )
 
     _source: Path | None = PrivateAttr(None)

@@ -1,0 +1,32 @@
+"""Claims about runs, evaluated on their logs: windowed expectations and recorded baselines.
+
+* :mod:`vkctask.expect.series`: the named series of a run log (:class:`LogSeries`);
+* :mod:`vkctask.expect.evaluate`: ``expect:`` entries → :class:`Outcome` (value, bound, window,
+  when the worst sample happened);
+* :mod:`vkctask.expect.baseline`: record a run's metrics (and joint trajectories) and compare a
+  later run with them, per-metric tolerances;
+* :mod:`vkctask.expect.check`: both on one log (``vkc check``, ``vkc run``, the pytest plugin).
+
+The names an expectation may use, and their checks at spec load, are in
+:mod:`vkctask.spec.series` (the spec sits below everything else).
+"""
+
+from vkctask.expect.baseline import BaselineError, Comparison, Recorded
+from vkctask.expect.check import CheckResult, check_log, spec_from_log
+from vkctask.expect.evaluate import Outcome, Window, evaluate
+from vkctask.expect.series import LogSeries, RunInfo, Series
+
+__all__ = [
+    "BaselineError",
+    "CheckResult",
+    "Comparison",
+    "LogSeries",
+    "Outcome",
+    "Recorded",
+    "RunInfo",
+    "Series",
+    "Window",
+    "check_log",
+    "evaluate",
+    "spec_from_log",
+]

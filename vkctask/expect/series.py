@@ -1,0 +1,231 @@
+"""The series of a run log: one number per logged tick, by name (``docs/run.md``).
+
+:class:`LogSeries` reads them from any vkctask MCAP log through
+:class:`~vkctask.log.LogReader`, so expectations and baselines are evaluated on what was
+logged, not on state kept by the runner. Names are those of
+:func:`vkctask.spec.series.spec_series` (a test checks the two agree on every shipped spec).
+A topic is decoded on the first request of one of its series.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vkctask.errors import LogError
+from vkctask.log import METADATA_NAME, LogReader
+from vkctask.spec.models import WRENCH_AXES
+from vkctask.spec.series import CONSTRAINT_FIELDS
+
+FloatArray = np.ndarray
+
+
+@dataclass(frozen=True)
+class Series:
+    """Times [s] and values of one logged quantity (NaN where the log holds ``null``)."""
+
+    t: FloatArray
+    values: FloatArray
+
+
+def _num(x: Any) -> float:
+    return math.nan if x is None else float(x)
+
+
+Extract = Callable[[list[tuple[float, dict[str, Any]]]], dict[str, Series]]
+
+
+def _columns(
+    msgs: list[tuple[float, dict[str, Any]]], keys: list[tuple[str, Any]]
+) -> dict[str, Series]:
+    """One series per ``(name, getter)`` over ``msgs``."""
+    t = np.array([ts for ts, _ in msgs], dtype=float)
+    out: dict[str, Series] = {}
+    for name, get in keys:
+        out[name] = Series(t, np.array([_num(get(m)) for _, m in msgs], dtype=float))
+    return out
+
+
+def _metrics(msgs: list[tuple[float, dict[str, Any]]]) -> dict[str, Series]:
+    first = msgs[0][1]
+    keys: list[tuple[str, Any]] = []
+    for arm in first["manipulability"]:
+        keys.append((f"manipulability.{arm}", lambda m, a=arm: m["manipulability"][a]))
+    for arm in first["twist_norm"]:
+        keys.append((f"twist_norm.{arm}", lambda m, a=arm: m["twist_norm"][a]))
+    keys += [
+        ("dual_arm_manipulability", lambda m: m["dual_arm_manipulability"]),
+        ("closed_loop.translation_error", lambda m: m["closed_loop_translation_error"]),
+        ("closed_loop.rotation_error", lambda m: m["closed_loop_rotation_error"]),
+        ("twist_difference_norm", lambda m: m["twist_difference_norm"]),
+    ]
+    return _columns(msgs, keys)
+
+
+def _vectors(
+    msgs: list[tuple[float, dict[str, Any]]], field: str
+) -> tuple[FloatArray, FloatArray, list[str]]:
+    t = np.array([ts for ts, _ in msgs], dtype=float)
+    a = np.array([[_num(x) for x in m[field]] for _, m in msgs], dtype=float)
+    return t, a.reshape(len(msgs), -1), list(msgs[0][1]["name"])
+
+
+def _joint_states(msgs: list[tuple[float, dict[str, Any]]]) -> dict[str, Series]:
+    t, q, names = _vectors(msgs, "position")
+    _, v, _ = _vectors(msgs, "velocity")
+    out: dict[str, Series] = {}
+    for k, j in enumerate(names):
+        out[f"joint.{j}.position"] = Series(t, q[:, k])
+        out[f"joint.{j}.velocity"] = Series(t, v[:, k])
+    return out
+
+
+def _vkc(msgs: list[tuple[float, dict[str, Any]]]) -> dict[str, Series]:
+    t, v, names = _vectors(msgs, "velocity")
+    out = {"chi_dot_norm": Series(t, np.linalg.norm(v, axis=1))}
+    for k, j in enumerate(names):
+        out[f"vkc.{j}.velocity"] = Series(t, v[:, k])
+    return out
+
+
+def _wrench(msgs: list[tuple[float, dict[str, Any]]]) -> dict[str, Series]:
+    t = np.array([ts for ts, _ in msgs], dtype=float)
+    h = np.array([[_num(x) for x in (*m["force"], *m["torque"])] for _, m in msgs], dtype=float)
+    return {f"wrench.{a}": Series(t, h[:, k]) for k, a in enumerate(WRENCH_AXES)}
+
+
+def _constraints(msgs: list[tuple[float, dict[str, Any]]]) -> dict[str, Series]:
+    cols: dict[str, tuple[list[float], list[float]]] = {}
+    for ts, m in msgs:
+        for r in m["constraints"]:
+            for f in CONSTRAINT_FIELDS:
+                tt, vv = cols.setdefault(f"constraint.{r['name']}.{f}", ([], []))
+                tt.append(ts)
+                vv.append(_num(r[f]))
+    return {k: Series(np.array(tt), np.array(vv)) for k, (tt, vv) in cols.items()}
+
+
+def _solver(msgs: list[tuple[float, dict[str, Any]]]) -> dict[str, Series]:
+    out = _columns(
+        msgs,
+        [("tick_time", lambda m: m["tick_time"]), ("fallback", lambda m: bool(m["fallback"]))],
+    )
+    cols: dict[str, tuple[list[float], list[float]]] = {}
+    for ts, m in msgs:
+        for s in m["stages"]:
+            for f in ("solve_time", "iterations"):
+                tt, vv = cols.setdefault(f"solver.{s['name']}.{f}", ([], []))
+                tt.append(ts)
+                vv.append(_num(s[f]))
+    out.update({k: Series(np.array(tt), np.array(vv)) for k, (tt, vv) in cols.items()})
+    return out
+
+
+#: Topic → how its messages become series.
+TOPIC_SERIES: dict[str, Extract] = {
+    "/metrics": _metrics,
+    "/joint_states": _joint_states,
+    "/vkc": _vkc,
+    "/wrench": _wrench,
+    "/constraints": _constraints,
+    "/solver": _solver,
+}
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What a log says about its run: control rate, simulated time, number of ticks."""
+
+    rate_hz: float
+    duration: float
+    ticks: int
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+class LogSeries:
+    """The series of one run log, decoded per topic on first use."""
+
+    def __init__(self, log: LogReader) -> None:
+        self.log = log
+        self._cache: dict[str, dict[str, Series]] = {}
+        self.info = _run_info(log)
+
+    @classmethod
+    def open(cls, path: str) -> LogSeries:
+        """Read the log at ``path`` (raises :class:`LogError`)."""
+        return cls(LogReader(path))
+
+    def _topic(self, topic: str) -> dict[str, Series]:
+        cached = self._cache.get(topic)
+        if cached is None:
+            if not self.log.has_topic(topic):
+                cached = {}
+            else:
+                msgs = self.log.messages(topic)
+                try:
+                    cached = TOPIC_SERIES[topic](msgs) if msgs else {}
+                except (KeyError, IndexError, TypeError, ValueError) as err:
+                    raise LogError(
+                        f"{self.log.path}: {topic}: messages lack a field: {err!r}"
+                    ) from err
+            self._cache[topic] = cached
+        return cached
+
+    def names(self, topics: Iterable[str] | None = None) -> list[str]:
+        """Every series of the log (of ``topics`` only, if given), sorted."""
+        out: list[str] = []
+        for topic in topics if topics is not None else TOPIC_SERIES:
+            out += self._topic(topic)
+        return sorted(out)
+
+    def get(self, name: str) -> Series | None:
+        """The series ``name``, or ``None`` if the log has none of that name."""
+        for topic in _topics_for(name):
+            s = self._topic(topic).get(name)
+            if s is not None:
+                return s
+        return None
+
+    def fallback_times(self) -> FloatArray:
+        """Times of the ticks that fell back to the safe command (every one is logged)."""
+        s = self.get("fallback")
+        if s is None:
+            return np.zeros(0)
+        return s.t[s.values > 0.5]
+
+
+def _topics_for(name: str) -> tuple[str, ...]:
+    """The topics a series of this name may come from (cheap routing before decoding)."""
+    head = name.split(".", 1)[0]
+    return {
+        "joint": ("/joint_states",),
+        "vkc": ("/vkc",),
+        "chi_dot_norm": ("/vkc",),
+        "wrench": ("/wrench",),
+        "constraint": ("/constraints",),
+        "solver": ("/solver",),
+        "tick_time": ("/solver",),
+        "fallback": ("/solver",),
+    }.get(head, ("/metrics",))
+
+
+def _run_info(log: LogReader) -> RunInfo:
+    meta = log.metadata.get(METADATA_NAME, {})
+    try:
+        rate = float(meta["rate_hz"])
+        duration = float(meta["duration"])
+    except (KeyError, ValueError) as err:
+        raise LogError(
+            f"{log.path}: not a vkctask run log (its metadata lacks the control rate and "
+            f"duration: {err})"
+        ) from None
+    if log.truncated:  # a killed run: the simulated time is what was logged
+        duration = min(duration, log.end_time + 1.0 / rate)
+    return RunInfo(rate, duration, round(duration * rate))
