@@ -33,6 +33,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("vkctask.compiler",),
     ("vkctask.controller",),
     ("vkctask.sim",),
+    ("vkctask.ros2",),
     ("vkctask.study",),
     ("vkctask.plot",),
     ("vkctask.cli", "vkctask.__main__", "vkctask.pytest_plugin", "vkctask"),

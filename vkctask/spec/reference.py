@@ -48,6 +48,7 @@ SECTIONS: list[tuple[str, list[type[BaseModel]]]] = [
         "output, expect and baseline",
         [m.OutputSpec, m.ExpectSpec, m.BaselineSpec, m.MetricTolerance],
     ),
+    ("robot_io (`vkc serve`)", [m.RobotIoSpec, m.InputTopic, m.WrenchInput, m.CommandGroup]),
 ]
 
 _UNIONS = {

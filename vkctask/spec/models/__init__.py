@@ -6,7 +6,8 @@ Structural rules local to one mapping are validated here; rules spanning section
 cross-checks are in :mod:`vkctask.spec.checks` and run only once the structure is valid.
 
 Sections: :mod:`.robot`, :mod:`.vkc`, :mod:`.controller` (with :mod:`.objectives`,
-:mod:`.constraints` and :mod:`.targets`), :mod:`.simulation`, :mod:`.expect`, :mod:`.root`.
+:mod:`.constraints` and :mod:`.targets`), :mod:`.simulation`, :mod:`.expect`, :mod:`.robot_io`
+(``vkc serve``'s ROS 2 topics), :mod:`.root`.
 """
 
 from vkctask.constraints.admittance import AdmittanceConstraint
@@ -55,6 +56,12 @@ from vkctask.spec.models.robot import (
     PlanarBaseSpec,
     RobotSpec,
 )
+from vkctask.spec.models.robot_io import (
+    CommandGroup,
+    InputTopic,
+    RobotIoSpec,
+    WrenchInput,
+)
 from vkctask.spec.models.root import (
     OutputSpec,
     Spec,
@@ -102,6 +109,7 @@ __all__ = [
     "Axis3",
     "BaselineSpec",
     "ClosedLoopConstraint",
+    "CommandGroup",
     "ConstantTarget",
     "ConstantWrench",
     "ConstraintBase",
@@ -113,6 +121,7 @@ __all__ = [
     "ExpectSpec",
     "HeightConstraint",
     "InequalityBase",
+    "InputTopic",
     "JointLimitsConstraint",
     "ManipulabilityObjective",
     "MetricTolerance",
@@ -131,6 +140,7 @@ __all__ = [
     "RampTarget",
     "RampWrench",
     "RevoluteJointSpec",
+    "RobotIoSpec",
     "RobotSpec",
     "SimulationSpec",
     "SineTarget",
@@ -149,6 +159,7 @@ __all__ = [
     "VelocityNormObjective",
     "VirtualJointSpec",
     "VkcSpec",
+    "WrenchInput",
     "WrenchSpec",
     "ZeroWrench",
     "rebuild_models",

@@ -17,6 +17,7 @@ from vkctask.schema.base import _Model
 from vkctask.spec.models.controller import ControllerSpec
 from vkctask.spec.models.expect import BaselineSpec, ExpectSpec
 from vkctask.spec.models.robot import RobotSpec
+from vkctask.spec.models.robot_io import RobotIoSpec
 from vkctask.spec.models.simulation import SimulationSpec
 from vkctask.spec.models.vkc import VkcSpec
 from vkctask.urdf import UrdfTree, load_urdf
@@ -54,6 +55,7 @@ class Spec(_Model):
         description="The simulated scenario: duration, wrench, obstacles."
     )
     output: OutputSpec = Field(default_factory=OutputSpec, description="Log output.")
+    robot_io: RobotIoSpec = Field(default_factory=RobotIoSpec, description="vkc serve topics.")
     expect: list[ExpectSpec] = Field(
         default=[],
         description="Claims about the run, checked by vkc run, vkc check and the pytest plugin.",

@@ -1,0 +1,78 @@
+"""``vkc serve SPEC [--domain N] [--namespace NS] [--log OUT.mcap | --no-log] [--duration S]``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from vkctask.cli import EXIT_INTERRUPTED, app
+from vkctask.cli.options import SetOption, SpecArgument, load_spec_from_cli
+from vkctask.cli.ros2_options import DomainOption, NamespaceOption, domain_id, stop_on_signals
+
+
+@app.command("serve")
+def serve(
+    spec: SpecArgument,
+    domain: DomainOption = None,
+    namespace: NamespaceOption = "",
+    log: Annotated[
+        Path | None,
+        typer.Option("--log", "-o", help="Session log (default: runs/NAME.serve.mcap)."),
+    ] = None,
+    no_log: Annotated[bool, typer.Option("--no-log", help="Do not log the session.")] = False,
+    duration: Annotated[
+        float | None,
+        typer.Option("--duration", "-d", min=0.0, help="Stop after this many seconds."),
+    ] = None,
+    sets: SetOption = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print only errors.")] = False,
+) -> None:
+    """Run the spec's controller against live ROS 2 topics (robot_io: section; docs/robot.md).
+
+    Reads joint states, the wrench and the odometry; publishes the base twist, one velocity
+    array per joint group and a JSON status. Zero velocities whenever an input is older than
+    robot_io.timeout, a message is malformed or a tick falls back, and on Ctrl-C or SIGTERM.
+    DDS stays on loopback unless CYCLONEDDS_URI points elsewhere.
+
+    Exit codes:
+
+    0 stopped by --duration or SIGTERM · 1 invalid spec, or the ros2 extra is missing
+
+    2 usage error · 130 stopped by Ctrl-C (zeros published, log finalized)
+    """
+    from vkctask.ros2 import require_cyclonedds
+
+    require_cyclonedds()
+    from vkctask.ros2.bus import Bus
+    from vkctask.ros2.serve import Server
+
+    loaded = load_spec_from_cli(spec, sets)
+    log_path = None if no_log else (log or Path("runs") / f"{loaded.name}.serve.mcap")
+    bus = Bus(domain_id(domain))
+    with stop_on_signals() as (stop, received):
+        server = Server(loaded, bus, namespace=namespace, log_path=log_path)
+        if not quiet:
+            lay = server.layout
+            outs = [g.topic for g in lay.groups] + (
+                [lay.topics["base_command"]] if "base_command" in lay.topics else []
+            )
+            ins = [lay.topics[r] for r in lay.inputs]
+            typer.echo(f"serving {loaded.name} on DDS domain {bus.domain} ({bus.config})")
+            typer.echo(f"  in:  {', '.join(ins)}")
+            typer.echo(f"  out: {', '.join(outs)}; status {lay.topics['status']}")
+            typer.echo(f"  watchdog: zero velocities after {loaded.robot_io.timeout:g} s")
+        stats = server.run(stop, duration)
+    if not quiet:
+        s = stats.summary()
+        typer.echo(
+            f"stopped ({received[0] if received else 'duration'}): {s['ticks']} ticks, "
+            f"{s['watchdog_trips']} watchdog trip(s), {s['rejected']} rejected message(s), "
+            f"{s['fallbacks']} fallback(s), {s['clamped']} clamped; zero velocities published"
+        )
+        if log_path is not None:
+            typer.echo(f"log: {log_path}")
+    if "SIGINT" in received:
+        sys.exit(EXIT_INTERRUPTED)

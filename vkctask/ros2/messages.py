@@ -1,0 +1,184 @@
+"""ROS 2 messages as CycloneDDS ``IdlStruct`` types, with ROS 2's DDS naming.
+
+ROS 2 (rmw_cyclonedds) maps ``pkg/msg/Name`` to the DDS type ``pkg::msg::dds_::Name_`` and a
+topic ``/ns/name`` to the DDS topic ``rt/ns/name``. Field order and types follow the ``.msg``
+definitions exactly (that is what makes the CDR encoding match), so a ROS 2 node on the same
+domain reads and writes these without any ROS installation here.
+"""
+
+# No `from __future__ import annotations`: CycloneDDS reads the field annotations as objects.
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from cyclonedds.idl import IdlStruct
+
+if TYPE_CHECKING:  # what the IDL annotations mean to a type checker
+    from typing import TypeAlias
+
+    float64: TypeAlias = float
+    int32: TypeAlias = int
+    uint32: TypeAlias = int
+    sequence = list
+    Covariance: TypeAlias = list[float]
+else:  # what CycloneDDS reads to build the CDR types
+    from cyclonedds.idl.types import array, float64, int32, sequence, uint32
+
+    Covariance = array[float64, 36]
+
+
+@dataclass
+class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+    """``builtin_interfaces/Time``."""
+
+    sec: int32 = 0
+    nanosec: uint32 = 0
+
+    @classmethod
+    def from_seconds(cls, t: float) -> "Time":
+        ns = round(t * 1e9)
+        return cls(int(ns // 1_000_000_000), int(ns % 1_000_000_000))
+
+    def seconds(self) -> float:
+        return self.sec + self.nanosec * 1e-9
+
+
+@dataclass
+class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+    """``std_msgs/Header``."""
+
+    stamp: Time = field(default_factory=Time)
+    frame_id: str = ""
+
+
+@dataclass
+class JointState(IdlStruct, typename="sensor_msgs::msg::dds_::JointState_"):
+    """``sensor_msgs/JointState``."""
+
+    header: Header = field(default_factory=Header)
+    name: sequence[str] = field(default_factory=list)
+    position: sequence[float64] = field(default_factory=list)
+    velocity: sequence[float64] = field(default_factory=list)
+    effort: sequence[float64] = field(default_factory=list)
+
+
+@dataclass
+class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
+    """``geometry_msgs/Vector3``."""
+
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+
+
+@dataclass
+class Wrench(IdlStruct, typename="geometry_msgs::msg::dds_::Wrench_"):
+    """``geometry_msgs/Wrench``."""
+
+    force: Vector3 = field(default_factory=Vector3)
+    torque: Vector3 = field(default_factory=Vector3)
+
+
+@dataclass
+class WrenchStamped(IdlStruct, typename="geometry_msgs::msg::dds_::WrenchStamped_"):
+    """``geometry_msgs/WrenchStamped``."""
+
+    header: Header = field(default_factory=Header)
+    wrench: Wrench = field(default_factory=Wrench)
+
+
+@dataclass
+class Twist(IdlStruct, typename="geometry_msgs::msg::dds_::Twist_"):
+    """``geometry_msgs/Twist``."""
+
+    linear: Vector3 = field(default_factory=Vector3)
+    angular: Vector3 = field(default_factory=Vector3)
+
+
+@dataclass
+class Point(IdlStruct, typename="geometry_msgs::msg::dds_::Point_"):
+    """``geometry_msgs/Point``."""
+
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+
+
+@dataclass
+class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
+    """``geometry_msgs/Quaternion``."""
+
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+    w: float64 = 1.0
+
+
+@dataclass
+class Pose(IdlStruct, typename="geometry_msgs::msg::dds_::Pose_"):
+    """``geometry_msgs/Pose``."""
+
+    position: Point = field(default_factory=Point)
+    orientation: Quaternion = field(default_factory=Quaternion)
+
+
+def _zeros36() -> list[float]:
+    return [0.0] * 36
+
+
+@dataclass
+class PoseWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::PoseWithCovariance_"):
+    """``geometry_msgs/PoseWithCovariance``."""
+
+    pose: Pose = field(default_factory=Pose)
+    covariance: Covariance = field(default_factory=_zeros36)
+
+
+@dataclass
+class TwistWithCovariance(IdlStruct, typename="geometry_msgs::msg::dds_::TwistWithCovariance_"):
+    """``geometry_msgs/TwistWithCovariance``."""
+
+    twist: Twist = field(default_factory=Twist)
+    covariance: Covariance = field(default_factory=_zeros36)
+
+
+@dataclass
+class Odometry(IdlStruct, typename="nav_msgs::msg::dds_::Odometry_"):
+    """``nav_msgs/Odometry``."""
+
+    header: Header = field(default_factory=Header)
+    child_frame_id: str = ""
+    pose: PoseWithCovariance = field(default_factory=PoseWithCovariance)
+    twist: TwistWithCovariance = field(default_factory=TwistWithCovariance)
+
+
+@dataclass
+class MultiArrayDimension(IdlStruct, typename="std_msgs::msg::dds_::MultiArrayDimension_"):
+    """``std_msgs/MultiArrayDimension``."""
+
+    label: str = ""
+    size: uint32 = 0
+    stride: uint32 = 0
+
+
+@dataclass
+class MultiArrayLayout(IdlStruct, typename="std_msgs::msg::dds_::MultiArrayLayout_"):
+    """``std_msgs/MultiArrayLayout``."""
+
+    dim: sequence[MultiArrayDimension] = field(default_factory=list)
+    data_offset: uint32 = 0
+
+
+@dataclass
+class Float64MultiArray(IdlStruct, typename="std_msgs::msg::dds_::Float64MultiArray_"):
+    """``std_msgs/Float64MultiArray`` (the command of ros2_control's joint-group velocity
+    controllers: ``data`` in the controller's ``joints`` order, empty layout)."""
+
+    layout: MultiArrayLayout = field(default_factory=MultiArrayLayout)
+    data: sequence[float64] = field(default_factory=list)
+
+
+@dataclass
+class String(IdlStruct, typename="std_msgs::msg::dds_::String_"):
+    """``std_msgs/String``."""
+
+    data: str = ""

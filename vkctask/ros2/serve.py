@@ -1,0 +1,372 @@
+"""``vkc serve``: the spec's controller against live ROS 2 topics, with a watchdog.
+
+One loop, woken by DDS whenever an input arrives (or at the latest every control period):
+
+1. take the newest odometry and wrench, then the newest joint state; each is checked
+   (:mod:`vkctask.ros2.inputs`) and a bad one is rejected: zero velocities, a status message,
+   an event in the log;
+2. on a new joint state with every input fresh (or when the last input turns fresh after a
+   joint state arrived), one tick: χ is advanced over the time since
+   the last tick with the χ̇ that was sent, :meth:`Controller.step` runs on the measured ``q``,
+   the command is clamped to the spec's velocity limits (scaled as a whole, so the arms stay
+   coordinated) and published: the base twist and one array per joint group; then the tick is
+   logged as ``vkc run`` logs it; the log never delays a command: when the constraint
+   reports, metrics and ``/tf`` would overrun the period, that tick has only its state,
+   wrench, command and solver record (``ServeStats.log_skipped`` counts them);
+3. the watchdog: when any input is older than its timeout (or never arrived), zero velocities
+   are published every period until all inputs are fresh again.
+
+A fallback tick (a failed stage) publishes the controller's safe command, zero. Stopping
+(:meth:`Server.run` returns, on ``stop`` or an error) publishes zeros, waits for them to be
+acknowledged, and finalizes the log. The tick time ``t`` is the joint state's stamp relative
+to the first one (the robot's clock), so a time-varying target follows the robot's time; a
+stamp that does not advance (a driver that sends none) advances by the loop's wall time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import orjson
+
+from vkctask.controller import Command, Controller, State
+from vkctask.conventions import VKC_FRAME
+from vkctask.ros2.bus import Bus, take_latest
+from vkctask.ros2.inputs import InputRejected, JointStateReader, planar_pose, wrench_at_vkc
+from vkctask.ros2.layout import IoLayout, command_layout
+from vkctask.ros2.messages import (
+    Float64MultiArray,
+    JointState,
+    Odometry,
+    String,
+    Twist,
+    Vector3,
+    WrenchStamped,
+)
+from vkctask.ros2.session import SessionLog
+from vkctask.spec.models import Spec
+
+#: How often the status topic repeats an unchanged state [s].
+STATUS_PERIOD = 1.0
+
+
+@dataclass
+class ServeStats:
+    """What a session did (also the log's ``vkctask.session`` metadata)."""
+
+    ticks: int = 0
+    zero_commands: int = 0
+    watchdog_trips: int = 0
+    rejected: int = 0
+    fallbacks: int = 0
+    clamped: int = 0
+    log_skipped: int = 0
+    tick_times: list[float] = field(default_factory=list, repr=False)
+
+    def summary(self) -> dict[str, object]:
+        tt = np.asarray(self.tick_times) if self.tick_times else np.zeros(1)
+        return {
+            "ticks": self.ticks,
+            "zero_commands": self.zero_commands,
+            "watchdog_trips": self.watchdog_trips,
+            "rejected": self.rejected,
+            "fallbacks": self.fallbacks,
+            "clamped": self.clamped,
+            "log_skipped": self.log_skipped,
+            "tick_time_median": float(np.median(tt)),
+        }
+
+
+class Watchdog:
+    """Ages of the inputs on the loop's monotonic clock; an input never seen is stale."""
+
+    def __init__(self, timeouts: dict[str, float]) -> None:
+        self.timeouts = dict(timeouts)
+        self.seen: dict[str, float] = {}
+
+    def feed(self, role: str, now: float) -> None:
+        self.seen[role] = now
+
+    def stale(self, now: float) -> list[str]:
+        """Inputs older than their timeout (or missing), in the layout's order."""
+        return [r for r, limit in self.timeouts.items() if now - self.seen.get(r, -np.inf) > limit]
+
+    def next_deadline(self, now: float) -> float:
+        """Seconds until the first fresh input goes stale (inf if none is fresh)."""
+        left = [self.seen[r] + limit - now for r, limit in self.timeouts.items() if r in self.seen]
+        left = [x for x in left if x >= 0.0]
+        return min(left) if left else float("inf")
+
+
+class Server:
+    """The ``vkc serve`` loop for one spec on one DDS participant (see the module docstring)."""
+
+    def __init__(
+        self,
+        spec: Spec,
+        bus: Bus,
+        *,
+        namespace: str = "",
+        log_path: Path | None = None,
+        controller: Controller | None = None,
+    ) -> None:
+        self.spec = spec
+        self.bus = bus
+        self.c = controller if controller is not None else Controller.from_spec(spec)
+        self.layout: IoLayout = command_layout(spec, self.c.robot, namespace)
+        lay = self.layout
+        self.dt = self.c.dt
+        self.stats = ServeStats()
+        self.watchdog = Watchdog(lay.timeouts)
+        self._js = bus.reader(lay.topics["joint_states"], JointState)
+        self._wrench_reader = bus.reader(lay.topics["wrench"], WrenchStamped)
+        self._odom = (
+            bus.reader(lay.topics["odometry"], Odometry) if "odometry" in lay.topics else None
+        )
+        self._groups = [(g, bus.writer(g.topic, Float64MultiArray)) for g in lay.groups]
+        self._base = (
+            bus.writer(lay.topics["base_command"], Twist) if "base_command" in lay.topics else None
+        )
+        self._status = bus.writer(lay.topics["status"], String)
+        self._reader = JointStateReader(lay)
+        init = self.c.initial_state()
+        self.q = init.q.copy()  # measured joints and base pose fill it
+        self.chi = init.chi
+        self._pending: JointState | None = None  # a valid joint state not yet ticked on
+        self._raw_wrench: tuple[str, list[float], list[float]] | None = None
+        self._chi_dot = np.zeros(self.c.robot.nu - self.c.model.nq)
+        self._t0_stamp: float | None = None
+        self._t_prev: float | None = None
+        self._t_last = 0.0  # session time of the last tick
+        self._wall_last: float | None = None
+        self._last_zero = -np.inf
+        self._stale_before = False
+        self._clamped_before = False
+        self._status_key: tuple[str, str] | None = None
+        self._status_at = -np.inf
+        self._decimation = spec.output.decimation
+        self._log_cost = 0.0  # running mean of one logged tick [s]
+        self._period = self.dt  # running mean of the wall time between ticks [s]
+        self._start = time.monotonic()
+        self.log: SessionLog | None = None
+        if log_path is not None:
+            self.log = SessionLog(
+                spec,
+                self.c,
+                log_path,
+                {"mode": "serve", "domain": bus.domain, "namespace": namespace or "/"},
+            )
+
+    # -- the loop ----------------------------------------------------------------------------
+    def run(self, stop: threading.Event | None = None, duration: float | None = None) -> ServeStats:
+        """Serve until ``stop`` is set or ``duration`` seconds have passed; always ends with
+        zero velocities published and the log finalized."""
+        stop = stop if stop is not None else threading.Event()
+        start = self._start = time.monotonic()
+        try:
+            while not stop.is_set():
+                now = time.monotonic()
+                if duration is not None and now - start >= duration:
+                    break
+                wake = min(self.dt, self.watchdog.next_deadline(now) + 1e-4)
+                self.bus.wait(wake)
+                self.step_once(time.monotonic())
+        finally:
+            self.shutdown("stopped")
+        return self.stats
+
+    def step_once(self, now: float) -> None:
+        """Take what arrived, then tick, or publish zeros if an input is stale."""
+        rejected = self._poll_side_inputs(now)
+        js = take_latest(self._js)
+        if js is not None:
+            try:
+                self._reader.read(list(js.name), js.position, self.q)
+                self.watchdog.feed("joint_states", now)
+                self._pending = js
+            except InputRejected as err:
+                rejected = err
+        if rejected is not None:
+            self._pending = None
+            self._reject(rejected, now)
+            return
+        stale = self.watchdog.stale(now)
+        if stale:
+            self._watchdog(stale, now)
+        elif self._pending is not None:
+            js, self._pending = self._pending, None
+            self._tick(js, now)
+
+    def _poll_side_inputs(self, now: float) -> InputRejected | None:
+        rejected: InputRejected | None = None
+        msg = take_latest(self._wrench_reader)
+        if msg is not None:
+            f, tq = msg.wrench.force, msg.wrench.torque
+            frame = self.layout.wrench_frame or msg.header.frame_id or VKC_FRAME
+            force, torque = [f.x, f.y, f.z], [tq.x, tq.y, tq.z]
+            if all(np.isfinite(force + torque)):
+                self._raw_wrench = (frame, force, torque)
+                self.watchdog.feed("wrench", now)
+            else:
+                rejected = InputRejected("wrench", "non-finite force or torque")
+        if self._odom is not None:
+            od = take_latest(self._odom)
+            if od is not None:
+                p, o = od.pose.pose.position, od.pose.pose.orientation
+                try:
+                    pose = planar_pose(p.x, p.y, o.x, o.y, o.z, o.w)
+                    assert self.layout.base_index is not None
+                    self.q[self.layout.base_index] = pose
+                    self.watchdog.feed("odometry", now)
+                except InputRejected as err:
+                    rejected = err
+        return rejected
+
+    # -- one tick ----------------------------------------------------------------------------
+    def _session_time(self, now: float) -> float:
+        if self._wall_last is None:
+            return max(now - self._start, 0.0)
+        return self._t_last + max(now - self._wall_last, 0.0)
+
+    def _tick(self, js: JointState, now: float) -> None:
+        c, lay = self.c, self.layout
+        stamp = js.header.stamp.sec + js.header.stamp.nanosec * 1e-9
+        if self._t0_stamp is None or self._t_prev is None or self._wall_last is None:
+            self._t0_stamp, t = stamp, 0.0
+        else:
+            t = stamp - self._t0_stamp
+            if t <= self._t_prev:  # stamps that do not advance (a driver without): wall time
+                t = self._t_prev + max(now - self._wall_last, 0.0)
+        if self._t_prev is not None and self.chi is not None and c.chain is not None:
+            hold = min(max(t - self._t_prev, 0.0), max(lay.timeouts.values()))
+            if hold > 0.0 and np.any(self._chi_dot):
+                self.chi = c.chain.integrate(self.chi, self._chi_dot, hold)
+        state = State(self.q.copy(), self.chi)
+        assert self._raw_wrench is not None  # fresh by the watchdog
+        frame, force, torque = self._raw_wrench
+        try:
+            g_tv = None if self.chi is None or c.chain is None else c.chain.pose(self.chi)
+            wrench = wrench_at_vkc(c.model, state.q, c.robot.torso, g_tv, frame, force, torque)
+        except InputRejected as err:
+            self._reject(err, now)
+            return
+        cmd = c.step(state, wrench, t, report=False)
+        ratio = lay.clamp_ratio(state.q, cmd.qdot)
+        if ratio > 1.0:
+            cmd = dataclasses.replace(cmd, qdot=cmd.qdot / ratio, chi_dot=cmd.chi_dot / ratio)
+        self._publish(state.q, cmd.qdot)
+        self.stats.ticks += 1
+        self.stats.tick_times.append(cmd.tick_time)
+        self._chi_dot = cmd.chi_dot.copy() if cmd.chi_dot.size else self._chi_dot
+        if cmd.fallback:
+            self._chi_dot[:] = 0.0
+            self.stats.fallbacks += 1
+            self.stats.zero_commands += 1
+        if self._wall_last is not None:  # running mean of the joint states' period
+            gap = min(now - self._wall_last, 1.0)
+            self._period = 0.95 * self._period + 0.05 * gap
+        self._t_prev, self._t_last, self._wall_last = t, t, now
+        if self._stale_before:
+            self._stale_before = False
+            self._event(t, "watchdog", "all inputs fresh again; control resumed")
+        clamped = ratio > 1.0
+        if clamped:
+            self.stats.clamped += 1
+            if not self._clamped_before:
+                self._event(t, "clamped", f"command scaled by 1/{ratio:.3g} to the velocity limits")
+        self._clamped_before = clamped
+        if self.log is not None and (
+            (self.stats.ticks - 1) % self._decimation == 0 or cmd.fallback
+        ):
+            self._log_tick(t, state, wrench, cmd, now)
+        if cmd.fallback:
+            self._set_status("fallback", cmd.reason or "", now)
+        elif clamped:
+            self._set_status("clamped", f"scaled by 1/{ratio:.3g}", now)
+        else:
+            self._set_status("running", "", now)
+
+    def _log_tick(
+        self, t: float, state: State, wrench: np.ndarray, cmd: Command, wake: float
+    ) -> None:
+        # The log never delays a command: every logged tick has its state, wrench, command and
+        # solver record; the constraint reports, metrics and /tf only if the time since the
+        # wake-up plus what they usually take fits in the period the joint states come at.
+        assert self.log is not None
+        self.log.command(t, state, wrench, cmd)
+        t0 = time.monotonic()
+        if (t0 - wake) + self._log_cost > 0.8 * self._period and not cmd.fallback:
+            self.stats.log_skipped += 1
+            return
+        self.log.details(t, cmd)
+        cost = time.monotonic() - t0
+        self._log_cost = cost if self._log_cost == 0.0 else 0.9 * self._log_cost + 0.1 * cost
+
+    # -- outputs -----------------------------------------------------------------------------
+    def _publish(self, q: np.ndarray, qdot: np.ndarray) -> None:
+        for group, writer in self._groups:
+            writer.write(Float64MultiArray(data=qdot[group.index].tolist()))
+        if self._base is not None:
+            vx, vy, wz = self.layout.base_twist(q, qdot)
+            self._base.write(Twist(Vector3(vx, vy, 0.0), Vector3(0.0, 0.0, wz)))
+
+    def publish_zeros(self) -> None:
+        """Zero velocity on every command topic."""
+        self._publish(self.q, np.zeros(self.c.model.nq))
+        self._chi_dot[:] = 0.0
+        self.stats.zero_commands += 1
+
+    def _watchdog(self, stale: list[str], now: float) -> None:
+        seen = self.watchdog.seen
+        ages = ", ".join(
+            f"{r} ({f'{now - seen[r]:.3f} s old' if r in seen else 'never received'})"
+            for r in stale
+        )
+        if not self._stale_before:
+            self._stale_before = True
+            if self.stats.ticks:  # waiting for the first inputs is not a trip
+                self.stats.watchdog_trips += 1
+                self._event(self._session_time(now), "watchdog", f"zero velocities: {ages}")
+        if now - self._last_zero >= 0.9 * self.dt:
+            self.publish_zeros()
+            self._last_zero = now
+        state = "stale" if self.stats.ticks else "waiting"
+        self._set_status(state, f"zero velocities: {ages}", now, key=",".join(stale))
+
+    def _reject(self, err: InputRejected, now: float) -> None:
+        self.stats.rejected += 1
+        self.publish_zeros()
+        self._last_zero = now
+        self._event(self._session_time(now), "rejected", str(err))
+        self._set_status("rejected", str(err), now)
+
+    def _event(self, t: float, kind: str, message: str) -> None:
+        if self.log is not None:
+            self.log.event(t, kind, message)
+
+    def _set_status(self, state: str, message: str, now: float, key: str | None = None) -> None:
+        k = (state, message if key is None else key)
+        if k == self._status_key and now - self._status_at < STATUS_PERIOD:
+            return
+        self._status_key, self._status_at = k, now
+        text = orjson.dumps(
+            {"state": state, "message": message, "ticks": self.stats.ticks}
+        ).decode()
+        self._status.write(String(text))
+
+    def shutdown(self, reason: str) -> None:
+        """Zero velocities, a last status, acknowledged delivery, the log finalized."""
+        now = time.monotonic()
+        self.publish_zeros()
+        self._status_key = None
+        self._set_status("stopped", f"{reason}; zero velocities published", now)
+        self.bus.flush()
+        if self.log is not None:
+            self._event(self._session_time(now), "stopped", reason)
+            self.log.close(self.stats.summary())
+            self.log = None
