@@ -39,8 +39,8 @@ def robot_sim(
     """Simulate the spec's robot on ROS 2 topics, for `vkc serve` (or any controller) to drive.
 
     Publishes joint states, odometry and the spec's wrench scenario (frame vkc) every control
-    period; integrates the newest velocity commands it receives; zero when they are older
-    than robot_io.timeout.
+    period, and integrates the newest velocity commands it receives (zero when older than
+    robot_io.timeout).
 
     Exit codes: 0 done · 1 invalid spec or the ros2 extra is missing · 2 usage · 130 Ctrl-C
     """

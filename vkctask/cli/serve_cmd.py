@@ -30,12 +30,15 @@ def serve(
     sets: SetOption = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print only errors.")] = False,
 ) -> None:
-    """Run the spec's controller against live ROS 2 topics (robot_io: section; docs/robot.md).
+    """Run the spec's controller against live ROS 2 topics (the spec's robot_io: section).
 
     Reads joint states, the wrench and the odometry; publishes the base twist, one velocity
-    array per joint group and a JSON status. Zero velocities whenever an input is older than
-    robot_io.timeout, a message is malformed or a tick falls back, and on Ctrl-C or SIGTERM.
-    DDS stays on loopback unless CYCLONEDDS_URI points elsewhere.
+    array per joint group and a JSON status (docs/robot.md).
+
+    Zero velocities when an input is older than robot_io.timeout, a message is malformed, a
+    tick falls back, and on Ctrl-C or SIGTERM.
+
+    DDS stays on loopback unless CYCLONEDDS_URI points at another configuration.
 
     Exit codes:
 
@@ -56,13 +59,14 @@ def serve(
         server = Server(loaded, bus, namespace=namespace, log_path=log_path)
         if not quiet:
             lay = server.layout
-            outs = [g.topic for g in lay.groups] + (
-                [lay.topics["base_command"]] if "base_command" in lay.topics else []
-            )
             ins = [lay.topics[r] for r in lay.inputs]
             typer.echo(f"serving {loaded.name} on DDS domain {bus.domain} ({bus.config})")
             typer.echo(f"  in:  {', '.join(ins)}")
-            typer.echo(f"  out: {', '.join(outs)}; status {lay.topics['status']}")
+            if "base_command" in lay.topics:
+                typer.echo(f"  out: {lay.topics['base_command']} (geometry_msgs/Twist)")
+            for g in lay.groups:
+                typer.echo(f"  out: {g.topic} [{', '.join(g.joints)}]")
+            typer.echo(f"  status: {lay.topics['status']}")
             typer.echo(f"  watchdog: zero velocities after {loaded.robot_io.timeout:g} s")
         stats = server.run(stop, duration)
     if not quiet:

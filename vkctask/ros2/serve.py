@@ -250,7 +250,9 @@ class Server:
         assert self._raw_wrench is not None  # fresh by the watchdog
         frame, force, torque = self._raw_wrench
         try:
-            g_tv = None if self.chi is None or c.chain is None else c.chain.pose(self.chi)
+            chain, chi = c.chain, self.chi
+            sensor = frame != VKC_FRAME and chain is not None and chi is not None
+            g_tv = chain.pose(chi) if sensor and chain is not None and chi is not None else None
             wrench = wrench_at_vkc(c.model, state.q, c.robot.torso, g_tv, frame, force, torque)
         except InputRejected as err:
             self._reject(err, now)
