@@ -154,6 +154,7 @@ class Server:
         self._period = self.dt  # running mean of the wall time between ticks [s]
         self._start = time.monotonic()
         self.log: SessionLog | None = None
+        self.log_path = log_path
         if log_path is not None:
             self.log = SessionLog(
                 spec,

@@ -1,0 +1,130 @@
+"""The serve loop in one process on a real DDS participant (loopback): the watchdog's clock,
+the clamp that scales a command as a whole, a rejected wrench."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from tests.ros2.conftest import HAVE_DDS, ROOT
+
+FIG5 = ROOT / "specs" / "pr2_fig5.yaml"
+
+if HAVE_DDS:
+    from tests.ros2.listener import Listener
+    from vkctask.ros2.bus import Bus
+    from vkctask.ros2.messages import (
+        Float64MultiArray,
+        Header,
+        JointState,
+        Odometry,
+        String,
+        Time,
+        Vector3,
+        Wrench,
+        WrenchStamped,
+    )
+    from vkctask.ros2.serve import Server, Watchdog
+
+RIGHT = "/right_arm_velocity_controller/commands"
+
+
+def test_watchdog_clock(dds_env):
+    w = Watchdog({"joint_states": 0.1, "wrench": 0.2})
+    assert w.stale(0.0) == ["joint_states", "wrench"]  # never received
+    assert w.next_deadline(0.0) == np.inf
+    w.feed("joint_states", 1.0)
+    w.feed("wrench", 1.0)
+    assert w.stale(1.05) == []
+    assert w.next_deadline(1.05) == pytest.approx(0.05)
+    assert w.stale(1.15) == ["joint_states"]
+    assert w.stale(1.25) == ["joint_states", "wrench"]
+
+
+@pytest.fixture
+def loop(dds_env, domain, tmp_path):
+    from vkctask.spec import load_spec
+
+    spec = load_spec(FIG5)
+    bus = Bus(domain)
+    server = Server(spec, bus, log_path=tmp_path / "serve.mcap")
+    listen = Listener(bus, {RIGHT: Float64MultiArray, "/vkc/status": String})
+    writers = {
+        "js": bus.writer("/joint_states", JointState),
+        "odom": bus.writer("/odom", Odometry),
+        "wrench": bus.writer("/wrench", WrenchStamped),
+    }
+    time.sleep(0.3)  # our own readers match our writers
+    yield spec, server, listen, writers
+    listen.close()
+    bus.close()
+
+
+def _send(server, writers, k: int, force=(0.0, 2.0, 1.0)) -> None:
+    lay = server.layout
+    stamp = Time.from_seconds(k * 0.005)
+    q = server.c.initial_state().q
+    x, y, th = (float(v) for v in q[lay.base_index])
+    od = Odometry(Header(stamp, "odom"), "base_footprint")
+    od.pose.pose.position.x, od.pose.pose.position.y = x, y
+    od.pose.pose.orientation.z, od.pose.pose.orientation.w = np.sin(th / 2), np.cos(th / 2)
+    writers["odom"].write(od)
+    writers["wrench"].write(WrenchStamped(Header(stamp, "vkc"), Wrench(Vector3(*force))))
+    writers["js"].write(
+        JointState(Header(stamp, ""), list(lay.measured), q[lay.measured_index].tolist())
+    )
+
+
+def _until(server, pred, timeout=10.0) -> None:
+    end = time.monotonic() + timeout
+    while not pred() and time.monotonic() < end:
+        server.bus.wait(0.01)
+        server.step_once(time.monotonic())
+    assert pred()
+
+
+def test_a_command_beyond_the_limits_is_scaled_as_a_whole(loop):
+    _spec, server, listen, writers = loop
+    c = server.c
+    lay = server.layout
+    state = c.initial_state()
+    free = c.step(state, np.array([0.0, 2.0, 1.0, 0.0, 0.0, 0.0]), 0.0, report=False).qdot
+    arm = lay.groups[0].index
+    assert np.abs(free[arm]).max() > 0
+    lay.limits[:] = np.abs(free).max() / 4  # every joint: a quarter of the largest velocity
+    _send(server, writers, 0)
+    _until(server, lambda: server.stats.ticks >= 1)
+    _until(server, lambda: bool(listen.get(RIGHT)), timeout=2.0)
+    sent = np.asarray(listen.get(RIGHT)[-1][1].data)
+    ratio = lay.clamp_ratio(state.q, free)
+    assert ratio >= 4.0
+    np.testing.assert_allclose(sent, free[arm] / ratio, rtol=1e-6, atol=1e-12)
+    assert np.abs(sent).max() <= lay.limits[0] * (1 + 1e-12)
+    assert server.stats.clamped == 1
+    _until(server, lambda: any(json.loads(m.data)["state"] == "clamped"
+                               for _, m in listen.get("/vkc/status")), timeout=2.0)  # fmt: skip
+
+
+def test_a_nan_wrench_is_rejected_with_zeros(loop):
+    _spec, server, listen, writers = loop
+    _send(server, writers, 0)
+    _until(server, lambda: server.stats.ticks >= 1)
+    _send(server, writers, 1, force=(0.0, float("nan"), 0.0))
+    _until(server, lambda: server.stats.rejected >= 1)
+    _until(server, lambda: len(listen.get(RIGHT)) >= 2, timeout=2.0)
+    assert not any(listen.get(RIGHT)[-1][1].data)
+    states = [json.loads(m.data) for _, m in listen.get("/vkc/status")]
+    assert states[-1] == {
+        "state": "rejected",
+        "message": "wrench: non-finite force or torque",
+        "ticks": 1,
+    }
+    server.shutdown("test over")
+    from vkctask.log import LogReader
+
+    assert server.log_path is not None
+    kinds = [m["kind"] for _, m in LogReader(server.log_path).messages("/events")]
+    assert kinds == ["rejected", "stopped"]
