@@ -38,7 +38,8 @@ def domain_id(value: int | None) -> int:
 @contextmanager
 def stop_on_signals() -> Iterator[tuple[threading.Event, list[str]]]:
     """An event set by Ctrl-C (SIGINT) or SIGTERM, and the name of the signal received; the
-    previous handlers are restored on exit."""
+    previous handlers are restored on exit. A SIGINT the parent ignores (a background job of a
+    non-interactive shell) stays ignored, as everywhere in ``vkc``."""
     stop = threading.Event()
     received: list[str] = []
 
@@ -46,7 +47,10 @@ def stop_on_signals() -> Iterator[tuple[threading.Event, list[str]]]:
         received.append(signal.Signals(signum).name)
         stop.set()
 
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    wanted = [signal.SIGTERM]
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        wanted.append(signal.SIGINT)
+    old = {s: signal.signal(s, handler) for s in wanted}
     try:
         yield stop, received
     finally:

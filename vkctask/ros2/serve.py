@@ -10,9 +10,10 @@ One loop, woken by DDS whenever an input arrives (or at the latest every control
    the last tick with the χ̇ that was sent, :meth:`Controller.step` runs on the measured ``q``,
    the command is clamped to the spec's velocity limits (scaled as a whole, so the arms stay
    coordinated) and published: the base twist and one array per joint group; then the tick is
-   logged as ``vkc run`` logs it; the log never delays a command: when the constraint
-   reports, metrics and ``/tf`` would overrun the period, that tick has only its state,
-   wrench, command and solver record (``ServeStats.log_skipped`` counts them);
+   kept for the log (a row of numbers, as ``vkc run``'s block recorder keeps it). Kept ticks
+   are written when the time left before the next joint state allows, or while the
+   watchdog holds the robot; only when two seconds of ticks are kept is a block written
+   regardless (``ServeStats.forced_flushes``);
 3. the watchdog: when any input is older than its timeout (or never arrived), zero velocities
    are published every period until all inputs are fresh again.
 
@@ -34,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import orjson
 
-from vkctask.controller import Command, Controller, State
+from vkctask.controller import Controller, State
 from vkctask.conventions import VKC_FRAME
 from vkctask.ros2.bus import Bus, take_latest
 from vkctask.ros2.inputs import InputRejected, JointStateReader, planar_pose, wrench_at_vkc
@@ -53,6 +54,10 @@ from vkctask.spec.models import Spec
 
 #: How often the status topic repeats an unchanged state [s].
 STATUS_PERIOD = 1.0
+#: Kept ticks are written in blocks of at least this many ...
+FLUSH_MIN = 20
+#: ... and at the latest when this many seconds of ticks are kept.
+FLUSH_MAX = 2.0
 
 
 @dataclass
@@ -65,7 +70,7 @@ class ServeStats:
     rejected: int = 0
     fallbacks: int = 0
     clamped: int = 0
-    log_skipped: int = 0
+    forced_flushes: int = 0
     tick_times: list[float] = field(default_factory=list, repr=False)
 
     def summary(self) -> dict[str, object]:
@@ -77,7 +82,7 @@ class ServeStats:
             "rejected": self.rejected,
             "fallbacks": self.fallbacks,
             "clamped": self.clamped,
-            "log_skipped": self.log_skipped,
+            "forced_flushes": self.forced_flushes,
             "tick_time_median": float(np.median(tt)),
         }
 
@@ -150,7 +155,7 @@ class Server:
         self._status_key: tuple[str, str] | None = None
         self._status_at = -np.inf
         self._decimation = spec.output.decimation
-        self._log_cost = 0.0  # running mean of one logged tick [s]
+        self._flush_cost = 0.0  # running mean of writing one kept tick [s]
         self._period = self.dt  # running mean of the wall time between ticks [s]
         self._start = time.monotonic()
         self.log: SessionLog | None = None
@@ -286,7 +291,8 @@ class Server:
         if self.log is not None and (
             (self.stats.ticks - 1) % self._decimation == 0 or cmd.fallback
         ):
-            self._log_tick(t, state, wrench, cmd, now)
+            self.log.tick(t, state, wrench, cmd)
+            self._maybe_flush(now)
         if cmd.fallback:
             self._set_status("fallback", cmd.reason or "", now)
         elif clamped:
@@ -294,21 +300,22 @@ class Server:
         else:
             self._set_status("running", "", now)
 
-    def _log_tick(
-        self, t: float, state: State, wrench: np.ndarray, cmd: Command, wake: float
-    ) -> None:
-        # The log never delays a command: every logged tick has its state, wrench, command and
-        # solver record; the constraint reports, metrics and /tf only if the time since the
-        # wake-up plus what they usually take fits in the period the joint states come at.
-        assert self.log is not None
-        self.log.command(t, state, wrench, cmd)
-        t0 = time.monotonic()
-        if (t0 - wake) + self._log_cost > 0.8 * self._period and not cmd.fallback:
-            self.stats.log_skipped += 1
+    def _maybe_flush(self, wake: float) -> None:
+        # Writing never falls between a joint state and its command: kept ticks are written
+        # when their usual cost fits in what is left of the period the joint states come at.
+        log = self.log
+        if log is None or log.pending < FLUSH_MIN:
             return
-        self.log.details(t, cmd)
-        cost = time.monotonic() - t0
-        self._log_cost = cost if self._log_cost == 0.0 else 0.9 * self._log_cost + 0.1 * cost
+        t0 = time.monotonic()
+        fits = (t0 - wake) + self._flush_cost * log.pending <= 0.8 * self._period
+        if not fits and log.pending < FLUSH_MAX * self.c.rate_hz:
+            return
+        if not fits:
+            self.stats.forced_flushes += 1
+        n = log.pending
+        log.flush()
+        cost = (time.monotonic() - t0) / n
+        self._flush_cost = cost if self._flush_cost == 0.0 else 0.8 * self._flush_cost + 0.2 * cost
 
     # -- outputs -----------------------------------------------------------------------------
     def _publish(self, q: np.ndarray, qdot: np.ndarray) -> None:
@@ -338,6 +345,8 @@ class Server:
         if now - self._last_zero >= 0.9 * self.dt:
             self.publish_zeros()
             self._last_zero = now
+        if self.log is not None and self.log.pending:  # the robot is held: time to write
+            self.log.flush()
         state = "stale" if self.stats.ticks else "waiting"
         self._set_status(state, f"zero velocities: {ages}", now, key=",".join(stale))
 
