@@ -27,7 +27,7 @@ import numpy as np
 from vkctask.compiler.build import build
 from vkctask.compiler.stage import Stage, StageResult
 from vkctask.constraints.base import ConstraintReport, DualArm, FloatArray, TickContext
-from vkctask.model import RobotModel, VirtualChain, VkcState
+from vkctask.model import RobotModel, VirtualChain, VkcState, midpoint_frame
 
 if TYPE_CHECKING:
     from vkctask.spec.models import Spec
@@ -124,6 +124,25 @@ class Controller:
         """The spec's initial configuration and the VKC at the midpoint frame F_v."""
         s = self._initial
         return State(s.q.copy(), s.chi)
+
+    def continue_from(self, state: State) -> State:
+        """The state this controller takes over from another phase's (same robot, same ``q``).
+
+        ``χ`` carries across when this controller has a VKC and the state holds one. A
+        controller without a VKC drops it. A controller with a VKC taking over a state without
+        one (after a master-slave phase, say) re-anchors its VKC at the midpoint frame of the
+        tool frames *now*, as a run does at its start, and starts from ``χ = 0``.
+        """
+        q = state.q.copy()
+        if self.chain is None:
+            return State(q, None)
+        if state.chi is not None:
+            return State(q, state.chi)
+        kin = self.model.forward(q)
+        torso = self.robot.torso
+        g_t1 = kin.relative_pose(self.robot.arms[0].tip, torso)
+        g_t2 = kin.relative_pose(self.robot.arms[1].tip, torso)
+        return State(q, self.chain.set_pose(midpoint_frame(g_t1, g_t2)))
 
     # -- one tick ------------------------------------------------------------------------
     def context(self, state: State, wrench: FloatArray, t: float) -> TickContext:

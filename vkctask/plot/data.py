@@ -39,6 +39,18 @@ def make_runs(logs: Sequence[LogReader]) -> list[Run]:
     return runs
 
 
+def phase_switches(log: LogReader) -> list[tuple[float, str]]:
+    """``(time [s], message)`` of each phase switch of a run (``/events`` of kind ``phase``
+    after t = 0): where a run changes controller (spec ``phases:``, the paper's Fig. 4)."""
+    if not log.has_topic("/events"):
+        return []
+    return [
+        (t, str(m.get("message", "")))
+        for t, m in log.messages("/events")
+        if m.get("kind") == "phase" and t > 0
+    ]
+
+
 def _float(x: Any) -> float:
     return np.nan if x is None else float(x)
 

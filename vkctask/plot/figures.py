@@ -24,6 +24,7 @@ from vkctask.plot.data import (
     Run,
     constraint_series,
     keyed_series,
+    phase_switches,
     solver_series,
 )
 from vkctask.plot.scene import scene
@@ -81,6 +82,31 @@ def _finish(ax: Axes, ylabel: str, title: str, legend: bool = True) -> None:
 
 def _empty(ax: Axes, text: str) -> None:
     ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, color="0.4")
+
+
+def mark_phases(fig: Figure, runs: Sequence[Run]) -> None:
+    """Draw each phase switch of the runs as a vertical line on every time axis of ``fig``
+    (the paper's Fig. 4 marks its switch from the VKC to master-slave the same way)."""
+    switches = [(t, msg) for run in runs for t, msg in phase_switches(run.log)]
+    if not switches:
+        return
+    timed = [ax for ax in fig.axes if ax.get_xlabel() == TIME_LABEL]
+    axes = {a for ax in timed for a in ax.get_shared_x_axes().get_siblings(ax)}
+    for ax in sorted(axes, key=lambda a: fig.axes.index(a)):
+        for t, _ in switches:
+            ax.axvline(t, color="tab:blue", linewidth=1.5, linestyle="--", alpha=0.8)
+    top = min(axes, key=lambda a: fig.axes.index(a))
+    for t, msg in switches:
+        top.annotate(
+            msg.removeprefix("phase "),
+            (t, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(3, -3),
+            textcoords="offset points",
+            va="top",
+            fontsize="small",
+            color="tab:blue",
+        )
 
 
 # -- Fig. 3 -----------------------------------------------------------------------------------

@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 from vkctask.errors import LogError, VkcError
 from vkctask.log import LogReader
 from vkctask.plot.data import Run, make_runs
-from vkctask.plot.figures import FIGURES
+from vkctask.plot.figures import FIGURES, mark_phases
 
 FORMATS = ("png", "svg", "pdf")
 #: Why a run log may lack a channel (said when a figure is skipped or fails for it).
@@ -80,6 +80,7 @@ def build_figures(
             continue
         try:
             fig, warns = spec.build_at(runs, at) if spec.build_at else spec.build(runs)
+            mark_phases(fig, runs)
         except LogError as err:
             errors[name] = f"{name}: {err}"
             continue

@@ -104,10 +104,15 @@ class BlockRecorder:
         block_seconds: float = BLOCK_SECONDS,
         hooks: Sequence[BlockHook] = (),
         scene: RunScene | None = None,
+        stats: RunStats | None = None,
+        prefix: str = "",
     ) -> None:
+        """``stats`` and ``prefix``: a later phase of a run (:mod:`vkctask.sim.runner`) folds its
+        ticks into the run's statistics, its constraints summarised as ``<prefix><name>``."""
         self.c = controller
         self.log = log
-        self.stats = RunStats()
+        self.stats = RunStats() if stats is None else stats
+        self.prefix = prefix
         self.block_seconds = float(block_seconds)
         self.hooks = list(hooks)
         self.scene = scene  # the per-tick scene topics (/scene/wrench, /scene/vkc), if any
@@ -358,7 +363,7 @@ class BlockRecorder:
             c = e.weight * (slack * slack).sum(axis=1)
             viol.append(v)
             cost.append(c)
-            self.stats.add_constraint_block(e.name, e.kind, e.stage, v, c)
+            self.stats.add_constraint_block(self.prefix + e.name, e.kind, e.stage, v, c)
         out["violation"], out["slack_cost"] = viol, cost
         # metrics
         j1 = block[:, s["J1"]].reshape(nb, 6, self._n1)

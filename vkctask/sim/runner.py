@@ -103,6 +103,11 @@ class RunResult:
         return all(e.ok for e in self.expectations)
 
 
+def _phase_event(name: str, method: str, t: float) -> dict[str, object]:
+    """The ``/events`` message that marks the start of a phase."""
+    return {"kind": "phase", "stage": None, "message": f"phase {name}: {method} from t = {t:g} s"}
+
+
 def run_spec(
     spec: Spec,
     *,
@@ -123,7 +128,11 @@ def run_spec(
     plugin, with the baseline too) pass ``expect=False``."""
     t_start = time.perf_counter()
     c = controller if controller is not None else Controller.from_spec(spec)
+    # Every phase's problems are built before the first tick (spec.phases, paper Fig. 4).
+    phases = spec.phase_specs()
+    controllers = [c] + [Controller.from_spec(ps) for _, _, ps in phases[1:]]
     dt = c.dt
+    switch_at = {round(start / dt): i for i, (_, start, _) in enumerate(phases) if i > 0}
     duration = spec.simulation.duration if duration is None else duration
     n = round(duration / dt)
     if n < 1:
@@ -137,6 +146,7 @@ def run_spec(
         "spec_name": spec.name,
         "spec_hash": spec_hash(spec),
         "method": spec.controller.method,
+        "phases": " ".join(f"{name}@{start:g}" for name, start, _ in phases),
         "rate_hz": spec.controller.rate_hz,
         "duration": duration,
     }
@@ -170,6 +180,9 @@ def run_spec(
         for warning in scene.warnings:
             log.write("/events", 0.0, {"kind": "warning", "stage": None, "message": warning})
         rec = BlockRecorder(c, log, scene=scene)
+        if len(phases) > 1:
+            rec.stats.mark_phase(phases[0][0])
+            log.write("/events", 0.0, _phase_event(phases[0][0], c.method, 0.0))
         startup = time.perf_counter() - t_start
         try:
             for k in range(n):
@@ -177,6 +190,15 @@ def run_spec(
                     stopped = True
                     break
                 t = k * dt
+                if k in switch_at:  # a new phase: same log, same statistics, the state carried
+                    i = switch_at[k]
+                    name = phases[i][0]
+                    rec.flush()
+                    c = controllers[i]
+                    state = c.continue_from(state)
+                    log.write("/events", t, _phase_event(name, c.method, t))
+                    rec.stats.mark_phase(name)
+                    rec = BlockRecorder(c, log, scene=scene, stats=rec.stats, prefix=f"{name}.")
                 wrench = scenario.at_tick(k)
                 t0 = time.perf_counter()
                 cmd = c.step(state, wrench, t, report=False)
@@ -223,7 +245,7 @@ def run_spec(
     )
     summary = RunSummary(
         name=spec.name,
-        method=spec.controller.method,
+        method=" → ".join(ps.controller.method for _, _, ps in phases),
         ticks=n,
         sim_duration=n * dt,
         fallbacks=fallbacks,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Any
 
@@ -81,6 +82,12 @@ class RunStats:
     def __init__(self) -> None:
         self.cons: dict[str, ConstraintSummary] = {}
         self.series: dict[str, list[float]] = {}
+        self.phases: list[tuple[str, int]] = []  # (phase name, index of its first tick)
+
+    def mark_phase(self, name: str) -> None:
+        """The ticks folded in from now on belong to phase ``name`` (call between blocks)."""
+        n = max((len(v) for v in self.series.values()), default=0)
+        self.phases.append((name, n))
 
     def add_reports(self, reports: list[ConstraintReport]) -> None:
         """Fold one tick's constraint reports into each constraint's summary."""
@@ -144,4 +151,25 @@ class RunStats:
             out["dual_arm_manipulability.cv"] = coefficient_of_variation(
                 self.series["dual_arm_manipulability"]
             )
+        if len(self.phases) > 1:
+            out.update(self._phase_metrics())
+        return out
+
+    def _phase_metrics(self) -> dict[str, float]:
+        """``phase.<name>.<series>.{max,min,mean,final}`` (and the CV of (12)) over each
+        phase's own ticks: a run that switches method compares the methods in one log."""
+        out: dict[str, float] = {}
+        bounds = [*self.phases, ("", None)]
+        for (name, start), (_, stop) in itertools.pairwise(bounds):
+            for key, values in self.series.items():
+                a = np.asarray(values[start:stop])
+                if a.size == 0:
+                    continue
+                p = f"phase.{name}.{key}"
+                out[f"{p}.max"] = float(a.max())
+                out[f"{p}.min"] = float(a.min())
+                out[f"{p}.mean"] = float(a.mean())
+                out[f"{p}.final"] = float(a[-1])
+                if key == "dual_arm_manipulability":
+                    out[f"{p}.cv"] = coefficient_of_variation(a)
         return out

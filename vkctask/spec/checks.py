@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 from vkctask.constraints.kind import Placement
 from vkctask.constraints.registry import kind, kinds
@@ -81,14 +82,34 @@ def chains(spec: Spec, tree: UrdfTree) -> Chains:
     return Chains(common, arms, virtual, spec.vkc.nv if spec.vkc else 0)
 
 
+class _Locator(Protocol):
+    def issue(self, path: Path, message: str, *, at_key: bool = False) -> SpecIssue | None: ...
+
+
+class _PhaseLocator:
+    """Locates a phase's controller issues under ``phases[i].controller``; drops the rest
+    (the sections a phase shares with the spec are checked once, for the spec itself)."""
+
+    def __init__(self, smap: SourceMap, index: int) -> None:
+        self.smap = smap
+        self.index = index
+
+    def issue(self, path: Path, message: str, *, at_key: bool = False) -> SpecIssue | None:
+        if not path or path[0] != "controller":
+            return None
+        return self.smap.issue(("phases", self.index, *path), message, at_key=at_key)
+
+
 class _Checker:
-    def __init__(self, spec: Spec, smap: SourceMap) -> None:
+    def __init__(self, spec: Spec, smap: _Locator) -> None:
         self.spec = spec
         self.smap = smap
         self.issues: list[SpecIssue] = []
 
     def err(self, path: Path, message: str, *, at_key: bool = False) -> None:
-        self.issues.append(self.smap.issue(path, message, at_key=at_key))
+        issue = self.smap.issue(path, message, at_key=at_key)
+        if issue is not None:
+            self.issues.append(issue)
 
     # ------------------------------------------------------------------ structure
 
@@ -485,4 +506,52 @@ def check(spec: Spec, smap: SourceMap) -> list[SpecIssue]:
     checker.structure()
     checker.issues += series.window_issues(spec, smap)
     checker.urdf()
-    return checker.issues
+    return checker.issues + _phase_issues(spec, smap)
+
+
+def _phase_issues(spec: Spec, smap: SourceMap) -> list[SpecIssue]:
+    """Each later phase's controller obeys every rule the spec's own does; phases start in
+    order within the run, at the spec's control rate, with unique names."""
+    issues: list[SpecIssue] = []
+    phases = spec.phase_specs()
+    previous = 0.0
+    names: dict[str, Path] = {phases[0][0]: ("controller", "method")}
+    for i, (name, start, derived) in enumerate(phases[1:]):
+        at: Path = ("phases", i)
+        if start <= previous:
+            issues.append(
+                smap.issue(
+                    (*at, "start"), f"must be after the previous phase's start ({previous:g} s)"
+                )
+            )
+        if start >= spec.simulation.duration:
+            issues.append(
+                smap.issue(
+                    (*at, "start"),
+                    f"must be before the end of the run (simulation.duration = "
+                    f"{spec.simulation.duration:g} s)",
+                )
+            )
+        previous = max(previous, start)
+        rate = derived.controller.rate_hz
+        if rate != spec.controller.rate_hz:
+            issues.append(
+                smap.issue(
+                    (*at, "controller", "rate_hz"),
+                    f"every phase runs at the spec's control rate "
+                    f"(controller.rate_hz = {spec.controller.rate_hz:g}; got {rate:g})",
+                )
+            )
+        if name in names:
+            issues.append(
+                smap.issue(
+                    (*at, "name"),
+                    f"duplicate phase name `{name}` (also {_fmt(names[name])}); give it a `name`",
+                )
+            )
+        names[name] = (*at, "name")
+        sub = _Checker(derived, _PhaseLocator(smap, i))
+        sub.structure()
+        sub.urdf()
+        issues += sub.issues
+    return issues

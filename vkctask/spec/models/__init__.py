@@ -64,6 +64,7 @@ from vkctask.spec.models.robot_io import (
 )
 from vkctask.spec.models.root import (
     OutputSpec,
+    PhaseSpec,
     Spec,
 )
 from vkctask.spec.models.simulation import (
@@ -131,6 +132,7 @@ __all__ = [
     "ObstacleConstraint",
     "ObstacleSpec",
     "OutputSpec",
+    "PhaseSpec",
     "PiecewiseLinearTarget",
     "PlanarBaseSpec",
     "PointObstacle",

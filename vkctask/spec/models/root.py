@@ -38,6 +38,40 @@ class OutputSpec(_Model):
     decimation: int = Field(default=1, ge=1, description="Log every n-th control tick.")
 
 
+class PhaseSpec(_Model):
+    """A later phase of a run: from ``start`` on, another controller configuration drives the
+    same robot (the state carries across; the switch is marked on ``/events``)."""
+
+    name: str | None = Field(
+        default=None,
+        min_length=1,
+        description="Phase name (default: its method; the first phase is named by its method).",
+    )
+    start: float = Field(gt=0, description="Start time of the phase (s), after the previous one.")
+    controller: ControllerSpec = Field(
+        description="The controller from `start` on (same rate as `controller`)."
+    )
+
+
+def _derive_controller(controller: ControllerSpec, first_arm: str) -> None:
+    """Constraint names (the type, then type_2, ...) and the master arm's default."""
+    explicit = {c.name for s in controller.stages for c in s.constraints if c.name}
+    counts: dict[str, int] = {}
+    for stage in controller.stages:
+        for c in stage.constraints:
+            counts[c.type] = counts.get(c.type, 0) + 1
+            if c.name is None:
+                n = counts[c.type]
+                cand = c.type if n == 1 else f"{c.type}_{n}"
+                while cand in explicit:
+                    n += 1
+                    cand = f"{c.type}_{n}"
+                c.name = cand
+                explicit.add(cand)
+    if controller.method == "master_slave" and controller.master is None:
+        controller.master = first_arm
+
+
 class Spec(_Model):
     """A complete vkctask spec (``version: 1``)."""
 
@@ -53,6 +87,13 @@ class Spec(_Model):
     controller: ControllerSpec = Field(description="The controller.")
     simulation: SimulationSpec = Field(
         description="The simulated scenario: duration, wrench, obstacles."
+    )
+    phases: list[PhaseSpec] = Field(
+        default=[],
+        description=(
+            "Later phases of the run, in time order: `controller` drives from t = 0, each phase "
+            "from its `start` on (e.g. `vkc` until 10 s, then `master_slave`; paper Fig. 4)."
+        ),
     )
     output: OutputSpec = Field(default_factory=OutputSpec, description="Log output.")
     robot_io: RobotIoSpec = Field(default_factory=RobotIoSpec, description="vkc serve topics.")
@@ -77,22 +118,11 @@ class Spec(_Model):
 
     @model_validator(mode="after")
     def _derive_defaults(self) -> Spec:
-        # Constraint names: the type, then type_2, type_3, ... by occurrence in the spec.
-        explicit = {c.name for s in self.controller.stages for c in s.constraints if c.name}
-        counts: dict[str, int] = {}
-        for stage in self.controller.stages:
-            for c in stage.constraints:
-                counts[c.type] = counts.get(c.type, 0) + 1
-                if c.name is None:
-                    n = counts[c.type]
-                    cand = c.type if n == 1 else f"{c.type}_{n}"
-                    while cand in explicit:
-                        n += 1
-                        cand = f"{c.type}_{n}"
-                    c.name = cand
-                    explicit.add(cand)
-        if self.controller.method == "master_slave" and self.controller.master is None:
-            self.controller.master = self.robot.arms[0].name
+        _derive_controller(self.controller, self.robot.arms[0].name)
+        for phase in self.phases:
+            _derive_controller(phase.controller, self.robot.arms[0].name)
+            if phase.name is None:
+                phase.name = phase.controller.method
         if self.vkc is not None and self.vkc.parent is None:
             self.vkc.parent = self.robot.torso
         if self.output.log is None:
@@ -125,6 +155,23 @@ class Spec(_Model):
         if self._urdf is None or self._urdf[0] != path:
             self._urdf = (path, load_urdf(path))
         return self._urdf[1]
+
+    def phase_specs(self) -> list[tuple[str, float, Spec]]:
+        """``(name, start [s], spec)`` of each phase in time order; each ``spec`` is this one
+        with that phase's controller (and no phases), sharing this spec's parsed URDF."""
+        out: list[tuple[str, float, Spec]] = [(self.phase0_name, 0.0, self)]
+        for phase in self.phases:
+            derived = self.model_copy(update={"controller": phase.controller, "phases": []})
+            derived._source, derived._urdf = self._source, self._urdf
+            out.append((phase.name or phase.controller.method, phase.start, derived))
+        return out
+
+    @property
+    def phase0_name(self) -> str:
+        """The first phase's name: its method, or ``<method>_0`` when a later phase shares it."""
+        method = self.controller.method
+        later = {p.name for p in self.phases}
+        return f"{method}_0" if method in later else method
 
     @property
     def log_path(self) -> Path:
