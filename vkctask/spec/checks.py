@@ -311,7 +311,8 @@ class _Checker:
                 return
             self._stage_frames(tree, ch)
             self._joint_weights(ch)
-            self.issues += series.name_issues(spec, self.smap, ch)
+            if isinstance(self.smap, SourceMap):  # a phase shares the spec's expect: section
+                self.issues += series.name_issues(spec, self.smap, ch)
 
     def _link(self, name: str, path: Path, links: list[str]) -> bool:
         if name in links:
