@@ -66,18 +66,14 @@ def vkc_lines(page: Path) -> list[str]:
             part = part.split(" #", 1)[0].strip()
             if part.startswith("vkc ") and "`" not in part:
                 found.append(part)
-        found.extend(
-            span.strip() for span in re.findall(r"`(vkc [^`]+)`", line) if "…" not in span
-        )
+        found.extend(span.strip() for span in re.findall(r"`(vkc [^`]+)`", line) if "…" not in span)
     return found
 
 
 def test_cli_reference_is_current() -> None:
     """``docs/cli.md`` equals what the app renders now (regenerate: see the page's header)."""
     page = (ROOT / "docs" / "cli.md").read_text(encoding="utf-8")
-    assert page == render(), (
-        "docs/cli.md is stale: python -m vkctask.cli.reference > docs/cli.md"
-    )
+    assert page == render(), "docs/cli.md is stale: python -m vkctask.cli.reference > docs/cli.md"
 
 
 def test_cli_reference_lists_every_command_and_option() -> None:
@@ -128,9 +124,7 @@ def test_the_option_check_catches_a_wrong_option() -> None:
     assert not _check_command_line("vkc run specs/x.yaml --duration 1 -q", commands)
 
 
-@pytest.mark.parametrize(
-    "page", [p for p in PAGES if fenced(p, "python")], ids=_rel
-)
+@pytest.mark.parametrize("page", [p for p in PAGES if fenced(p, "python")], ids=_rel)
 def test_python_blocks_run(page: Path) -> None:
     cwd = os.getcwd()
     os.chdir(ROOT)
@@ -146,7 +140,6 @@ def _spec_blocks() -> list[tuple[Path, str]]:
     page's own walk-through sets up their files, and ``test_tutorial.py`` runs them in place."""
     blocks = []
     for page in PAGES:
-        text = page.read_text(encoding="utf-8")
         for body in fenced(page, "yaml"):
             if re.search(r"^version: 1$", body, flags=re.M):
                 blocks.append((page, body))

@@ -44,9 +44,7 @@ def _param_row(param: Any, ctx: Any) -> str:
             if param.multiple:
                 kind += ", repeatable"
         default = param.default
-        shown = (
-            "" if default in (None, False, (), []) or param.is_flag else f"`{default}`"
-        )
+        shown = "" if default in (None, False, (), []) or param.is_flag else f"`{default}`"
         help_text = param.help or ""
     else:
         names = f"`{param.metavar or (param.name or '').upper()}`"
