@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from vkctask.compiler.qp import QPTemplate
@@ -23,16 +23,25 @@ def template() -> QPTemplate:
 
 
 def fill(qp, rng: np.random.Generator) -> None:
+    """Random data of a feasible QP: the hard rows hold at a point inside the bounds (a random
+    hard equality alone can be out of the box's reach, seed 56490273)."""
+    inside = rng.uniform(-0.4, 0.4, qp.n)  # the bounds below contain [-0.5, 0.5]
     for g in qp.groups:
-        qp.view(f"{g.name}.A")[:] = rng.standard_normal((g.rows, qp.n))
+        a = rng.standard_normal((g.rows, qp.n))
+        qp.view(f"{g.name}.A")[:] = a
         b = rng.standard_normal(g.rows)
-        qp.view(f"{g.name}.b")[:] = np.abs(b) if g.name == "hard_le" else b
+        if g.name == "hard_eq":
+            b = a @ inside
+        elif g.name == "hard_le":
+            b = np.maximum(np.abs(b), a @ inside)
+        qp.view(f"{g.name}.b")[:] = b
     qp.view("lower")[:] = -rng.uniform(0.5, 2.0, qp.n)
     qp.view("upper")[:] = rng.uniform(0.5, 2.0, qp.n)
     qp.view("linear_cost")[:] = 0.1 * rng.standard_normal(qp.n)
 
 
 @given(seed=st.integers(0, 2**32 - 1))
+@example(seed=56490273)
 @settings(max_examples=30, deadline=None)
 def test_fast_path_equals_reference(seed: int) -> None:
     qp = template().compile()

@@ -47,3 +47,47 @@ def q_fd(f: Callable[[np.ndarray], np.ndarray], q: np.ndarray, j: int) -> np.nda
     dq = np.zeros_like(q)
     dq[j] = H
     return (np.asarray(f(q + dq)) - np.asarray(f(q - dq))) / (2 * H)
+
+
+def grasp_state(c: Controller, rng: np.random.Generator, spread: float = 0.3) -> State:
+    """A random posture that holds the grasp: the initial configuration perturbed by
+    N(0, spread²) per joint (inside the limits), then projected onto the closed-loop manifold
+    (Eqs. (2)–(3): the tool frames' start relative pose) by Gauss–Newton on both arms' joints,
+    with a random VKC state. Where the projection does not converge (arms with few joints far
+    from the start), the draw is repeated with half the spread."""
+    for _ in range(6):
+        state = _project(c, rng, spread)
+        if state is not None:
+            return state
+        spread /= 2
+    raise AssertionError("the grasp projection did not converge")
+
+
+def _project(c: Controller, rng: np.random.Generator, spread: float) -> State | None:
+    from vkctask.constraints.closed_loop import ClosedLoop
+
+    m, r = c.model, c.robot
+    lo = np.where(np.isfinite(m.lower), m.lower, -np.inf)
+    hi = np.where(np.isfinite(m.upper), m.upper, np.inf)
+    q = np.clip(c.initial_state().q + rng.normal(0.0, spread, m.nq), lo + 1e-3, hi - 1e-3)
+    loop = ClosedLoop("projection", r, gain=1.0)
+    cols = loop.support
+    for _ in range(50):
+        ctx = c.context(State(q, None), np.zeros(6), 0.0)
+        dt, eps, _ = loop.errors(ctx)
+        err = np.concatenate([dt, eps])
+        if np.linalg.norm(err) < 1e-12:
+            break
+        a, _ = loop.evaluate(ctx)
+        q = q.copy()
+        q[cols] -= np.linalg.lstsq(a[:, cols], err, rcond=None)[0]
+        q = np.clip(q, lo, hi)
+    else:
+        return None
+    chi = None
+    if c.chain is not None:
+        chi = c.chain.zero_state()
+        chi.positions[:] = rng.uniform(-0.05, 0.05, chi.positions.shape)
+        for k in range(chi.rotations.shape[0]):
+            chi.rotations[k] = exp_so3(rng.uniform(-0.2, 0.2, 3))
+    return State(q, chi)

@@ -61,6 +61,15 @@ def spatial_fd(pose: Callable[[np.ndarray], np.ndarray], x: np.ndarray, eps: flo
     return np.array(cols).T
 
 
+def richardson_fd(
+    fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray, eps: float = 1e-3
+) -> np.ndarray:
+    """Central FD with one Richardson step, ``(4 D(h/2) − D(h)) / 3``: error O(h⁴), so a
+    large step keeps round-off small where the function is steep (γ_m near a singularity:
+    plain central FD with h = 1e-6 is off by 3e-7 there, e.g. twoarm_base, seed 1101)."""
+    return (4 * central_fd(fun, x, eps / 2) - central_fd(fun, x, eps)) / 3
+
+
 def central_fd(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray, eps: float = EPS):
     """Central FD of an array-valued function; result[i] = ∂fun/∂x_i."""
     out = []

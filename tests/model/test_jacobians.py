@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from vkctask.model import RobotModel, manipulability_and_gradient
 from vkctask.model.lie import adjoint_inv, inv_se3
 
-from .conftest import central_fd, random_q, spatial_fd
+from .conftest import central_fd, random_q, richardson_fd, spatial_fd
 
 SEEDS = st.integers(0, 2**32 - 1)
 FAST = settings(max_examples=15, deadline=None)
@@ -116,6 +116,7 @@ def test_jacobian_derivative_vs_fd(request, mname, frame, ref, sel, seed) -> Non
     ],
 )
 @given(seed=SEEDS)
+@example(seed=1101)  # twoarm_base: ∂γ/∂base_y 3e-7 off with plain central FD at h = 1e-6
 @FAST
 def test_manipulability_gradient_vs_fd(request, mname, frame, ref, sel, seed) -> None:
     model = _fixture(request, mname)
@@ -128,7 +129,9 @@ def test_manipulability_gradient_vs_fd(request, mname, frame, ref, sel, seed) ->
     assert gamma == pytest.approx(np.sqrt(np.linalg.det(k)), rel=1e-9, abs=1e-14)
     # γ has a kink (like |x|) where J loses rank: FD is only meaningful away from it
     assume(np.linalg.svd(jac, compute_uv=False)[: min(jac.shape)].min() > 1e-3)
-    fd = central_fd(lambda x: model.forward(full(x)).manipulability(frame, joints, ref)[0], q[idx])
+    fd = richardson_fd(
+        lambda x: model.forward(full(x)).manipulability(frame, joints, ref)[0], q[idx]
+    )
     np.testing.assert_allclose(grad, fd, atol=1e-7 * max(1.0, gamma))
 
 
