@@ -4,11 +4,10 @@
 * every ``vkc`` command line a page shows (fenced, indented or inline) names a command and
   options that exist;
 * every Python block runs as written (from the repository root);
-* every complete spec a page shows (a YAML block with ``version: 1``) validates;
 * every relative link between pages points at a file that exists.
 
 ``tests/docs/test_tutorial.py`` goes further for the tutorial: it runs the page's shell blocks
-in order, as a new user would.
+in order, as a new user would, and so validates and runs the spec it shows.
 """
 
 from __future__ import annotations
@@ -133,35 +132,6 @@ def test_python_blocks_run(page: Path) -> None:
             exec(compile(code, _rel(page), "exec"), {"__name__": "__doc_example__"})
     finally:
         os.chdir(cwd)
-
-
-def _spec_blocks() -> list[tuple[Path, str]]:
-    """Complete specs shown on pages, except those a page marks ``<!-- file: NAME -->``: the
-    page's own walk-through sets up their files, and ``test_tutorial.py`` runs them in place."""
-    blocks = []
-    for page in PAGES:
-        for body in fenced(page, "yaml"):
-            if re.search(r"^version: 1$", body, flags=re.M):
-                blocks.append((page, body))
-    return blocks
-
-
-@pytest.mark.parametrize(
-    ("page", "body"),
-    _spec_blocks(),
-    ids=[f"{_rel(p)}#{i}" for i, (p, _) in enumerate(_spec_blocks())],
-)
-def test_specs_shown_validate(page: Path, body: str) -> None:
-    """A complete spec on a page validates, its relative paths read as from ``specs/`` (where
-    a user would put it beside the shipped ones)."""
-    from vkctask.spec import load_spec
-
-    path = ROOT / "specs" / f"_doc_example_{os.getpid()}.yaml"
-    path.write_text(body, encoding="utf-8")
-    try:
-        load_spec(path)
-    finally:
-        path.unlink()
 
 
 LINK = re.compile(r"\]\(([^)#\s]+)(#[^)]*)?\)")
