@@ -48,7 +48,8 @@ result = run_spec(spec, log_path=sys.argv[2], duration=float(sys.argv[3]), progr
 s = result.summary
 print(json.dumps({
     "enter": t_enter, "imports": t_imports - t_enter, "first_tick": first[0],
-    "startup": s.startup_time, "control": s.control_time, "logging": s.logging_time,
+    "startup": s.startup_time, "control": s.control_time + s.engine_time,
+    "logging": s.logging_time,
     "sim": s.sim_duration, "ticks": s.ticks,
     "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     "cpu": sum(resource.getrusage(resource.RUSAGE_SELF)[:2]),

@@ -49,6 +49,11 @@ class CompileError(VkcError):
     """A controller stage cannot be compiled (for example, a term that breaks DPP)."""
 
 
+class EngineError(VkcError):
+    """A simulation engine cannot be built or run (its extra is not installed, the URDF lacks
+    what physics needs, rates that do not divide, ...)."""
+
+
 class ScenarioError(VkcError):
     """A wrench scenario is invalid (bad CSV file, NaN or inf values, ...)."""
 

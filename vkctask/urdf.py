@@ -42,6 +42,16 @@ class UrdfJoint:
 
 
 @dataclass(frozen=True)
+class UrdfInertial:
+    """A link's ``<inertial>``: mass (kg), the inertia tensor (kg·m², 3×3, about the centre of
+    mass, in the ``origin`` frame) and ``origin``, the pose of that frame in the link frame."""
+
+    mass: float
+    inertia: NDArray[np.float64]
+    origin: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
 class UrdfTree:
     """A URDF's kinematic tree: links, joints by name, and the parent joint of each child link.
 
@@ -54,6 +64,7 @@ class UrdfTree:
     joints: dict[str, UrdfJoint]
     parent_joint: dict[str, str] = field(default_factory=dict)  # child link -> joint name
     source: str = ""
+    inertials: dict[str, UrdfInertial] = field(default_factory=dict)  # links that have one
 
     def path_joints(self, ancestor: str, descendant: str) -> list[str]:
         """Joint names on the path ``ancestor → descendant`` (root-first order).
@@ -193,6 +204,16 @@ def load_urdf(source: str | Path, *, text: str | None = None) -> UrdfTree:
         )
         parent_joint[j.child] = j.name
     links = [link.name for link in robot.links]
+    inertials: dict[str, UrdfInertial] = {}
+    for link in robot.links:
+        i = link.inertial
+        if i is None:
+            continue
+        inertials[link.name] = UrdfInertial(
+            mass=0.0 if i.mass is None else float(i.mass),
+            inertia=np.zeros((3, 3)) if i.inertia is None else np.asarray(i.inertia, float),
+            origin=np.eye(4) if i.origin is None else np.asarray(i.origin, dtype=float),
+        )
     roots = [link for link in links if link not in parent_joint]
     if len(roots) != 1:
         raise ModelError(f"URDF {name}: expected one root link, found {roots}")
@@ -206,4 +227,5 @@ def load_urdf(source: str | Path, *, text: str | None = None) -> UrdfTree:
         joints=joints,
         parent_joint=parent_joint,
         source=name,
+        inertials=inertials,
     )

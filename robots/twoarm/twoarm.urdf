@@ -1,7 +1,8 @@
 <?xml version="1.0"?>
-<!-- twoarm: a small kinematics-only dual-arm robot for fast tests and for proving nothing in vkctask
+<!-- twoarm: a small dual-arm robot for fast tests and for proving nothing in vkctask
      is PR2-specific. A revolute torso joint belongs to the common chain; each arm has a revolute,
-     a prismatic and a continuous joint; a mimic finger hangs off each tool frame. -->
+     a prismatic and a continuous joint; a mimic finger hangs off each tool frame.
+     The inertials are made-up plausible values (for the mujoco engine; kinematics ignore them). -->
 <robot name="twoarm">
   <!-- Visual geometry: simple primitives for the 3D scene; they do not change the kinematics. -->
   <material name="grey"><color rgba="0.75 0.76 0.8 1"/></material>
@@ -20,6 +21,7 @@
     </visual>
   </link>
   <link name="torso_link">
+    <inertial><origin xyz="0 0 0.05" rpy="0 0 0"/><mass value="5.0"/><inertia ixx="0.05" ixy="0" ixz="0" iyy="0.05" iyz="0" izz="0.05"/></inertial>
     <visual>
       <origin xyz="0 0 0.05" rpy="0 0 0"/>
       <geometry><box size="0.15 0.5 0.2"/></geometry>
@@ -27,6 +29,7 @@
     </visual>
   </link>
   <link name="right_shoulder_yaw_link">
+    <inertial><origin xyz="0.025 0 0" rpy="0 0 0"/><mass value="1.0"/><inertia ixx="0.002" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.002"/></inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry><cylinder radius="0.04" length="0.08"/></geometry>
@@ -34,6 +37,7 @@
     </visual>
   </link>
   <link name="right_shoulder_pitch_link">
+    <inertial><origin xyz="0.15 0 0" rpy="0 0 0"/><mass value="1.5"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.012" iyz="0" izz="0.012"/></inertial>
     <visual>
       <origin xyz="0.15 0 0" rpy="0 1.5708 0"/>
       <geometry><cylinder radius="0.03" length="0.3"/></geometry>
@@ -41,6 +45,7 @@
     </visual>
   </link>
   <link name="right_elbow_slide_link">
+    <inertial><origin xyz="0.12 0 0" rpy="0 0 0"/><mass value="1.0"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.006" iyz="0" izz="0.006"/></inertial>
     <visual>
       <origin xyz="0.125 0 0" rpy="0 1.5708 0"/>
       <geometry><cylinder radius="0.025" length="0.25"/></geometry>
@@ -48,6 +53,7 @@
     </visual>
   </link>
   <link name="right_wrist_roll_link">
+    <inertial><origin xyz="0.05 0 0" rpy="0 0 0"/><mass value="0.3"/><inertia ixx="0.0005" ixy="0" ixz="0" iyy="0.0005" iyz="0" izz="0.0005"/></inertial>
     <visual>
       <origin xyz="0.05 0 0" rpy="0 0 0"/>
       <geometry><box size="0.1 0.05 0.04"/></geometry>
@@ -56,6 +62,7 @@
   </link>
   <link name="right_tool"/>
   <link name="right_finger">
+    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="1e-05" ixy="0" ixz="0" iyy="1e-05" iyz="0" izz="1e-05"/></inertial>
     <visual>
       <origin xyz="0.02 0 0" rpy="0 0 0"/>
       <geometry><box size="0.04 0.01 0.02"/></geometry>
@@ -63,6 +70,7 @@
     </visual>
   </link>
   <link name="left_shoulder_yaw_link">
+    <inertial><origin xyz="0.025 0 0" rpy="0 0 0"/><mass value="1.0"/><inertia ixx="0.002" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.002"/></inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
       <geometry><cylinder radius="0.04" length="0.08"/></geometry>
@@ -70,6 +78,7 @@
     </visual>
   </link>
   <link name="left_shoulder_pitch_link">
+    <inertial><origin xyz="0.15 0 0" rpy="0 0 0"/><mass value="1.5"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.012" iyz="0" izz="0.012"/></inertial>
     <visual>
       <origin xyz="0.15 0 0" rpy="0 1.5708 0"/>
       <geometry><cylinder radius="0.03" length="0.3"/></geometry>
@@ -77,6 +86,7 @@
     </visual>
   </link>
   <link name="left_elbow_slide_link">
+    <inertial><origin xyz="0.12 0 0" rpy="0 0 0"/><mass value="1.0"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.006" iyz="0" izz="0.006"/></inertial>
     <visual>
       <origin xyz="0.125 0 0" rpy="0 1.5708 0"/>
       <geometry><cylinder radius="0.025" length="0.25"/></geometry>
@@ -84,6 +94,7 @@
     </visual>
   </link>
   <link name="left_wrist_roll_link">
+    <inertial><origin xyz="0.05 0 0" rpy="0 0 0"/><mass value="0.3"/><inertia ixx="0.0005" ixy="0" ixz="0" iyy="0.0005" iyz="0" izz="0.0005"/></inertial>
     <visual>
       <origin xyz="0.05 0 0" rpy="0 0 0"/>
       <geometry><box size="0.1 0.05 0.04"/></geometry>
@@ -92,6 +103,7 @@
   </link>
   <link name="left_tool"/>
   <link name="left_finger">
+    <inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.05"/><inertia ixx="1e-05" ixy="0" ixz="0" iyy="1e-05" iyz="0" izz="1e-05"/></inertial>
     <visual>
       <origin xyz="0.02 0 0" rpy="0 0 0"/>
       <geometry><box size="0.04 0.01 0.02"/></geometry>

@@ -373,6 +373,7 @@ def test_topics_table_matches_schemas() -> None:
         "/metrics",
         "/solver",
         "/events",
+        "/physics",
         "/tf",
     }
     for spec in TOPICS.values():

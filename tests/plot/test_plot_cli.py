@@ -43,7 +43,8 @@ def test_plot_reports_missing_channels_and_exits_1(make_log: MakeLog, tmp_path: 
 
 
 def test_plot_by_default_draws_what_the_log_supports(make_log: MakeLog, tmp_path: Path) -> None:
-    """A master-slave run has no /vkc: fig5 is skipped with the reason, the rest is drawn."""
+    """A master-slave run has no /vkc: fig5 is skipped with the reason, the rest is drawn
+    (and a kinematic run has no /physics)."""
     topics = ("/joint_states", "/command", "/constraints", "/metrics", "/solver")
     path = make_log("ms.mcap", topics=topics)
     result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path)])
@@ -53,6 +54,8 @@ def test_plot_by_default_draws_what_the_log_supports(make_log: MakeLog, tmp_path
         f"skipped: fig5 needs /vkc, /constraints: {path} has no channel /vkc "
         "(a run without a VKC: method master_slave or naive)",
         f"skipped: scene needs /tf: {path} has no channel /tf",
+        f"skipped: physics needs /physics: {path} has no channel /physics "
+        "(a run of the kinematic engine; simulation.engine mujoco writes it)",
     ]
 
 
@@ -60,7 +63,7 @@ def test_plot_fails_when_nothing_can_be_drawn(make_log: MakeLog, tmp_path: Path)
     path = make_log("bare.mcap", topics=("/joint_states",))
     result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path / "none")])
     assert result.exit_code == 1
-    assert result.stdout == "" and len(result.stderr.splitlines()) == 7
+    assert result.stdout == "" and len(result.stderr.splitlines()) == 8  # every figure
     assert all(line.startswith("error: ") for line in result.stderr.splitlines())
     assert not (tmp_path / "none").exists()
 

@@ -175,8 +175,10 @@ def test_log_without_metrics_still_writes_fig5_and_reports_the_others(
     result = plot_log(path, tmp_path / "out")
     assert set(result.written) == {"fig5", "constraints", "solver"}
     # By default what the log cannot support is skipped, with the reason, and is no error.
-    assert set(result.skipped) == {"fig3", "fig4", "closed_loop", "scene"} and not result.errors
+    assert set(result.skipped) == {"fig3", "fig4", "closed_loop", "scene", "physics"}
+    assert not result.errors
     assert "scene needs /tf" in result.skipped.pop("scene")
+    assert "physics needs /physics" in result.skipped.pop("physics")
     for message in result.skipped.values():
         assert "/metrics" in message and "nometrics.mcap" in message
     assert result.ok

@@ -157,7 +157,9 @@ def plot(
 
     Figures: fig3 (‖J_i q̇_i‖, Fig. 3), fig4 (γ_m (9) and γ_dm (12), Fig. 4), fig5 (χ̇, slack
     costs, height (11), obstacle distance (10), Fig. 5), constraints, closed_loop, solver,
-    scene (the robot, the held object, the obstacles and the wrench in 3D at the times --at).
+    scene (the robot, the held object, the obstacles and the wrench in 3D at the times --at),
+    and for logs of the mujoco engine physics (internal force between the hands, sensed vs
+    applied wrench, joint tracking).
 
     With a study folder (`vkc sweep -o DIR`): one figure per metric against an axis (--x),
     one line per value of another (--by), a panel per value of any other varying axis;

@@ -46,7 +46,8 @@ def print_summary(console: Console, result: RunResult) -> None:
         f"CV {_fmt(m.get('dual_arm_manipulability.cv', 0.0))}",
         f"tick time: median {np.median(tt):.0f} µs, p99 {np.percentile(tt, 99):.0f} µs; "
         f"wall {s.wall_time:.2f} s = start-up {s.startup_time:.2f} + control "
-        f"{s.control_time:.2f} + logging {s.logging_time:.2f} "
+        f"{s.control_time:.2f} + {s.engine} engine {s.engine_time:.2f} + logging "
+        f"{s.logging_time:.2f} "
         f"({s.sim_duration / max(s.wall_time, 1e-9):.1f}× real time)",
     ]
     if s.fallbacks:

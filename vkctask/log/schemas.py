@@ -132,6 +132,33 @@ SOLVER_STATS: JsonSchema = _object(
     },
 )
 
+_QUATERNION: JsonSchema = {"type": "array", "items": _NUMBER, "minItems": 4, "maxItems": 4}
+
+PHYSICS: JsonSchema = _object(
+    "vkctask.Physics",
+    "What the mujoco engine measured at one tick. Internal wrench between the hands (from the "
+    "weld constraint forces; object frame) [N, N·m] and its norms; the scenario's wrench "
+    "applied to the object and the sensed wrench given to the controller (wrist force-torque "
+    "sensors, weight compensated, filtered), both at the object frame in its coordinates; "
+    "commanded and measured joint velocities (RobotModel order); the object's pose in the "
+    "world (position [m], quaternion x, y, z, w).",
+    {
+        "internal_force": _VECTOR3,
+        "internal_torque": _VECTOR3,
+        "internal_force_norm": _NUMBER,
+        "internal_torque_norm": _NUMBER,
+        "applied_force": _VECTOR3,
+        "applied_torque": _VECTOR3,
+        "sensed_force": _VECTOR3,
+        "sensed_torque": _VECTOR3,
+        "name": _STRINGS,
+        "velocity_commanded": _NUMBERS,
+        "velocity_measured": _NUMBERS,
+        "object_position": _VECTOR3,
+        "object_orientation": _QUATERNION,
+    },
+)
+
 EVENT: JsonSchema = _object(
     "vkctask.Event",
     "Something that happened during a run (a stage failure, a scenario switch, ...).",
@@ -241,6 +268,7 @@ TOPICS: dict[str, TopicSpec] = {
         topic_spec("/metrics", "vkctask.Metrics", METRICS),
         topic_spec("/solver", "vkctask.SolverStats", SOLVER_STATS),
         topic_spec("/events", "vkctask.Event", EVENT),
+        topic_spec("/physics", "vkctask.Physics", PHYSICS),
         TopicSpec("/tf", "foxglove.FrameTransforms", FRAME_TRANSFORMS, frozenset({"transforms"})),
     )
 }

@@ -12,4 +12,6 @@ FIGURE_DESCRIPTIONS: dict[str, str] = {
     "closed_loop": "closed-loop error (2)-(3)",
     "solver": "QP solve time per stage",
     "scene": "the robot, held object, obstacles and wrench in 3D at the times of --at",
+    "physics": "mujoco runs: internal force between the hands, sensed vs applied wrench, "
+    "joint velocity tracking (the physical Fig. 3)",
 }

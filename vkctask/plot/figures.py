@@ -403,6 +403,13 @@ def solver(runs: Sequence[Run]) -> tuple[Figure, list[str]]:
     return fig, []
 
 
+def physics(runs: Sequence[Run]) -> tuple[Figure, list[str]]:
+    """The mujoco engine's figure (:mod:`vkctask.plot.physics`, its own module)."""
+    from vkctask.plot.physics import physics as build
+
+    return build(runs)
+
+
 #: Every figure, in the order ``vkc plot`` writes them.
 _BUILDERS: dict[str, tuple[tuple[str, ...], Builder]] = {
     "fig3": (("/metrics",), fig3),
@@ -411,6 +418,7 @@ _BUILDERS: dict[str, tuple[tuple[str, ...], Builder]] = {
     "constraints": (("/constraints",), constraints),
     "closed_loop": (("/metrics",), closed_loop),
     "solver": (("/solver",), solver),
+    "physics": (("/physics",), physics),
 }
 _TIMED: dict[str, tuple[tuple[str, ...], TimedBuilder]] = {"scene": (("/tf",), scene)}
 assert set(_BUILDERS) | set(_TIMED) == set(FIGURE_DESCRIPTIONS), "every figure needs a builder"

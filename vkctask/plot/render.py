@@ -27,7 +27,10 @@ from vkctask.plot.figures import FIGURES, mark_phases
 
 FORMATS = ("png", "svg", "pdf")
 #: Why a run log may lack a channel (said when a figure is skipped or fails for it).
-_WHY_ABSENT = {"/vkc": " (a run without a VKC: method master_slave or naive)"}
+_WHY_ABSENT = {
+    "/vkc": " (a run without a VKC: method master_slave or naive)",
+    "/physics": " (a run of the kinematic engine; simulation.engine mujoco writes it)",
+}
 
 
 @dataclass

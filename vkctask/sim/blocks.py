@@ -2,7 +2,8 @@
 simulated second) the reports, metrics and ``/tf`` computed vectorised and written.
 
 Per logged tick :meth:`BlockRecorder.tick` keeps one flat float row: ``t``, ``q``, ``χ``,
-``q̇``, ``χ̇``, the wrench, and (for a solved tick) what the reports and metrics are made from:
+``q̇``, ``χ̇``, the wrench, what a physics engine measured (:mod:`.physics_log`; nothing under
+the kinematic engine), and (for a solved tick) what the reports and metrics are made from:
 each constraint's task value and bound in its own units, its slack, whether it is active, both
 arms' Jacobians and poses and their γ (Eq. (9), from the tick's memo) and ``g_tv``. The solver
 statistics stay the tick's small :class:`~vkctask.controller.StageReport` objects.
@@ -37,6 +38,14 @@ from vkctask.log.scene import VKC_TOPIC, WRENCH_TOPIC, RunScene, object_poses, v
 from vkctask.metrics import closed_loop_error_batch, dual_arm_manipulability_batch
 from vkctask.model.batch import link_poses_batch
 from vkctask.model.lie import inv_se3, quaternions_from_rotations
+from vkctask.sim.engines import PhysicsSample
+from vkctask.sim.physics_log import (
+    measured_velocity,
+    physics_encoder,
+    physics_row,
+    physics_series_block,
+    physics_width,
+)
 from vkctask.sim.summary import RunStats
 from vkctask.sim.topics import TfTree, solver_payload
 from vkctask.types import FloatArray
@@ -106,6 +115,7 @@ class BlockRecorder:
         scene: RunScene | None = None,
         stats: RunStats | None = None,
         prefix: str = "",
+        physics: bool = False,
     ) -> None:
         """``stats`` and ``prefix``: a later phase of a run (:mod:`vkctask.sim.runner`) folds its
         ticks into the run's statistics, its constraints summarised as ``<prefix><name>``."""
@@ -125,9 +135,20 @@ class BlockRecorder:
         if self.has_vkc:
             s0 = controller.initial_state().chi
             nchi = 0 if s0 is None else s0.to_vector().size
+        self.physics = physics
         self._base = _Layout(
-            [("t", 1), ("q", nq), ("chi", nchi), ("qdot", nq), ("chidot", nv), ("wrench", 6)]
+            [
+                ("t", 1),
+                ("q", nq),
+                ("chi", nchi),
+                ("qdot", nq),
+                ("chidot", nv),
+                ("wrench", 6),
+                ("phys", physics_width(nq) if physics else 0),
+            ]
         )
+        self._nq = nq
+        self._encode_physics = physics_encoder(controller.joint_names)
         self._n1, self._n2 = (len(a.joints) for a in r.arms)
         self._solved_layout: _Layout | None = None
         self._entries: list[_Entry] = []
@@ -145,8 +166,16 @@ class BlockRecorder:
         self._arm_names = [a.name for a in r.arms]
 
     # -- per tick -------------------------------------------------------------------------
-    def tick(self, t: float, state: State, wrench: FloatArray, cmd: Command) -> None:
-        """Keep this tick's row (flushing the block first if ``t`` starts a new one)."""
+    def tick(
+        self,
+        t: float,
+        state: State,
+        wrench: FloatArray,
+        cmd: Command,
+        physics: PhysicsSample | None = None,
+    ) -> None:
+        """Keep this tick's row (flushing the block first if ``t`` starts a new one);
+        ``physics`` is what a physics engine measured (required when built with ``physics``)."""
         if self._rows and t >= self._t0 + self.block_seconds - 1e-9:
             self.flush()
         if not self._rows:
@@ -157,6 +186,9 @@ class BlockRecorder:
             else np.zeros(self._base.slices["chi"].stop - self._base.slices["chi"].start)
         )
         parts = [np.array([t]), state.q, chi, cmd.qdot, cmd.chi_dot, np.asarray(wrench, float)]
+        if self.physics:
+            assert physics is not None, "a physics recorder needs each tick's PhysicsSample"
+            parts.append(physics_row(physics))
         if not cmd.fallback:
             parts += self._solved_parts()
         self._rows.append(np.concatenate(parts))
@@ -289,15 +321,26 @@ class BlockRecorder:
             if self.scene is not None
             else None
         )
+        if self.physics:
+            self.stats.add_series_block(
+                physics_series_block(
+                    np.stack([row[b["phys"]] for row in rows]),
+                    np.stack([row[b["qdot"]] for row in rows]),
+                )
+            )
         k_solved = 0
         for i, (row, cmd) in enumerate(zip(rows, cmds, strict=True)):
             t = float(times[i])
             q, qdot, chidot = row[b["q"]], row[b["qdot"]], row[b["chidot"]]
+            # a joint state is measured: the command under the kinematic engine, physics' else
+            velocity = measured_velocity(row[b["phys"]], self._nq) if self.physics else qdot
             log.write_encoded(
                 "/joint_states",
                 t,
-                self._js_head + _dumps(q) + b',"velocity":' + _dumps(qdot) + b"}",
+                self._js_head + _dumps(q) + b',"velocity":' + _dumps(velocity) + b"}",
             )
+            if self.physics:
+                log.write_encoded("/physics", t, self._encode_physics(row[b["phys"]], qdot))
             if self.has_vkc:
                 log.write_encoded(
                     "/vkc",

@@ -1,9 +1,10 @@
 """The fixed-step simulation loop: a spec in, an MCAP log and a summary out.
 
-Each tick at the controller rate: read the wrench ``h_v(t_k)``, :meth:`Controller.step`,
-log (every ``output.decimation``-th tick, in blocks: :mod:`.blocks`), then advance the state
-(:func:`vkctask.sim.kinematic.integrate_kinematic`: ``q`` on its manifold, ``χ`` on SO(3)).
-Same spec, same data: the only values that differ between two runs are the wall-clock timings
+Each tick at the controller rate: the scenario's wrench ``h_v(t_k)``, what the engine senses of
+it (:meth:`Engine.sense`), :meth:`Controller.step`, log (every ``output.decimation``-th tick,
+in blocks: :mod:`.blocks`), then the engine advances the world one control period
+(:mod:`vkctask.sim.engines`: the ``kinematic`` engine integrates ``q`` on its manifold and
+``χ`` on SO(3); ``mujoco`` runs physics, and the blocks log ``/physics``). Same spec, same data: the only values that differ between two runs are the wall-clock timings
 on ``/solver``. The loop's other jobs live in their own modules: topic payloads and ``/tf``
 (:mod:`.topics`), metrics (:mod:`.summary`), the spec's hash (:mod:`vkctask.spec.digest`);
 ``expect:`` entries are evaluated on the finished log by :mod:`vkctask.expect`.
@@ -27,7 +28,7 @@ from vkctask.expect import LogSeries, Outcome, evaluate
 from vkctask.log import LogWriter
 from vkctask.log.scene import build_run_scene
 from vkctask.sim.blocks import BlockRecorder
-from vkctask.sim.kinematic import integrate_kinematic
+from vkctask.sim.engines import make_engine
 from vkctask.sim.scenario import wrench_scenario
 from vkctask.sim.summary import ConstraintSummary
 from vkctask.spec.digest import resolved_yaml, spec_hash
@@ -84,10 +85,12 @@ class RunSummary:
     control_time: float
     logging_time: float
     tick_times: list[float] = field(repr=False, default_factory=list)
+    engine: str = "kinematic"
+    engine_time: float = 0.0  # the engine's sense + advance (integration or physics), s
 
     @property
     def wall_time(self) -> float:
-        return self.startup_time + self.control_time + self.logging_time
+        return self.startup_time + self.control_time + self.logging_time + self.engine_time
 
 
 @dataclass
@@ -131,6 +134,7 @@ def run_spec(
     # Every phase's problems are built before the first tick (spec.phases, paper Fig. 4).
     phases = spec.phase_specs()
     controllers = [c] + [Controller.from_spec(ps) for _, _, ps in phases[1:]]
+    engine = make_engine(spec, c)
     dt = c.dt
     switch_at = {round(start / dt): i for i, (_, start, _) in enumerate(phases) if i > 0}
     duration = spec.simulation.duration if duration is None else duration
@@ -149,15 +153,16 @@ def run_spec(
         "phases": " ".join(f"{name}@{start:g}" for name, start, _ in phases),
         "rate_hz": spec.controller.rate_hz,
         "duration": duration,
+        "engine": engine.name,
     }
     attachments = {
         "spec.yaml": (resolved, "application/yaml"),
         "robot.urdf": (spec.urdf_path.read_bytes(), "application/xml"),
     }
     decimation = spec.output.decimation
-    state = c.initial_state()
+    state = engine.initial_state()
     fallbacks, first_fallback = 0, None
-    control, logging_t = 0.0, 0.0
+    control, logging_t, engine_t = 0.0, 0.0, 0.0
     tick_times: list[float] = []
     k = 0
     stopped = False
@@ -179,7 +184,7 @@ def run_spec(
         scene.write_static(log)
         for warning in scene.warnings:
             log.write("/events", 0.0, {"kind": "warning", "stage": None, "message": warning})
-        rec = BlockRecorder(c, log, scene=scene)
+        rec = BlockRecorder(c, log, scene=scene, physics=engine.physical)
         if len(phases) > 1:
             rec.stats.mark_phase(phases[0][0])
             log.write("/events", 0.0, _phase_event(phases[0][0], c.method, 0.0))
@@ -198,8 +203,13 @@ def run_spec(
                     state = c.continue_from(state)
                     log.write("/events", t, _phase_event(name, c.method, t))
                     rec.stats.mark_phase(name)
-                    rec = BlockRecorder(c, log, scene=scene, stats=rec.stats, prefix=f"{name}.")
-                wrench = scenario.at_tick(k)
+                    rec = BlockRecorder(
+                        c, log, scene=scene, physics=engine.physical, stats=rec.stats,
+                        prefix=f"{name}.",
+                    )
+                applied = scenario.at_tick(k)
+                tw = time.perf_counter()
+                wrench = engine.sense(applied)
                 t0 = time.perf_counter()
                 cmd = c.step(state, wrench, t, report=False)
                 t1 = time.perf_counter()
@@ -207,16 +217,17 @@ def run_spec(
                     fallbacks += 1
                     first_fallback = first_fallback or f"t = {t:.3f} s: {cmd.reason}"
                 if k % decimation == 0 or cmd.fallback:
-                    rec.tick(t, state, wrench, cmd)
+                    rec.tick(t, state, wrench, cmd, engine.sample())
                 t2 = time.perf_counter()
                 if cmd.fallback and strict:
                     raise SolverError(
                         f"solver failure at t = {t:.3f} s: {cmd.reason}"
                         + (f" (needs slack: {cmd.diagnosis[0][0]})" if cmd.diagnosis else "")
                     )
-                state = integrate_kinematic(c, state, cmd)
+                state = engine.advance(state, cmd, applied)
                 t3 = time.perf_counter()
-                control += (t1 - t0) + (t3 - t2)
+                control += t1 - t0
+                engine_t += (t0 - tw) + (t3 - t2)
                 logging_t += t2 - t1
                 tick_times.append(cmd.tick_time)
                 if progress is not None and (k % 50 == 0 or k == n - 1):
@@ -256,6 +267,8 @@ def run_spec(
         control_time=control,
         logging_time=logging_t,
         tick_times=tick_times,
+        engine=engine.name,
+        engine_time=engine_t,
     )
     outcomes = []
     if expect and spec.expect:

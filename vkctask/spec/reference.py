@@ -29,7 +29,7 @@ SECTIONS: list[tuple[str, list[type[BaseModel]]]] = [
         "Targets (a number, or `type`)",
         [m.ConstantTarget, m.SineTarget, m.RampTarget, m.PiecewiseLinearTarget],
     ),
-    ("simulation", [m.SimulationSpec]),
+    ("simulation", [m.SimulationSpec, m.MujocoSpec, m.MujocoObjectSpec]),
     (
         "Wrenches (`type`)",
         [

@@ -46,6 +46,7 @@ from vkctask.spec.models.expect import (
     ExpectSpec,
     MetricTolerance,
 )
+from vkctask.spec.models.mujoco import MujocoObjectSpec, MujocoSpec
 from vkctask.spec.models.objectives import (
     ManipulabilityObjective,
     ObjectiveSpec,
@@ -126,6 +127,8 @@ __all__ = [
     "JointLimitsConstraint",
     "ManipulabilityObjective",
     "MetricTolerance",
+    "MujocoObjectSpec",
+    "MujocoSpec",
     "NoiseWrench",
     "NonNeg6",
     "ObjectiveSpec",

@@ -12,6 +12,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from vkctask.schema.base import _ZEROS6, NonNeg6, Vec2, Vec3, Vec6, _Model
+from vkctask.spec.models.mujoco import MujocoSpec
 
 #: The order of the six wrench/twist components.
 WRENCH_AXES = ("fx", "fy", "fz", "tx", "ty", "tz")
@@ -144,6 +145,14 @@ class SimulationSpec(_Model):
         description="Wrench h_v at F_v (fx, fy, fz in N; tx, ty, tz in N·m), typed on `type`.",
     )
     obstacles: list[ObstacleSpec] = Field(default=[], description="Obstacles, typed on `type`.")
+    engine: Literal["kinematic", "mujoco"] = Field(
+        default="kinematic",
+        description="What executes the commands: `kinematic` integrates them exactly; "
+        "`mujoco` simulates physics (extra vkctask[mujoco]) with a welded grasp.",
+    )
+    mujoco: MujocoSpec = Field(
+        default_factory=MujocoSpec, description="Options of the mujoco engine."
+    )
 
 
 SumWrench.model_rebuild()

@@ -1,0 +1,273 @@
+"""The mujoco engine: the controller's commands drive a physics model of the robot holding the
+object (built by :mod:`vkctask.sim.engines.mujoco_model`).
+
+Per control tick (period ``dt``, ``substeps`` physics steps):
+
+* **actuation**: every controlled joint follows its command through a velocity servo
+  ``τ = k (q̇_cmd − q̇)`` (the robot's bodies gravity-compensated), plus the known payload's
+  gravity feed-forward (each hand carries half the object's weight, ``J_iᵀ (−m g / 2)``), or,
+  with ``integral_time``, a PI servo ``+ (k / T_i) ∫ (q̇_cmd − q̇) dt`` whose integral is
+  clamped to ``±windup_limit`` at each tick (in a closed chain every inconsistency between
+  the arms' commands integrates into internal force, up to that clamp);
+* **the human's push**: the scenario's wrench ``h_v(t_k)`` (force and torque at the object's
+  frame, in its coordinates) is applied to the object body for the whole period;
+* **sensing**: the wrist force-torque sensors (MuJoCo ``force`` and ``torque`` sensors at the
+  tool frames) give, once the weight of what hangs below each sensor is removed (the
+  gripper's links, known mass and centre of mass), the wrench ``s_i`` the object exerts on
+  hand i; both are moved to the object frame F_v and added, which gives ``h + m g − m a``
+  (the push, the weight, the object's inertia); the object's known weight is subtracted (a
+  real force-torque pipeline's payload compensation, with the orientation of F_v from the
+  measured tool frame), then a first-order low-pass filter (``sensor_cutoff_hz``):
+  ``ĥ_v = LPF(Σ_i Ad_{g_{e_i v}}ᵀ s_i − (R_vᵀ m g, 0))``. At rest this is zero; under a
+  steady push it is the push. The object's inertia ``−m a`` stays in the signal and the
+  admittance law feeds it back: measured here, the loop is stable while
+  ``m / (D τ) ≲ 0.2`` (``D`` the admittance damping, ``τ = 1 / (2π f_c)``), which the default
+  0.5 Hz filter gives a 1 kg object at ``D = 20 N·s/m``. (Compensating the inertia from the
+  wrist's measured acceleration does not help: through the grasp's compliance the wrist
+  vibrates more than the object.) ``ĥ_v`` is the controller's input (``/wrench``);
+* **measurement**: ``q`` is read from the simulation (continuous joints wrapped); ``χ`` is the
+  controller's virtual state, integrated from ``χ̇`` as in the kinematic engine;
+* **internal wrench**: from the weld constraint forces, each hand's wrench on the object
+  ``w_i = J_iᵀ f_i`` restricted to the object's free joint (force and torque at the object's
+  origin, in its frame); the grasp map is ``G = [I I]``, so ``w_i = ½ G (w_1 + w_2) ± w_int``
+  with the internal wrench ``w_int = (w_1 − w_2) / 2``, the part no motion of the object
+  explains (the squeeze). Its force and torque are logged with their norms.
+
+Sensor readings and constraint forces are those of the last physics step of the period (one
+physics step before the tick, like a sensor's latency). The physics is deterministic: the same
+spec gives the same trajectory. A diverging simulation (MuJoCo's bad-acceleration warning or a
+non-finite state) raises :class:`EngineError` naming the time, never a NaN state.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from vkctask.controller import Command, Controller, State
+from vkctask.errors import EngineError
+from vkctask.model.lie import adjoint, inv_se3
+from vkctask.model.robot import wrap_angle
+from vkctask.sim.engines.base import Engine, PhysicsSample
+from vkctask.sim.engines.mujoco_model import build_mujoco_model, import_mujoco
+from vkctask.types import FloatArray
+
+if TYPE_CHECKING:
+    from vkctask.spec.models import Spec
+
+
+class MujocoEngine(Engine):
+    """Physics in the loop (see the module docstring)."""
+
+    name = "mujoco"
+    physical = True
+
+    def __init__(self, controller: Controller, spec: Spec) -> None:
+        mujoco = import_mujoco()
+        self._mj: Any = mujoco
+        self.controller = controller
+        opts = spec.simulation.mujoco
+        self.options = opts
+        self._initial = controller.initial_state()
+        mm = build_mujoco_model(
+            spec.urdf_tree(),
+            controller.robot,
+            self._initial.q,
+            opts,
+            planar_base=spec.robot.planar_base is not None,
+            locked=dict(spec.robot.locked),
+            rate_hz=controller.rate_hz,
+        )
+        self.mm = mm
+        self.model: Any = mm.model
+        self.data: Any = mujoco.MjData(self.model)
+        m, d = self.model, self.data
+        n = len(mm.joint_names)
+        self._n = n
+        self._act_adr = (
+            np.asarray(m.actuator_actadr[n : 2 * n], dtype=np.int64)
+            if mm.integral
+            else np.zeros(0, dtype=np.int64)
+        )
+        d.qpos[:] = mm.qpos0
+        if mm.integral:
+            d.act[self._act_adr] = d.qpos[mm.qpos_index]
+        mujoco.mj_forward(m, d)
+        self._t = 0.0
+        self._g = np.asarray(m.opt.gravity, dtype=float)
+        self._gravity = mm.object_mass * self._g
+        self._gripper_mass = [float(m.body_subtreemass[b]) for b in mm.tool_bodies]
+        self._jacp = np.zeros((3, m.nv))
+        self._ad_t = [adjoint(inv_se3(g)).T for g in mm.g_object_tool]  # Ad_{g_{e_i v}}ᵀ
+        self._r_ve = [np.asarray(g[:3, :3]) for g in mm.g_object_tool]
+        o = mm.object_dof
+        self._obj_dofs = np.arange(o, o + 6)
+        self._bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+        self._eq_type = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        self._sample: PhysicsSample | None = None
+        self._weld_rows: list[np.ndarray] | None = None
+        self._weld_ids = np.zeros(0, dtype=np.int64)
+        # First-order low-pass filter of the sensed wrench, y += α (x − y) once per tick.
+        dt = controller.dt
+        tau = 1.0 / (2.0 * np.pi * opts.sensor_cutoff_hz)
+        self._alpha = dt / (tau + dt)
+        self._filtered: FloatArray | None = None
+        # Let the object come to rest in the hands before t = 0, the servos holding still
+        # (the welds are soft constraints: they carry the weight only once slightly loaded).
+        for _ in range(round(opts.settle_time * controller.rate_hz)):
+            self._period(np.zeros(self._n), np.zeros(6))
+
+    # -- Engine ------------------------------------------------------------------------
+    def initial_state(self) -> State:
+        return State(self._measured_q(), self._initial.chi)
+
+    def sense(self, applied: FloatArray) -> FloatArray:
+        """The sensed wrench ``ĥ_v`` (module docstring), and the tick's :class:`PhysicsSample`."""
+        d, mm = self.data, self.mm
+        sd = d.sensordata
+        r_wv = self._object_rotation_measured()
+        total = np.zeros(6)
+        for k in range(2):
+            fa, ta = mm.sensor_adr[k]
+            # MuJoCo's force/torque sensors give the wrench the hand transmits to what hangs
+            # below the sensor (the gripper's links and, through the weld, the object), in the
+            # sensor (tool) frame. The object's action on the hand is its opposite less the
+            # gripper's own weight below the sensor, which a real pipeline also subtracts.
+            s = np.concatenate([sd[fa : fa + 3], sd[ta : ta + 3]])
+            on_hand = -s - self._gripper_weight(k)
+            total += self._ad_t[k] @ on_hand
+        raw = total
+        if self.options.compensate_weight:
+            raw[:3] -= r_wv.T @ self._gravity
+        if self._filtered is None:
+            self._filtered = raw.copy()
+        else:
+            self._filtered += self._alpha * (raw - self._filtered)
+        sensed = self._filtered.copy()
+        hands = self._hand_wrenches()
+        w_int = 0.5 * (hands[:6] - hands[6:])
+        pose = np.empty(7)
+        oq = mm.object_qpos
+        pose[:3] = d.qpos[oq : oq + 3]
+        w, x, y, z = d.qpos[oq + 3 : oq + 7]
+        pose[3:] = (x, y, z, w)
+        self._sample = PhysicsSample(
+            internal_force=w_int[:3],
+            internal_torque=w_int[3:],
+            applied=np.asarray(applied, dtype=float).copy(),
+            sensed=sensed,
+            hand_wrenches=hands,
+            velocity=np.asarray(d.qvel[mm.dof_index], dtype=float).copy(),
+            object_pose=pose,
+        )
+        return sensed
+
+    def advance(self, state: State, command: Command, applied: FloatArray) -> State:
+        d = self.data
+        warnings_before = int(d.warning[self._bad_qacc].number)
+        self._period(command.qdot, applied)
+        self._t += self.controller.dt
+        if int(d.warning[self._bad_qacc].number) != warnings_before or not np.all(
+            np.isfinite(d.qpos)
+        ):
+            raise EngineError(
+                f"mujoco: the physics diverged before t = {self._t:.3f} s (unstable "
+                "accelerations); lower simulation.mujoco gains or raise physics_rate_hz"
+            )
+        chi = state.chi
+        chain = self.controller.chain
+        if chain is not None and chi is not None and command.chi_dot.size:
+            chi = chain.integrate(chi, command.chi_dot, self.controller.dt)
+        return State(self._measured_q(), chi)
+
+    def sample(self) -> PhysicsSample | None:
+        return self._sample
+
+    def _period(self, qdot: FloatArray, applied: FloatArray) -> None:
+        """One control period: servo set-points, payload feed-forward, the push, physics."""
+        mj, m, d, mm = self._mj, self.model, self.data, self.mm
+        n = self._n
+        d.ctrl[:n] = qdot
+        if mm.integral:
+            d.ctrl[n:] = qdot
+            q = d.qpos[mm.qpos_index]
+            lim = self.options.windup_limit
+            d.act[self._act_adr] = q + np.clip(d.act[self._act_adr] - q, -lim, lim)
+        if self.options.payload_feedforward:
+            d.qfrc_applied[:] = self._payload_torques()
+        r = d.xmat[mm.object_body].reshape(3, 3)
+        d.xfrc_applied[mm.object_body, :3] = r @ applied[:3]
+        d.xfrc_applied[mm.object_body, 3:] = r @ applied[3:]
+        for _ in range(mm.substeps):
+            mj.mj_step(m, d)
+
+    # -- measurements --------------------------------------------------------------------
+    def _measured_q(self) -> FloatArray:
+        q = np.array(self.data.qpos[self.mm.qpos_index], dtype=float)
+        c = self.mm.continuous
+        q[c] = wrap_angle(q[c])
+        return q
+
+    def _payload_torques(self) -> FloatArray:
+        """Payload gravity feed-forward: the joint torques with which the hands carry half the
+        object's weight each at its centre, ``Σ_i J_i(c)ᵀ (−m g / 2)`` (``J_i(c)``: the
+        Jacobian of the object's centre moving with tool frame i), from the measured
+        configuration, once per control tick. Robot bodies are gravity-compensated; this is
+        the known payload's share, so the servos need not fight the load."""
+        mj, m, d, mm = self._mj, self.model, self.data, self.mm
+        c = d.xpos[mm.object_body]
+        force = -0.5 * self._gravity
+        tau = np.zeros(m.nv)
+        for b in mm.tool_bodies:
+            mj.mj_jac(m, d, self._jacp, None, c, b)
+            tau += self._jacp.T @ force
+        tau[self._obj_dofs] = 0.0
+        return tau
+
+    def _gripper_weight(self, k: int) -> FloatArray:
+        """The gravity wrench of what hangs below wrist sensor k (without the object), at the
+        sensor in its frame: force ``m_g g``, torque ``(c − p) × m_g g``."""
+        mass = self._gripper_mass[k]
+        if mass == 0.0:
+            return np.zeros(6)
+        d = self.data
+        b = self.mm.tool_bodies[k]
+        r = d.xmat[b].reshape(3, 3)
+        f = mass * self._g
+        tau = np.cross(d.subtree_com[b] - d.xpos[b], f)
+        return np.concatenate([r.T @ f, r.T @ tau])
+
+    def _object_rotation_measured(self) -> FloatArray:
+        """``R_{w,v}`` from the first tool frame's measured orientation and the grasp offset."""
+        r_we = self.data.xmat[self.mm.tool_bodies[0]].reshape(3, 3)
+        return np.asarray(r_we @ self._r_ve[0].T)
+
+    def _hand_wrenches(self) -> FloatArray:
+        """Each hand's wrench on the object from its weld's constraint force: ``J_iᵀ f_i`` on
+        the object's free joint, force and torque at the object's origin in its frame (12).
+
+        Equality rows come first in MuJoCo's constraint list, in equality order, and every
+        equality here is always active: the weld rows are found once and checked each tick."""
+        d, mm = self.data, self.mm
+        if self._weld_rows is None:
+            nefc = int(d.nefc)
+            eq = d.efc_type[:nefc] == self._eq_type
+            ids = d.efc_id[:nefc]
+            self._weld_rows = [np.flatnonzero(eq & (ids == w)) for w in mm.welds]
+            self._weld_ids = np.concatenate([np.full(6, w, dtype=np.int64) for w in mm.welds])
+        rows = self._weld_rows
+        both = np.concatenate(rows)
+        if not np.array_equal(d.efc_id[both], self._weld_ids):
+            raise EngineError("mujoco: the weld constraint rows moved (internal error)")
+        nv = self.model.nv
+        jac = d.efc_J.reshape(-1, nv) if d.efc_J.ndim == 1 else d.efc_J
+        r_wo = d.xmat[mm.object_body].reshape(3, 3)
+        out = np.empty(12)
+        o = mm.object_dof
+        for k in range(2):
+            r = rows[k]
+            g = jac[r[0] : r[-1] + 1, o : o + 6].T @ d.efc_force[r[0] : r[-1] + 1]
+            out[6 * k : 6 * k + 3] = r_wo.T @ g[:3]  # free joint: world-frame force
+            out[6 * k + 3 : 6 * k + 6] = g[3:]  # body-frame torque
+        return out
