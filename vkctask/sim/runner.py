@@ -4,10 +4,11 @@ Each tick at the controller rate: the scenario's wrench ``h_v(t_k)``, what the e
 it (:meth:`Engine.sense`), :meth:`Controller.step`, log (every ``output.decimation``-th tick,
 in blocks: :mod:`.blocks`), then the engine advances the world one control period
 (:mod:`vkctask.sim.engines`: the ``kinematic`` engine integrates ``q`` on its manifold and
-``χ`` on SO(3); ``mujoco`` runs physics, and the blocks log ``/physics``). Same spec, same data: the only values that differ between two runs are the wall-clock timings
-on ``/solver``. The loop's other jobs live in their own modules: topic payloads and ``/tf``
-(:mod:`.topics`), metrics (:mod:`.summary`), the spec's hash (:mod:`vkctask.spec.digest`);
-``expect:`` entries are evaluated on the finished log by :mod:`vkctask.expect`.
+``χ`` on SO(3); ``mujoco`` runs physics, and the blocks log ``/physics``). Same spec, same
+data: the only values that differ between two runs are the wall-clock timings on ``/solver``.
+The loop's other jobs live in their own modules: topic payloads and ``/tf`` (:mod:`.topics`),
+metrics (:mod:`.summary`), the spec's hash (:mod:`vkctask.spec.digest`); ``expect:`` entries
+are evaluated on the finished log by :mod:`vkctask.expect`.
 """
 
 from __future__ import annotations
