@@ -205,7 +205,11 @@ def run_spec(
                     log.write("/events", t, _phase_event(name, c.method, t))
                     rec.stats.mark_phase(name)
                     rec = BlockRecorder(
-                        c, log, scene=scene, physics=engine.physical, stats=rec.stats,
+                        c,
+                        log,
+                        scene=scene,
+                        physics=engine.physical,
+                        stats=rec.stats,
                         prefix=f"{name}.",
                     )
                 applied = scenario.at_tick(k)
