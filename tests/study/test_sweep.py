@@ -125,8 +125,11 @@ def test_ctrl_c_keeps_every_finished_run_and_writes_the_summary(
 
 
 def test_dask_scheduler_and_two_workers_give_the_local_table(
-    small_study: Path, tmp_path: Path
+    small_study: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    # No queue beyond one task per worker: 2 in flight, so the third run is submitted as a
+    # result comes back (the path that once dropped a task).
+    monkeypatch.setattr("vkctask.study.executors.QUEUE_PER_WORKER", 0)
     try:
         from distributed import LocalCluster
     except ImportError:

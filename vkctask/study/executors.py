@@ -15,6 +15,7 @@ grow with the size of the study. A task whose worker died becomes an ``error`` r
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing as mp
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -167,7 +168,7 @@ class DaskExecutor:
             pending[fut] = task
             return fut
 
-        first = [submit(t) for t, _ in zip(todo, range(limit), strict=False)]
+        first = [submit(t) for t in itertools.islice(todo, limit)]
         stream = as_completed(first)
         for fut in stream:
             task = pending.pop(fut)
