@@ -58,7 +58,7 @@ def _study_time(kind: str, workers: int, plan: Plan) -> float:
     result = run_study(plan, make_executor(kind, workers))
     wall = time.perf_counter() - t0
     if result.counts.get("ok", 0) != len(plan.tasks):
-        raise SystemExit(f"benchmark study failed: {dict(result.counts)}")
+        raise SystemExit(f"benchmark study failed: {dict(result.counts)} of {len(plan.tasks)}")
     return wall
 
 
