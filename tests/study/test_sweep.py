@@ -113,9 +113,11 @@ def test_ctrl_c_keeps_every_finished_run_and_writes_the_summary(
     plan = plan_study(load_study(small_study), tmp_path / "out")
     with pytest.raises(StudyInterrupted) as err:
         run_study(plan, _StopAfter(1))
-    assert err.value.result.done == 1
+    # The run reported, and any that finished while the workers stopped, are in the summary.
     rows = _table(plan.out_dir / "summary.csv")
-    assert [r["run"] for r in rows] == ["std=low"]
+    names = [r["run"] for r in rows]
+    assert err.value.result.done == len(rows) and names[0] == "std=low"
+    assert names == [t.name for t in plan.tasks if t.record_path.is_file()]
     record = read_record(plan.tasks[0].record_path)
     assert record is not None and record.status == "ok"
     # The next sweep reuses the finished runs (the one reported, and any that finished while

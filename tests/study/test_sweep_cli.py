@@ -4,11 +4,15 @@
 from __future__ import annotations
 
 import csv
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from tests.study.conftest import TWOARM
+from vkctask.log import LogReader
 
 
 def _vkc(*args: str) -> subprocess.CompletedProcess[str]:
@@ -47,3 +51,61 @@ def test_one_line_sweep_then_plot(tmp_path: Path) -> None:
     assert plot.returncode == 0, plot.stderr
     assert (tmp_path / "plots" / "twoarm_vkc_sweep_chi_dot_norm.max.png").is_file()
     assert "1 unfinished run(s) left out" in plot.stderr
+
+
+def test_ctrl_c_stops_the_sweep_keeps_finished_runs_and_a_rerun_continues(tmp_path: Path) -> None:
+    """A real Ctrl-C (SIGINT to the process group, as a terminal sends it) during a sweep."""
+    out = tmp_path / "sweep"
+    args = [
+        sys.executable,
+        "-m",
+        "vkctask",
+        "sweep",
+        str(TWOARM),
+        "--grid",
+        "simulation.duration=[1.0, 1.1, 1.2, 1.3, 1.4, 1.5]",
+        "-j",
+        "2",
+        "-q",
+        "-o",
+        str(out),
+    ]
+
+    def default_sigint() -> None:  # a background job of a non-interactive shell ignores it
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+    proc = subprocess.Popen(
+        args,
+        start_new_session=True,
+        preexec_fn=default_sigint,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 240
+        while not list((out / "runs").glob("*.json")) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(0.3)  # the next runs are under way
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert "interrupted after" in err
+    with (out / "summary.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    finished = sorted(p.stem for p in (out / "runs").glob("*.json"))
+    assert 1 <= len(rows) < 6
+    assert sorted(r["run"] for r in rows) == finished
+    assert all(r["status"] == "ok" for r in rows)
+    for log in (out / "runs").glob("*.mcap"):  # finished and interrupted runs' logs read
+        assert LogReader(log).messages("/joint_states")
+
+    again = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    with (out / "summary.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["status"] for r in rows] == ["ok"] * 6

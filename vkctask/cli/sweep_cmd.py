@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from enum import StrEnum
 from pathlib import Path
@@ -252,6 +253,10 @@ def sweep(
             assert bar is not None
             bar.update(bar_id, advance=1, ok=counts["ok"], bad=counts["bad"])
 
+    # From here Ctrl-C is a KeyboardInterrupt that run_study handles (stop the workers, keep
+    # every finished run, write the summary), not the launcher's immediate exit.
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         if bar is not None:
             with bar:

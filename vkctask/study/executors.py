@@ -16,6 +16,7 @@ grow with the size of the study. A task whose worker died becomes an ``error`` r
 from __future__ import annotations
 
 import itertools
+import logging
 import multiprocessing as mp
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -27,7 +28,7 @@ from vkctask.study.plan import RunTask
 from vkctask.study.worker import RunRecord, init_worker, run_task, write_record
 
 #: Tasks queued per worker beyond the one it runs (keeps workers busy between results).
-QUEUE_PER_WORKER = 2
+QUEUE_PER_WORKER = 1
 #: Modules a local worker imports before its first run (the forkserver imports them once; every
 #: worker is forked from it): the runner with cvxpy and DAQP, and yourdfpy (with trimesh and
 #: scipy, seconds of imports that the spec loader would otherwise pay in every worker).
@@ -140,6 +141,10 @@ class DaskExecutor:
                     processes=True,
                     host="127.0.0.1",
                     dashboard_address=None,
+                    # Our own cluster: a run's failure is its row, and Ctrl-C (which reaches
+                    # its processes too) must not print their shutdown tracebacks.
+                    silence_logs=logging.CRITICAL,
+                    preload=["vkctask.study.dask_setup"],
                 )
                 self._client = Client(self._cluster)
                 self.description = f"local Dask cluster of {workers} worker(s)"

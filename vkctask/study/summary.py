@@ -87,16 +87,20 @@ class SummaryWriter:
 
 def rewrite_in_order(
     path: Path, columns: Iterable[str], metrics: Iterable[str], records: Iterable[RunRecord]
-) -> None:
-    """Rewrite ``path`` atomically with ``records``'s rows (given in plan order)."""
+) -> int:
+    """Rewrite ``path`` atomically with ``records``'s rows (given in plan order); returns the
+    number of rows written."""
     cols, mets = list(columns), list(metrics)
+    n = 0
     tmp = path.with_name(f".{path.name}.tmp")
     with tmp.open("w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(header(cols, mets))
         for r in records:
             w.writerow(row(r, cols, mets))
+            n += 1
     os.replace(tmp, path)
+    return n
 
 
 def read_summary(path: Path) -> Iterator[dict[str, str]]:

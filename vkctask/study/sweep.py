@@ -9,6 +9,9 @@ status byte.
 from __future__ import annotations
 
 import json
+import signal
+import threading
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -33,11 +36,8 @@ class StudyResult:
     counts: Counter[str] = field(default_factory=Counter)
     reused: int = 0
     interrupted: bool = False
-
-    @property
-    def done(self) -> int:
-        """Runs with a row in the summary."""
-        return sum(n for s, n in self.counts.items() if s != "interrupted")
+    #: Runs with a row in the summary.
+    done: int = 0
 
     @property
     def ok(self) -> bool:
@@ -56,6 +56,18 @@ class StudyInterrupted(VkcError):
         )
 
 
+def _written_since(path: Path, since: float) -> bool:
+    try:
+        return path.stat().st_mtime >= since
+    except OSError:
+        return False
+
+
+def _ignore_sigint() -> None:
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_study(
     plan: Plan,
     executor: Executor,
@@ -65,13 +77,26 @@ def run_study(
     """Run every task of ``plan`` on ``executor`` (which is closed at the end).
 
     Calls ``on_record`` (in this process) as each run finishes. Raises
-    :class:`StudyInterrupted` after writing the summary if interrupted (Ctrl-C).
+    :class:`StudyInterrupted` after writing the summary if interrupted (Ctrl-C); further
+    Ctrl-Cs during that clean-up are ignored, and the previous handler is restored after it.
     """
+    handler = signal.getsignal(signal.SIGINT)
+    try:
+        return _run_study(plan, executor, on_record)
+    finally:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, handler)
+
+
+def _run_study(
+    plan: Plan, executor: Executor, on_record: Callable[[RunRecord], None] | None
+) -> StudyResult:
     out = plan.out_dir
     (out / "runs").mkdir(parents=True, exist_ok=True)
     (out / STUDY_NAME).write_text(json.dumps(plan.describe(), indent=1) + "\n", encoding="utf-8")
     result = StudyResult(out, out / SUMMARY_NAME, len(plan.tasks))
     done = bytearray(len(plan.tasks))
+    started = time.time()
     writer = SummaryWriter(result.summary, plan.columns, plan.metrics)
     try:
         for record in executor.run(plan.tasks):
@@ -84,14 +109,21 @@ def run_study(
                 on_record(record)
     except KeyboardInterrupt:
         result.interrupted = True
+        _ignore_sigint()  # a second Ctrl-C must not cut the clean-up short
     finally:
         try:
             executor.close()
         except KeyboardInterrupt:
             result.interrupted = True
+            _ignore_sigint()
         writer.close()
-        records = (read_record(t.record_path) for t in plan.tasks if done[t.index])
-        rewrite_in_order(
+        # Plan order; with the runs reported, those that finished while the workers stopped.
+        records = (
+            read_record(t.record_path)
+            for t in plan.tasks
+            if done[t.index] or _written_since(t.record_path, started)
+        )
+        result.done = rewrite_in_order(
             result.summary, plan.columns, plan.metrics, (r for r in records if r is not None)
         )
     result.interrupted |= result.counts.get("interrupted", 0) > 0

@@ -85,29 +85,67 @@ def write_record(path: Path, record: RunRecord) -> None:
     os.replace(tmp, path)
 
 
-_busy = False
+class _WorkerStop:
+    """A worker's Ctrl-C state; also the runner's :class:`~vkctask.sim.runner.StopRequest`.
+
+    Ctrl-C reaches every process of the terminal's group. An idle worker only remembers it, so
+    that a task already queued to it is not started; a busy one raises ``KeyboardInterrupt``
+    while its run starts up (no log is open yet) and, once the run's log is open, asks the
+    runner to stop after the current tick, which finalizes the log. The parent cancels the
+    rest and shuts the workers down.
+    """
+
+    def __init__(self) -> None:
+        self.stopping = False
+        self.busy = False
+        self.deferred = False
+
+    def handle(self, signum: int, frame: Any) -> None:
+        self.stopping = True
+        if self.busy and not self.deferred:
+            raise KeyboardInterrupt
+
+    def begin(self) -> None:
+        self.deferred = True
+
+    def requested(self) -> bool:
+        return self.stopping
 
 
-def _on_sigint(signum: int, frame: Any) -> None:
-    # An idle worker ignores Ctrl-C (the parent shuts it down); a busy one stops its run,
-    # which finalizes the run's log.
-    if _busy:
-        raise KeyboardInterrupt
+_STOP = _WorkerStop()
 
 
 def init_worker() -> None:
-    """Initializer of a local worker process: Ctrl-C interrupts only a run in progress."""
-    signal.signal(signal.SIGINT, _on_sigint)
+    """Initializer of a local worker process: Ctrl-C stops the run in progress and the rest."""
+    signal.signal(signal.SIGINT, _STOP.handle)
 
 
 def run_task(task: RunTask) -> RunRecord:
     """Do one run of a study (see the module docstring); never raises for a bad run."""
-    global _busy
-    _busy = True
+    if _STOP.stopping:
+        return _interrupted(task, 0.0)
+    _STOP.busy, _STOP.deferred = True, False
     try:
         return _run(task)
     finally:
-        _busy = False
+        _STOP.busy = _STOP.deferred = False
+
+
+def _interrupted(task: RunTask, wall_time: float) -> RunRecord:
+    return RunRecord(
+        index=task.index,
+        name=task.name,
+        cells=dict(task.cells),
+        repeat=task.repeat,
+        seed=task.seed,
+        status="interrupted",
+        error="interrupted",
+        wall_time=wall_time,
+        spec_hash="",
+        log=str(task.log_path.relative_to(task.out_dir)),
+        spec=task.spec,
+        overrides=list(task.overrides),
+    )
 
 
 def _run(task: RunTask) -> RunRecord:
@@ -144,7 +182,7 @@ def _run(task: RunTask) -> RunRecord:
                 old.index, old.reused = task.index, True
                 return old
         log.parent.mkdir(parents=True, exist_ok=True)
-        result = run_spec(spec, log_path=log)
+        result = run_spec(spec, log_path=log, stop=_STOP)
         record.metrics = result.summary.metrics
         record.expectations = [
             {"metric": e.metric, "ok": e.ok, "value": e.value, "message": e.message}
@@ -157,10 +195,8 @@ def _run(task: RunTask) -> RunRecord:
         record.status = "invalid"
         record.error = "; ".join(i.format() for i in err.issues)
     except (KeyboardInterrupt, RunInterrupted):
-        record.status = "interrupted"
-        record.error = "interrupted"
-        record.wall_time = time.perf_counter() - t0
-        return record  # no metrics file: a re-run does this run again
+        # No metrics file: a re-run does this run again.
+        return _interrupted(task, time.perf_counter() - t0)
     except VkcError as err:
         record.status, record.error = "error", str(err)
     except Exception as err:  # one broken run must not stop the study; its row says why
