@@ -371,7 +371,21 @@ class _Checker:
         locked = set(robot.locked)
         paths = [tree.path_joints(robot.torso, a.tip) for a in robot.arms]
         shared = [j for j in paths[0] if j in paths[1]]
-        if shared:
+        a1, a2 = robot.arms
+        if a1.tip == a2.tip:
+            self.err(
+                ("robot", "arms", 1, "tip"),
+                f"both arms have the tip `{a1.tip}`: the arms share a tip; give each arm its "
+                "own tool frame (one link per hand, on separate branches below the torso)",
+            )
+        elif tree.is_ancestor(a1.tip, a2.tip) or tree.is_ancestor(a2.tip, a1.tip):
+            inner, outer = (a1, a2) if tree.is_ancestor(a1.tip, a2.tip) else (a2, a1)
+            self.err(
+                ("robot", "arms"),
+                f"the tip of arm `{inner.name}` (`{inner.tip}`) lies on arm `{outer.name}`'s "
+                f"chain {robot.torso} → {outer.tip}: the arms must be separate branches",
+            )
+        elif shared:
             self.err(
                 ("robot", "arms"),
                 f"the arms share joints below the torso ({', '.join(shared)}): pick a torso at "

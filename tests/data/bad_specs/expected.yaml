@@ -204,3 +204,11 @@
   at: '28:14'
   message: did you mean `fallbacks`?
   path: expect[0].metric
+52_same_tip.yaml:
+  at: '7:25'
+  message: 'both arms have the tip `right_tool`: the arms share a tip; give each arm its own tool frame (one link per hand, on separate branches below the torso)'
+  path: robot.arms[1].tip
+53_tip_on_other_arm.yaml:
+  at: '6:5'
+  message: 'the tip of arm `left` (`right_elbow_slide_link`) lies on arm `right`''s chain torso_link → right_tool: the arms must be separate branches'
+  path: robot.arms
