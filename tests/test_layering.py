@@ -31,6 +31,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("vkctask.spec",),
     ("vkctask.expect",),
     ("vkctask.compiler",),
+    ("vkctask.posture",),
     ("vkctask.controller",),
     ("vkctask.sim",),
     ("vkctask.ros2",),

@@ -4,6 +4,7 @@ import vkctask.cli.check_cmd
 import vkctask.cli.info_cmd
 import vkctask.cli.plot_cmd  # noqa: F401
 from vkctask.cli import (  # noqa: F401
+    posture_cmd,
     robot_sim_cmd,
     run_cmd,
     schema_cmd,

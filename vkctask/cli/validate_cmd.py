@@ -9,6 +9,7 @@ import yaml
 
 from vkctask.cli import app
 from vkctask.cli.options import SetOption, SpecArgument, load_spec_from_cli
+from vkctask.cli.posture_cmd import report_lines
 from vkctask.spec import Spec, chains
 
 
@@ -41,9 +42,13 @@ def validate(
         ),
     ] = False,
 ) -> None:
-    """Check a spec: YAML, every key and value, and the cross-checks against its URDF.
+    """Check a spec: YAML, every key and value, the cross-checks against its URDF, and
+    everything `vkc run` does before its first tick (the controller build, the wrench).
 
-    A valid spec prints a one-line summary (exit 0).
+    A valid spec prints a one-line summary and a report of its initial posture: each arm's
+    γ_m and the singular values of its Jacobian, γ_dm, the tools' separation and each
+    joint's room to its limits; warnings (near a singularity or a limit) go to stderr
+    (exit 0).
 
     An invalid one prints one line per problem (exit 1): FILE:LINE:COL: KEY.PATH: MESSAGE
     """
@@ -55,5 +60,14 @@ def validate(
             ),
             nl=False,
         )
-    else:
-        typer.echo(f"{spec}: {summary(loaded)}")
+        return
+    from vkctask.posture import Arms, assess
+    from vkctask.sim.runner import preflight  # cvxpy: the run's own build, before tick 1
+
+    controller, _, _ = preflight(loaded)
+    typer.echo(f"{spec}: {summary(loaded)}")
+    report = assess(loaded, arms=Arms.of(loaded, controller.model))
+    for line in report_lines(report):
+        typer.echo(line)
+    for warning in report.warnings:
+        typer.echo(f"warning: {warning}", err=True)

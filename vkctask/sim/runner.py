@@ -30,7 +30,7 @@ from vkctask.log import LogWriter
 from vkctask.log.scene import build_run_scene
 from vkctask.sim.blocks import BlockRecorder
 from vkctask.sim.engines import make_engine
-from vkctask.sim.scenario import wrench_scenario
+from vkctask.sim.scenario import WrenchScenario, wrench_scenario
 from vkctask.sim.summary import ConstraintSummary
 from vkctask.spec.digest import resolved_yaml, spec_hash
 from vkctask.spec.models import Spec
@@ -112,6 +112,22 @@ def _phase_event(name: str, method: str, t: float) -> dict[str, object]:
     return {"kind": "phase", "stage": None, "message": f"phase {name}: {method} from t = {t:g} s"}
 
 
+def preflight(
+    spec: Spec, *, duration: float | None = None, controller: Controller | None = None
+) -> tuple[Controller, WrenchScenario, int]:
+    """Everything a run does before its first tick: build the controller, count the ticks,
+    sample the wrench scenario. ``vkc validate`` calls it too, so it rejects what a run would.
+    Raises :class:`VkcError` subclasses."""
+    c = controller if controller is not None else Controller.from_spec(spec)
+    duration = spec.simulation.duration if duration is None else duration
+    n = round(duration / c.dt)
+    if n < 1:
+        raise ScenarioError(
+            f"duration {duration:g} s is shorter than one control tick ({c.dt:g} s)"
+        )
+    return c, wrench_scenario(spec, c.dt, duration), n
+
+
 def run_spec(
     spec: Spec,
     *,
@@ -131,7 +147,7 @@ def run_spec(
     log (:func:`vkctask.expect.evaluate`); callers that check the log themselves (the pytest
     plugin, with the baseline too) pass ``expect=False``."""
     t_start = time.perf_counter()
-    c = controller if controller is not None else Controller.from_spec(spec)
+    c, scenario, n = preflight(spec, duration=duration, controller=controller)
     # Every phase's problems are built before the first tick (spec.phases, paper Fig. 4).
     phases = spec.phase_specs()
     controllers = [c] + [Controller.from_spec(ps) for _, _, ps in phases[1:]]
@@ -139,10 +155,6 @@ def run_spec(
     dt = c.dt
     switch_at = {round(start / dt): i for i, (_, start, _) in enumerate(phases) if i > 0}
     duration = spec.simulation.duration if duration is None else duration
-    n = round(duration / dt)
-    if n < 1:
-        raise ScenarioError(f"duration {duration:g} s is shorter than one control tick ({dt:g} s)")
-    scenario = wrench_scenario(spec, dt, duration)
     path = Path(log_path) if log_path is not None else spec.log_path
     path.parent.mkdir(parents=True, exist_ok=True)
     resolved = resolved_yaml(spec)
