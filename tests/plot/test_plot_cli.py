@@ -50,7 +50,7 @@ def test_plot_by_default_draws_what_the_log_supports(make_log: MakeLog, tmp_path
     result = runner.invoke(app, ["plot", str(path), "-o", str(tmp_path)])
     assert result.exit_code == 0, result.output
     assert len(result.stdout.splitlines()) == 5
-    assert result.stderr.splitlines() == [
+    assert [line for line in result.stderr.splitlines() if line.startswith("skipped")] == [
         f"skipped: fig5 needs /vkc, /constraints: {path} has no channel /vkc "
         "(a run without a VKC: method master_slave or naive)",
         f"skipped: scene needs /tf: {path} has no channel /tf",

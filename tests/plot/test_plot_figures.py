@@ -165,6 +165,7 @@ def test_closed_loop_and_solver_figures(make_log: MakeLog) -> None:
     )
     hist = _axes(fig, "Distribution")
     assert hist.get_xlabel() == "solve time [ms]" and len(hist.patches) == 2
+    assert hist.get_xscale() == "log" and hist.get_yscale() == "log"  # times span decades
 
 
 def test_log_without_metrics_still_writes_fig5_and_reports_the_others(
@@ -252,11 +253,15 @@ def test_compare_mode_has_one_line_per_run_with_legend_labels(
     ]
 
 
-def test_same_spec_name_runs_get_distinct_labels(make_log: MakeLog) -> None:
+def test_runs_of_one_spec_are_named_by_their_files(make_log: MakeLog, tmp_path: Path) -> None:
     a = make_log("a.mcap", spec_name="same")
     b = make_log("b.mcap", spec_name="same")
-    runs = make_runs([LogReader(a), LogReader(b)])
-    assert [r.label for r in runs] == ["same", "same (2)"]
+    assert [r.label for r in make_runs([LogReader(a), LogReader(b)])] == ["a", "b"]
+    (tmp_path / "other").mkdir()
+    c = make_log("other/a.mcap", spec_name="same")  # same stem too: the paths tell them apart
+    assert [r.label for r in make_runs([LogReader(a), LogReader(c)])] == [str(a), str(c)]
+    twice = make_runs([LogReader(a), LogReader(a)])
+    assert [r.label for r in twice] == [str(a), f"{a} (2)"]
 
 
 def test_truncated_log_is_plotted(make_log: MakeLog, tmp_path: Path) -> None:

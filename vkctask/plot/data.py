@@ -8,8 +8,10 @@ from typing import Any
 
 import numpy as np
 
-from vkctask.errors import LogError
+from vkctask.errors import LogError, VkcError
 from vkctask.log import METADATA_NAME, LogReader
+from vkctask.spec import chains, parse_spec_text
+from vkctask.urdf import load_urdf
 
 
 @dataclass(frozen=True)
@@ -27,11 +29,17 @@ def run_label(log: LogReader) -> str:
 
 
 def make_runs(logs: Sequence[LogReader]) -> list[Run]:
-    """Runs with distinct labels (a repeated label gets `` (2)``, `` (3)``, ...)."""
+    """Runs with distinct labels: spec names; when two runs share one (two runs of one
+    spec), every run is named by its file (its stem, else its path); a file given twice
+    gets `` (2)``, `` (3)``, ..."""
+    labels = [run_label(log) for log in logs]
+    if len(set(labels)) < len(labels):
+        labels = [log.path.stem for log in logs]
+    if len(set(labels)) < len(labels):
+        labels = [str(log.path) for log in logs]
     runs: list[Run] = []
     seen: dict[str, int] = {}
-    for log in logs:
-        label = run_label(log)
+    for log, label in zip(logs, labels, strict=True):
         seen[label] = seen.get(label, 0) + 1
         if seen[label] > 1:
             label = f"{label} ({seen[label]})"
@@ -49,6 +57,58 @@ def phase_switches(log: LogReader) -> list[tuple[float, str]]:
         for t, m in log.messages("/events")
         if m.get("kind") == "phase" and t > 0
     ]
+
+
+@dataclass
+class JointRanges:
+    """The position-limited joints one stage solves for: limits and logged positions."""
+
+    stage: str
+    names: list[str]
+    lower: np.ndarray
+    upper: np.ndarray
+    t: np.ndarray
+    position: np.ndarray  # (ticks, joints)
+
+
+def joint_ranges(log: LogReader) -> dict[str, JointRanges] | None:
+    """Per stage name, its joints with both position limits (from the spec and URDF the log
+    carries) and their positions on ``/joint_states``; ``None`` if the log lacks these."""
+    att = log.attachments
+    if "spec.yaml" not in att or "robot.urdf" not in att or not log.has_topic("/joint_states"):
+        return None
+    try:
+        spec = parse_spec_text(att["spec.yaml"].decode("utf-8"), check_urdf=False)
+        tree = load_urdf("robot.urdf", text=att["robot.urdf"].decode("utf-8"))
+        ch = chains(spec, tree)
+    except (VkcError, UnicodeDecodeError, KeyError):
+        return None
+    msgs = log.messages("/joint_states")
+    if not msgs:
+        return None
+    names = list(msgs[0][1].get("name", []))
+    t = np.array([tt for tt, _ in msgs], dtype=float)
+    pos = _padded([list(m.get("position", [])) for _, m in msgs])
+    out: dict[str, JointRanges] = {}
+    for i, stage in enumerate(spec.controller.stages):
+        keep = [
+            (k, n)
+            for k, n in enumerate(names)
+            if n in ch.stage_variables(spec.controller.method, i)
+            and n in tree.joints
+            and np.isfinite(tree.joints[n].lower)
+            and np.isfinite(tree.joints[n].upper)
+        ]
+        cols = [k for k, _ in keep]
+        out[stage.name] = JointRanges(
+            stage=stage.name,
+            names=[n for _, n in keep],
+            lower=np.array([tree.joints[n].lower for _, n in keep], dtype=float),
+            upper=np.array([tree.joints[n].upper for _, n in keep], dtype=float),
+            t=t,
+            position=pos[:, cols] if cols else np.zeros((len(t), 0)),
+        )
+    return out
 
 
 def _float(x: Any) -> float:

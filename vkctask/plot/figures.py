@@ -21,8 +21,10 @@ from vkctask.metrics import coefficient_of_variation
 from vkctask.plot.catalog import FIGURE_DESCRIPTIONS
 from vkctask.plot.data import (
     ConstraintSeries,
+    JointRanges,
     Run,
     constraint_series,
+    joint_ranges,
     keyed_series,
     phase_switches,
     solver_series,
@@ -266,83 +268,204 @@ def fig5(runs: Sequence[Run]) -> tuple[Figure, list[str]]:
 # -- constraint dashboard ---------------------------------------------------------------------
 
 
-def _band(ax: Axes, c: ConstraintSeries, color: str) -> None:
+def _band(ax: Axes, c: ConstraintSeries, color: str, rows: range) -> None:
     if c.sense not in ("le", "ge") or not np.nan_to_num(c.margin).any():
         return
-    for j in range(c.bound.shape[1]):
+    for j in rows:
+        if j >= c.bound.shape[1]:
+            continue
         bound = c.bound[:, j]
         other = bound - c.margin if c.sense == "le" else bound + c.margin
         ax.fill_between(c.t, bound, other, color=color, alpha=0.15, linewidth=0)
 
 
-def constraints(runs: Sequence[Run]) -> tuple[Figure, list[str]]:
-    """One panel per constraint: value, bound, margin band (Sec. IV-D) and slack ν."""
-    per_run = [constraint_series(run.log) for run in runs]
-    keys: list[str] = []
-    for series in per_run:
-        keys += [k for k in series if k not in keys]
-    if not keys:
-        raise LogError("/constraints holds no constraint")
-    ncols = 1 if len(keys) == 1 else 2
-    nrows = math.ceil(len(keys) / ncols)
-    fig = Figure(figsize=(7 * ncols, 3.2 * nrows), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(nrows, ncols, sharex=True, squeeze=False)).ravel()
-    for ax, key in zip(axes, keys, strict=False):
-        twin: Axes | None = None
-        kind = sense = ""
-        for i, (run, series) in enumerate(zip(runs, per_run, strict=True)):
-            c = series.get(key)
-            if c is None:
+@dataclass(frozen=True)
+class _Panel:
+    """One dashboard panel: a constraint, or the linear/angular half of a twist task, or a
+    joint_limits constraint drawn as each joint's position within its range."""
+
+    key: str
+    rows: range | None = None  # value rows shown (None: all)
+    part: str = ""
+    joints: bool = False
+
+
+_TWIST_HALVES = {
+    "closed_loop": ("translation", "rotation"),
+}
+
+
+def _panels(
+    keys: list[str],
+    per_run: list[dict[str, ConstraintSeries]],
+    ranges: list[dict[str, JointRanges] | None],
+) -> list[_Panel]:
+    panels: list[_Panel] = []
+    for key in keys:
+        c = next(series[key] for series in per_run if key in series)
+        if c.kind == "joint_limits" and all(r is not None for r in ranges):
+            # Each joint within its range; a stage without position-limited joints has no
+            # bounds to show, so it gets no panel.
+            if any(r is not None and r.get(c.stage) and r[c.stage].names for r in ranges):
+                panels.append(_Panel(key, joints=True))
+            continue
+        width = c.value.shape[1]
+        if width and width % 6 == 0:
+            # Twist tasks (admittance: 6 rows; coordination: 6 per arm): 18 or 36 lines in one
+            # panel read as noise, so each three-row half (linear, angular) is a panel.
+            lin, ang = _TWIST_HALVES.get(c.kind, ("linear", "angular"))
+            for k in range(width // 3):
+                who = f"arm {k // 2 + 1} " if width > 6 else ""
+                panels.append(_Panel(key, range(3 * k, 3 * k + 3), who + (ang if k % 2 else lin)))
+        else:
+            panels.append(_Panel(key))
+    return panels
+
+
+def _rows_panel(
+    ax: Axes, runs: Sequence[Run], per_run: list[dict[str, ConstraintSeries]], panel: _Panel
+) -> None:
+    twin: Axes | None = None
+    kind = sense = ""
+    split = panel.rows is not None
+    for i, (run, series) in enumerate(zip(runs, per_run, strict=True)):
+        c = series.get(panel.key)
+        if c is None:
+            continue
+        kind, sense = c.kind, c.sense
+        rows = panel.rows if panel.rows is not None else range(c.value.shape[1])
+        _band(
+            ax, c, _color(runs, i, 1) if len(runs) == 1 and not split else _color(runs, i, 0), rows
+        )
+        for n, j in enumerate(rows):
+            if j >= c.value.shape[1]:
                 continue
-            kind, sense = c.kind, c.sense
-            value_color = _color(runs, i, 0)
-            bound_color = _color(runs, i, 1) if len(runs) == 1 else value_color
-            for j in range(c.value.shape[1]):
-                ax.plot(
-                    c.t,
-                    c.value[:, j],
-                    color=value_color,
-                    linewidth=1.0,
-                    label=_label(runs, run, "value") if j == 0 else None,
-                )
-            for j in range(c.bound.shape[1]):
+            # Split twist panels: one colour per component (x, y, z); else one per run.
+            color = _color(runs, i, n) if split else _color(runs, i, 0)
+            bound_color = color if split or len(runs) > 1 else _color(runs, i, 1)
+            comp = "xyz"[n] if split else ""
+            first = n == 0 or split
+            ax.plot(
+                c.t,
+                c.value[:, j],
+                color=color,
+                linewidth=1.0,
+                label=_label(runs, run, f"value {comp}".strip()) if first else None,
+            )
+            if j < c.bound.shape[1]:
                 ax.plot(
                     c.t,
                     c.bound[:, j],
                     "--",
                     color=bound_color,
                     linewidth=1.0,
-                    label=_label(runs, run, "bound") if j == 0 else None,
+                    label=_label(runs, run, f"bound {comp}".strip()) if first else None,
                 )
-            _band(ax, c, bound_color)
-            if c.has_slack and c.slack.shape[1] > 0:
+            if c.has_slack and j < c.slack.shape[1]:
                 twin = twin or ax.twinx()
-                for j in range(c.slack.shape[1]):
-                    twin.plot(
-                        c.t,
-                        c.slack[:, j],
-                        ":",
-                        color=value_color if len(runs) > 1 else "0.35",
-                        linewidth=1.0,
-                        label=_label(runs, run, "slack ν") if j == 0 else None,
-                    )
-        units = kind_unit(kind)
-        title = f"{key} ({kind}, value {_SENSE.get(sense, sense)} bound)"
-        _finish(ax, f"value [{units}]", title, legend=False)
-        handles, labels = ax.get_legend_handles_labels()
-        if twin is not None:
-            twin.set_ylabel("slack ν [row units]")
-            h2, l2 = twin.get_legend_handles_labels()
-            handles, labels = handles + h2, labels + l2
-        if handles:
-            ax.legend(handles, labels, fontsize="x-small", loc="best")
-    for ax in axes[len(keys) :]:
+                twin.plot(
+                    c.t,
+                    c.slack[:, j],
+                    ":",
+                    color=color if split or len(runs) > 1 else "0.35",
+                    linewidth=1.0,
+                    label=_label(runs, run, f"slack ν {comp}".strip()) if first else None,
+                )
+    units = kind_unit(kind)
+    if split and panel.rows is not None:
+        units = units.split(", ")[-1 if panel.rows.start % 6 else 0]
+    part = f" {panel.part}," if panel.part else ""
+    title = f"{panel.key} ({kind},{part} value {_SENSE.get(sense, sense)} bound)"
+    _finish(ax, f"value [{units}]", title, legend=False)
+    handles, labels = ax.get_legend_handles_labels()
+    if twin is not None:
+        twin.set_ylabel("slack ν [row units]")
+        h2, l2 = twin.get_legend_handles_labels()
+        handles, labels = handles + h2, labels + l2
+    if handles:
+        ax.legend(handles, labels, fontsize="x-small", loc="best", ncol=2 if split else 1)
+
+
+def _joints_panel(
+    ax: Axes,
+    runs: Sequence[Run],
+    per_run: list[dict[str, ConstraintSeries]],
+    ranges: list[dict[str, JointRanges] | None],
+    panel: _Panel,
+) -> None:
+    """Each joint's position within its range, ``(q − lower)/(upper − lower)``: the limits are
+    0 and 1, the margin band (the constraint's margin, in each joint's own scale) inside."""
+    stage = ""
+    for i, (run, series, rng) in enumerate(zip(runs, per_run, ranges, strict=True)):
+        c = series.get(panel.key)
+        if c is None or rng is None or c.stage not in rng:
+            continue
+        stage = c.stage
+        jr = rng[c.stage]
+        margin = float(np.nanmax(c.margin)) if np.isfinite(c.margin).any() else 0.0
+        span = jr.upper - jr.lower
+        frac = (jr.position - jr.lower) / span
+        for k, name in enumerate(jr.names):
+            color = _color(runs, i, k) if len(runs) == 1 else _color(runs, i, 0)
+            style = "-" if len(runs) == 1 else _style(runs, k)
+            ax.plot(
+                jr.t, frac[:, k], style, color=color, linewidth=1.0, label=_label(runs, run, name)
+            )
+            if margin > 0 and (len(runs) == 1 or k == 0):
+                m = margin / span[k]
+                ax.axhspan(0.0, m, color=color, alpha=0.08, linewidth=0)
+                ax.axhspan(1.0 - m, 1.0, color=color, alpha=0.08, linewidth=0)
+    for y in (0.0, 1.0):
+        ax.axhline(y, color="k", linestyle="--", linewidth=1.0)
+    ax.set_ylim(-0.05, 1.05)
+    title = f"{panel.key} (joint_limits: each joint of {stage} within its range)"
+    _finish(ax, "position in range [0 = lower, 1 = upper]", title, legend=False)
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(handles, labels, fontsize="xx-small", loc="best", ncol=2)
+
+
+def constraints(runs: Sequence[Run]) -> tuple[Figure, list[str]]:
+    """One panel per constraint: value, bound, margin band (Sec. IV-D) and slack ν.
+
+    A twist task (6 rows: admittance, coordination, closed loop) gets two panels, linear and
+    angular. A joint_limits constraint shows each joint's position within its range with the
+    margin band (from the spec and URDF in the log); a stage whose joints have no position
+    limits has no bounds, so no panel.
+    """
+    per_run = [constraint_series(run.log) for run in runs]
+    ranges = [joint_ranges(run.log) for run in runs]
+    warnings = []
+    has_limits = any(c.kind == "joint_limits" for series in per_run for c in series.values())
+    if has_limits and any(r is None for r in ranges):
+        warnings.append(
+            "joint_limits drawn as distance to the nearer limit: a log lacks its spec, URDF "
+            "or /joint_states"
+        )
+    keys: list[str] = []
+    for series in per_run:
+        keys += [k for k in series if k not in keys]
+    if not keys:
+        raise LogError("/constraints holds no constraint")
+    panels = _panels(keys, per_run, ranges)
+    if not panels:
+        raise LogError("/constraints holds no constraint with bounds to show")
+    ncols = 1 if len(panels) == 1 else 2
+    nrows = math.ceil(len(panels) / ncols)
+    fig = Figure(figsize=(7 * ncols, 3.2 * nrows), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(nrows, ncols, sharex=True, squeeze=False)).ravel()
+    for ax, panel in zip(axes, panels, strict=False):
+        if panel.joints:
+            _joints_panel(ax, runs, per_run, ranges, panel)
+        else:
+            _rows_panel(ax, runs, per_run, panel)
+    for ax in axes[len(panels) :]:
         ax.set_visible(False)
-    for ax in axes[max(0, len(keys) - ncols) : len(keys)]:
+    for ax in axes[max(0, len(panels) - ncols) : len(panels)]:
         ax.set_xlabel(TIME_LABEL)
         ax.tick_params(labelbottom=True)
     fig.suptitle("Constraints: value, bound and margin band (Sec. IV-D), slack ν")
-    return fig, []
+    return fig, warnings
 
 
 # -- closed loop and solver -------------------------------------------------------------------
@@ -379,11 +502,12 @@ def solver(runs: Sequence[Run]) -> tuple[Figure, list[str]]:
                 color=color,
                 label=_label(runs, run, st.name),
             )
-            finite = st.solve_time[np.isfinite(st.solve_time)]
+            finite = st.solve_time[np.isfinite(st.solve_time) & (st.solve_time > 0)]
             if finite.size:
+                lo, hi = 1e3 * finite.min(), 1e3 * finite.max()
                 right.hist(
                     1e3 * finite,
-                    bins=40,
+                    bins=np.geomspace(lo, hi * (1 + 1e-9) if hi > lo else lo * 1.01, 41),
                     histtype="step",
                     color=color,
                     linestyle=_style(runs, k),
@@ -398,7 +522,11 @@ def solver(runs: Sequence[Run]) -> tuple[Figure, list[str]]:
         )
     _finish(left, "solve time [ms]", "QP solve time per stage over time (Algorithm 1)")
     left.set_xlabel(TIME_LABEL)
-    _finish(right, "ticks [count]", "Distribution of QP solve time per stage")
+    # Solve times span decades (a warm DAQP solve vs a cold or hard one): log scales, with
+    # log-spaced bins, so both the bulk and the rare slow ticks are visible.
+    right.set_xscale("log")
+    right.set_yscale("log")
+    _finish(right, "ticks [count]", "Distribution of QP solve time per stage (log scales)")
     right.set_xlabel("solve time [ms]")
     return fig, []
 
