@@ -74,6 +74,7 @@ class Command:
 
     @property
     def ok(self) -> bool:
+        """Whether the stages solved (no fallback)."""
         return not self.fallback
 
 
@@ -226,7 +227,8 @@ class Controller:
 
     def last_reports(self) -> list[ConstraintReport]:
         """The constraint reports of the last successful :meth:`step` (computed on demand,
-        so a loop can skip them on ticks it does not log). Empty after a fallback."""
+        so a loop can skip them on ticks it does not log). Empty after a fallback.
+        """
         if self._last is None or self.last_context is None:
             return []
         u, results = self._last

@@ -24,6 +24,7 @@ class SpecIssue:
     column: int | None = None
 
     def format(self) -> str:
+        """``file:line:column: path: message``, as the CLI prints it."""
         loc = self.file
         if self.line is not None:
             loc += f":{self.line}"

@@ -177,7 +177,8 @@ def coefficient_of_variation(values: Sequence[float] | np.ndarray) -> float:
 
 def dual_arm_manipulability_batch(J1: ArrayLike, J2: ArrayLike) -> np.ndarray:
     """:func:`dual_arm_manipulability` (Eq. (12)) of each tick of a block: ``J1`` (B, m, n1),
-    ``J2`` (B, m, n2) → (B,). The same closed form, with LAPACK's SVD batched over the block."""
+    ``J2`` (B, m, n2) → (B,). The same closed form, with LAPACK's SVD batched over the block.
+    """
     A1 = np.asarray(J1, dtype=float)
     A2 = np.asarray(J2, dtype=float)
     nb, m = A1.shape[0], A1.shape[1]
@@ -206,7 +207,8 @@ def closed_loop_error_batch(
     g_e1: ArrayLike, g_e2: ArrayLike, g_e1e2_ref: ArrayLike
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`closed_loop_error` of each tick of a block: ``g_e1``, ``g_e2`` (B, 4, 4) →
-    translation (B,) [m] and rotation angle (B,) [rad]."""
+    translation (B,) [m] and rotation angle (B,) [rad].
+    """
     G1 = np.asarray(g_e1, dtype=float)
     G2 = np.asarray(g_e2, dtype=float)
     Gref = _pose(g_e1e2_ref, "g_e1e2_ref")

@@ -38,6 +38,7 @@ class UrdfJoint:
 
     @property
     def movable(self) -> bool:
+        """Whether the joint moves (revolute, continuous or prismatic)."""
         return self.type in MOVABLE_TYPES
 
 
@@ -85,6 +86,7 @@ class UrdfTree:
         return out[::-1]
 
     def is_ancestor(self, ancestor: str, descendant: str) -> bool:
+        """Whether link ``ancestor`` is on the path from the root to ``descendant``."""
         try:
             self.path_joints(ancestor, descendant)
         except ModelError:
@@ -94,7 +96,8 @@ class UrdfTree:
 
 def _parse_xml(data: bytes, name: str) -> Any:
     """The ``<robot>`` element of a URDF document, or one :class:`ModelError` line saying what
-    is wrong: an empty file, not XML (with line and column), or another root element."""
+    is wrong: an empty file, not XML (with line and column), or another root element.
+    """
     from lxml import etree
 
     if not data.strip():

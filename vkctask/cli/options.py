@@ -43,7 +43,8 @@ def load_spec_from_cli(
 ) -> Spec:
     """Load ``path`` with the ``--set`` overrides, then ``--duration`` (as
     ``simulation.duration``, so the spec's rules apply to it); raises :class:`SpecError`
-    (printed by main)."""
+    (printed by main).
+    """
     overrides: list[str] = list(sets or ())
     if duration is not None:
         label = f"<--duration {duration:g}>"

@@ -154,7 +154,8 @@ def robot_block(robot: DualArm, block: str) -> IntArray:
 
 def stage_blocks(lay: Layout, robot: DualArm) -> list[tuple[list[tuple[str, IntArray]], IntArray]]:
     """Each stage's variable blocks (named) and the columns decided by earlier stages, from
-    the layout's declaration of which blocks each stage solves."""
+    the layout's declaration of which blocks each stage solves.
+    """
     a1, a2 = robot.arms
     named: dict[str, list[tuple[str, IntArray]]] = {
         "base": [("qdot_base", robot.base_index)] if robot.base_index.size else [],

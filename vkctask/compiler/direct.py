@@ -83,10 +83,12 @@ class DirectQP:
     # ------------------------------------------------------------------------------------------
     def view(self, what: str) -> FloatArray:
         """The writable view (into DAQP's arrays) of ``"<group>.A"``, ``"<group>.b"``,
-        ``"lower"``, ``"upper"`` or ``"linear_cost"``."""
+        ``"lower"``, ``"upper"`` or ``"linear_cost"``.
+        """
         return self._views[what]
 
     def inputs_finite(self) -> bool:
+        """Whether every loaded parameter is finite (a NaN never reaches the solver)."""
         return bool(
             np.isfinite(self.A).all() and np.isfinite(self.f).all() and np.isfinite(self.bup).all()
         )
@@ -144,7 +146,8 @@ class DirectQP:
 
     def verify(self, samples: int = 2, seed: int = 0, atol: float = 1e-7) -> None:
         """Check the hand-laid-out problem against the cvxpy problem on random feasible
-        samples (both solved with DAQP); raises :class:`CompileError` on a mismatch."""
+        samples (both solved with DAQP); raises :class:`CompileError` on a mismatch.
+        """
         rng = np.random.default_rng(seed)
         saved = {k: v.copy() for k, v in self._views.items()}
         try:

@@ -65,6 +65,7 @@ class RowGroup:
 
     @property
     def soft(self) -> bool:
+        """Whether the rows have a slack (a slack weight is set)."""
         return self.slack_weight is not None
 
 
@@ -92,6 +93,7 @@ class QPTemplate:
 
     @property
     def n(self) -> int:
+        """Number of decision variables (all blocks)."""
         return sum(size for _, size in self.blocks)
 
     def add_block(self, name: str, size: int, weight: float | FloatArray = 1.0) -> None:
@@ -115,6 +117,7 @@ class QPTemplate:
         return group
 
     def compile(self, *, verify: bool = True) -> CompiledQP:
+        """Build the cvxpy problem and its fast path once (see :class:`CompiledQP`)."""
         return CompiledQP(self, verify=verify)
 
 
@@ -233,7 +236,8 @@ class CompiledQP:
     # ------------------------------------------------------------------------------------------
     def view(self, what: str) -> FloatArray:
         """The writable view into θ of parameter ``what`` (``"<group>.A"``, ``"<group>.b"``,
-        ``"lower"``, ``"upper"``, ``"linear_cost"``)."""
+        ``"lower"``, ``"upper"``, ``"linear_cost"``).
+        """
         return self._views[what]
 
     def _build_fast_map(self) -> None:
@@ -339,6 +343,7 @@ class CompiledQP:
 
     # ------------------------------------------------------------------------------------------
     def inputs_finite(self) -> bool:
+        """Whether every loaded parameter is finite (a NaN never reaches the solver)."""
         return bool(np.isfinite(self.theta).all())
 
     def solve_fast(self, options: dict[str, object] | None = None) -> QPResult:

@@ -111,7 +111,8 @@ class Stage:
 
     def use(self, qp: CompiledQP | DirectQP) -> None:
         """Solve with ``qp`` (any object with the views and solves of :class:`CompiledQP`
-        for this stage's template; the benchmarks swap in baselines this way)."""
+        for this stage's template; the benchmarks swap in baselines this way).
+        """
         self.qp = qp
         self._a = [qp.view(f"{c.name}.A") for c in self.constraints]
         self._b = [qp.view(f"{c.name}.b") for c in self.constraints]
@@ -190,7 +191,8 @@ class Stage:
 
     def diagnose(self) -> list[tuple[str, float]]:
         """Which constraints make the loaded QP fail: re-solve with every row group soft
-        (unit slack weights) and rank the groups by the slack they need, largest first."""
+        (unit slack weights) and rank the groups by the slack they need, largest first.
+        """
         if self._diagnostic is None:
             t = QPTemplate(f"{self.name}.diagnostic")
             t.blocks = list(self.template.blocks)

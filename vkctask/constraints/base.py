@@ -72,9 +72,11 @@ class DualArm:
 
     @property
     def nq(self) -> int:
+        """Number of robot joints in ``q``."""
         return self.model.nq
 
     def arm(self, name: str) -> Arm:
+        """The arm named ``name`` (``KeyError`` if none)."""
         for a in self.arms:
             if a.name == name:
                 return a
@@ -130,6 +132,7 @@ class TickContext:
         return out
 
     def torso_pose(self) -> FloatArray:
+        """``g_bt``: the torso in the root frame (memoised)."""
         return self.relative_pose(self.robot.torso)
 
     def arm_pose(self, k: int) -> FloatArray:
@@ -139,7 +142,8 @@ class TickContext:
 
     def arm_jacobian(self, k: int) -> FloatArray:
         """``J_k = J^t_te_k``, spatial, 6 × n_k: the same memo entry as :meth:`jacobian`, filled
-        through the arm's handle resolved at build time."""
+        through the arm's handle resolved at build time.
+        """
         arm = self.robot.arms[k]
         key = (arm.tip, "spatial", arm.joints, self.robot.torso)
         out = self._memo.get(key)
@@ -284,7 +288,8 @@ class Constraint(ABC):
 
     def evaluate(self, ctx: TickContext) -> tuple[FloatArray, FloatArray]:
         """This tick's rows over the full ``u``: ``(A (k, nu), b (k,))`` (new arrays; for tests
-        and tools, not the hot path)."""
+        and tools, not the hot path).
+        """
         block = RowBlock.zeros(self.rows, self.support.size)
         self.fill(ctx, block)
         full = np.zeros((self.rows, self.nu))
@@ -293,7 +298,8 @@ class Constraint(ABC):
 
     def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The task's value and bound for reports; default: achieved ``A u`` against ``b``
-        of the last filled block."""
+        of the last filled block.
+        """
         return self.block.A @ u[self.support], self.block.b.copy()
 
     def violation(self, value: FloatArray, bound: FloatArray) -> float:
@@ -331,6 +337,7 @@ class BoundConstraint(ABC):
     def report(
         self, ctx: TickContext, u: FloatArray, stage: str, columns: IntArray
     ) -> ConstraintReport:
+        """What the bounds did this tick over the stage's ``columns``, in the kind's units."""
         value, bound, sense = self.task_value(ctx, u, columns)
         lo, hi, x = self.lo[columns], self.hi[columns], u[columns]
         active = bool(np.any((x <= lo + 1e-9) | (x >= hi - 1e-9)))

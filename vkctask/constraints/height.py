@@ -41,9 +41,13 @@ class HeightConstraint(InequalityBase):
 class Target(Protocol):
     """A constant or time-varying target γ_d(t) (Sec. IV-D.2)."""
 
-    def value(self, t: float) -> float: ...
+    def value(self, t: float) -> float:
+        """γ_d(t)."""
+        ...
 
-    def rate(self, t: float) -> float: ...
+    def rate(self, t: float) -> float:
+        """∂γ_d/∂t at t."""
+        ...
 
 
 class Height(Constraint):

@@ -15,7 +15,8 @@ from vkctask.types import FloatArray, IntArray
 
 class JointLimitsConstraint(InequalityBase):
     """Joint position limits of the stage's variables (γ = q), URDF limits. Hard bounds,
-    clamped so that q̇ = 0 is always feasible: ``slack_weight`` is not allowed."""
+    clamped so that q̇ = 0 is always feasible: ``slack_weight`` is not allowed.
+    """
 
     type: Literal["joint_limits"] = Field(description="Constraint kind.")
 
@@ -23,7 +24,7 @@ class JointLimitsConstraint(InequalityBase):
 
 
 class JointLimits(BoundConstraint):
-    """Position limits in the row form of Sec. IV-D with ``γ = q`` (per joint, hard bounds):
+    """Position limits in the row form of Sec. IV-D with ``γ = q`` (per joint, hard bounds).
 
         ``−k((q − q_min) − m) ≤ q̇ ≤ −k((q − q_max) + m)``
 
@@ -51,6 +52,7 @@ class JointLimits(BoundConstraint):
         self._upper_f = self._upper[self._hi_idx]
 
     def update(self, ctx: TickContext) -> None:
+        """Write this tick's bounds ``lo``, ``hi`` from ``q`` (no allocation)."""
         q = ctx.q
         k, m = self.gain, self.margin
         self.lo[self._lo_idx] = -k * ((q[self._lo_idx] - self._lower_f) - m)

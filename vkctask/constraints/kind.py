@@ -86,12 +86,14 @@ class Kind(ABC):
 
     def links(self, entry: Any) -> Iterable[tuple[str, str]]:
         """``(field, link)`` for every URDF link the entry names (checked to exist); ``field``
-        is the key below the entry, dotted for nested keys (``"a.link"``)."""
+        is the key below the entry, dotted for nested keys (``"a.link"``).
+        """
         return ()
 
     def moving_links(self, entry: Any) -> Iterable[tuple[str, str]]:
         """``(field, link)`` whose motion the rows act through: the stage must solve the
-        block that moves each (an arm link in an arms stage, a base link in a base stage)."""
+        block that moves each (an arm link in an arms stage, a base link in a base stage).
+        """
         return ()
 
     @abstractmethod

@@ -60,7 +60,8 @@ def closest_points(
     p0: FloatArray, p1: FloatArray, q0: FloatArray, q1: FloatArray
 ) -> tuple[float, float]:
     """Parameters ``(s, t)`` in [0, 1] of the closest points ``p0 + s (p1 − p0)`` and
-    ``q0 + t (q1 − q0)`` of two segments (Ericson, Real-Time Collision Detection, 5.1.9)."""
+    ``q0 + t (q1 − q0)`` of two segments (Ericson, Real-Time Collision Detection, 5.1.9).
+    """
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
     a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
     eps = 1e-12

@@ -18,6 +18,7 @@ class VelocityNorm(Objective):
         self.per_joint = np.asarray(per_joint, dtype=float)
 
     def quadratic_weights(self, nu: int) -> FloatArray:
+        """Diagonal weights of the velocity norm (fixed at build time)."""
         return self.weight * self.per_joint
 
 
@@ -56,6 +57,7 @@ class Manipulability(Objective):
             self.index = self.arm.index
 
     def update(self, ctx: TickContext) -> FloatArray:
+        """The linear cost ``−w ∇γ_mᵀ`` over ``u`` for this tick (Eq. (9))."""
         r = self.robot
         if self.chain == "vkc":
             assert ctx.j_tv is not None
@@ -76,7 +78,8 @@ class Manipulability(Objective):
 
 def _vkc_groups(robot: DualArm, offset: int) -> IntArray:
     """Chain position of each coordinate (base joints first when ``offset`` > 0); the
-    coordinates of one spherical joint share a position, so they do not depend on each other."""
+    coordinates of one spherical joint share a position, so they do not depend on each other.
+    """
     assert robot.chain is not None
     base = np.arange(offset)
     return np.concatenate([base, offset + np.asarray(robot.chain.groups, dtype=np.int64)])

@@ -33,7 +33,8 @@ class ObstacleConstraint(InequalityBase):
 @dataclass(frozen=True)
 class Obstacle:
     """A point obstacle (``radius = 0``, 3-D distance) or a vertical infinite cylinder
-    (distance in the horizontal plane to its axis, minus the radius)."""
+    (distance in the horizontal plane to its axis, minus the radius).
+    """
 
     name: str
     center: FloatArray  # (3,) for a point; (x, y, 0) for a cylinder

@@ -48,7 +48,8 @@ for _kind in (
 
 def register(kind: Kind) -> Kind:
     """Add a kind (e.g. from a plugin or a test) and rebuild the spec models so that
-    ``type: <kind.name>`` validates. Returns the kind."""
+    ``type: <kind.name>`` validates. Returns the kind.
+    """
     _add(kind)
     _changed()
     return kind
@@ -62,7 +63,8 @@ def unregister(name: str) -> None:
 
 def on_change(callback: Callable[[], None]) -> None:
     """Call ``callback`` after every :func:`register` / :func:`unregister` (the spec models
-    rebuild their union of kinds this way; the spec layer sits above the kinds)."""
+    rebuild their union of kinds this way; the spec layer sits above the kinds).
+    """
     _listeners.append(callback)
 
 

@@ -1,5 +1,6 @@
 """Joint velocity limits (URDF or spec, planar base and VKC) as bounds, and the planar base's
-base-frame twist limits as rows."""
+base-frame twist limits as rows.
+"""
 
 from __future__ import annotations
 
@@ -61,7 +62,8 @@ class VelocityLimits(BoundConstraint):
 
 class BaseTwistLimits(Constraint):
     """Limits of the planar base's twist in the base frame (the PR2's base controller limits):
-    ``|R(θ)ᵀ (ẋ, ẏ)|_∞ ≤ v`` (4 rows; the θ rate is a bound of :class:`VelocityLimits`)."""
+    ``|R(θ)ᵀ (ẋ, ẏ)|_∞ ≤ v`` (4 rows; the θ rate is a bound of :class:`VelocityLimits`).
+    """
 
     kind = "velocity_limits"
     unit = "m/s"
@@ -95,7 +97,8 @@ class BaseTwistLimits(Constraint):
 
 class VelocityLimitsKind(Kind):
     """``type: velocity_limits``: bounds, plus the base twist rows when the stage moves the
-    planar base."""
+    planar base.
+    """
 
     name = "velocity_limits"
     spec = VelocityLimitsConstraint

@@ -94,7 +94,8 @@ Z_UP_TO_Y_UP = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0], [0, -1.0, 0, 0], [0, 0,
 @cache
 def scene_update_schema() -> dict[str, Any]:
     """Foxglove's ``foxglove.SceneUpdate`` JSON Schema, as published by foxglove-sdk
-    (``schemas/jsonschema/SceneUpdate.json``, shipped verbatim in ``vkctask/log/foxglove``)."""
+    (``schemas/jsonschema/SceneUpdate.json``, shipped verbatim in ``vkctask/log/foxglove``).
+    """
     text = resources.files("vkctask.log").joinpath("foxglove/SceneUpdate.json").read_text("utf-8")
     schema: dict[str, Any] = json.loads(text)
     return schema
@@ -142,7 +143,8 @@ def entity(
     **primitives: Any,
 ) -> Message:
     """A ``foxglove.SceneEntity`` locked to ``frame_id``, lifetime forever (0), with every
-    primitive list present (the schema requires all of them)."""
+    primitive list present (the schema requires all of them).
+    """
     out: Message = {
         "timestamp": _stamp(t),
         "frame_id": frame_id,
@@ -210,16 +212,20 @@ class Shape:
 @dataclass
 class RobotGeometry:
     """Each link's shapes (links without any are absent), the mesh files that could not be
-    loaded and the links that lost geometry with them."""
+    loaded and the links that lost geometry with them.
+    """
 
     shapes: dict[str, list[Shape]] = field(default_factory=dict)
     missing_meshes: list[str] = field(default_factory=list)
     incomplete_links: set[str] = field(default_factory=set)
 
     def sticks(self, link: str) -> bool:
-        """Whether ``link`` is drawn as sticks: it has nothing to draw and either the URDF has
-        no geometry at all or the link's meshes did not load. (In a URDF with geometry, a link
-        without any, such as a tool frame, is just a frame.)"""
+        """Whether ``link`` is drawn as sticks.
+
+        It is when it has nothing to draw and either the URDF has no geometry at all or the
+        link's meshes did not load. (In a URDF with geometry, a link
+        without any, such as a tool frame, is just a frame.)
+        """
         return link not in self.shapes and (not self.shapes or link in self.incomplete_links)
 
     @property
@@ -238,7 +244,8 @@ class RobotGeometry:
 def resolve_mesh(filename: str, base: Path) -> Path | None:
     """The file a URDF mesh reference names: relative to the URDF's directory, ``file://``,
     or ``package://NAME/rest`` searched as ``rest`` and ``NAME/rest`` in the URDF's directory
-    and its parents. ``None`` when no such file exists."""
+    and its parents. ``None`` when no such file exists.
+    """
     name = filename
     if name.startswith("file://"):
         name = name[len("file://") :]
@@ -259,7 +266,8 @@ def _glb(
     path: Path, scale: tuple[float, float, float], cache_: dict[Any, bytes | None]
 ) -> bytes | None:
     """The mesh file, scaled, as GLB bytes (y-up, see :data:`Z_UP_TO_Y_UP`), or ``None`` if it
-    cannot be read."""
+    cannot be read.
+    """
     key = (path, scale)
     if key in cache_:
         return cache_[key]
@@ -309,7 +317,8 @@ def robot_geometry(urdf: str | Path, *, text: str | None = None) -> RobotGeometr
     its ``<collision>`` elements): boxes, cylinders and spheres as such, meshes as GLB models
     where the file resolves (:func:`resolve_mesh`). Unresolved meshes are listed in
     ``missing_meshes``; nothing raises for them. A plain XML read (the joint tree comes from
-    :func:`vkctask.urdf.load_urdf`): trimesh is imported only when the URDF names a mesh."""
+    :func:`vkctask.urdf.load_urdf`): trimesh is imported only when the URDF names a mesh.
+    """
     path = Path(urdf)
     source = text if text is not None else path.read_text(encoding="utf-8")
     root = ET.fromstring(source)
@@ -380,7 +389,8 @@ def _stick_entity(t: float, tree: UrdfTree, link: str) -> Message:
 
 def robot_update(tree: UrdfTree, geometry: RobotGeometry, t: float = 0.0) -> Message:
     """``/scene/robot``: an entity ``robot/<link>`` on each link's frame that has geometry, or
-    sticks (:meth:`RobotGeometry.sticks`)."""
+    sticks (:meth:`RobotGeometry.sticks`).
+    """
     entities = []
     for link in tree.links:
         shapes = geometry.shapes.get(link)
@@ -403,7 +413,8 @@ def world_update(obstacles: Sequence[Any], frame: str, t: float = 0.0) -> Messag
     """``/scene/world``: the floor (z = 0, under the robot and every obstacle) and the
     obstacles (cylinders drawn :data:`OBSTACLE_HEIGHT` tall, points as small balls).
     ``obstacles`` are the spec's ``simulation.obstacles`` (``type`` ``cylinder`` with ``name``,
-    ``center``, ``radius``, or ``point`` with ``name``, ``position``)."""
+    ``center``, ``radius``, or ``point`` with ``name``, ``position``).
+    """
     xy = [np.zeros(2)]
     entities = []
     for obstacle in obstacles:
@@ -434,7 +445,8 @@ def object_update(offsets: Sequence[F64], t: float = 0.0) -> Message:
     """``/scene/object``: the held object on the ``object`` frame, a bar through both tool
     frames, :data:`OBJECT_THICKNESS` thick and reaching half that past each tool. ``offsets``
     are ``g_{v,e_i}`` at the start (where each tool sits on the object, the object frame being
-    the tools' midpoint frame of Sec. II-B)."""
+    the tools' midpoint frame of Sec. II-B).
+    """
     p1, p2 = (np.asarray(g, float)[:3, 3] for g in offsets)
     d = p2 - p1
     length = float(np.linalg.norm(d))
@@ -463,7 +475,8 @@ def _rotation_x_to(u: F64) -> F64:
 
 def _quaternions_x_to(u: F64) -> F64:
     """Unit quaternions (x, y, z, w) of the shortest rotations taking x to each row of ``u``
-    (unit rows, or zero rows: identity). For ``u = −x``, a half turn about z."""
+    (unit rows, or zero rows: identity). For ``u = −x``, a half turn about z.
+    """
     n = u.shape[0]
     q = np.zeros((n, 4))
     q[:, 1] = -u[:, 2]  # x × u = (0, −u_z, u_y)
@@ -478,7 +491,8 @@ def _quaternions_x_to(u: F64) -> F64:
 
 def _quaternions(r: F64) -> F64:
     """Unit quaternions (x, y, z, w), ``w ≥ 0``, of a stack of rotations ``(n, 3, 3)``
-    (Shepperd's method, vectorised: the largest of the four squared components first)."""
+    (Shepperd's method, vectorised: the largest of the four squared components first).
+    """
     n = r.shape[0]
     tr = r[:, 0, 0] + r[:, 1, 1] + r[:, 2, 2]
     cand = np.stack([r[:, 0, 0], r[:, 1, 1], r[:, 2, 2], tr], axis=1)  # 4x², 4y², 4z², 4w² − 1
@@ -528,7 +542,8 @@ def _rotations(q: F64) -> F64:
 
 def object_pose(g_e1: F64, g_e2: F64) -> F64:
     """:func:`object_poses` of one pair of 4×4 tool poses, with scalar quaternion math (the
-    per-tick path: a few µs instead of the vectorised path's fixed cost)."""
+    per-tick path: a few µs instead of the vectorised path's fixed cost).
+    """
     r1 = g_e1[:3, :3]
     x, y, z, w = quaternion_from_rotation(*(r1.T @ g_e2[:3, :3]).ravel().tolist())  # w ≥ 0
     w += 1.0
@@ -543,7 +558,8 @@ def object_pose(g_e1: F64, g_e2: F64) -> F64:
 def object_poses(g_e1: F64, g_e2: F64) -> F64:
     """The held object's frame for stacks of tool poses ``(n, 4, 4)`` (or one ``(4, 4)``): the
     midpoint frame of Sec. II-B, ``t = (t_1 + t_2)/2``, ``R = R_1 R_½`` with ``R_½`` the half
-    rotation of ``R_1ᵀ R_2`` (as :func:`vkctask.model.vkc.midpoint_frame`, vectorised)."""
+    rotation of ``R_1ᵀ R_2`` (as :func:`vkctask.model.vkc.midpoint_frame`, vectorised).
+    """
     a, b = np.asarray(g_e1, float), np.asarray(g_e2, float)
     single = a.ndim == 2
     if single:
@@ -586,7 +602,8 @@ def _arrow(q: Sequence[float], length: float, color: dict[str, float]) -> Messag
 
 def _x_to(vx: float, vy: float, vz: float) -> tuple[float, tuple[float, float, float, float]]:
     """|v| and the unit quaternion of the shortest rotation taking x to v (identity for v = 0,
-    a half turn about z for v along −x): the scalar twin of :func:`_quaternions_x_to`."""
+    a half turn about z for v along −x): the scalar twin of :func:`_quaternions_x_to`.
+    """
     norm = math.sqrt(vx * vx + vy * vy + vz * vz)
     if norm == 0.0:
         return 0.0, (0.0, 0.0, 0.0, 1.0)
@@ -602,7 +619,8 @@ def _x_to(vx: float, vy: float, vz: float) -> tuple[float, tuple[float, float, f
 class WrenchArrows:
     """Arrows of the wrench ``h_v`` on ``frame``: force and torque, ``scale`` m per N and m per
     N·m (the longest arrow of a run is :data:`ARROW_LENGTH` long). The torque arrow is its axis
-    (right-hand rule)."""
+    (right-hand rule).
+    """
 
     frame: str
     force_scale: float
@@ -668,7 +686,8 @@ _VKC = _color(VKC_COLOR)
 
 def vkc_update(parent: str, t: float, x: float, y: float, z: float) -> Message:
     """The ``/scene/vkc`` message of one tick: the virtual chain as a line from the VKC's parent
-    frame F_t (``parent``) to F_v, whose origin in F_t is ``(x, y, z)``, and a ball at F_v."""
+    frame F_t (``parent``) to F_v, whose origin in F_t is ``(x, y, z)``, and a ball at F_v.
+    """
     x, y, z = round(float(x), _DIGITS), round(float(y), _DIGITS), round(float(z), _DIGITS)
     line = {
         "type": 0,  # LINE_STRIP
@@ -703,7 +722,8 @@ def vkc_updates(parent: str, times: Sequence[float], t_pv: F64) -> list[Message]
 @dataclass
 class RunScene:
     """What a run logs of the scene: the static messages (written once, at t = 0), the wrench
-    arrows and the VKC line built per tick, and the warnings of the geometry extraction."""
+    arrows and the VKC line built per tick, and the warnings of the geometry extraction.
+    """
 
     static: list[tuple[str, Message]]
     wrench: WrenchArrows
@@ -737,7 +757,8 @@ def build_run_scene(
     the spec's ``simulation.obstacles``. ``root`` is the fixed frame of ``/tf`` (``world``
     with a planar base), ``offsets`` the tools' ``g_{v,e_i}`` at the start, ``wrenches`` every
     sample of the run's wrench ``(n, 6)`` (for the arrow scale), ``vkc_parent`` the VKC's parent
-    frame F_t (``None`` without a VKC: no ``/scene/vkc``)."""
+    frame F_t (``None`` without a VKC: no ``/scene/vkc``).
+    """
     text = Path(urdf).read_text(encoding="utf-8")
     geometry = robot_geometry(urdf, text=text)
     static: list[tuple[str, Message]] = [

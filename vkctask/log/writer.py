@@ -314,7 +314,8 @@ class LogWriter:
     ) -> None:
         """:meth:`write_frame_transforms` for ``poses`` stacked as an ``(n, 4, 4)`` array, one per
         ``(parent, child)`` in ``frames`` (one conversion to Python floats for the whole stack;
-        for a few dozen small matrices that beats vectorising Shepperd's branches)."""
+        for a few dozen small matrices that beats vectorising Shepperd's branches).
+        """
         poses = np.asarray(poses, dtype=float)
         if poses.shape != (len(frames), 4, 4):
             raise LogError(f"/tf: expected {len(frames)} poses of shape (4, 4), got {poses.shape}")
@@ -331,7 +332,8 @@ class LogWriter:
 
     def write_encoded(self, topic: str, t: float, data: bytes) -> None:
         """Add one message on ``topic`` whose JSON the caller encoded (the block logger,
-        which encodes each topic's constant parts once); not checked against the schema."""
+        which encodes each topic's constant parts once); not checked against the schema.
+        """
         channel_id = self._channels.get(topic)
         if channel_id is None:
             channel_id = self._channel(topic)
@@ -343,7 +345,8 @@ class LogWriter:
         """A ``foxglove.FrameTransforms`` message on ``/tf`` from ``values`` (n, 7): each
         frame's translation ``x, y, z`` and unit quaternion ``x, y, z, w``, already computed
         (e.g. for a block of ticks at once). The JSON is the same as
-        :meth:`write_frame_transforms` writes; each frame list's constant text is built once."""
+        :meth:`write_frame_transforms` writes; each frame list's constant text is built once.
+        """
         values = np.asarray(values, dtype=float)
         if values.shape != (len(frames), 7):
             raise LogError(f"/tf: expected values of shape ({len(frames)}, 7), got {values.shape}")
@@ -368,7 +371,8 @@ class LogWriter:
 
     def flush(self) -> None:
         """Close the MCAP chunk in progress and write it out (a block boundary: a process
-        killed after this loses nothing written before)."""
+        killed after this loses nothing written before).
+        """
         self._require_open().flush()
 
     def add_metadata(self, name: str, data: Mapping[str, object]) -> None:
@@ -405,7 +409,8 @@ _TF_NUMBER_PIECES = (b',"y":', b',"z":', b'},"rotation":{"x":', b',"y":', b',"z"
 
 def _tf_template(frames: list[tuple[str, str]]) -> list[tuple[bytes, bytes]]:
     """Per frame, the constant text before its timestamp and between the timestamp and its
-    first number (the other pieces around the numbers are :data:`_TF_NUMBER_PIECES`)."""
+    first number (the other pieces around the numbers are :data:`_TF_NUMBER_PIECES`).
+    """
     out = []
     for k, (parent, child) in enumerate(frames):
         pre = (b"," if k else b"") + b'{"timestamp":'

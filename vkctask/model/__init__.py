@@ -1,6 +1,7 @@
 """Kinematics: URDF → joint tree, forward kinematics, Jacobians (spatial, body, point), their
 derivatives (Appendix II, Lemma 1), manipulability and its gradient (Eq. (9)), the virtual
-kinematic chain, configuration integration. Conventions: Murray–Li–Sastry, twist ``[v; ω]``."""
+kinematic chain, configuration integration. Conventions: Murray–Li–Sastry, twist ``[v; ω]``.
+"""
 
 from vkctask.model.chain import manipulability_and_gradient, serial_jacobian_derivative
 from vkctask.model.kinematics import JacobianHandle, Kinematics

@@ -21,7 +21,8 @@ if TYPE_CHECKING:
 
 def link_poses_batch(model: RobotModel, q: ArrayLike) -> F64:
     """Pose in the root frame of every link for each row of ``q`` (B, nq) → (B, links, 4, 4)
-    in ``model.links`` order: :meth:`Kinematics.link_poses` of each configuration."""
+    in ``model.links`` order: :meth:`Kinematics.link_poses` of each configuration.
+    """
     qs = np.asarray(q, dtype=float)
     nb = model._nb
     val = (qs[:, model._b_q] * model._b_mult + model._b_off)[:, :, None]  # (B, nb, 1)

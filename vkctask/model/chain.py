@@ -51,7 +51,7 @@ def serial_jacobian_derivative(J: ArrayLike, groups: ArrayLike | None = None) ->
         columns with equal group share a position and do not depend on each other. Default:
         every column its own position, in order.
 
-    Returns
+    Returns:
     -------
     (n, 6, n) array ``dJ`` with ``dJ[j] = ∂J/∂q_j``, i.e. ``dJ[j, :, i] = [ξ'_j, ξ'_i]`` when
     column j's position is before column i's, else 0. (The ``q̇_j`` printed at the end of the
@@ -90,7 +90,7 @@ def manipulability_and_gradient(J: ArrayLike, dJ: ArrayLike) -> tuple[Any, F64]:
     dJ: (n, m, n) with ``dJ[j] = ∂J/∂q_j`` (see :func:`serial_jacobian_derivative`), or a
         stack (k, n, m, n).
 
-    Returns
+    Returns:
     -------
     ``(γ, ∇γ)``: a float and an (n,) array, or (k,) and (k, n) arrays for stacked input.
     """
@@ -181,7 +181,7 @@ _LAPACK: list[Any] = []
 
 
 def _lapack() -> Any:
-    """scipy's LAPACK wrappers, imported on first use (not at start-up)."""
+    """Scipy's LAPACK wrappers, imported on first use (not at start-up)."""
     if not _LAPACK:
         from scipy.linalg import lapack
 

@@ -53,6 +53,7 @@ class JacobianHandle:
 
     @property
     def n(self) -> int:
+        """Number of Jacobian columns (the requested joints)."""
         return len(self.joints)
 
 
@@ -101,7 +102,8 @@ class Kinematics:
 
     def link_poses(self) -> F64:
         """Pose in the root frame of every link, stacked ``(len(model.links), 4, 4)`` in
-        ``model.links`` order (for logging)."""
+        ``model.links`` order (for logging).
+        """
         m = self.model
         ext = np.concatenate([np.eye(4)[None], self.body_poses], axis=0)
         return np.asarray(ext[m._link_body + 1] @ m._link_offset)
@@ -214,7 +216,8 @@ class Kinematics:
     ) -> tuple[float, F64]:
         """``(γ, ∂γ/∂q)`` of the spatial Jacobian of ``g_{ref,frame}`` over ``joints`` (Eq. (9);
         see :func:`vkctask.model.chain.manipulability_and_gradient`). γ does not depend on the
-        frame the Jacobian is expressed in (``det Ad = 1``)."""
+        frame the Jacobian is expressed in (``det Ad = 1``).
+        """
         h = (
             frame
             if isinstance(frame, JacobianHandle)
@@ -224,7 +227,8 @@ class Kinematics:
 
     def manipulabilities(self, handles: Sequence[JacobianHandle]) -> list[tuple[float, F64]]:
         """:meth:`manipulability` for several chains at once (e.g. both arms in one tick);
-        chains with the same number of joints share one batched LAPACK call."""
+        chains with the same number of joints share one batched LAPACK call.
+        """
         out: list[tuple[float, F64]] = [(0.0, np.zeros(0))] * len(handles)
         groups: dict[int, list[int]] = {}
         for i, h in enumerate(handles):

@@ -231,7 +231,8 @@ def ad_stack(xis: ArrayLike) -> F64:
 
 def bracket_table(xis: ArrayLike) -> F64:
     """All pairwise brackets of the columns of a (6, n) twist matrix: ``out[l, :, k] =
-    [ξ_l, ξ_k]`` (n, 6, n), as two matrix products (no Python loop)."""
+    [ξ_l, ξ_k]`` (n, 6, n), as two matrix products (no Python loop).
+    """
     a = np.asarray(xis, dtype=float)
     n = a.shape[1]
     return ((a.T @ _AD_MAP).reshape(6 * n, 6) @ a).reshape(n, 6, n)
@@ -317,7 +318,8 @@ def quaternion_from_rotation(
 
 def matrix_to_quat(r: ArrayLike) -> F64:
     """Rotation matrix → unit quaternion ``(x, y, z, w)`` with ``w ≥ 0`` (Shepperd's method,
-    :func:`quaternion_from_rotation` on the matrix's nine entries)."""
+    :func:`quaternion_from_rotation` on the matrix's nine entries).
+    """
     m = np.asarray(r, dtype=float)
     return np.array(quaternion_from_rotation(*m[:3, :3].ravel().tolist()))
 
@@ -335,7 +337,8 @@ def orthonormalize(r: F64) -> F64:
 def quaternions_from_rotations(r: ArrayLike) -> F64:
     """:func:`quaternion_from_rotation` (Shepperd's method, ``w ≥ 0``, normalised) of a stack
     of rotation matrices (…, 3, 3) → (…, 4) ``(x, y, z, w)``: the same branch per matrix,
-    chosen with masks instead of ``if``, for logging a block of ticks at once."""
+    chosen with masks instead of ``if``, for logging a block of ticks at once.
+    """
     m = np.asarray(r, dtype=float)
     r00, r01, r02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
     r10, r11, r12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]

@@ -98,7 +98,8 @@ class PinEngine:
     def body_pose(self, values: F64, generation: int, b: int) -> tuple[F64, int]:
         """Pose of body ``b`` for the configuration ``values`` computed at ``generation``
         (recomputed first if a later tick overwrote the data); returns the pose and the
-        generation it was read at."""
+        generation it was read at.
+        """
         if generation != self.generation:
             self._fk(self.model, self.data, values)
             self.generation += 1
@@ -143,6 +144,7 @@ class PinKinematics(Kinematics):
         self._lazy = poses
 
     def link_poses(self) -> F64:
+        """Pose in the root frame of every link, stacked in ``model.links`` order."""
         m = self.model
         ext = np.concatenate([np.eye(4)[None], self._lazy.stack()], axis=0)
         return np.asarray(ext[m._link_body + 1] @ m._link_offset)

@@ -50,7 +50,7 @@ def wrap_angle(x: ArrayLike) -> F64:
 class RobotModel:
     """Kinematic model of a robot (tree of revolute, continuous, prismatic, fixed, mimic joints).
 
-    Attributes
+    Attributes:
     ----------
     joint_names: movable joints in ``q`` order: the planar base first (``base_x``, ``base_y``,
         ``base_theta``), then the URDF's movable joints that are neither locked nor mimic, in
@@ -114,7 +114,8 @@ class RobotModel:
 
         ``engine`` computes :meth:`forward` at run time: ``"pinocchio"`` (default,
         :mod:`vkctask.model.pin_engine`) or ``"numpy"`` (:meth:`forward_reference`, the readable
-        reference the tests compare the engine with)."""
+        reference the tests compare the engine with).
+        """
         if engine not in ENGINES:
             raise ModelError(f"unknown kinematics engine {engine!r}; expected one of {ENGINES}")
         self.name = tree.name
@@ -218,6 +219,7 @@ class RobotModel:
     # -- names and indices ---------------------------------------------------------------
     @property
     def nq(self) -> int:
+        """Number of coordinates of ``q``."""
         return len(self.joint_names)
 
     def index(self, name: str) -> int:
@@ -228,6 +230,7 @@ class RobotModel:
             raise self._unknown_joint(name) from None
 
     def indices(self, names: Iterable[str]) -> I64:
+        """Positions of several joints in ``q``."""
         return np.array([self.index(n) for n in names], dtype=np.int64)
 
     def _unknown_joint(self, name: str) -> ModelError:
@@ -246,7 +249,8 @@ class RobotModel:
 
     def q_from(self, q: ArrayLike | Mapping[str, float], default: ArrayLike | None = None) -> F64:
         """A ``q`` vector from an array (length ``nq``) or a dict by joint name (missing → the
-        ``default`` vector's entry, or 0)."""
+        ``default`` vector's entry, or 0).
+        """
         if isinstance(q, Mapping):
             out = np.zeros(self.nq) if default is None else self.q_from(default).copy()
             for name, val in q.items():
@@ -269,6 +273,7 @@ class RobotModel:
         return self._link_parent.get(link)
 
     def is_ancestor(self, ancestor: str, descendant: str) -> bool:
+        """Whether link ``ancestor`` is on the path from the root to ``descendant``."""
         self.frame_id(ancestor)
         return ancestor in self._ancestry(self.links[self.frame_id(descendant)])
 
@@ -283,7 +288,8 @@ class RobotModel:
 
     def path_joints(self, ancestor_link: str, descendant_link: str) -> list[str]:
         """``q`` joints on the path ``ancestor_link → descendant_link`` (root-first); a mimic joint
-        on the path contributes its master. Raises :class:`ModelError` if not an ancestor."""
+        on the path contributes its master. Raises :class:`ModelError` if not an ancestor.
+        """
         aid, did = self.frame_id(ancestor_link), self.frame_id(descendant_link)
         if not self.is_ancestor(ancestor_link, descendant_link):
             raise ModelError(f"link {descendant_link!r} does not descend from {ancestor_link!r}")
@@ -354,7 +360,8 @@ class RobotModel:
         """All moving-body poses and joint screws for ``q``, by the model's engine: one
         pinocchio ``computeJointJacobians`` call (:mod:`vkctask.model.pin_engine`), or
         :meth:`forward_reference` with ``engine="numpy"``. Both give the same
-        :class:`Kinematics` (to rounding; tests compare them)."""
+        :class:`Kinematics` (to rounding; tests compare them).
+        """
         if self._pin is not None:
             from vkctask.model.pin_engine import PinKinematics
 

@@ -48,7 +48,8 @@ _KINDS = ("prismatic", "revolute", "spherical")
 @dataclass(frozen=True)
 class VirtualJoint:
     """One virtual joint. ``axis`` (unit) for prismatic/revolute; ``point`` (parent frame, at
-    χ = 0) for revolute/spherical, ``None`` = the anchor's origin (initial F_v origin)."""
+    χ = 0) for revolute/spherical, ``None`` = the anchor's origin (initial F_v origin).
+    """
 
     name: str
     kind: str
@@ -71,10 +72,12 @@ class VirtualJoint:
 
     @property
     def nv(self) -> int:
+        """Number of velocity coordinates of this joint (3 for a spherical joint)."""
         return 3 if self.kind == "spherical" else 1
 
     @property
     def coordinate_names(self) -> list[str]:
+        """Names of this joint's velocity coordinates."""
         if self.kind == "spherical":
             return [f"{self.name}_x", f"{self.name}_y", f"{self.name}_z"]
         return [self.name]
@@ -87,7 +90,8 @@ def prismatic(name: str, axis: ArrayLike) -> VirtualJoint:
 
 def revolute(name: str, axis: ArrayLike, point: ArrayLike | None = None) -> VirtualJoint:
     """A virtual revolute joint about ``axis`` through ``point`` (parent frame, default: the
-    initial F_v origin)."""
+    initial F_v origin).
+    """
     return VirtualJoint(
         name,
         "revolute",
@@ -98,7 +102,8 @@ def revolute(name: str, axis: ArrayLike, point: ArrayLike | None = None) -> Virt
 
 def spherical(name: str, point: ArrayLike | None = None) -> VirtualJoint:
     """A virtual ball joint centred at ``point`` (default: the initial F_v origin); velocity
-    coordinates ``name_x, name_y, name_z`` (angular velocity)."""
+    coordinates ``name_x, name_y, name_z`` (angular velocity).
+    """
     return VirtualJoint(
         name, "spherical", point=None if point is None else np.asarray(point, dtype=float)
     )
@@ -112,6 +117,7 @@ class VkcState:
     rotations: F64 = field(default_factory=lambda: np.zeros((0, 3, 3)))
 
     def copy(self) -> VkcState:
+        """An independent copy of the state."""
         return VkcState(self.positions.copy(), self.rotations.copy())
 
     def to_vector(self) -> F64:
@@ -133,7 +139,8 @@ class VkcState:
 
 def midpoint_frame(g_te1: ArrayLike, g_te2: ArrayLike) -> F64:
     """F_v of Sec. II-B: ``t = (t1 + t2)/2``, ``R = R1 · R_½`` with ``R_½`` the half rotation of
-    ``R1ᵀ R2`` (same axis, half angle)."""
+    ``R1ᵀ R2`` (same axis, half angle).
+    """
     g1 = np.asarray(g_te1, dtype=float)
     g2 = np.asarray(g_te2, dtype=float)
     out = np.eye(4)
@@ -175,6 +182,7 @@ class VirtualChain:
 
     @property
     def joints(self) -> list[VirtualJoint]:
+        """The virtual joints, parent first."""
         return list(self._spec)
 
     @classmethod
@@ -182,19 +190,23 @@ class VirtualChain:
         cls, joints: Sequence[VirtualJoint], g_te1: ArrayLike, g_te2: ArrayLike
     ) -> VirtualChain:
         """A VKC whose F_v at χ = 0 is the midpoint frame of the two tool frames (Sec. II-B),
-        both given in the parent frame F_t."""
+        both given in the parent frame F_t.
+        """
         return cls(joints, midpoint_frame(g_te1, g_te2))
 
     def set_pose(self, g_tv: ArrayLike) -> VkcState:
         """Re-anchor so that the zero state gives ``g_tv`` ("set from a desired pose"); default
-        revolute points and ball centres move to its origin. Returns the zero state."""
+        revolute points and ball centres move to its origin. Returns the zero state.
+        """
         self._set_anchor(np.asarray(g_tv, dtype=float))
         return self.zero_state()
 
     def zero_state(self) -> VkcState:
+        """The state at χ = 0 (F_v at the anchor)."""
         return VkcState(np.zeros(self.n_scalar), np.tile(np.eye(3), (self.n_spherical, 1, 1)))
 
     def state_from_vector(self, vector: ArrayLike) -> VkcState:
+        """The state of a position vector (as :meth:`VkcState.to_vector` writes it)."""
         return VkcState.from_vector(vector, self.n_spherical)
 
     def _check(self, state: VkcState) -> None:
@@ -290,7 +302,8 @@ class VirtualChain:
 
     def jacobian_derivative(self, state: VkcState) -> F64:
         """``∂J^t_tv/∂χ`` (nv, 6, nv), ``[j] = ∂J/∂χ_j`` (Appendix II, Lemma 1, ball coordinates
-        sharing one position)."""
+        sharing one position).
+        """
         return serial_jacobian_derivative(self.jacobian(state), self.groups)
 
     def integrate(self, state: VkcState, chidot: ArrayLike, dt: float) -> VkcState:

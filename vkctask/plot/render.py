@@ -36,7 +36,8 @@ _WHY_ABSENT = {
 @dataclass
 class PlotResult:
     """What :func:`plot_log` did: files per figure; per figure not drawn, the error (asked
-    for by name) or the reason it was skipped (default set); warnings per figure."""
+    for by name) or the reason it was skipped (default set); warnings per figure.
+    """
 
     written: dict[str, list[Path]] = field(default_factory=dict)
     errors: dict[str, str] = field(default_factory=dict)

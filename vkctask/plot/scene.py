@@ -47,7 +47,8 @@ def _transform(g: F64, pts: F64) -> F64:
 
 def frame_poses(tf: list[tuple[float, dict[str, Any]]], t: float) -> dict[str, F64]:
     """Pose of every ``/tf`` frame in the tree's root frame at time ``t``, from the latest
-    transform of each child frame at or before ``t``."""
+    transform of each child frame at or before ``t``.
+    """
     latest: dict[str, tuple[str, F64]] = {}
     for time, msg in tf:
         if time > t + 1e-12:
@@ -76,7 +77,8 @@ def scene_entities(
     messages: list[tuple[float, dict[str, Any]]], t: float
 ) -> dict[str, dict[str, Any]]:
     """The entities of one SceneUpdate topic alive at ``t``: added or replaced by id, removed
-    by deletions, as a viewer keeps them (lifetimes are not modelled: the scene's are 0)."""
+    by deletions, as a viewer keeps them (lifetimes are not modelled: the scene's are 0).
+    """
     alive: dict[str, dict[str, Any]] = {}
     for time, msg in messages:
         if time > t + 1e-12:
@@ -294,7 +296,8 @@ def default_times(log: LogReader) -> list[float]:
 
 def scene(runs: Sequence[Run], at: Sequence[float] | None = None) -> tuple[Figure, list[str]]:
     """Stills of the scene at the times ``at`` [s] (default: start, middle, end of the first
-    run): the robot, the held object, the obstacles, the wrench arrows and the VKC."""
+    run): the robot, the held object, the obstacles, the wrench arrows and the VKC.
+    """
     warnings: list[str] = []
     times = list(at) if at else default_times(runs[0].log)
     n, m = len(runs), len(times)

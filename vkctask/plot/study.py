@@ -117,7 +117,8 @@ def build_study_figure(
     where: Mapping[str, str],
 ) -> Figure:
     """One metric of ``studies`` against ``x``, a line per ``by`` value, a panel per
-    combination of the ``panels`` columns' values."""
+    combination of the ``panels`` columns' values.
+    """
     first = studies[0]
     xlabels = list(first.labels.get(x, []))
     for s in studies[1:]:

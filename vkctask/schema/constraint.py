@@ -1,5 +1,6 @@
 """What every constraint kind's spec model shares (the kinds themselves are in
-:mod:`vkctask.constraints`, one module each)."""
+:mod:`vkctask.constraints`, one module each).
+"""
 
 from __future__ import annotations
 
@@ -44,6 +45,7 @@ class InequalityBase(ConstraintBase):
 
 
 def no_slack(weight: float | None) -> float | None:
+    """Validator: a hard-bounds kind takes no ``slack_weight``."""
     if weight is not None:
         raise PydanticCustomError(
             "hard_bounds",

@@ -59,7 +59,8 @@ _OPT = orjson.OPT_SERIALIZE_NUMPY
 @dataclass(frozen=True)
 class Block:
     """What a block hook sees: the block's tick times (B,) and link poses (B, links, 4, 4)
-    in ``controller.model.links`` order (solved ticks only)."""
+    in ``controller.model.links`` order (solved ticks only).
+    """
 
     times: FloatArray
     link_poses: FloatArray

@@ -91,11 +91,14 @@ class RunSummary:
 
     @property
     def wall_time(self) -> float:
+        """Start-up, control, logging and engine time together (s)."""
         return self.startup_time + self.control_time + self.logging_time + self.engine_time
 
 
 @dataclass
 class RunResult:
+    """A finished run: where its log is, its summary and its ``expect:`` results."""
+
     log_path: Path
     summary: RunSummary
     expectations: list[Outcome]
@@ -104,6 +107,7 @@ class RunResult:
 
     @property
     def ok(self) -> bool:
+        """Whether every ``expect:`` entry passed."""
         return all(e.ok for e in self.expectations)
 
 
@@ -145,7 +149,8 @@ def run_spec(
 
     With ``expect`` (the default) the spec's ``expect:`` entries are evaluated on the finished
     log (:func:`vkctask.expect.evaluate`); callers that check the log themselves (the pytest
-    plugin, with the baseline too) pass ``expect=False``."""
+    plugin, with the baseline too) pass ``expect=False``.
+    """
     t_start = time.perf_counter()
     c, scenario, n = preflight(spec, duration=duration, controller=controller)
     # Every phase's problems are built before the first tick (spec.phases, paper Fig. 4).

@@ -41,6 +41,7 @@ class WrenchScenario:
     samples: FloatArray  # (n_ticks + 1, 6)
 
     def at_tick(self, k: int) -> FloatArray:
+        """The wrench at control tick ``k`` (held after the last sample)."""
         return self.samples[min(k, len(self.samples) - 1)]
 
 

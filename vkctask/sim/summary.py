@@ -111,7 +111,8 @@ class RunStats:
         slack_cost: np.ndarray,
     ) -> None:
         """Fold a block of ticks' violations and slack costs of one constraint into its
-        summary (the same maxima and final values as :meth:`add_reports` tick by tick)."""
+        summary (the same maxima and final values as :meth:`add_reports` tick by tick).
+        """
         if violation.size == 0:
             return
         s = self.cons.get(name)

@@ -1,5 +1,6 @@
 """What one logged tick writes to the MCAP topics: payloads of the controller's output and the
-``/tf`` tree of every link (Foxglove FrameTransforms)."""
+``/tf`` tree of every link (Foxglove FrameTransforms).
+"""
 
 from __future__ import annotations
 
@@ -63,7 +64,8 @@ class TfTree:
 
 class TopicWriter:
     """Writes one tick's ``/joint_states``, ``/vkc``, ``/wrench``, ``/command``, ``/solver``,
-    ``/events``, ``/constraints`` and ``/tf`` messages."""
+    ``/events``, ``/constraints`` and ``/tf`` messages.
+    """
 
     def __init__(self, controller: Controller, log: LogWriter) -> None:
         self.c = controller

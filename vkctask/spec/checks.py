@@ -183,7 +183,8 @@ class _Checker:
 
     def _placement(self, arm_names: list[str], obstacle_names: list[str]) -> None:
         """Each entry's kind checks its place; per-stage and per-spec counts; the layout's
-        required kinds."""
+        required kinds.
+        """
         ctl = self.spec.controller
         lay = layout(ctl.method)
         per_spec: dict[str, int] = {}
@@ -441,7 +442,8 @@ class _Checker:
 
     def _stage_frames(self, tree: UrdfTree, ch: Chains) -> None:
         """A link a constraint moves must move with the stage's variables: an arm link in the
-        stage that solves the arms, a base link in the stage that solves the base."""
+        stage that solves the arms, a base link in the stage that solves the base.
+        """
         method = self.spec.controller.method
         lay = layout(method)
         arm_stage, base_stage = lay.stage_of("arms"), lay.stage_of("base")

@@ -17,11 +17,13 @@ from vkctask.spec.source import Path, SourceMap, format_path, parse_value
 
 class Override(str):
     """A ``PATH=VALUE`` override that a command-line option stands for (``--duration 5`` is
-    ``simulation.duration=5``): validated like ``--set``, but messages name the option."""
+    ``simulation.duration=5``): validated like ``--set``, but messages name the option.
+    """
 
     label: str
 
     def __new__(cls, text: str, label: str) -> Override:
+        """An override ``key=value`` and how to name it in messages."""
         obj = super().__new__(cls, text)
         obj.label = label
         return obj

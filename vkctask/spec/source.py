@@ -95,7 +95,8 @@ def _tab_issues(text: str, file: str) -> list[SpecIssue]:
 
 class SpecLoader(yaml.SafeLoader):
     """PyYAML's safe loader, plus YAML 1.2's floats: ``1e-9`` is a number, not a string
-    (YAML 1.1, which PyYAML follows, needs a dot in the mantissa: ``1.0e-9``)."""
+    (YAML 1.1, which PyYAML follows, needs a dot in the mantissa: ``1.0e-9``).
+    """
 
 
 SpecLoader.add_implicit_resolver(

@@ -90,6 +90,7 @@ class BundleAxis(_Model):
 
 
 def axis_kind(value: Any) -> str:
+    """What a study axis value is, for messages."""
     if isinstance(value, dict):
         if "zip" in value:
             return "zip"

@@ -16,7 +16,8 @@ from vkctask.spec.models.objectives import ObjectiveSpec
 
 class _RegisteredKinds:
     """Pydantic marker: validate as the union of the registered kinds' spec models,
-    discriminated on ``type`` (read from the registry each time the schema is built)."""
+    discriminated on ``type`` (read from the registry each time the schema is built).
+    """
 
     def members(self) -> list[type[ConstraintBase]]:
         """The registered kinds' spec models (for messages that look up keys)."""

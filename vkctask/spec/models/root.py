@@ -150,7 +150,8 @@ class Spec(_Model):
     def urdf_tree(self) -> UrdfTree:
         """The spec's URDF as a frozen joint tree, parsed once per spec and passed on (the spec
         checks, the model, the log's ``/tf`` tree all use this one). Raises
-        :class:`~vkctask.errors.ModelError` when it cannot be read."""
+        :class:`~vkctask.errors.ModelError` when it cannot be read.
+        """
         path = self.urdf_path
         if self._urdf is None or self._urdf[0] != path:
             self._urdf = (path, load_urdf(path))
