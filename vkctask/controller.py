@@ -26,8 +26,9 @@ import numpy as np
 
 from vkctask.compiler.build import build
 from vkctask.compiler.stage import Stage, StageResult
-from vkctask.constraints.base import ConstraintReport, DualArm, FloatArray, TickContext
+from vkctask.constraints.base import ConstraintReport, DualArm, TickContext
 from vkctask.model import RobotModel, VirtualChain, VkcState, midpoint_frame
+from vkctask.types import FloatArray
 
 if TYPE_CHECKING:
     from vkctask.spec.models import Spec

@@ -12,11 +12,10 @@ from vkctask.compiler.qp import CompiledQP, QPResult, QPTemplate
 from vkctask.constraints.base import (
     BoundConstraint,
     Constraint,
-    FloatArray,
-    IntArray,
     Objective,
     TickContext,
 )
+from vkctask.types import FloatArray, IntArray
 
 #: Stand-in for "unbounded" in QP bounds (the fast path's inputs must be finite).
 BIG = 1e6

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from vkctask.constraints.base import DualArm, FloatArray, IntArray, Objective, TickContext
+from vkctask.constraints.base import DualArm, Objective, TickContext
 from vkctask.model.chain import serial_manipulability
+from vkctask.types import FloatArray, IntArray
 
 
 class VelocityNorm(Objective):

@@ -97,7 +97,8 @@ class ObstacleAvoidance(Constraint):
         t = ctx.relative_pose(self.frame)[:3, 3]
         diff = t[None, :] - self._center
         diff[self._planar, 2] = 0.0
-        return diff
+        out: FloatArray = diff
+        return out
 
     def fill(self, ctx: TickContext, out: RowBlock) -> None:
         """One row per obstacle: ``−∂γ_o/∂q`` and ``k(γ_o − γ_d)``."""

@@ -486,7 +486,8 @@ def _quaternions_x_to(u: F64) -> F64:
     flip = norm < 1e-9
     q[flip] = (0.0, 0.0, 1.0, 0.0)
     norm[flip] = 1.0
-    return q / norm[:, None]
+    out: F64 = q / norm[:, None]
+    return out
 
 
 def _quaternions(r: F64) -> F64:
@@ -524,7 +525,8 @@ def _quaternions(r: F64) -> F64:
         col[:, 3] = (a[:, k2, j] - a[:, j, k2]) / s
         q[m] = col
     q *= np.where(q[:, 3:4] < 0, -1.0, 1.0)
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
+    out: F64 = q / np.linalg.norm(q, axis=1, keepdims=True)
+    return out
 
 
 def _rotations(q: F64) -> F64:

@@ -240,7 +240,8 @@ class LogWriter:
         )
         self._channels[topic] = channel_id
         self._sequence[channel_id] = 0
-        return channel_id
+        out: int = channel_id
+        return out
 
     def _require_open(self) -> Writer:
         if self._writer is None:

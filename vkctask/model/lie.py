@@ -235,7 +235,8 @@ def bracket_table(xis: ArrayLike) -> F64:
     """
     a = np.asarray(xis, dtype=float)
     n = a.shape[1]
-    return ((a.T @ _AD_MAP).reshape(6 * n, 6) @ a).reshape(n, 6, n)
+    out: F64 = ((a.T @ _AD_MAP).reshape(6 * n, 6) @ a).reshape(n, 6, n)
+    return out
 
 
 def half_rotation(r: ArrayLike) -> F64:

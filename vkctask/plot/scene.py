@@ -42,7 +42,8 @@ def _pose(p: dict[str, Any]) -> F64:
 
 
 def _transform(g: F64, pts: F64) -> F64:
-    return np.asarray(pts) @ g[:3, :3].T + g[:3, 3]
+    out: F64 = np.asarray(pts) @ g[:3, :3].T + g[:3, 3]
+    return out
 
 
 def frame_poses(tf: list[tuple[float, dict[str, Any]]], t: float) -> dict[str, F64]:
@@ -121,9 +122,10 @@ def _sphere(size: dict[str, float], n: int = 8) -> list[F64]:
     r = np.array([size["x"], size["y"], size["z"]]) / 2
 
     def p(i: int, j: int) -> F64:
-        return r * np.array(
+        out: F64 = r * np.array(
             [math.cos(u[i]) * math.sin(v[j]), math.sin(u[i]) * math.sin(v[j]), math.cos(v[j])]
         )
+        return out
 
     return [
         np.array([p(i, j), p(i + 1, j), p(i + 1, j + 1), p(i, j + 1)])

@@ -42,7 +42,8 @@ class WrenchScenario:
 
     def at_tick(self, k: int) -> FloatArray:
         """The wrench at control tick ``k`` (held after the last sample)."""
-        return self.samples[min(k, len(self.samples) - 1)]
+        out: FloatArray = self.samples[min(k, len(self.samples) - 1)]
+        return out
 
 
 def _sample(
@@ -57,15 +58,18 @@ def _sample(
     if isinstance(w, SineWrench):
         amp, f = np.asarray(w.amplitude), np.asarray(w.frequency)
         phase, off = np.asarray(w.phase), np.asarray(w.offset)
-        return off + amp * np.sin(2.0 * np.pi * f * tt + phase)
+        out: FloatArray = off + amp * np.sin(2.0 * np.pi * f * tt + phase)
+        return out
     if isinstance(w, StepWrench):
         return np.where(tt >= w.time, np.asarray(w.value), np.asarray(w.before))
     if isinstance(w, RampWrench):
         s = np.clip((tt - w.t_start) / (w.t_end - w.t_start), 0.0, 1.0)
-        return np.asarray(w.start) + s * (np.asarray(w.end) - np.asarray(w.start))
+        ramp: FloatArray = np.asarray(w.start) + s * (np.asarray(w.end) - np.asarray(w.start))
+        return ramp
     if isinstance(w, NoiseWrench):
         rng = np.random.default_rng(w.seed + seed_offset)
-        return rng.standard_normal((n, 6)) * np.asarray(w.std)
+        noise: FloatArray = rng.standard_normal((n, 6)) * np.asarray(w.std)
+        return noise
     if isinstance(w, SumWrench):
         total = np.zeros((n, 6))
         for k, part in enumerate(w.parts):

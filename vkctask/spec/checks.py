@@ -15,8 +15,8 @@ from vkctask.constraints.kind import Placement
 from vkctask.constraints.registry import kind, kinds
 from vkctask.errors import ModelError, ScenarioError, SpecIssue
 from vkctask.layout import layout
+from vkctask.schema.base import did_you_mean
 from vkctask.spec import series
-from vkctask.spec.messages import did_you_mean
 from vkctask.spec.models import (
     PLANAR_BASE_JOINTS,
     WORLD_LINK,

@@ -18,4 +18,5 @@ def spec_hash(spec: Spec) -> str:
 
 def resolved_yaml(spec: Spec) -> bytes:
     """The resolved spec (every default filled in) as YAML, in the spec's key order."""
-    return yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False).encode()
+    out: bytes = yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False).encode()
+    return out

@@ -156,7 +156,8 @@ class DaskExecutor:
     def _slots(self) -> int:
         info = self._client.scheduler_info()
         threads = sum(w.get("nthreads", 1) for w in info.get("workers", {}).values())
-        return max(1, threads)
+        out: int = max(1, threads)
+        return out
 
     def run(self, tasks: Sequence[RunTask]) -> Iterator[RunRecord]:
         """Yield one record per task, in completion order."""

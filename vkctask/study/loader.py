@@ -19,7 +19,8 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from vkctask.errors import SpecError, SpecIssue
-from vkctask.spec.messages import did_you_mean, issues_from_validation
+from vkctask.schema.base import did_you_mean
+from vkctask.spec.messages import issues_from_validation
 from vkctask.spec.overrides import parse_path
 from vkctask.spec.source import SourceMap, compose, parse_value
 from vkctask.study.labels import value_label
