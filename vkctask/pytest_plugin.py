@@ -44,6 +44,7 @@ _SKIPPED = "vkc_not_evaluated"
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
+    """The plugin's command-line options and ini keys."""
     group = parser.getgroup("vkctask", "vkctask spec files")
     group.addoption(
         "--vkc-duration",
@@ -89,6 +90,7 @@ def _duration_option(config: pytest.Config) -> float | None:
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    """Register the plugin's markers."""
     config.addinivalue_line("markers", "vkc: a vkctask spec file run by the vkctask plugin")
     config.addinivalue_line(
         "markers", "slow: a long test (vkctask: a spec simulating >= vkc_slow_duration s)"
@@ -129,6 +131,7 @@ def _is_spec_file(path: Path) -> bool:
 
 
 def pytest_collect_file(file_path: Path, parent: pytest.Collector) -> pytest.Collector | None:
+    """A spec file with claims or a baseline becomes a test."""
     if _is_spec_file(file_path):
         return SpecFile.from_parent(parent, path=file_path)
     return None
@@ -138,6 +141,7 @@ class SpecFile(pytest.File):
     """A spec file: validated at collection, one :class:`SpecItem`."""
 
     def collect(self) -> Iterator[SpecItem]:
+        """The one item of the spec file."""
         from vkctask.spec import load_spec
 
         spec = load_spec(self.path)
@@ -146,6 +150,7 @@ class SpecFile(pytest.File):
     def repr_failure(  # type: ignore[override]
         self, excinfo: pytest.ExceptionInfo[BaseException]
     ) -> str | Any:
+        """A spec that does not load: its issues, one per line."""
         from vkctask.errors import SpecError, VkcError
 
         if isinstance(excinfo.value, SpecError):
@@ -188,6 +193,7 @@ class SpecItem(pytest.Item):
         return Path(folder) / f"{name}.mcap"
 
     def runtest(self) -> None:
+        """Run the spec, then check its claims and baseline on the log."""
         from vkctask.expect.baseline import write_baseline
         from vkctask.expect.check import check_log
         from vkctask.sim.runner import run_spec
@@ -251,6 +257,7 @@ class SpecItem(pytest.Item):
     def repr_failure(
         self, excinfo: pytest.ExceptionInfo[BaseException], style: Any = None
     ) -> str | Any:
+        """Every failed claim and baseline difference, one per line."""
         from vkctask.errors import VkcError
 
         if isinstance(excinfo.value, SpecCheckFailed):
@@ -260,12 +267,14 @@ class SpecItem(pytest.Item):
         return super().repr_failure(excinfo)
 
     def reportinfo(self) -> tuple[Path, int | None, str]:
+        """Where the item comes from, for pytest's report."""
         return self.path, None, f"vkc spec {self.spec.name}"
 
 
 class _Gatherer:
     """Gathers baseline updates and not-evaluated claims from the reports (on the xdist
-    controller too: workers' reports arrive there with their user properties)."""
+    controller too: workers' reports arrive there with their user properties).
+    """
 
     def __init__(self) -> None:
         self.items: list[tuple[str, str, str]] = []
@@ -279,6 +288,7 @@ class _Gatherer:
 
 
 def pytest_report_header(config: pytest.Config) -> str | None:
+    """The duration cap in the report header, when set."""
     cap = config.stash.get(_DURATION, None)
     if cap is None:
         return None
@@ -286,6 +296,7 @@ def pytest_report_header(config: pytest.Config) -> str | None:
 
 
 def pytest_terminal_summary(terminalreporter: Any, config: pytest.Config) -> None:
+    """The spec runs' summary at the end of the session."""
     gatherer = config.stash.get(_REPORTS, None)
     reports = gatherer.items if gatherer is not None else []
     updates = [v for k, _, v in reports if k == _UPDATES]

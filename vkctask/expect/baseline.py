@@ -53,6 +53,7 @@ class Recorded:
     trajectories: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
+        """The baseline as JSON data (the file's content)."""
         out: dict[str, Any] = {
             "format": FORMAT,
             "spec_name": self.spec_name,
@@ -67,6 +68,7 @@ class Recorded:
 
     @classmethod
     def from_json(cls, data: Any, where: str) -> Recorded:
+        """A baseline from JSON data; ``where`` names the file in errors."""
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             raise BaselineError(f"{where}: not a vkctask baseline (format {FORMAT!r})")
         try:
@@ -179,9 +181,11 @@ class Comparison:
 
     @property
     def ok(self) -> bool:
+        """Whether the baseline matched (or was not compared)."""
         return self.status in ("match", "not_compared")
 
     def lines(self) -> list[str]:
+        """The comparison as report lines."""
         head = {
             "match": f"baseline {self.file}: {self.compared} metrics within tolerance",
             "drift": f"baseline {self.file}: {len(self.differences)} difference(s)",
@@ -274,7 +278,8 @@ def compare(
     log: LogSeries, cfg: BaselineSpec, path: Path, spec_duration: float
 ) -> tuple[Comparison, Recorded | None]:
     """Compare ``log`` with the baseline at ``path``; also returns what the run records
-    (``None`` if the run is too short to cover the baseline's time)."""
+    (``None`` if the run is too short to cover the baseline's time).
+    """
     duration = baseline_duration(cfg, spec_duration)
     run_end = log.info.ticks * log.info.dt
     if run_end < duration - 1e-9:

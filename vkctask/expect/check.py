@@ -35,14 +35,17 @@ class CheckResult:
 
     @property
     def failed(self) -> list[Outcome]:
+        """The claims that failed."""
         return [o for o in self.outcomes if o.status == "fail"]
 
     @property
     def skipped(self) -> list[Outcome]:
+        """The claims the log does not cover."""
         return [o for o in self.outcomes if o.status == "skipped"]
 
     @property
     def partial(self) -> list[Outcome]:
+        """The claims evaluated on part of their window."""
         return [o for o in self.outcomes if o.partial]
 
     @property

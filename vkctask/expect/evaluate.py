@@ -37,6 +37,7 @@ class Window:
 
     @classmethod
     def of(cls, e: ExpectSpec) -> Window:
+        """The window of an ``expect:`` entry (``during``, ``after`` or the whole run)."""
         if e.during is not None:
             return cls(float(e.during[0]), float(e.during[1]))
         if e.after is not None:
@@ -45,13 +46,16 @@ class Window:
 
     @property
     def whole_run(self) -> bool:
+        """Whether the window is the whole run."""
         return self.start == 0.0 and self.end == math.inf
 
     def mask(self, t: np.ndarray) -> np.ndarray:
+        """Which log times ``t`` fall in the window."""
         eps = 1e-9  # log times are integer nanoseconds
         return (t >= self.start - eps) & (t <= self.end + eps)
 
     def describe(self) -> str:
+        """The window in words, for messages."""
         if self.whole_run:
             return "over the run"
         if self.end == math.inf:
@@ -113,7 +117,8 @@ def _violations(e: ExpectSpec, value: float) -> list[str]:
 
 def aggregate(name: MetricName, values: np.ndarray) -> float:
     """The aggregate ``name.aggregate`` of ``values`` (non-empty). NaN propagates, except in
-    ``cv``: the spread of the finite values (:func:`vkctask.metrics.coefficient_of_variation`)."""
+    ``cv``: the spread of the finite values (:func:`vkctask.metrics.coefficient_of_variation`).
+    """
     a = name.aggregate
     if a == "max":
         return float(np.max(values))
@@ -133,7 +138,8 @@ def aggregate(name: MetricName, values: np.ndarray) -> float:
 
 def _worst(name: MetricName, e: ExpectSpec, value: float, v: np.ndarray) -> int:
     """Index of the sample that is worst for the claim: the first NaN; the sample the
-    aggregate picks (max, min, final); else the extreme on the side of the bound."""
+    aggregate picks (max, min, final); else the extreme on the side of the bound.
+    """
     nan = np.flatnonzero(np.isnan(v))
     if nan.size:
         return int(nan[0])
@@ -161,7 +167,8 @@ def _skipped(e: ExpectSpec, w: Window, bound: str, why: str) -> Outcome:
 
 def evaluate_one(e: ExpectSpec, log: LogSeries, full_duration: float | None = None) -> Outcome:
     """Evaluate one expectation on ``log``, a run of a spec simulating ``full_duration`` s
-    (default: the log's own duration, i.e. a run that was not shortened)."""
+    (default: the log's own duration, i.e. a run that was not shortened).
+    """
     w = Window.of(e)
     bound = _bound_text(e)
     info = log.info

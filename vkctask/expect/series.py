@@ -146,6 +146,7 @@ class RunInfo:
 
     @property
     def dt(self) -> float:
+        """The control period (s)."""
         return 1.0 / self.rate_hz
 
 

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 from vkctask.errors import SpecIssue
 from vkctask.layout import layout
-from vkctask.spec.messages import did_you_mean
+from vkctask.schema.base import did_you_mean
 from vkctask.spec.models import PLANAR_BASE_JOINTS, WRENCH_AXES, ExpectSpec, Spec
 
 if TYPE_CHECKING:
@@ -54,10 +54,12 @@ class MetricName:
 
     @property
     def is_count(self) -> bool:
+        """Whether the metric is a count (ticks, fallbacks), not a series aggregate."""
         return self.series is None
 
     @property
     def canonical(self) -> str:
+        """The metric's canonical name."""
         return self.aggregate if self.series is None else f"{self.series}.{self.aggregate}"
 
 
@@ -102,7 +104,8 @@ def metric_candidates(series: list[str]) -> list[str]:
 
 def unknown_metric_message(name: str, series: list[str]) -> str | None:
     """Why ``name`` is not a metric of a run logging ``series`` (with a did-you-mean), or
-    ``None`` if it is one."""
+    ``None`` if it is one.
+    """
     parsed = parse_metric(name)
     known = set(series)
     if parsed is not None and (parsed.series is None or parsed.series in known):
