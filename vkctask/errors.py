@@ -52,7 +52,8 @@ class CompileError(VkcError):
 
 class EngineError(VkcError):
     """A simulation engine cannot be built or run (its extra is not installed, the URDF lacks
-    what physics needs, rates that do not divide, ...)."""
+    what physics needs, rates that do not divide, ...).
+    """
 
 
 class ScenarioError(VkcError):

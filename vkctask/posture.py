@@ -61,10 +61,12 @@ class JointRoom:
 
     @property
     def to_lower(self) -> float:
+        """Distance from the position down to the lower limit."""
         return self.position - self.lower
 
     @property
     def to_upper(self) -> float:
+        """Distance from the position up to the upper limit."""
         return self.upper - self.position
 
     @property
@@ -97,6 +99,7 @@ class Arms:
 
     @classmethod
     def of(cls, spec: Spec, model: RobotModel | None = None) -> Arms:
+        """The two arms of ``spec`` (torso to tool), on ``model`` or a model built from it."""
         model = build_model(spec) if model is None else model
         torso = spec.robot.torso
         a1, a2 = spec.robot.arms
@@ -189,7 +192,8 @@ class ImprovedPosture:
 
 def _grasp_residual(g1: FloatArray, g2: FloatArray, ref: FloatArray) -> FloatArray:
     """The closed-loop error of Eqs. (2)-(3) as a 6-vector: ``t_e1e2 − t*`` and
-    ``log(R*ᵀ R_e1e2)`` (zero exactly at the grasp)."""
+    ``log(R*ᵀ R_e1e2)`` (zero exactly at the grasp).
+    """
     rel = inv_se3(g1) @ g2
     return np.concatenate([rel[:3, 3] - ref[:3, 3], log_so3(ref[:3, :3].T @ rel[:3, :3])])
 

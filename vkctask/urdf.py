@@ -45,7 +45,8 @@ class UrdfJoint:
 @dataclass(frozen=True)
 class UrdfInertial:
     """A link's ``<inertial>``: mass (kg), the inertia tensor (kg·m², 3×3, about the centre of
-    mass, in the ``origin`` frame) and ``origin``, the pose of that frame in the link frame."""
+    mass, in the ``origin`` frame) and ``origin``, the pose of that frame in the link frame.
+    """
 
     mass: float
     inertia: NDArray[np.float64]

@@ -39,7 +39,8 @@ def domain_id(value: int | None) -> int:
 def stop_on_signals() -> Iterator[tuple[threading.Event, list[str]]]:
     """An event set by Ctrl-C (SIGINT) or SIGTERM, and the name of the signal received; the
     previous handlers are restored on exit. A SIGINT the parent ignores (a background job of a
-    non-interactive shell) stays ignored, as everywhere in ``vkc``."""
+    non-interactive shell) stays ignored, as everywhere in ``vkc``.
+    """
     stop = threading.Event()
     received: list[str] = []
 

@@ -31,7 +31,8 @@ def run_label(log: LogReader) -> str:
 def make_runs(logs: Sequence[LogReader]) -> list[Run]:
     """Runs with distinct labels: spec names; when two runs share one (two runs of one
     spec), every run is named by its file (its stem, else its path); a file given twice
-    gets `` (2)``, `` (3)``, ..."""
+    gets `` (2)``, `` (3)``, ...
+    """
     labels = [run_label(log) for log in logs]
     if len(set(labels)) < len(labels):
         labels = [log.path.stem for log in logs]
@@ -49,7 +50,8 @@ def make_runs(logs: Sequence[LogReader]) -> list[Run]:
 
 def phase_switches(log: LogReader) -> list[tuple[float, str]]:
     """``(time [s], message)`` of each phase switch of a run (``/events`` of kind ``phase``
-    after t = 0): where a run changes controller (spec ``phases:``, the paper's Fig. 4)."""
+    after t = 0): where a run changes controller (spec ``phases:``, the paper's Fig. 4).
+    """
     if not log.has_topic("/events"):
         return []
     return [
@@ -73,7 +75,8 @@ class JointRanges:
 
 def joint_ranges(log: LogReader) -> dict[str, JointRanges] | None:
     """Per stage name, its joints with both position limits (from the spec and URDF the log
-    carries) and their positions on ``/joint_states``; ``None`` if the log lacks these."""
+    carries) and their positions on ``/joint_states``; ``None`` if the log lacks these.
+    """
     att = log.attachments
     if "spec.yaml" not in att or "robot.urdf" not in att or not log.has_topic("/joint_states"):
         return None

@@ -88,7 +88,8 @@ def _empty(ax: Axes, text: str) -> None:
 
 def mark_phases(fig: Figure, runs: Sequence[Run]) -> None:
     """Draw each phase switch of the runs as a vertical line on every time axis of ``fig``
-    (the paper's Fig. 4 marks its switch from the VKC to master-slave the same way)."""
+    (the paper's Fig. 4 marks its switch from the VKC to master-slave the same way).
+    """
     switches = [(t, msg) for run in runs for t, msg in phase_switches(run.log)]
     if not switches:
         return
@@ -282,7 +283,8 @@ def _band(ax: Axes, c: ConstraintSeries, color: str, rows: range) -> None:
 @dataclass(frozen=True)
 class _Panel:
     """One dashboard panel: a constraint, or the linear/angular half of a twist task, or a
-    joint_limits constraint drawn as each joint's position within its range."""
+    joint_limits constraint drawn as each joint's position within its range.
+    """
 
     key: str
     rows: range | None = None  # value rows shown (None: all)
@@ -394,7 +396,8 @@ def _joints_panel(
     panel: _Panel,
 ) -> None:
     """Each joint's position within its range, ``(q − lower)/(upper − lower)``: the limits are
-    0 and 1, the margin band (the constraint's margin, in each joint's own scale) inside."""
+    0 and 1, the margin band (the constraint's margin, in each joint's own scale) inside.
+    """
     stage = ""
     for i, (run, series, rng) in enumerate(zip(runs, per_run, ranges, strict=True)):
         c = series.get(panel.key)

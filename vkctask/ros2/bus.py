@@ -56,7 +56,8 @@ _OUTPUT_QOS = Qos(
 
 def use_loopback_unless_configured() -> str:
     """Set ``CYCLONEDDS_URI`` to the loopback configuration if it is unset; return the one in
-    force (call before the process's first participant)."""
+    force (call before the process's first participant).
+    """
     return os.environ.setdefault("CYCLONEDDS_URI", LOOPBACK_CONFIG.as_uri())
 
 
@@ -85,7 +86,8 @@ class Bus:
 
     def reader(self, name: str, data_type: type[T], depth: int = 1) -> DataReader[T]:
         """A best-effort reader of ``name`` keeping the newest ``depth`` samples (the loops
-        want only the newest), woken by :meth:`wait`."""
+        want only the newest), woken by :meth:`wait`.
+        """
         qos = (
             _INPUT_QOS
             if depth == 1
@@ -111,7 +113,8 @@ class Bus:
 
     def flush(self, timeout: float = 0.2) -> None:
         """Wait (at most ``timeout`` s) until every reader matched by our writers has
-        acknowledged what was written: the last zero command reaches the robot before exit."""
+        acknowledged what was written: the last zero command reaches the robot before exit.
+        """
         for w in self._writers:
             with contextlib.suppress(DDSException):  # best effort: no reader is no error
                 w.wait_for_acks(duration(seconds=timeout))

@@ -70,7 +70,8 @@ class JointStateReader:
 def planar_pose(x: float, y: float, qx: float, qy: float, qz: float, qw: float) -> FloatArray:
     """``(x, y, θ)`` of a ``nav_msgs/Odometry`` pose; θ is the yaw of the unit quaternion,
     ``atan2(2(w z + x y), 1 − 2(y² + z²))``. Raises :class:`InputRejected` on NaN or a
-    quaternion far from unit length."""
+    quaternion far from unit length.
+    """
     values = (x, y, qx, qy, qz, qw)
     if not all(math.isfinite(v) for v in values):
         raise InputRejected("odometry", "non-finite pose")
@@ -109,4 +110,5 @@ def wrench_at_vkc(
         raise InputRejected("wrench", "a sensor-frame wrench needs a VKC to move it to F_v")
     g_ts = model.relative_pose(q, frame, torso)
     g_sv = inv_se3(g_ts) @ g_tv
-    return adjoint(g_sv).T @ h
+    h_v: FloatArray = adjoint(g_sv).T @ h
+    return h_v

@@ -26,7 +26,8 @@ from vkctask.types import FloatArray, IntArray
 
 def resolve_topic(name: str, namespace: str = "") -> str:
     """The fully qualified ROS 2 name: absolute names as they are, relative ones under
-    ``namespace`` (``"pr2"`` or ``"/pr2"``)."""
+    ``namespace`` (``"pr2"`` or ``"/pr2"``).
+    """
     if name.startswith("/"):
         return name
     ns = namespace.strip("/")
@@ -83,7 +84,8 @@ class IoLayout:
 
     def clamp_ratio(self, q: FloatArray, qdot: FloatArray) -> float:
         """The largest ``|velocity| / limit`` over every joint and the base twist's components
-        (≤ 1 when the command is within the spec's velocity limits)."""
+        (≤ 1 when the command is within the spec's velocity limits).
+        """
         with np.errstate(divide="ignore", invalid="ignore"):
             r = np.abs(qdot) / self.limits
         ratio = float(np.max(r, initial=0.0, where=np.isfinite(self.limits)))

@@ -35,10 +35,12 @@ class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
 
     @classmethod
     def from_seconds(cls, t: float) -> "Time":
+        """The stamp of ``t`` seconds, rounded to the nanosecond."""
         ns = round(t * 1e9)
         return cls(int(ns // 1_000_000_000), int(ns % 1_000_000_000))
 
     def seconds(self) -> float:
+        """The stamp in seconds."""
         return self.sec + self.nanosec * 1e-9
 
 
@@ -171,7 +173,8 @@ class MultiArrayLayout(IdlStruct, typename="std_msgs::msg::dds_::MultiArrayLayou
 @dataclass
 class Float64MultiArray(IdlStruct, typename="std_msgs::msg::dds_::Float64MultiArray_"):
     """``std_msgs/Float64MultiArray`` (the command of ros2_control's joint-group velocity
-    controllers: ``data`` in the controller's ``joints`` order, empty layout)."""
+    controllers: ``data`` in the controller's ``joints`` order, empty layout).
+    """
 
     layout: MultiArrayLayout = field(default_factory=MultiArrayLayout)
     data: sequence[float64] = field(default_factory=list)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -44,6 +45,9 @@ from vkctask.ros2.messages import (
 )
 from vkctask.sim.scenario import wrench_scenario
 from vkctask.spec.models import Spec
+
+if TYPE_CHECKING:
+    from cyclonedds.sub import DataReader
 
 
 @dataclass
@@ -157,8 +161,11 @@ class RobotSim:
 
     def wait_for_controller(self, timeout: float) -> bool:
         """Wait until every command topic has a publisher (at most ``timeout`` s), then let
-        discovery settle; True if one was found on each."""
-        readers = [r for _, r in self._groups] + ([self._base] if self._base is not None else [])
+        discovery settle; True if one was found on each.
+        """
+        readers: list[DataReader[Any]] = [r for _, r in self._groups]
+        if self._base is not None:
+            readers.append(self._base)
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if all(r.get_subscription_matched_status().current_count > 0 for r in readers):
@@ -174,7 +181,8 @@ class RobotSim:
         self, stop: threading.Event | None = None, duration: float | None = None
     ) -> RobotSimStats:
         """Simulate ``duration`` seconds of simulated time (default: the spec's), or until
-        ``stop`` is set."""
+        ``stop`` is set.
+        """
         stop = stop if stop is not None else threading.Event()
         duration = self.spec.simulation.duration if duration is None else duration
         n = round(duration / self.dt)

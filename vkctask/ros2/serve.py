@@ -74,6 +74,7 @@ class ServeStats:
     tick_times: list[float] = field(default_factory=list, repr=False)
 
     def summary(self) -> dict[str, object]:
+        """The counters and tick-time statistics as a plain dictionary."""
         tt = np.asarray(self.tick_times) if self.tick_times else np.zeros(1)
         return {
             "ticks": self.ticks,
@@ -95,6 +96,7 @@ class Watchdog:
         self.seen: dict[str, float] = {}
 
     def feed(self, role: str, now: float) -> None:
+        """Record that input ``role`` arrived at time ``now``."""
         self.seen[role] = now
 
     def stale(self, now: float) -> list[str]:
@@ -171,7 +173,8 @@ class Server:
     # -- the loop ----------------------------------------------------------------------------
     def run(self, stop: threading.Event | None = None, duration: float | None = None) -> ServeStats:
         """Serve until ``stop`` is set or ``duration`` seconds have passed; always ends with
-        zero velocities published and the log finalized."""
+        zero velocities published and the log finalized.
+        """
         stop = stop if stop is not None else threading.Event()
         start = self._start = time.monotonic()
         try:

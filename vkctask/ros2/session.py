@@ -26,7 +26,8 @@ from vkctask.spec.models import Spec
 class SessionLog:
     """Opens the log at once (metadata, the resolved spec and the URDF as attachments, as
     ``vkc run``); :meth:`tick` keeps a tick, :meth:`flush` writes the kept ones, :meth:`close`
-    writes the rest, a summary record ``vkctask.session`` and the footer."""
+    writes the rest, a summary record ``vkctask.session`` and the footer.
+    """
 
     def __init__(
         self, spec: Spec, controller: Controller, path: Path, metadata: dict[str, object]
@@ -50,7 +51,8 @@ class SessionLog:
 
     def tick(self, t: float, state: State, wrench: np.ndarray, cmd: Command) -> None:
         """Keep one control tick (call it right after :meth:`Controller.step`: it reads the
-        tick's kinematics); written by the next :meth:`flush`."""
+        tick's kinematics); written by the next :meth:`flush`.
+        """
         self._rec.tick(t, state, wrench, cmd)
         self.pending += 1
 

@@ -119,7 +119,8 @@ class BlockRecorder:
         physics: bool = False,
     ) -> None:
         """``stats`` and ``prefix``: a later phase of a run (:mod:`vkctask.sim.runner`) folds its
-        ticks into the run's statistics, its constraints summarised as ``<prefix><name>``."""
+        ticks into the run's statistics, its constraints summarised as ``<prefix><name>``.
+        """
         self.c = controller
         self.log = log
         self.stats = RunStats() if stats is None else stats
@@ -176,7 +177,8 @@ class BlockRecorder:
         physics: PhysicsSample | None = None,
     ) -> None:
         """Keep this tick's row (flushing the block first if ``t`` starts a new one);
-        ``physics`` is what a physics engine measured (required when built with ``physics``)."""
+        ``physics`` is what a physics engine measured (required when built with ``physics``).
+        """
         if self._rows and t >= self._t0 + self.block_seconds - 1e-9:
             self.flush()
         if not self._rows:

@@ -70,7 +70,8 @@ def physics_series_block(phys: FloatArray, qdot: FloatArray) -> dict[str, FloatA
 
 def physics_encoder(joint_names: list[str]) -> Callable[[FloatArray, FloatArray], bytes]:
     """An encoder of one tick's ``/physics`` message (schema ``vkctask.Physics``) from its
-    physics row and command ``qdot``; the constant parts are encoded once."""
+    physics row and command ``qdot``; the constant parts are encoded once.
+    """
     nq = len(joint_names)
     names = _dumps(joint_names)
 

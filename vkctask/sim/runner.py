@@ -121,7 +121,8 @@ def preflight(
 ) -> tuple[Controller, WrenchScenario, int]:
     """Everything a run does before its first tick: build the controller, count the ticks,
     sample the wrench scenario. ``vkc validate`` calls it too, so it rejects what a run would.
-    Raises :class:`VkcError` subclasses."""
+    Raises :class:`VkcError` subclasses.
+    """
     c = controller if controller is not None else Controller.from_spec(spec)
     duration = spec.simulation.duration if duration is None else duration
     n = round(duration / c.dt)

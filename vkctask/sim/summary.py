@@ -158,7 +158,8 @@ class RunStats:
 
     def _phase_metrics(self) -> dict[str, float]:
         """``phase.<name>.<series>.{max,min,mean,final}`` (and the CV of (12)) over each
-        phase's own ticks: a run that switches method compares the methods in one log."""
+        phase's own ticks: a run that switches method compares the methods in one log.
+        """
         out: dict[str, float] = {}
         bounds = [*self.phases, ("", None)]
         for (name, start), (_, stop) in itertools.pairwise(bounds):

@@ -88,7 +88,8 @@ class _Locator(Protocol):
 
 class _PhaseLocator:
     """Locates a phase's controller issues under ``phases[i].controller``; drops the rest
-    (the sections a phase shares with the spec are checked once, for the spec itself)."""
+    (the sections a phase shares with the spec are checked once, for the spec itself).
+    """
 
     def __init__(self, smap: SourceMap, index: int) -> None:
         self.smap = smap
@@ -528,7 +529,8 @@ def check(spec: Spec, smap: SourceMap) -> list[SpecIssue]:
 
 def _phase_issues(spec: Spec, smap: SourceMap) -> list[SpecIssue]:
     """Each later phase's controller obeys every rule the spec's own does; phases start in
-    order within the run, at the spec's control rate, with unique names."""
+    order within the run, at the spec's control rate, with unique names.
+    """
     issues: list[SpecIssue] = []
     phases = spec.phase_specs()
     previous = 0.0

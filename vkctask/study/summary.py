@@ -89,7 +89,8 @@ def rewrite_in_order(
     path: Path, columns: Iterable[str], metrics: Iterable[str], records: Iterable[RunRecord]
 ) -> int:
     """Rewrite ``path`` atomically with ``records``'s rows (given in plan order); returns the
-    number of rows written."""
+    number of rows written.
+    """
     cols, mets = list(columns), list(metrics)
     n = 0
     tmp = path.with_name(f".{path.name}.tmp")

@@ -21,10 +21,13 @@ class KinematicEngine(Engine):
         self.controller = controller
 
     def initial_state(self) -> State:
+        """The controller's initial state (the spec's initial configuration)."""
         return self.controller.initial_state()
 
     def sense(self, applied: FloatArray) -> FloatArray:
+        """The applied wrench, sensed exactly."""
         return applied
 
     def advance(self, state: State, command: Command, applied: FloatArray) -> State:
+        """Integrate the command over one period (:meth:`Controller.integrate`)."""
         return self.controller.integrate(state, command)

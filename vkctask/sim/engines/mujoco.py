@@ -120,6 +120,7 @@ class MujocoEngine(Engine):
 
     # -- Engine ------------------------------------------------------------------------
     def initial_state(self) -> State:
+        """The measured joint positions after settling, with the initial ``χ``."""
         return State(self._measured_q(), self._initial.chi)
 
     def sense(self, applied: FloatArray) -> FloatArray:
@@ -164,6 +165,7 @@ class MujocoEngine(Engine):
         return sensed
 
     def advance(self, state: State, command: Command, applied: FloatArray) -> State:
+        """One control period of physics; returns the measured ``q`` and the integrated ``χ``."""
         d = self.data
         warnings_before = int(d.warning[self._bad_qacc].number)
         self._period(command.qdot, applied)
@@ -182,6 +184,7 @@ class MujocoEngine(Engine):
         return State(self._measured_q(), chi)
 
     def sample(self) -> PhysicsSample | None:
+        """The :class:`PhysicsSample` taken at the last :meth:`sense`."""
         return self._sample
 
     def _period(self, qdot: FloatArray, applied: FloatArray) -> None:
@@ -214,7 +217,8 @@ class MujocoEngine(Engine):
         object's weight each at its centre, ``Σ_i J_i(c)ᵀ (−m g / 2)`` (``J_i(c)``: the
         Jacobian of the object's centre moving with tool frame i), from the measured
         configuration, once per control tick. Robot bodies are gravity-compensated; this is
-        the known payload's share, so the servos need not fight the load."""
+        the known payload's share, so the servos need not fight the load.
+        """
         mj, m, d, mm = self._mj, self.model, self.data, self.mm
         c = d.xpos[mm.object_body]
         force = -0.5 * self._gravity
@@ -227,7 +231,8 @@ class MujocoEngine(Engine):
 
     def _gripper_weight(self, k: int) -> FloatArray:
         """The gravity wrench of what hangs below wrist sensor k (without the object), at the
-        sensor in its frame: force ``m_g g``, torque ``(c − p) × m_g g``."""
+        sensor in its frame: force ``m_g g``, torque ``(c − p) × m_g g``.
+        """
         mass = self._gripper_mass[k]
         if mass == 0.0:
             return np.zeros(6)
@@ -248,7 +253,8 @@ class MujocoEngine(Engine):
         the object's free joint, force and torque at the object's origin in its frame (12).
 
         Equality rows come first in MuJoCo's constraint list, in equality order, and every
-        equality here is always active: the weld rows are found once and checked each tick."""
+        equality here is always active: the weld rows are found once and checked each tick.
+        """
         d, mm = self.data, self.mm
         if self._weld_rows is None:
             nefc = int(d.nefc)

@@ -99,7 +99,8 @@ def _rigid_mass(
     tree: UrdfTree, link: str, children: dict[str, list[UrdfJoint]], moving: dict[str, str]
 ) -> float:
     """Mass of ``link`` and the links rigidly attached below it (up to the next moving joint):
-    what MuJoCo needs positive for every body with a joint."""
+    what MuJoCo needs positive for every body with a joint.
+    """
     total, stack = 0.0, [link]
     while stack:
         name = stack.pop()
@@ -113,7 +114,8 @@ def _check_inertials(
     tree: UrdfTree, moving: dict[str, str], children: dict[str, list[UrdfJoint]]
 ) -> None:
     """Every link moved by a joint carries mass (itself or a link fixed to it); inertials are
-    valid (mass ≥ 0, a positive definite tensor where the mass is positive)."""
+    valid (mass ≥ 0, a positive definite tensor where the mass is positive).
+    """
     where = tree.source or tree.name
     problems: list[str] = []
     for link, i in tree.inertials.items():

@@ -1,5 +1,6 @@
 """Options of the mujoco engine (``simulation.engine: mujoco``): the held object, the servos,
-the physics rate and the force-torque sensing. Used by :mod:`vkctask.sim.engines.mujoco`."""
+the physics rate and the force-torque sensing. Used by :mod:`vkctask.sim.engines.mujoco`.
+"""
 
 from __future__ import annotations
 

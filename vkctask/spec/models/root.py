@@ -40,7 +40,8 @@ class OutputSpec(_Model):
 
 class PhaseSpec(_Model):
     """A later phase of a run: from ``start`` on, another controller configuration drives the
-    same robot (the state carries across; the switch is marked on ``/events``)."""
+    same robot (the state carries across; the switch is marked on ``/events``).
+    """
 
     name: str | None = Field(
         default=None,
@@ -159,7 +160,8 @@ class Spec(_Model):
 
     def phase_specs(self) -> list[tuple[str, float, Spec]]:
         """``(name, start [s], spec)`` of each phase in time order; each ``spec`` is this one
-        with that phase's controller (and no phases), sharing this spec's parsed URDF."""
+        with that phase's controller (and no phases), sharing this spec's parsed URDF.
+        """
         out: list[tuple[str, float, Spec]] = [(self.phase0_name, 0.0, self)]
         for phase in self.phases:
             derived = self.model_copy(update={"controller": phase.controller, "phases": []})
