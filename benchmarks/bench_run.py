@@ -15,7 +15,8 @@ that process:
 
 Prints medians over the repeats: seconds, × real time, logging / control, peak memory. A
 baseline measured in the same run: the same process with logging off (decimation larger than
-the run), so the logging share is measured, not assumed. ``--duration 600`` measures the long
+the run, and no ``expect:`` claims, which a log without ticks could not satisfy), so the
+logging share is measured, not assumed. ``--duration 600`` measures the long
 run of the memory goal (peak RSS flat in run length apart from the log file).
 """
 
@@ -57,6 +58,10 @@ print(json.dumps({
 """
 
 
+#: The baseline's overrides: log (almost) nothing and claim nothing about the log.
+NO_LOGGING = ["output.decimation=100000000", "expect=[]"]
+
+
 def run_child(spec: str, out: Path, duration: float, overrides: list[str]) -> dict[str, float]:
     t_launch = time.time()
     proc = subprocess.run(
@@ -90,7 +95,8 @@ def main() -> None:
         out = Path(tmp) / "run.mcap"
         for _ in range(args.repeat):  # interleaved: logged, then the no-logging baseline
             runs.append(run_child(args.spec, out, sim, []))
-            bare.append(run_child(args.spec, out, sim, ["output.decimation=100000000"]))
+            # expect=[]: a windowed claim rejects a decimation that logs no tick in its window
+            bare.append(run_child(args.spec, out, sim, NO_LOGGING))
 
     def med(rows: list[dict[str, float]], key: str) -> float:
         return statistics.median(r[key] for r in rows)
