@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from pydantic import ValidationError
 
 from vkctask.errors import SpecError, SpecIssue
 from vkctask.spec import (
@@ -142,6 +143,39 @@ def test_master_defaults_to_first_arm(good_text: str) -> None:
     assert issue.path == "controller.master" and "did you mean `left`?" in issue.message
     (issue,) = _issues(good_text, ["controller.master=left"])
     assert issue.message == "only used by method master_slave"
+
+
+def test_spec_is_immutable_after_loading(good_text: str) -> None:
+    """Every section of a loaded spec is frozen, down to one constraint entry."""
+    spec = _load(good_text, ["controller.method=master_slave", ONE_STAGE])
+    before = spec.model_dump(mode="json")
+    stage = spec.controller.stages[0]
+    for model, field, value in [
+        (spec, "name", "other"),
+        (spec.controller, "master", "left"),
+        (spec.controller, "rate_hz", 100.0),
+        (stage, "constraints", []),
+        (stage.constraints[0], "name", "renamed"),
+        (spec.output, "log", "elsewhere.mcap"),
+        (spec.simulation, "duration", 1.0),
+        (spec.robot, "torso", "base_link"),
+    ]:
+        with pytest.raises(ValidationError, match="frozen"):
+            setattr(model, field, value)
+    assert spec.vkc is not None
+    with pytest.raises(ValidationError, match="frozen"):
+        spec.vkc.parent = "base_link"
+    assert spec.model_dump(mode="json") == before
+
+
+def test_derived_defaults_leave_the_given_models_alone(good_text: str) -> None:
+    """Deriving defaults builds new models: a controller passed in keeps ``master=None``."""
+    base = _load(good_text, ["controller.method=master_slave", ONE_STAGE])
+    given = base.controller.model_copy(update={"master": None})
+    data = {**base.model_dump(), "controller": given, "output": {}}
+    spec = Spec.model_validate(data)
+    assert spec.controller.master == "right" and given.master is None
+    assert spec.output.log == f"runs/{spec.name}.mcap"
 
 
 def test_name_and_source_and_resolve() -> None:

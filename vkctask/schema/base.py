@@ -16,8 +16,16 @@ from pydantic_core import PydanticCustomError
 
 
 class _Model(BaseModel):
+    """Base of every spec model: unknown keys rejected, no coercion, no NaN, and frozen.
+
+    A loaded spec never changes: assigning a field raises ``ValidationError``
+    (``frozen_instance``). Values derived from other sections (constraint names, the master
+    arm, the VKC parent, the log path) are filled in while the spec is validated, by field
+    validators that return new models (:mod:`vkctask.spec.models.root`).
+    """
+
     model_config = ConfigDict(
-        extra="forbid", strict=True, allow_inf_nan=False, validate_default=False
+        extra="forbid", strict=True, allow_inf_nan=False, validate_default=False, frozen=True
     )
 
 

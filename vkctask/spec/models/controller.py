@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal, Union
 
-from pydantic import Field, GetCoreSchemaHandler
+from pydantic import Field, GetCoreSchemaHandler, field_validator
 from pydantic_core import CoreSchema
 
 from vkctask.constraints.registry import kinds
@@ -80,3 +80,30 @@ class ControllerSpec(_Model):
             "naive: exactly 1 over (q̇s, q̇1, q̇2)."
         )
     )
+
+    @field_validator("stages")
+    @classmethod
+    def _name_constraints(cls, stages: list[StageSpec]) -> list[StageSpec]:
+        """Default constraint names, unique across the stages: the type, then type_2, ...
+
+        Returns new stage models (the validated ones are frozen and left as they are).
+        """
+        explicit = {c.name for s in stages for c in s.constraints if c.name}
+        counts: dict[str, int] = {}
+        out: list[StageSpec] = []
+        for stage in stages:
+            named: list[ConstraintBase] = []
+            for c in stage.constraints:
+                counts[c.type] = counts.get(c.type, 0) + 1
+                if c.name is None:
+                    n = counts[c.type]
+                    cand = c.type if n == 1 else f"{c.type}_{n}"
+                    while cand in explicit:
+                        n += 1
+                        cand = f"{c.type}_{n}"
+                    explicit.add(cand)
+                    c = c.model_copy(update={"name": cand})
+                named.append(c)
+            changed = any(a is not b for a, b in zip(named, stage.constraints, strict=True))
+            out.append(stage.model_copy(update={"constraints": named}) if changed else stage)
+        return out

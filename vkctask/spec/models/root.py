@@ -10,6 +10,7 @@ from pydantic import (
     Field,
     PrivateAttr,
     ValidationInfo,
+    field_validator,
     model_validator,
 )
 
@@ -54,23 +55,12 @@ class PhaseSpec(_Model):
     )
 
 
-def _derive_controller(controller: ControllerSpec, first_arm: str) -> None:
-    """Constraint names (the type, then type_2, ...) and the master arm's default."""
-    explicit = {c.name for s in controller.stages for c in s.constraints if c.name}
-    counts: dict[str, int] = {}
-    for stage in controller.stages:
-        for c in stage.constraints:
-            counts[c.type] = counts.get(c.type, 0) + 1
-            if c.name is None:
-                n = counts[c.type]
-                cand = c.type if n == 1 else f"{c.type}_{n}"
-                while cand in explicit:
-                    n += 1
-                    cand = f"{c.type}_{n}"
-                c.name = cand
-                explicit.add(cand)
-    if controller.method == "master_slave" and controller.master is None:
-        controller.master = first_arm
+def _with_master(controller: ControllerSpec, info: ValidationInfo) -> ControllerSpec:
+    """``controller`` with method master_slave's default master, the spec's first arm."""
+    robot = info.data.get("robot")
+    if controller.method != "master_slave" or controller.master is not None or robot is None:
+        return controller
+    return controller.model_copy(update={"master": robot.arms[0].name})
 
 
 class Spec(_Model):
@@ -96,7 +86,9 @@ class Spec(_Model):
             "from its `start` on (e.g. `vkc` until 10 s, then `master_slave`; paper Fig. 4)."
         ),
     )
-    output: OutputSpec = Field(default_factory=OutputSpec, description="Log output.")
+    output: OutputSpec = Field(
+        default_factory=OutputSpec, validate_default=True, description="Log output."
+    )
     robot_io: RobotIoSpec = Field(default_factory=RobotIoSpec, description="vkc serve topics.")
     expect: list[ExpectSpec] = Field(
         default=[],
@@ -117,18 +109,40 @@ class Spec(_Model):
             data = {**data, "name": Path(ctx["source"]).stem or "spec"}
         return data
 
-    @model_validator(mode="after")
-    def _derive_defaults(self) -> Spec:
-        _derive_controller(self.controller, self.robot.arms[0].name)
-        for phase in self.phases:
-            _derive_controller(phase.controller, self.robot.arms[0].name)
-            if phase.name is None:
-                phase.name = phase.controller.method
-        if self.vkc is not None and self.vkc.parent is None:
-            self.vkc.parent = self.robot.torso
-        if self.output.log is None:
-            self.output.log = default_log(self.name)
-        return self
+    # Values derived from other sections are filled in here, during validation, by validators
+    # that return new (frozen) models: fields are validated in declaration order, so
+    # ``info.data`` holds the sections above (``name``, ``robot``) when they are valid.
+    @field_validator("vkc")
+    @classmethod
+    def _default_parent(cls, vkc: VkcSpec | None, info: ValidationInfo) -> VkcSpec | None:
+        robot = info.data.get("robot")
+        if vkc is None or vkc.parent is not None or robot is None:
+            return vkc
+        return vkc.model_copy(update={"parent": robot.torso})
+
+    @field_validator("controller")
+    @classmethod
+    def _default_master(cls, controller: ControllerSpec, info: ValidationInfo) -> ControllerSpec:
+        return _with_master(controller, info)
+
+    @field_validator("phases")
+    @classmethod
+    def _default_phases(cls, phases: list[PhaseSpec], info: ValidationInfo) -> list[PhaseSpec]:
+        out = []
+        for phase in phases:
+            controller = _with_master(phase.controller, info)
+            name = phase.name if phase.name is not None else controller.method
+            if controller is not phase.controller or name != phase.name:
+                phase = phase.model_copy(update={"name": name, "controller": controller})
+            out.append(phase)
+        return out
+
+    @field_validator("output")
+    @classmethod
+    def _default_log(cls, output: OutputSpec, info: ValidationInfo) -> OutputSpec:
+        if output.log is not None:
+            return output
+        return output.model_copy(update={"log": default_log(info.data.get("name", "spec"))})
 
     @property
     def source(self) -> Path | None:
