@@ -3,6 +3,7 @@ errors naming the key, the base twist in the base frame, the clamp ratio."""
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -101,14 +102,20 @@ def test_groups_in_the_controllers_order(fig5):
     assert names == [*reversed(left), *right]
 
 
+@functools.cache
+def _fig5_layout():
+    """Built once: a hypothesis example must not rebuild the robot (its deadline)."""
+    spec = load_spec(FIG5)
+    robot, q0, _ = build_robot(spec, build_model(spec))
+    return command_layout(spec, robot), q0
+
+
 @given(
     th=st.floats(-np.pi, np.pi),
     v=st.lists(st.floats(-2, 2), min_size=3, max_size=3),
 )
 def test_base_twist_is_the_world_rates_in_the_base_frame(th, v):
-    spec = load_spec(FIG5)
-    robot, q0, _ = build_robot(spec, build_model(spec))
-    lay = command_layout(spec, robot)
+    lay, q0 = _fig5_layout()
     assert lay.base_index is not None
     q = q0.copy()
     q[lay.base_index[2]] = th
