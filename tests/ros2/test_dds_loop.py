@@ -120,6 +120,19 @@ def test_serve_and_robot_sim_reproduce_vkc_run_and_zero_when_the_robot_stops(
     print(f"max |Δq| = {dev:.3g} over {len(common)} ticks, {stats['late']} late periods")
     assert dev <= tol, f"max |Δq| = {dev:.3g} with {stats['late']} late periods"
 
+    # `vkc check` reads the session: every claim evaluated over its 2 s but those from 5 s on,
+    # no baseline; Foxglove gets the scene topics of a run. (Verdicts near a bound may differ
+    # from `vkc run`'s with late periods; test_session_log.py compares them without DDS.)
+    from vkctask.expect import check_log
+    from vkctask.log import LogReader
+
+    result = check_log(tmp_path / "serve.mcap", load_spec(FIG5))
+    assert result.baseline is None and any("not applicable" in n for n in result.notes)
+    for o in result.outcomes:
+        evaluated = o.window.start < duration
+        assert (o.status != "skipped") == evaluated and (o.value is not None) == evaluated, o
+    assert LogReader(tmp_path / "serve.mcap").has_topic("/robot_description")
+
 
 def _robot_inputs(setup, nan_at: str | None = None):
     """A joint state, odometry and a wrench of the spec's initial pose, stamped now."""

@@ -35,6 +35,9 @@ def check(
     shortened run; one whose window only overlaps it is marked partial), the value, the
     bound and when the worst sample happened.
 
+    A `vkc serve` session log is checked over the session: windows count from its first
+    tick, and a baseline does not apply to it (the note says so).
+
     Exit codes: 0 every expectation holds and the baseline matches · 1 a claim failed, the
     baseline drifted, or invalid input · 2 usage error
     """

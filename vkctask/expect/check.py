@@ -3,6 +3,11 @@
 The log alone is enough: without a spec, the spec attached to the log (``spec.yaml``, the
 resolved spec of the run) gives the expectations. A baseline is compared only when the spec
 file is given, since its path is relative to that file.
+
+A live session's log (``vkc serve``) is checked the same way over the session: its time
+starts at the first tick, its windows are relative to that start, and a window beyond the
+session's end is not evaluated. Its baseline is not applicable: a baseline is the trajectory
+of a simulated run, a session is whatever the robot did.
 """
 
 from __future__ import annotations
@@ -97,10 +102,18 @@ def check_log(log: LogSeries | Path | str, spec: Spec | None = None) -> CheckRes
         notes.append(f"the log comes from spec `{meta.get('spec_name')}`, not `{spec.name}`")
     if series.log.truncated:
         notes.append("the log was truncated (a killed run): checked up to its last tick")
-    outcomes = evaluate(spec.expect, series, spec.simulation.duration)
+    live = series.info.live
+    # A live session is checked over what it covered (windows from its first tick); a run
+    # of the spec, against the spec's duration (a shortened run marks what it lacks).
+    outcomes = evaluate(spec.expect, series, None if live else spec.simulation.duration)
     comparison, recorded = None, None
     if spec.baseline is not None:
-        if spec.source is None:
+        if live:
+            notes.append(
+                "baseline not compared: not applicable to a live `vkc serve` session (the "
+                "baseline is a simulated run of the spec; the robot's motion is not)"
+            )
+        elif spec.source is None:
             notes.append("baseline not compared: give the spec file (its path is relative to it)")
         else:
             path = spec.resolve(spec.baseline.file)

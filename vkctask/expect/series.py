@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from vkctask.errors import LogError
-from vkctask.log import METADATA_NAME, LogReader
+from vkctask.log import METADATA_NAME, SESSION_METADATA_NAME, LogReader
 from vkctask.spec.models import WRENCH_AXES
 from vkctask.spec.series import CONSTRAINT_FIELDS
 
@@ -138,11 +138,14 @@ TOPIC_SERIES: dict[str, Extract] = {
 
 @dataclass(frozen=True)
 class RunInfo:
-    """What a log says about its run: control rate, simulated time, number of ticks."""
+    """What a log says about its run: control rate, simulated time, number of ticks, and
+    whether it is a live session (``vkc serve``: time from its first tick, no planned
+    duration, no simulated run to compare a baseline with)."""
 
     rate_hz: float
     duration: float
     ticks: int
+    live: bool = False
 
     @property
     def dt(self) -> float:
@@ -219,9 +222,14 @@ def _topics_for(name: str) -> tuple[str, ...]:
 
 def _run_info(log: LogReader) -> RunInfo:
     meta = log.metadata.get(METADATA_NAME, {})
+    live = meta.get("mode") == "serve"
     try:
         rate = float(meta["rate_hz"])
-        duration = float(meta["duration"])
+        if live:  # known at the end (a killed session has none: what was logged)
+            end = log.metadata.get(SESSION_METADATA_NAME, {}).get("duration")
+            duration = float(end) if end is not None else log.end_time + 1.0 / rate
+        else:
+            duration = float(meta["duration"])
     except (KeyError, ValueError) as err:
         raise LogError(
             f"{log.path}: not a vkctask run log (its metadata lacks the control rate and "
@@ -229,4 +237,4 @@ def _run_info(log: LogReader) -> RunInfo:
         ) from None
     if log.truncated:  # a killed run: the simulated time is what was logged
         duration = min(duration, log.end_time + 1.0 / rate)
-    return RunInfo(rate, duration, round(duration * rate))
+    return RunInfo(rate, duration, round(duration * rate), live)

@@ -9,11 +9,18 @@ finalized file through its summary and recovers a truncated one by scanning it, 
 from vkctask.log.reader import LogReader
 from vkctask.log.schemas import TOPICS, TopicSpec
 from vkctask.log.transforms import quaternion_from_matrix, quaternion_from_rotation
-from vkctask.log.writer import DEFAULT_CHUNK_SIZE, METADATA_NAME, LogWriter, encode_json
+from vkctask.log.writer import (
+    DEFAULT_CHUNK_SIZE,
+    METADATA_NAME,
+    SESSION_METADATA_NAME,
+    LogWriter,
+    encode_json,
+)
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",
     "METADATA_NAME",
+    "SESSION_METADATA_NAME",
     "TOPICS",
     "LogReader",
     "LogWriter",

@@ -26,6 +26,9 @@ DEFAULT_CHUNK_SIZE = 256 * 1024
 
 #: Name of the Metadata record holding ``LogWriter(metadata=...)``.
 METADATA_NAME = "vkctask"
+#: Name of the Metadata record a live session's log (``vkc serve``) ends with: its summary and
+#: its ``duration``, known only at the end (the ``vkctask`` record then has ``mode: serve``).
+SESSION_METADATA_NAME = "vkctask.session"
 
 _COMPRESSION = {
     "zstd": CompressionType.ZSTD,
