@@ -140,7 +140,8 @@ TOPIC_SERIES: dict[str, Extract] = {
 class RunInfo:
     """What a log says about its run: control rate, simulated time, number of ticks, and
     whether it is a live session (``vkc serve``: time from its first tick, no planned
-    duration, no simulated run to compare a baseline with)."""
+    duration, no simulated run to compare a baseline with).
+    """
 
     rate_hz: float
     duration: float

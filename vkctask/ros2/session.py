@@ -35,7 +35,8 @@ from vkctask.spec.models import Spec
 
 def session_scene(spec: Spec, controller: Controller) -> RunScene:
     """The scene ``vkc run`` logs for ``spec`` (robot geometry, world, object, the wrench
-    arrows scaled by the spec's scenario, the VKC), built once before the session starts."""
+    arrows scaled by the spec's scenario, the VKC), built once before the session starts.
+    """
     c = controller
     try:
         samples = wrench_scenario(spec, c.dt, spec.simulation.duration).samples
@@ -105,7 +106,8 @@ class SessionLog:
 
     def close(self, summary: dict[str, object]) -> None:
         """Write what is kept, the session summary (with the session's ``duration``, which a
-        live session knows only now: ``vkc check`` reads it), and finalize the file."""
+        live session knows only now: ``vkc check`` reads it), and finalize the file.
+        """
         if self.log.is_open:
             self.flush()
             self.log.add_metadata(SESSION_METADATA_NAME, {**summary, "duration": self.duration})
