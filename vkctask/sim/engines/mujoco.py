@@ -97,17 +97,37 @@ class MujocoEngine(Engine):
         self._t = 0.0
         self._g = np.asarray(m.opt.gravity, dtype=float)
         self._gravity = mm.object_mass * self._g
-        self._gripper_mass = [float(m.body_subtreemass[b]) for b in mm.tool_bodies]
         self._jacp = np.zeros((3, m.nv))
         self._ad_t = [adjoint(inv_se3(g)).T for g in mm.g_object_tool]  # Ad_{g_{e_i v}}ᵀ
         self._r_ve = [np.asarray(g[:3, :3]) for g in mm.g_object_tool]
+        # The weight of what hangs below each wrist sensor (the gripper's links), in the world.
+        self._gripper_weight_w = [
+            float(m.body_subtreemass[b]) * self._g if m.body_subtreemass[b] > 0.0 else None
+            for b in mm.tool_bodies
+        ]
+        # Each sensor's six numbers (force, then torque) in sensordata.
+        self._sensor_idx = [
+            np.r_[fa : fa + 3, ta : ta + 3].astype(np.int64) for fa, ta in mm.sensor_adr
+        ]
         o = mm.object_dof
         self._obj_dofs = np.arange(o, o + 6)
         self._bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
         self._eq_type = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        self._no_sensor = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
         self._sample: PhysicsSample | None = None
-        self._weld_rows: list[np.ndarray] | None = None
+        self._weld_rows: list[tuple[int, int]] | None = None
         self._weld_ids = np.zeros(0, dtype=np.int64)
+        # Views of MjData's fixed-size arrays (their memory never moves; the efc_* arrays
+        # do, with the number of active constraints, and are read afresh each tick).
+        self._qpos: FloatArray = d.qpos
+        self._qvel: FloatArray = d.qvel
+        self._xmat: FloatArray = d.xmat
+        self._xpos: FloatArray = d.xpos
+        self._subtree_com: FloatArray = d.subtree_com
+        self._sensordata: FloatArray = d.sensordata
+        self._ctrl: FloatArray = d.ctrl
+        self._qfrc_applied: FloatArray = d.qfrc_applied
+        self._xfrc_object: FloatArray = d.xfrc_applied[mm.object_body]
         # First-order low-pass filter of the sensed wrench, y += α (x − y) once per tick.
         dt = controller.dt
         tau = 1.0 / (2.0 * np.pi * opts.sensor_cutoff_hz)
@@ -125,41 +145,36 @@ class MujocoEngine(Engine):
 
     def sense(self, applied: FloatArray) -> FloatArray:
         """The sensed wrench ``ĥ_v`` (module docstring), and the tick's :class:`PhysicsSample`."""
-        d, mm = self.data, self.mm
-        sd = d.sensordata
-        r_wv = self._object_rotation_measured()
+        mm = self.mm
+        sd, xmat = self._sensordata, self._xmat
         total = np.zeros(6)
         for k in range(2):
-            fa, ta = mm.sensor_adr[k]
             # MuJoCo's force/torque sensors give the wrench the hand transmits to what hangs
             # below the sensor (the gripper's links and, through the weld, the object), in the
             # sensor (tool) frame. The object's action on the hand is its opposite less the
             # gripper's own weight below the sensor, which a real pipeline also subtracts.
-            s = np.concatenate([sd[fa : fa + 3], sd[ta : ta + 3]])
-            on_hand = -s - self._gripper_weight(k)
+            on_hand = -sd[self._sensor_idx[k]] - self._gripper_weight(k)
             total += self._ad_t[k] @ on_hand
-        raw = total
         if self.options.compensate_weight:
-            raw[:3] -= r_wv.T @ self._gravity
+            r_wv = xmat[mm.tool_bodies[0]].reshape(3, 3) @ self._r_ve[0].T  # R_{w,v}, measured
+            total[:3] -= r_wv.T @ self._gravity
         if self._filtered is None:
-            self._filtered = raw.copy()
+            self._filtered = total
         else:
-            self._filtered += self._alpha * (raw - self._filtered)
+            self._filtered += self._alpha * (total - self._filtered)
         sensed = self._filtered.copy()
         hands = self._hand_wrenches()
         w_int = 0.5 * (hands[:6] - hands[6:])
-        pose = np.empty(7)
         oq = mm.object_qpos
-        pose[:3] = d.qpos[oq : oq + 3]
-        w, x, y, z = d.qpos[oq + 3 : oq + 7]
-        pose[3:] = (x, y, z, w)
+        qpos = self._qpos
+        pose = qpos[[oq, oq + 1, oq + 2, oq + 4, oq + 5, oq + 6, oq + 3]]  # x y z, qx qy qz qw
         self._sample = PhysicsSample(
             internal_force=w_int[:3],
             internal_torque=w_int[3:],
-            applied=np.asarray(applied, dtype=float).copy(),
+            applied=np.array(applied, dtype=float),
             sensed=sensed,
             hand_wrenches=hands,
-            velocity=np.asarray(d.qvel[mm.dof_index], dtype=float).copy(),
+            velocity=self._qvel[mm.dof_index],
             object_pose=pose,
         )
         return sensed
@@ -170,8 +185,8 @@ class MujocoEngine(Engine):
         warnings_before = int(d.warning[self._bad_qacc].number)
         self._period(command.qdot, applied)
         self._t += self.controller.dt
-        if int(d.warning[self._bad_qacc].number) != warnings_before or not np.all(
-            np.isfinite(d.qpos)
+        if int(d.warning[self._bad_qacc].number) != warnings_before or not np.isfinite(
+            self._qpos.sum()
         ):
             raise EngineError(
                 f"mujoco: the physics diverged before t = {self._t:.3f} s (unstable "
@@ -188,26 +203,36 @@ class MujocoEngine(Engine):
         return self._sample
 
     def _period(self, qdot: FloatArray, applied: FloatArray) -> None:
-        """One control period: servo set-points, payload feed-forward, the push, physics."""
+        """One control period: servo set-points, payload feed-forward, the push, physics.
+
+        The wrist sensors are read once per tick, after the period's last physics step: the
+        steps before it run with MuJoCo's sensor stage disabled (the force-torque sensors
+        need a pass of constraint-force propagation each), which changes no trajectory.
+        """
         mj, m, d, mm = self._mj, self.model, self.data, self.mm
         n = self._n
-        d.ctrl[:n] = qdot
+        self._ctrl[:n] = qdot
         if mm.integral:
-            d.ctrl[n:] = qdot
-            q = d.qpos[mm.qpos_index]
+            self._ctrl[n:] = qdot
+            q = self._qpos[mm.qpos_index]
             lim = self.options.windup_limit
             d.act[self._act_adr] = q + np.clip(d.act[self._act_adr] - q, -lim, lim)
         if self.options.payload_feedforward:
-            d.qfrc_applied[:] = self._payload_torques()
-        r = d.xmat[mm.object_body].reshape(3, 3)
-        d.xfrc_applied[mm.object_body, :3] = r @ applied[:3]
-        d.xfrc_applied[mm.object_body, 3:] = r @ applied[3:]
-        for _ in range(mm.substeps):
-            mj.mj_step(m, d)
+            self._qfrc_applied[:] = self._payload_torques()
+        r = self._xmat[mm.object_body].reshape(3, 3)
+        self._xfrc_object[:3] = r @ applied[:3]
+        self._xfrc_object[3:] = r @ applied[3:]
+        opt = m.opt
+        flags = opt.disableflags
+        if mm.substeps > 1:
+            opt.disableflags = flags | self._no_sensor
+            mj.mj_step(m, d, mm.substeps - 1)
+            opt.disableflags = flags
+        mj.mj_step(m, d)
 
     # -- measurements --------------------------------------------------------------------
     def _measured_q(self) -> FloatArray:
-        q = np.array(self.data.qpos[self.mm.qpos_index], dtype=float)
+        q = self._qpos[self.mm.qpos_index]  # fancy indexing: a copy
         c = self.mm.continuous
         q[c] = wrap_angle(q[c])
         return q
@@ -220,7 +245,7 @@ class MujocoEngine(Engine):
         the known payload's share, so the servos need not fight the load.
         """
         mj, m, d, mm = self._mj, self.model, self.data, self.mm
-        c = d.xpos[mm.object_body]
+        c = self._xpos[mm.object_body]
         force = -0.5 * self._gravity
         tau = np.zeros(m.nv)
         for b in mm.tool_bodies:
@@ -233,47 +258,52 @@ class MujocoEngine(Engine):
         """The gravity wrench of what hangs below wrist sensor k (without the object), at the
         sensor in its frame: force ``m_g g``, torque ``(c − p) × m_g g``.
         """
-        mass = self._gripper_mass[k]
-        if mass == 0.0:
+        f = self._gripper_weight_w[k]
+        if f is None:
             return np.zeros(6)
-        d = self.data
         b = self.mm.tool_bodies[k]
-        r = d.xmat[b].reshape(3, 3)
-        f = mass * self._g
-        tau = np.cross(d.subtree_com[b] - d.xpos[b], f)
-        return np.concatenate([r.T @ f, r.T @ tau])
-
-    def _object_rotation_measured(self) -> FloatArray:
-        """``R_{w,v}`` from the first tool frame's measured orientation and the grasp offset."""
-        r_we = self.data.xmat[self.mm.tool_bodies[0]].reshape(3, 3)
-        return np.asarray(r_we @ self._r_ve[0].T)
+        rt = self._xmat[b].reshape(3, 3).T
+        tau = np.cross(self._subtree_com[b] - self._xpos[b], f)
+        out = np.empty(6)
+        out[:3] = rt @ f
+        out[3:] = rt @ tau
+        return out
 
     def _hand_wrenches(self) -> FloatArray:
         """Each hand's wrench on the object from its weld's constraint force: ``J_iᵀ f_i`` on
         the object's free joint, force and torque at the object's origin in its frame (12).
 
         Equality rows come first in MuJoCo's constraint list, in equality order, and every
-        equality here is always active: the weld rows are found once and checked each tick.
+        equality here is always active: each weld's six rows are found once and their ids
+        checked each tick.
         """
         d, mm = self.data, self.mm
+        nv = self.model.nv
         if self._weld_rows is None:
             nefc = int(d.nefc)
             eq = d.efc_type[:nefc] == self._eq_type
             ids = d.efc_id[:nefc]
-            self._weld_rows = [np.flatnonzero(eq & (ids == w)) for w in mm.welds]
+            rows = [np.flatnonzero(eq & (ids == w)) for w in mm.welds]
+            for r in rows:
+                if r.size != 6 or not np.array_equal(r, np.arange(r[0], r[0] + 6)):
+                    raise EngineError("mujoco: a weld's constraint rows are not contiguous")
+            self._weld_rows = [(int(r[0]), int(r[0]) + 6) for r in rows]
             self._weld_ids = np.concatenate([np.full(6, w, dtype=np.int64) for w in mm.welds])
-        rows = self._weld_rows
-        both = np.concatenate(rows)
-        if not np.array_equal(d.efc_id[both], self._weld_ids):
+        (a0, a1), (b0, b1) = self._weld_rows
+        efc_id = d.efc_id
+        if not (
+            np.array_equal(efc_id[a0:a1], self._weld_ids[:6])
+            and np.array_equal(efc_id[b0:b1], self._weld_ids[6:])
+        ):
             raise EngineError("mujoco: the weld constraint rows moved (internal error)")
-        nv = self.model.nv
-        jac = d.efc_J.reshape(-1, nv) if d.efc_J.ndim == 1 else d.efc_J
-        r_wo = d.xmat[mm.object_body].reshape(3, 3)
-        out = np.empty(12)
+        jac = d.efc_J
+        force = d.efc_force
         o = mm.object_dof
-        for k in range(2):
-            r = rows[k]
-            g = jac[r[0] : r[-1] + 1, o : o + 6].T @ d.efc_force[r[0] : r[-1] + 1]
-            out[6 * k : 6 * k + 3] = r_wo.T @ g[:3]  # free joint: world-frame force
+        r_ow = self._xmat[mm.object_body].reshape(3, 3).T
+        out = np.empty(12)
+        for k, (r0, r1) in enumerate(self._weld_rows):
+            j = jac[r0 * nv : r1 * nv].reshape(6, nv) if jac.ndim == 1 else jac[r0:r1]
+            g = j[:, o : o + 6].T @ force[r0:r1]
+            out[6 * k : 6 * k + 3] = r_ow @ g[:3]  # free joint: world-frame force
             out[6 * k + 3 : 6 * k + 6] = g[3:]  # body-frame torque
         return out
