@@ -223,3 +223,123 @@ def closed_loop_error_batch(
     )
     cos = 0.5 * (M[:, 0, 0] + M[:, 1, 1] + M[:, 2, 2] - 1.0)
     return translation, np.arctan2(sin, cos)
+
+
+# -- the paper's evidence (issue 12): overlap of the arms' ellipsoids, drift, tool origins ----
+
+
+def manipulability_gap_batch(gamma1: ArrayLike, gamma2: ArrayLike) -> np.ndarray:
+    """``|γ_1 − γ_2| / (γ_1 + γ_2)`` per tick, of the arms' manipulabilities (9).
+
+    0 when the two arms are equally manipulable, 1 when one arm is singular: the "overlap of
+    the measure (9) between the two arms" that the paper's Fig. 4 caption credits for the VKC
+    method's steadier (12). NaN where both are 0 (or a value is not finite).
+    """
+    g1 = np.asarray(gamma1, dtype=float)
+    g2 = np.asarray(gamma2, dtype=float)
+    s = g1 + g2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.abs(g1 - g2) / s
+    return np.where(s > 0.0, out, math.nan)
+
+
+def manipulability_gap(gamma1: float, gamma2: float) -> float:
+    """:func:`manipulability_gap_batch` of one tick."""
+    return float(manipulability_gap_batch([gamma1], [gamma2])[0])
+
+
+def dual_arm_ratio_batch(dual: ArrayLike, gamma1: ArrayLike, gamma2: ArrayLike) -> np.ndarray:
+    """``γ_dm / min(γ_1, γ_2)`` per tick: how much of the smaller ellipsoid (9) lies in the
+    largest ellipsoid inside both (12).
+
+    In [0, 1] (:func:`dual_arm_manipulability` never exceeds ``min(γ_1, γ_2)``); 1 when the
+    smaller arm's ellipsoid lies inside the other's. NaN where ``min(γ_1, γ_2)`` is 0.
+    """
+    d = np.asarray(dual, dtype=float)
+    m = np.minimum(np.asarray(gamma1, dtype=float), np.asarray(gamma2, dtype=float))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = d / m
+    return np.where(m > 0.0, out, math.nan)
+
+
+def dual_arm_ratio(dual: float, gamma1: float, gamma2: float) -> float:
+    """:func:`dual_arm_ratio_batch` of one tick."""
+    return float(dual_arm_ratio_batch([dual], [gamma1], [gamma2])[0])
+
+
+def tool_velocity_difference_batch(
+    g1: ArrayLike, twist1: ArrayLike, g2: ArrayLike, twist2: ArrayLike
+) -> np.ndarray:
+    """``‖ṫ_1 − ṫ_2‖`` per tick: the difference of the tool frames' origin velocities [m/s].
+
+    ``g_i`` (B, 4, 4) are the tool poses and ``twist_i = J_i q̇_i`` (B, 6) their spatial
+    twists ``[v; ω]``, both in one frame (the torso's). The velocity of the origin of tool i
+    is the point velocity ``ṫ_i = v_i + ω_i × t_i`` (``docs/math.md``: ``v`` is the velocity of
+    the body point at the frame's origin, not of the tool's origin). Beside the twist
+    difference ``‖J_1 q̇_1 − J_2 q̇_2‖`` of Fig. 3: for a rigid grasp the twists are equal and
+    the origins' velocities differ by ``ω × (t_1 − t_2)``.
+    """
+    G1 = np.asarray(g1, dtype=float)
+    G2 = np.asarray(g2, dtype=float)
+    V1 = np.asarray(twist1, dtype=float)
+    V2 = np.asarray(twist2, dtype=float)
+    p1 = V1[:, :3] + np.cross(V1[:, 3:], G1[:, :3, 3])
+    p2 = V2[:, :3] + np.cross(V2[:, 3:], G2[:, :3, 3])
+    return np.asarray(np.linalg.norm(p1 - p2, axis=1))
+
+
+def vkc_drift_batch(
+    g_tool: ArrayLike, g_tv: ArrayLike, offset: ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
+    """Drift of one arm from the VKC per tick: ``(translation [m], rotation angle [rad])``.
+
+    The VKC says tool i is at ``g_tv · g_vi`` (``g_vi = g_tv(0)⁻¹ g_ti(0)``, its start
+    offset from F_v); the drift is the pose error of ``g_ti`` from there: the norm of the
+    translation and the angle of the rotation of ``(g_tv g_vi)⁻¹ g_ti``. Eq. (8) with gain 0
+    (the paper's form) only matches velocities, so this error can grow over a run; a
+    coordination gain ``k > 0`` keeps it bounded (``docs/math.md``). ``g_tool``, ``g_tv``:
+    (B, 4, 4) in the torso frame; ``offset``: 4×4.
+    """
+    G = np.asarray(g_tool, dtype=float)
+    V = np.asarray(g_tv, dtype=float) @ _pose(offset, "offset")
+    Rvt = V[:, :3, :3].transpose(0, 2, 1)
+    trans = np.linalg.norm((Rvt @ (G[:, :3, 3] - V[:, :3, 3])[:, :, None])[:, :, 0], axis=1)
+    M = Rvt @ G[:, :3, :3]
+    sin = 0.5 * np.sqrt(
+        (M[:, 2, 1] - M[:, 1, 2]) ** 2
+        + (M[:, 0, 2] - M[:, 2, 0]) ** 2
+        + (M[:, 1, 0] - M[:, 0, 1]) ** 2
+    )
+    cos = 0.5 * (M[:, 0, 0] + M[:, 1, 1] + M[:, 2, 2] - 1.0)
+    return trans, np.arctan2(sin, cos)
+
+
+def period_cv(
+    t: ArrayLike, values: ArrayLike, period: float, start: float = 0.0
+) -> list[tuple[float, float]]:
+    """The coefficient of variation of ``values`` over each full period of the wrench.
+
+    Periods are ``[start + k T, start + (k+1) T)`` for ``T = period``, as far as the samples
+    ``t`` (sorted) cover them; returns ``(period start, CV)`` per full period. The per-period
+    spread of (12) separates a steady oscillation (the same CV every period) from a posture
+    that drifts (CV over the run grows, per period it does not), which the CV over the whole
+    run cannot.
+    """
+    tt = np.asarray(t, dtype=float)
+    x = np.asarray(values, dtype=float)
+    if period <= 0.0 or tt.size == 0:
+        return []
+    eps = 1e-9
+    out: list[tuple[float, float]] = []
+    k = 0
+    step = float(tt[1] - tt[0]) if tt.size > 1 else 0.0
+    while True:
+        lo = start + k * period
+        hi = lo + period
+        if hi > tt[-1] + step + eps:  # the samples must cover the whole period
+            break
+        m = (tt >= lo - eps) & (tt < hi - eps)
+        if m.any():
+            out.append((lo, coefficient_of_variation(x[m])))
+        k += 1
+    return out

@@ -140,6 +140,17 @@ def test_frame_transforms_schema_is_foxgloves() -> None:
     assert spec.schema == json.loads(FOXGLOVE_FRAME_TRANSFORMS)
 
 
+#: Fields a topic's messages may carry (the paper's evidence on /metrics, docs/results.md).
+OPTIONAL = {
+    "/metrics": (
+        "manipulability_gap",
+        "dual_arm_ratio",
+        "tool_velocity_difference_norm",
+        "vkc_drift",
+    )
+}
+
+
 @pytest.mark.parametrize(
     ("topic", "name", "fields"),
     [
@@ -167,7 +178,8 @@ def test_frame_transforms_schema_is_foxgloves() -> None:
 def test_vkctask_schema_names_and_fields(topic: str, name: str, fields: list[str]) -> None:
     spec = TOPICS[topic]
     assert spec.schema_name == name == spec.schema["title"]
-    assert list(spec.schema["properties"]) == fields
+    assert list(spec.schema["properties"])[: len(fields)] == fields
+    assert set(spec.schema["properties"]) - set(fields) == set(OPTIONAL.get(topic, ()))
     assert spec.schema["required"] == fields
     assert spec.required == frozenset(fields)
 

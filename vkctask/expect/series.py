@@ -63,6 +63,13 @@ def _metrics(msgs: list[tuple[float, dict[str, Any]]]) -> dict[str, Series]:
         ("closed_loop.rotation_error", lambda m: m["closed_loop_rotation_error"]),
         ("twist_difference_norm", lambda m: m["twist_difference_norm"]),
     ]
+    # the paper's evidence (issue 12): present in logs from vkctask 0.x on; absent → not a series
+    for key in ("manipulability_gap", "dual_arm_ratio", "tool_velocity_difference_norm"):
+        if key in first:
+            keys.append((key, lambda m, k=key: m.get(k)))
+    if "vkc_drift" in first or any("vkc_drift" in m for _, m in msgs):
+        for part in ("translation", "rotation"):
+            keys.append((f"vkc_drift.{part}", lambda m, p=part: (m.get("vkc_drift") or {}).get(p)))
     return _columns(msgs, keys)
 
 

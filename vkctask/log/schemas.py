@@ -23,12 +23,18 @@ _NULLABLE_STRING: JsonSchema = {"type": ["string", "null"]}
 _VECTOR3: JsonSchema = {"type": "array", "items": _NUMBER, "minItems": 3, "maxItems": 3}
 
 
-def _object(title: str, description: str, properties: dict[str, JsonSchema]) -> JsonSchema:
+def _object(
+    title: str,
+    description: str,
+    properties: dict[str, JsonSchema],
+    optional: dict[str, JsonSchema] | None = None,
+) -> JsonSchema:
+    """An object schema: every key of ``properties`` required, those of ``optional`` not."""
     return {
         "title": title,
         "description": description,
         "type": "object",
-        "properties": properties,
+        "properties": {**properties, **(optional or {})},
         "required": list(properties),
     }
 
@@ -97,7 +103,9 @@ METRICS: JsonSchema = _object(
     "vkctask.Metrics",
     "Run metrics: manipulability γ_m of each arm (9), dual-arm manipulability (12), "
     "closed-loop error of (2)-(3) (translation [m], rotation angle [rad]), ‖J_i q̇_i‖ of each "
-    "arm and ‖J_1 q̇_1 − J_2 q̇_2‖ (Fig. 3).",
+    "arm and ‖J_1 q̇_1 − J_2 q̇_2‖ (Fig. 3); |γ_1 − γ_2|/(γ_1 + γ_2), γ_dm/min(γ_1, γ_2), the "
+    "tool origins' velocity difference ‖ṫ_1 − ṫ_2‖ [m/s] and, with a VKC, the larger drift of "
+    "a tool frame from where the VKC puts it (translation [m], rotation angle [rad]).",
     {
         "manipulability": _PER_ARM,
         "dual_arm_manipulability": _NUMBER,
@@ -105,6 +113,16 @@ METRICS: JsonSchema = _object(
         "closed_loop_rotation_error": _NUMBER,
         "twist_norm": _PER_ARM,
         "twist_difference_norm": _NUMBER,
+    },
+    optional={  # the paper's evidence (docs/results.md); logs of older versions lack them
+        "manipulability_gap": _NUMBER,
+        "dual_arm_ratio": _NUMBER,
+        "tool_velocity_difference_norm": _NUMBER,
+        "vkc_drift": {
+            "type": "object",
+            "properties": {"translation": _NUMBER, "rotation": _NUMBER},
+            "required": ["translation", "rotation"],
+        },
     },
 )
 

@@ -35,7 +35,14 @@ from vkctask.controller import Command, Controller, State
 from vkctask.conventions import VKC_FRAME
 from vkctask.log import LogWriter
 from vkctask.log.scene import VKC_TOPIC, WRENCH_TOPIC, RunScene, object_poses, vkc_update
-from vkctask.metrics import closed_loop_error_batch, dual_arm_manipulability_batch
+from vkctask.metrics import (
+    closed_loop_error_batch,
+    dual_arm_manipulability_batch,
+    dual_arm_ratio_batch,
+    manipulability_gap_batch,
+    tool_velocity_difference_batch,
+    vkc_drift_batch,
+)
 from vkctask.model.batch import link_poses_batch
 from vkctask.model.lie import inv_se3, quaternions_from_rotations
 from vkctask.sim.engines import PhysicsSample
@@ -426,6 +433,9 @@ class BlockRecorder:
         et, er = closed_loop_error_batch(g1, g2, r.closed_loop_ref)
         gamma = block[:, s["gamma"]]
         chidot = block[:, self._base.slices["chidot"]]
+        gap = manipulability_gap_batch(gamma[:, 0], gamma[:, 1])
+        ratio = dual_arm_ratio_batch(dual, gamma[:, 0], gamma[:, 1])
+        tool = tool_velocity_difference_batch(g1, v1, g2, v2)
         series = {f"manipulability.{n}": gamma[:, k] for k, n in enumerate(self._arm_names)}
         series.update(
             {
@@ -434,10 +444,20 @@ class BlockRecorder:
                 "closed_loop.rotation_error": er,
                 "twist_difference_norm": diff,
                 "chi_dot_norm": np.linalg.norm(chidot, axis=1),
+                "manipulability_gap": gap,
+                "dual_arm_ratio": ratio,
+                "tool_velocity_difference_norm": tool,
             }
         )
-        self.stats.add_series_block(series)
-        out["metrics"] = (gamma, dual, et, er, tw1, tw2, diff)
+        drift: tuple[FloatArray, FloatArray] | None = None
+        if self.has_vkc:  # where the VKC says the tools are, against where they are
+            g_tv_b = block[:, s["g_tv"]].reshape(nb, 4, 4)
+            d1 = vkc_drift_batch(g1, g_tv_b, r.offsets[0])
+            d2 = vkc_drift_batch(g2, g_tv_b, r.offsets[1])
+            drift = (np.maximum(d1[0], d2[0]), np.maximum(d1[1], d2[1]))
+            series["vkc_drift.translation"], series["vkc_drift.rotation"] = drift
+        self.stats.add_series_block(series, block[:, self._base.slices["t"]][:, 0])
+        out["metrics"] = (gamma, dual, et, er, tw1, tw2, diff, gap, ratio, tool, drift)
         # /tf: every link relative to its parent, F_v under the torso, the object under the root
         links = link_poses_batch(self.c.model, block[:, self._base.slices["q"]])
         out["links"] = links
@@ -478,22 +498,25 @@ class BlockRecorder:
             ]
         parts.append(b"]}")
         log.write_encoded("/constraints", t, b"".join(parts))
-        gamma, dual, et, er, tw1, tw2, diff = d["metrics"]
+        gamma, dual, et, er, tw1, tw2, diff, gap, ratio, tool, drift = d["metrics"]
         a1, a2 = self._arm_names
-        log.write_encoded(
-            "/metrics",
-            t,
-            _dumps(
-                {
-                    "manipulability": {a1: float(gamma[k, 0]), a2: float(gamma[k, 1])},
-                    "dual_arm_manipulability": float(dual[k]),
-                    "closed_loop_translation_error": float(et[k]),
-                    "closed_loop_rotation_error": float(er[k]),
-                    "twist_norm": {a1: float(tw1[k]), a2: float(tw2[k])},
-                    "twist_difference_norm": float(diff[k]),
-                }
-            ),
-        )
+        metrics = {
+            "manipulability": {a1: float(gamma[k, 0]), a2: float(gamma[k, 1])},
+            "dual_arm_manipulability": float(dual[k]),
+            "closed_loop_translation_error": float(et[k]),
+            "closed_loop_rotation_error": float(er[k]),
+            "twist_norm": {a1: float(tw1[k]), a2: float(tw2[k])},
+            "twist_difference_norm": float(diff[k]),
+            "manipulability_gap": float(gap[k]),
+            "dual_arm_ratio": float(ratio[k]),
+            "tool_velocity_difference_norm": float(tool[k]),
+        }
+        if drift is not None:
+            metrics["vkc_drift"] = {
+                "translation": float(drift[0][k]),
+                "rotation": float(drift[1][k]),
+            }
+        log.write_encoded("/metrics", t, _dumps(metrics))
         log.write_transform_values(t, self.tf.frames[: d["tf"].shape[1]], d["tf"][k])
         if self.scene is not None and self.scene.vkc_parent is not None:
             assert self._solved_layout is not None

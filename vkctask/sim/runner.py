@@ -30,8 +30,8 @@ from vkctask.log import LogWriter
 from vkctask.log.scene import build_run_scene
 from vkctask.sim.blocks import BlockRecorder
 from vkctask.sim.engines import make_engine
-from vkctask.sim.scenario import WrenchScenario, wrench_scenario
-from vkctask.sim.summary import ConstraintSummary
+from vkctask.sim.scenario import WrenchScenario, wrench_period, wrench_scenario
+from vkctask.sim.summary import ConstraintSummary, RunStats
 from vkctask.spec.digest import resolved_yaml, spec_hash
 from vkctask.spec.models import Spec
 
@@ -203,7 +203,8 @@ def run_spec(
         scene.write_static(log)
         for warning in scene.warnings:
             log.write("/events", 0.0, {"kind": "warning", "stage": None, "message": warning})
-        rec = BlockRecorder(c, log, scene=scene, physics=engine.physical)
+        stats = RunStats(period=wrench_period(spec.simulation.wrench))
+        rec = BlockRecorder(c, log, scene=scene, physics=engine.physical, stats=stats)
         if len(phases) > 1:
             rec.stats.mark_phase(phases[0][0])
             log.write("/events", 0.0, _phase_event(phases[0][0], c.method, 0.0))

@@ -91,3 +91,23 @@ def wrench_scenario(spec: Spec, dt: float, duration: float) -> WrenchScenario:
         k = int(np.argwhere(bad)[0][0])
         raise ScenarioError(f"wrench scenario: non-finite value at t = {t[k]:g} s")
     return WrenchScenario(dt, np.ascontiguousarray(samples))
+
+
+def wrench_period(w: WrenchSpec) -> float | None:
+    """The period [s] of a periodic wrench, or ``None``.
+
+    A sine wrench whose non-zero frequencies are all integer multiples of the lowest one
+    repeats every ``1 / f_min`` (the paper's Fig. 4 wrench: 0.2 Hz on every axis, 5 s); any
+    other wrench has no period here. The per-period metrics (``…period_cv``) use it.
+    """
+    if not isinstance(w, SineWrench):
+        return None
+    f = np.asarray(w.frequency, dtype=float)
+    f = f[(f > 0.0) & (np.asarray(w.amplitude, dtype=float) != 0.0)]
+    if f.size == 0:
+        return None
+    f0 = float(f.min())
+    ratio = f / f0
+    if not np.allclose(ratio, np.round(ratio), rtol=0.0, atol=1e-9):
+        return None
+    return 1.0 / f0

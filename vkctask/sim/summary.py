@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -14,6 +15,11 @@ from vkctask.metrics import (
     closed_loop_error,
     coefficient_of_variation,
     dual_arm_manipulability,
+    dual_arm_ratio,
+    manipulability_gap,
+    period_cv,
+    tool_velocity_difference_batch,
+    vkc_drift_batch,
 )
 
 
@@ -55,13 +61,25 @@ def tick_metrics(controller: Controller, cmd: Command) -> tuple[dict[str, Any], 
     dual = dual_arm_manipulability(jac[0], jac[1])
     et, er = closed_loop_error(ctx.arm_pose(0), ctx.arm_pose(1), r.closed_loop_ref)
     diff = float(np.linalg.norm(twist[a1.name][1] - twist[a2.name][1]))
-    payload = {
+    g1, g2 = gamma[a1.name], gamma[a2.name]
+    p1, p2 = ctx.arm_pose(0), ctx.arm_pose(1)
+    gap = manipulability_gap(g1, g2)
+    ratio = dual_arm_ratio(dual, g1, g2)
+    tool = float(
+        tool_velocity_difference_batch(
+            p1[None], twist[a1.name][1][None], p2[None], twist[a2.name][1][None]
+        )[0]
+    )
+    payload: dict[str, Any] = {
         "manipulability": gamma,
         "dual_arm_manipulability": dual,
         "closed_loop_translation_error": et,
         "closed_loop_rotation_error": er,
         "twist_norm": {k: v[0] for k, v in twist.items()},
         "twist_difference_norm": diff,
+        "manipulability_gap": gap,
+        "dual_arm_ratio": ratio,
+        "tool_velocity_difference_norm": tool,
     }
     series = {f"manipulability.{name}": g for name, g in gamma.items()}
     series.update(
@@ -71,17 +89,32 @@ def tick_metrics(controller: Controller, cmd: Command) -> tuple[dict[str, Any], 
             "closed_loop.rotation_error": er,
             "twist_difference_norm": diff,
             "chi_dot_norm": float(np.linalg.norm(cmd.chi_dot)),
+            "manipulability_gap": gap,
+            "dual_arm_ratio": ratio,
+            "tool_velocity_difference_norm": tool,
         }
     )
+    if controller.chain is not None and ctx.g_tv is not None:
+        d = [
+            vkc_drift_batch(p[None], ctx.g_tv[None], off)
+            for p, off in zip((p1, p2), r.offsets, strict=True)
+        ]
+        dt_, dr_ = max(float(x[0][0]) for x in d), max(float(x[1][0]) for x in d)
+        payload["vkc_drift"] = {"translation": dt_, "rotation": dr_}
+        series["vkc_drift.translation"], series["vkc_drift.rotation"] = dt_, dr_
     return payload, series
 
 
 class RunStats:
     """Accumulates the constraint reports and metric series of the logged ticks."""
 
-    def __init__(self) -> None:
+    def __init__(self, period: float | None = None) -> None:
+        """``period``: the wrench's period [s] (:func:`vkctask.sim.scenario.wrench_period`),
+        for the per-period CV of (12); ``None``: no per-period metrics."""
         self.cons: dict[str, ConstraintSummary] = {}
         self.series: dict[str, list[float]] = {}
+        self.times: list[float] = []  # the time of each tick of the series
+        self.period = period
         self.phases: list[tuple[str, int]] = []  # (phase name, index of its first tick)
 
     def mark_phase(self, name: str) -> None:
@@ -123,10 +156,23 @@ class RunStats:
         s.max_slack_cost = max(s.max_slack_cost, float(slack_cost.max()))
         s.final_slack_cost = float(slack_cost[-1])
 
-    def add_series_block(self, values: dict[str, np.ndarray]) -> None:
-        """Append a block of ticks' scalar metrics."""
+    def add_series_block(
+        self, values: dict[str, np.ndarray], times: np.ndarray | None = None
+    ) -> None:
+        """Append a block of ticks' scalar metrics (and their times, for per-period metrics)."""
+        before = max((len(v) for v in self.series.values()), default=0)
+        if times is not None:
+            self.times.extend(np.asarray(times, dtype=float).tolist())
+        nb = 0
         for key, value in values.items():
-            self.series.setdefault(key, []).extend(np.asarray(value, dtype=float).tolist())
+            a = np.asarray(value, dtype=float).tolist()
+            nb = len(a)
+            # a series a phase does not log (the VKC drift under master-slave) is NaN there,
+            # as on the log, so every series stays aligned with the ticks
+            self.series.setdefault(key, [math.nan] * before).extend(a)
+        for v in self.series.values():
+            if len(v) < before + nb:
+                v.extend([math.nan] * (before + nb - len(v)))
 
     def add_series(self, values: dict[str, float]) -> None:
         """Append one tick's scalar metrics."""
@@ -152,9 +198,34 @@ class RunStats:
             out["dual_arm_manipulability.cv"] = coefficient_of_variation(
                 self.series["dual_arm_manipulability"]
             )
+            out.update(self._period_metrics("dual_arm_manipulability", 0, None))
         if len(self.phases) > 1:
             out.update(self._phase_metrics())
         return out
+
+    def _period_metrics(
+        self, key: str, start: int | None, stop: int | None, prefix: str = ""
+    ) -> dict[str, float]:
+        """``<key>.period_cv.{mean,max,min,final,count}``: the CV of a series over each full
+        period of the wrench from tick ``start`` (:func:`vkctask.metrics.period_cv`)."""
+        if self.period is None or len(self.times) != len(self.series[key]):
+            return {}
+        t = np.asarray(self.times[start:stop])
+        if t.size == 0:
+            return {}
+        cvs = np.array(
+            [cv for _, cv in period_cv(t, self.series[key][start:stop], self.period, float(t[0]))]
+        )
+        if cvs.size == 0:
+            return {}
+        p = f"{prefix}{key}.period_cv"
+        return {
+            f"{p}.mean": float(cvs.mean()),
+            f"{p}.max": float(cvs.max()),
+            f"{p}.min": float(cvs.min()),
+            f"{p}.final": float(cvs[-1]),
+            f"{p}.count": float(cvs.size),
+        }
 
     def _phase_metrics(self) -> dict[str, float]:
         """``phase.<name>.<series>.{max,min,mean,final}`` (and the CV of (12)) over each
@@ -174,4 +245,5 @@ class RunStats:
                 out[f"{p}.final"] = float(a[-1])
                 if key == "dual_arm_manipulability":
                     out[f"{p}.cv"] = coefficient_of_variation(a)
+                    out.update(self._period_metrics(key, start, stop, f"phase.{name}."))
         return out

@@ -173,7 +173,14 @@ def spec_series(spec: Spec, chains: Chains) -> list[str]:
         "closed_loop.translation_error",
         "closed_loop.rotation_error",
         "twist_difference_norm",
+        "manipulability_gap",
+        "dual_arm_ratio",
+        "tool_velocity_difference_norm",
     ]
+    if spec.vkc is not None and any(
+        layout(ps.controller.method).uses_vkc for _, _, ps in spec.phase_specs()
+    ):
+        out += ["vkc_drift.translation", "vkc_drift.rotation"]
     joints = list(chains.common) + [j for _, js in chains.arms for j in js]
     for j in joints:
         out += [f"joint.{j}.position", f"joint.{j}.velocity"]
@@ -181,11 +188,15 @@ def spec_series(spec: Spec, chains: Chains) -> list[str]:
         out.append("chi_dot_norm")
         out += [f"vkc.{v}.velocity" for v in vkc_coordinates(spec)]
     out += [f"wrench.{a}" for a in WRENCH_AXES]
-    for name in constraint_reports(spec, chains):
+    # every phase's constraints and stages (a later phase logs its own under the same topics)
+    phases = [ps for _, _, ps in spec.phase_specs()]
+    names = list(dict.fromkeys(n for ps in phases for n in constraint_reports(ps, chains)))
+    for name in names:
         out += [f"constraint.{name}.{f}" for f in CONSTRAINT_FIELDS]
     out += ["tick_time", "fallback"]
-    for stage in spec.controller.stages:
-        out += [f"solver.{stage.name}.solve_time", f"solver.{stage.name}.iterations"]
+    stages = list(dict.fromkeys(st.name for ps in phases for st in ps.controller.stages))
+    for stage_name in stages:
+        out += [f"solver.{stage_name}.solve_time", f"solver.{stage_name}.iterations"]
     return out
 
 
