@@ -24,6 +24,7 @@ markers) are called after each block with the block's times and link poses (:dat
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -456,6 +457,15 @@ class BlockRecorder:
             d2 = vkc_drift_batch(g2, g_tv_b, r.offsets[1])
             drift = (np.maximum(d1[0], d2[0]), np.maximum(d1[1], d2[1]))
             series["vkc_drift.translation"], series["vkc_drift.rotation"] = drift
+        # a phase without a VKC logs no drift: NaN in the run's series, as on the log, so
+        # the series stay aligned with the ticks of the phases
+        done = len(self.stats.series.get("dual_arm_manipulability", ()))
+        for key in ("vkc_drift.translation", "vkc_drift.rotation"):
+            have = key in self.stats.series
+            if drift is None and have:
+                series[key] = np.full(nb, np.nan)
+            elif drift is not None and not have and done:
+                self.stats.series[key] = [math.nan] * done
         self.stats.add_series_block(series, block[:, self._base.slices["t"]][:, 0])
         out["metrics"] = (gamma, dual, et, er, tw1, tw2, diff, gap, ratio, tool, drift)
         # /tf: every link relative to its parent, F_v under the torso, the object under the root

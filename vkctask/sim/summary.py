@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -110,7 +109,8 @@ class RunStats:
 
     def __init__(self, period: float | None = None) -> None:
         """``period``: the wrench's period [s] (:func:`vkctask.sim.scenario.wrench_period`),
-        for the per-period CV of (12); ``None``: no per-period metrics."""
+        for the per-period CV of (12); ``None``: no per-period metrics.
+        """
         self.cons: dict[str, ConstraintSummary] = {}
         self.series: dict[str, list[float]] = {}
         self.times: list[float] = []  # the time of each tick of the series
@@ -160,19 +160,10 @@ class RunStats:
         self, values: dict[str, np.ndarray], times: np.ndarray | None = None
     ) -> None:
         """Append a block of ticks' scalar metrics (and their times, for per-period metrics)."""
-        before = max((len(v) for v in self.series.values()), default=0)
         if times is not None:
             self.times.extend(np.asarray(times, dtype=float).tolist())
-        nb = 0
         for key, value in values.items():
-            a = np.asarray(value, dtype=float).tolist()
-            nb = len(a)
-            # a series a phase does not log (the VKC drift under master-slave) is NaN there,
-            # as on the log, so every series stays aligned with the ticks
-            self.series.setdefault(key, [math.nan] * before).extend(a)
-        for v in self.series.values():
-            if len(v) < before + nb:
-                v.extend([math.nan] * (before + nb - len(v)))
+            self.series.setdefault(key, []).extend(np.asarray(value, dtype=float).tolist())
 
     def add_series(self, values: dict[str, float]) -> None:
         """Append one tick's scalar metrics."""
@@ -207,7 +198,8 @@ class RunStats:
         self, key: str, start: int | None, stop: int | None, prefix: str = ""
     ) -> dict[str, float]:
         """``<key>.period_cv.{mean,max,min,final,count}``: the CV of a series over each full
-        period of the wrench from tick ``start`` (:func:`vkctask.metrics.period_cv`)."""
+        period of the wrench from tick ``start`` (:func:`vkctask.metrics.period_cv`).
+        """
         if self.period is None or len(self.times) != len(self.series[key]):
             return {}
         t = np.asarray(self.times[start:stop])
