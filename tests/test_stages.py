@@ -19,7 +19,7 @@ def _achieved(c: Constraint, u: np.ndarray) -> np.ndarray:
 
 
 def test_presets_are_layouts_of_stages() -> None:
-    assert [len(p.stages) for p in PRESETS.values()] == [2, 1, 3, 1]
+    assert [len(p.stages) for p in PRESETS.values()] == [2, 1, 3, 2, 1]
     refine = PRESETS["vkc_refine"]
     assert refine.refined(2) == ("arms",) and refine.decided_before(2) == ("base", "vkc")
     assert PRESETS["vkc"].refined(1) == () and PRESETS["vkc"].decided_before(1) == ("base", "vkc")

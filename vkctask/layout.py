@@ -5,7 +5,8 @@ a branch in the code: the spec checks, the compiler and the reports all derive a
 variables, the variables decided before it, and the stage's required kinds from here.
 
 Variable blocks: ``base`` (the common chain q̇s, planar base included), ``vkc`` (the virtual
-chain χ̇) and ``arms`` (q̇1 and q̇2, the two branches).
+chain χ̇) and ``arms`` (q̇1 and q̇2, the two branches), or one arm alone: ``master`` (the arm
+``controller.master`` names, q̇1 of Sec. III-C) and ``slave`` (the other arm, q̇2).
 """
 
 from __future__ import annotations
@@ -13,14 +14,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, get_args
 
-Block = Literal["base", "vkc", "arms"]
+Block = Literal["base", "vkc", "arms", "master", "slave"]
 
 #: How each block is written in messages and docs.
 BLOCK_SYMBOLS: dict[str, tuple[str, ...]] = {
     "base": ("q̇s",),
     "vkc": ("χ̇",),
     "arms": ("q̇1", "q̇2"),
+    "master": ("q̇1 (master)",),
+    "slave": ("q̇2 (slave)",),
 }
+
+#: The blocks that hold arm joints.
+ARM_BLOCKS: tuple[Block, ...] = ("arms", "master", "slave")
 
 
 @dataclass(frozen=True)
@@ -57,6 +63,22 @@ class Layout:
     def solves(self, stage: int, block: Block) -> bool:
         """Whether stage ``stage`` solves ``block``."""
         return block in self.stages[stage].variables
+
+    def solves_an_arm(self, stage: int) -> bool:
+        """Whether stage ``stage`` solves the joints of at least one arm."""
+        return any(b in ARM_BLOCKS for b in self.stages[stage].variables)
+
+    def arm_roles(self, stage: int) -> tuple[str, ...]:
+        """The arms stage ``stage`` solves, by role: ``("master", "slave")`` for ``arms``."""
+        out: list[str] = []
+        for b in self.stages[stage].variables:
+            out += ["master", "slave"] if b == "arms" else [b] if b in ARM_BLOCKS else []
+        return tuple(out)
+
+    @property
+    def splits_arms(self) -> bool:
+        """Whether the arms are solved apart (a ``master`` or ``slave`` block)."""
+        return any(b in ("master", "slave") for s in self.stages for b in s.variables)
 
     def decided_before(self, stage: int) -> tuple[Block, ...]:
         """The blocks solved by earlier stages and not again by ``stage`` (data for it)."""
@@ -130,6 +152,27 @@ PRESETS: dict[str, Layout] = {
             "that keep stage 2's task values"
         ),
     ),
+    "master_slave_strict": Layout(
+        "master_slave_strict",
+        (
+            StageLayout(("base", "master")),
+            StageLayout(
+                ("slave",),
+                (
+                    (
+                        "closed_loop",
+                        "stage 2 of method master_slave_strict needs `closed_loop` (2)–(3) to "
+                        "move the slave arm",
+                    ),
+                ),
+            ),
+        ),
+        admittance="master",
+        description=(
+            "Sec. III-C read strictly: stage 1 over (q̇s, q̇1) with the master chain (6), "
+            "stage 2 over the slave's q̇2 alone with the closed loop (2)–(3), q̇s and q̇1 fixed"
+        ),
+    ),
     "naive": Layout(
         "naive",
         (StageLayout(("base", "arms")),),
@@ -140,7 +183,7 @@ PRESETS: dict[str, Layout] = {
 
 
 #: The preset names, as the spec language spells them (kept equal to ``PRESETS``).
-MethodName = Literal["vkc", "master_slave", "vkc_refine", "naive"]
+MethodName = Literal["vkc", "master_slave", "master_slave_strict", "vkc_refine", "naive"]
 assert set(get_args(MethodName)) == set(PRESETS), "MethodName must list every preset"
 
 

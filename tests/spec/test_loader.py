@@ -142,7 +142,7 @@ def test_master_defaults_to_first_arm(good_text: str) -> None:
     )
     assert issue.path == "controller.master" and "did you mean `left`?" in issue.message
     (issue,) = _issues(good_text, ["controller.master=left"])
-    assert issue.message == "only used by method master_slave"
+    assert issue.message == "only used by methods master_slave and master_slave_strict"
 
 
 def test_spec_is_immutable_after_loading(good_text: str) -> None:

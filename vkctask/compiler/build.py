@@ -143,24 +143,40 @@ def _objective(o: ObjectiveSpec, robot: DualArm) -> Objective:
     return Manipulability(robot, o.chain, o.weight)
 
 
-def robot_block(robot: DualArm, block: str) -> IntArray:
-    """The columns of ``u`` of a layout block (``base``, ``vkc`` or ``arms``)."""
+def _master_slave(robot: DualArm, master: str | None) -> tuple[Arm, Arm]:
+    """The master arm (``controller.master``; default the first) and the other, the slave."""
+    a1, a2 = robot.arms
+    return (a2, a1) if master is not None and master == a2.name else (a1, a2)
+
+
+def robot_block(robot: DualArm, block: str, master: str | None = None) -> IntArray:
+    """The columns of ``u`` of a layout block (``base``, ``vkc``, ``arms``, ``master`` or
+    ``slave``; ``master`` names the master arm).
+    """
     if block == "base":
         return robot.base_index
     if block == "vkc":
         return robot.vkc_index
+    if block in ("master", "slave"):
+        m, s = _master_slave(robot, master)
+        return (m if block == "master" else s).index
     return np.concatenate([a.index for a in robot.arms]).astype(np.int64)
 
 
-def stage_blocks(lay: Layout, robot: DualArm) -> list[tuple[list[tuple[str, IntArray]], IntArray]]:
+def stage_blocks(
+    lay: Layout, robot: DualArm, master: str | None = None
+) -> list[tuple[list[tuple[str, IntArray]], IntArray]]:
     """Each stage's variable blocks (named) and the columns decided by earlier stages, from
     the layout's declaration of which blocks each stage solves.
     """
     a1, a2 = robot.arms
+    m, s = _master_slave(robot, master)
     named: dict[str, list[tuple[str, IntArray]]] = {
         "base": [("qdot_base", robot.base_index)] if robot.base_index.size else [],
         "vkc": [("chidot", robot.vkc_index)],
         "arms": [(f"qdot_{a1.name}", a1.index), (f"qdot_{a2.name}", a2.index)],
+        "master": [(f"qdot_{m.name}", m.index)],
+        "slave": [(f"qdot_{s.name}", s.index)],
     }
     out = []
     for i, stage in enumerate(lay.stages):
@@ -192,7 +208,8 @@ def build(spec: Spec) -> Built:
         raise CompileError(str(err)) from err
     urdf_root = tree.root  # the base link, below a planar base
     lay = layout(spec.controller.method)
-    plan = stage_blocks(lay, robot)
+    master = spec.controller.master
+    plan = stage_blocks(lay, robot, master)
     if len(plan) != len(spec.controller.stages):
         raise CompileError(
             f"method {spec.controller.method} needs {len(plan)} stage(s), "
@@ -204,7 +221,7 @@ def build(spec: Spec) -> Built:
     for i, (sspec, (blocks, known)) in enumerate(zip(spec.controller.stages, plan, strict=True)):
         columns = np.concatenate([idx for _, idx in blocks]).astype(np.int64)
         refined = (
-            set(np.concatenate([robot_block(robot, b) for b in lay.refined(i)]).tolist())
+            set(np.concatenate([robot_block(robot, b, master) for b in lay.refined(i)]).tolist())
             if lay.refined(i)
             else set()
         )

@@ -103,7 +103,7 @@ class ClosedLoopKind(Kind):
 
     def check(self, entry: ClosedLoopConstraint, where: Placement) -> Iterable[Issue]:
         """The rows act on (q̇1, q̇2) only."""
-        if not where.solves("arms"):
+        if not where.solves_an_arm():
             yield (), "closed_loop acts on (q̇1, q̇2): put it in stage 2"
 
     def build(

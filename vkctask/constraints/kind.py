@@ -42,6 +42,10 @@ class Placement:
         """Whether this stage solves ``block``."""
         return self.layout.solves(self.stage, block)
 
+    def solves_an_arm(self) -> bool:
+        """Whether this stage solves the joints of at least one arm."""
+        return self.layout.solves_an_arm(self.stage)
+
     def decided(self, block: Block) -> bool:
         """Whether an earlier stage solved ``block`` (it is data here)."""
         return block in self.layout.decided_before(self.stage)

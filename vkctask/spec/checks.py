@@ -50,12 +50,19 @@ class Chains:
         """Robot DOF: common chain plus both arms (17 for the paper's PR2)."""
         return len(self.common) + sum(len(j) for _, j in self.arms)
 
-    def stage_variables(self, method: str, stage: int) -> tuple[str, ...]:
-        """Joint names whose velocities are the variables of stage ``stage`` (its layout)."""
+    def stage_variables(
+        self, method: str, stage: int, master: str | None = None
+    ) -> tuple[str, ...]:
+        """Joint names whose velocities are the variables of stage ``stage`` (its layout);
+        ``master``: the master arm's name (default: the first arm).
+        """
+        m = 1 if master is not None and master == self.arms[1][0] else 0
         names = {
             "base": self.common,
             "vkc": self.virtual,
             "arms": self.arms[0][1] + self.arms[1][1],
+            "master": self.arms[m][1],
+            "slave": self.arms[1 - m][1],
         }
         return tuple(n for b in layout(method).stages[stage].variables for n in names[b])
 
@@ -132,7 +139,10 @@ class _Checker:
         arm_names = [a.name for a in spec.robot.arms]
         if ctl.master is not None:
             if lay.admittance != "master":
-                self.err(("controller", "master"), "only used by method master_slave")
+                self.err(
+                    ("controller", "master"),
+                    "only used by methods master_slave and master_slave_strict",
+                )
             elif ctl.master not in arm_names:
                 self.err(
                     ("controller", "master"),
@@ -222,8 +232,12 @@ class _Checker:
         allowed: list[str] = []
         if lay.solves(stage, "vkc"):
             allowed += ["vkc", "extended"] if lay.solves(stage, "base") else ["vkc"]
-        if lay.solves(stage, "arms"):
-            allowed += list(arm_names)
+        master = self.spec.controller.master or (arm_names[0] if arm_names else None)
+        for role in lay.arm_roles(stage):
+            if role == "master":
+                allowed += [a for a in arm_names if a == master]
+            else:
+                allowed += [a for a in arm_names if a != master]
         if lay.solves(stage, "vkc") and not lay.solves(stage, "arms"):
             why = f"stage {stage + 1} of method {method} is over {lay.stages[stage].label}"
         else:
@@ -493,7 +507,7 @@ class _Checker:
     def _joint_weights(self, ch: Chains) -> None:
         method = self.spec.controller.method
         for i, stage in enumerate(self.spec.controller.stages):
-            names = ch.stage_variables(method, i)
+            names = ch.stage_variables(method, i, self.spec.controller.master)
             for k, o in enumerate(stage.objectives):
                 if not isinstance(o, VelocityNormObjective):
                     continue

@@ -154,7 +154,7 @@ def constraint_reports(spec: Spec, chains: Chains) -> list[str]:
     out: list[str] = []
     base = set(PLANAR_BASE_JOINTS)
     for i, stage in enumerate(spec.controller.stages):
-        owned = set(chains.stage_variables(spec.controller.method, i))
+        owned = set(chains.stage_variables(spec.controller.method, i, spec.controller.master))
         for c in stage.constraints:
             assert c.name is not None  # named by Spec's defaults
             out.append(c.name)

@@ -65,19 +65,25 @@ class ControllerSpec(_Model):
         description=(
             "`vkc`: Algorithm 1 (two stages, Tables I–II); `master_slave`: Eq. (6) (Table III); "
             "`naive`: Eq. (5) (these two have one stage); `vkc_refine`: Algorithm 1 and a third "
-            "stage over (q̇1, q̇2) that cannot worsen stage 2's task values (freeze rows)."
+            "stage over (q̇1, q̇2) that cannot worsen stage 2's task values (freeze rows); "
+            "`master_slave_strict`: Table III read strictly, stage 1 over (q̇s, q̇1) with (6), "
+            "stage 2 over the slave's q̇2 alone with (2)–(3)."
         )
     )
     rate_hz: float = Field(default=200.0, gt=0, description="Control rate (Hz).")
     master: str | None = Field(
         default=None,
-        description="Master arm name, method master_slave only (default: the first arm).",
+        description=(
+            "Master arm name, methods master_slave and master_slave_strict only (default: the "
+            "first arm)."
+        ),
     )
     solver: SolverSpec = Field(default_factory=SolverSpec, description="QP solver settings.")
     stages: list[StageSpec] = Field(
         description=(
             "vkc: exactly 2 (stage 1 over (q̇s, χ̇), stage 2 over (q̇1, q̇2)); master_slave and "
-            "naive: exactly 1 over (q̇s, q̇1, q̇2)."
+            "naive: exactly 1 over (q̇s, q̇1, q̇2); master_slave_strict: exactly 2 (over (q̇s, "
+            "q̇1), then q̇2)."
         )
     )
 

@@ -14,6 +14,7 @@ from pydantic import (
     model_validator,
 )
 
+from vkctask.layout import layout
 from vkctask.schema.base import _Model
 from vkctask.spec.models.controller import ControllerSpec
 from vkctask.spec.models.expect import BaselineSpec, ExpectSpec
@@ -58,7 +59,11 @@ class PhaseSpec(_Model):
 def _with_master(controller: ControllerSpec, info: ValidationInfo) -> ControllerSpec:
     """``controller`` with method master_slave's default master, the spec's first arm."""
     robot = info.data.get("robot")
-    if controller.method != "master_slave" or controller.master is not None or robot is None:
+    if (
+        layout(controller.method).admittance != "master"
+        or controller.master is not None
+        or robot is None
+    ):
         return controller
     return controller.model_copy(update={"master": robot.arms[0].name})
 
