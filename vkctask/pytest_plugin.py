@@ -12,7 +12,7 @@ Options (see ``docs/testing.md``):
 ``--vkc-duration S``
     simulate at most S seconds per spec (``full``: the spec's duration). The ini option
     ``vkc_duration`` sets the default. Claims whose window lies beyond are reported as not
-    evaluated, never as passed.
+    evaluated, never as passed; later phases the run ends before as ``NOT REACHED``.
 ``--vkc-update-baselines``
     rewrite the baselines that drifted or are missing, and print what changed. Failing
     expectations still fail.
@@ -227,9 +227,10 @@ class SpecItem(pytest.Item):
         if b is not None:
             self.user_properties.append(("baseline", b.status))
         not_compared = b is not None and b.status == "not_compared"
-        if result.skipped or result.partial or not_compared:
+        if result.skipped or result.partial or result.unreached or not_compared:
             parts = [f"{len(result.skipped)} not evaluated"] if result.skipped else []
             parts += [f"{len(result.partial)} partly evaluated"] if result.partial else []
+            parts += [f"{len(result.unreached)} phase(s) not reached"] if result.unreached else []
             parts += ["baseline not compared"] if not_compared else []
             what = ", ".join(parts)
             self.user_properties.append((_SKIPPED, what))

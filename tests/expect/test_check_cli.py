@@ -48,8 +48,9 @@ def test_check_with_the_logs_own_spec(run: tuple[Path, Path]) -> None:
     )
     assert lines[1].startswith("FAIL closed_loop.translation_error.max after 0.1 s: ")
     assert "> max 1e-09; worst sample" in lines[1] and "at t = 0.295 s" in lines[1]
+    assert lines[1].endswith("[partial: only t < 0.3 s, the run was shortened from 1 s]")
     assert lines[2].startswith("PASS twist_norm.right.p95 during [0.1, 0.2] s: ")
-    assert lines[-1] == "twoarm_vkc: 2 passed, 1 failed (1 on part of their window)"
+    assert lines[-1] == "twoarm_vkc: 2 passed, 1 failed (2 on part of their window)"
 
 
 def test_check_with_a_spec_overrides_and_its_baseline(run: tuple[Path, Path]) -> None:

@@ -139,7 +139,9 @@ def test_a_shortened_run_skips_or_partly_evaluates_what_it_does_not_cover(
     assert part.status == "pass" and part.partial
     assert "[partial: only t < 1 s, the run was shortened from 3 s]" in part.message
     assert run(during=[0.5, 0.9], max=1e-3).partial is False  # inside the run: complete
-    assert run(max=1e-3).status == "fail"  # a partial window still fails on what it saw
+    failed = run(max=1e-3)  # a partial window still fails on what it saw, and says partial
+    assert failed.status == "fail" and failed.partial
+    assert failed.message.endswith("[partial: only t < 1 s, the run was shortened from 3 s]")
     whole = evaluate([expect(metric="constraint.height.violation.final", max=1)], log)[0]
     assert whole.status == "pass" and not whole.partial  # the log is the whole run
 

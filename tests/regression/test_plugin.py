@@ -11,6 +11,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
 URDF = ROOT / "robots" / "twoarm" / "twoarm.urdf"
@@ -167,6 +168,22 @@ def test_duration_cap_select_by_name_and_slow_marker(pytester: pytest.Pytester) 
     picked.stdout.fnmatch_lines(["long.yaml::long", "*1/2 tests collected (1 deselected)*"])
     bad = pytester.runpytest("-p", "no:cacheprovider", "--vkc-duration", "soon")
     assert bad.ret == pytest.ExitCode.USAGE_ERROR
+
+
+def test_a_phase_beyond_the_capped_run_is_reported_not_reached(pytester: pytest.Pytester) -> None:
+    path = write_spec(pytester.path, "phased", HOLDS, duration=1.0)
+    data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    data["phases"] = [{"start": 0.5, "name": "later", "controller": data["controller"]}]
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    res = pytester.runpytest("-p", "no:cacheprovider", "--vkc-duration", "0.3", "-rP")
+    res.assert_outcomes(passed=1)
+    res.stdout.fnmatch_lines(
+        [
+            "NOT REACHED phase later (from t = 0.5 s): the run ends at 0.3 s",
+            "*claims beyond the shortened runs*",
+            "phased.yaml::phased: 3 partly evaluated, 1 phase(s) not reached",
+        ]
+    )
 
 
 def test_parallel_runs_and_junit_xml_one_testcase_per_spec(pytester: pytest.Pytester) -> None:

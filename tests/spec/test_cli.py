@@ -192,21 +192,6 @@ def test_validate_rejects_the_wrench_files_run_rejects(tmp_path: Path) -> None:
     assert not (tmp_path / "x.mcap").exists()
 
 
-@pytest.mark.parametrize(
-    ("value", "message"),
-    [
-        ("0", "simulation.duration: must be > 0 (got 0)"),
-        ("-2", "simulation.duration: must be > 0 (got -2)"),
-        ("0.001", "simulation.duration: must cover at least one control tick of 1/rate_hz"),
-    ],
-)
-def test_duration_on_the_command_line_obeys_the_spec_rules(value: str, message: str) -> None:
-    proc = _vkc("run", str(GOOD_BASE), "-q", "--duration", value)
-    assert proc.returncode == 1
-    (line,) = proc.stderr.splitlines()
-    assert line.startswith(f"<--duration {float(value):g}>: {message}")
-
-
 def test_the_same_rule_holds_in_a_spec_file(tmp_path: Path) -> None:
     spec = _spec_with(tmp_path, "duration: 1.0", "duration: 0.001")
     proc = _vkc("validate", str(spec))

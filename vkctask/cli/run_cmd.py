@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -23,10 +24,34 @@ def _fmt(x: float) -> str:
     return f"{x:.3g}" if x != 0 else "0"
 
 
-def print_summary(console: Console, result: RunResult) -> None:
-    """The end-of-run table: each constraint, the closed loop, slack costs, tick times."""
+def _span(result: RunResult, full: float | None) -> str:
+    """``0.5 s`` simulated, or ``0.5 s of 20 s`` when ``--duration`` shortened the run."""
+    got = result.summary.sim_duration
+    return f"{got:g} s" + (f" of {full:g} s" if full is not None and got < full - 1e-9 else "")
+
+
+def shortened_note(result: RunResult, full: float) -> str | None:
+    """One line on what a shortened run left out (claims not or partly evaluated, phases
+    not reached), or ``None`` when it left out nothing.
+    """
+    skipped = sum(e.status == "skipped" for e in result.expectations)
+    partial = sum(e.partial for e in result.expectations)
+    parts = [f"{skipped} claim(s) not evaluated"] if skipped else []
+    parts += [f"{partial} evaluated on part of their window"] if partial else []
+    parts += [f"{len(result.unreached)} phase(s) not reached"] if result.unreached else []
+    if not parts:
+        return None
+    got = result.summary.sim_duration
+    return f"note: --duration ran {got:g} s of the spec's {full:g} s: {', '.join(parts)}"
+
+
+def print_summary(console: Console, result: RunResult, full: float | None = None) -> None:
+    """The end-of-run table: each constraint, the closed loop, slack costs, tick times;
+    ``full`` is the spec's ``simulation.duration`` (for a run shortened by ``--duration``).
+    """
     s = result.summary
-    table = Table(title=f"{s.name}: {s.method}, {s.ticks} ticks, {s.sim_duration:g} s simulated")
+    title = f"{s.name}: {s.method}, {s.ticks} ticks, {_span(result, full)} simulated"
+    table = Table(title=title)
     width = max([len("constraint"), *(len(c.name) for c in s.constraints)])
     table.add_column("constraint", min_width=width, no_wrap=True)
     table.add_column("stage", no_wrap=True)
@@ -56,7 +81,11 @@ def print_summary(console: Console, result: RunResult) -> None:
         console.print(line)
     marks = {"pass": "[green]pass[/]", "fail": "[red]FAIL[/]", "skipped": "[yellow]skip[/]"}
     for e in result.expectations:
-        console.print(f"expect {e.metric} {e.window.describe()}: {marks[e.status]} {e.message}")
+        # The message is text, not markup: "[partial: ...]" must show.
+        what = escape(f"expect {e.metric} {e.window.describe()}:")
+        console.print(f"{what} {marks[e.status]} {escape(e.message)}")
+    for p in result.unreached:
+        console.print(f"[yellow]{escape(p.line())}[/]")
     console.print(f"log: {result.log_path}")
 
 
@@ -75,7 +104,13 @@ def run(
         typer.Option(
             "--duration",
             "-d",
-            help="Simulated time in s: overrides simulation.duration, under the same rules.",
+            help=(
+                "Simulated time in s instead of simulation.duration (> 0, at least one "
+                "control tick). The spec is still judged by its own duration: a claim whose "
+                "window lies beyond a shorter run is skipped (SKIP), one it only partly "
+                "covers is evaluated on what ran ([partial]), a later phase it does not "
+                "reach is reported (NOT REACHED)."
+            ),
         ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or table.")] = False,
@@ -127,7 +162,14 @@ def run(
     stop = INTERRUPT if INTERRUPT.installed else None
     try:
         with INTERRUPT.run_scope():
-            result = run_spec(loaded, log_path=out, strict=strict, progress=progress_cb, stop=stop)
+            result = run_spec(
+                loaded,
+                log_path=out,
+                duration=duration,
+                strict=strict,
+                progress=progress_cb,
+                stop=stop,
+            )
     except RunInterrupted as err:
         if bar is not None:
             bar.stop()  # before printing (stopping twice is harmless)
@@ -141,12 +183,16 @@ def run(
         sys.exit(EXIT_INTERRUPTED)
     for warning in result.warnings:
         typer.echo(f"warning: {warning}", err=True)
+    full = loaded.simulation.duration
     if quiet:
         failed = [e for e in result.expectations if not e.ok]
         for e in failed:
             typer.echo(f"expect {e.metric} {e.window.describe()}: FAIL {e.message}", err=True)
+        note = shortened_note(result, full)
+        if note is not None:
+            typer.echo(note, err=True)
         typer.echo(str(result.log_path))
     else:
-        print_summary(console, result)
+        print_summary(console, result, full)
     if not result.ok:
         sys.exit(EXIT_INVALID)

@@ -5,6 +5,7 @@
   when the worst sample happened);
 * :mod:`vkctask.expect.baseline`: record a run's metrics (and joint trajectories) and compare a
   later run with them, per-metric tolerances;
+* :mod:`vkctask.expect.phases`: the later phases a shortened run did not reach;
 * :mod:`vkctask.expect.check`: both on one log (``vkc check``, ``vkc run``, the pytest plugin).
 
 The names an expectation may use, and their checks at spec load, are in
@@ -14,6 +15,7 @@ The names an expectation may use, and their checks at spec load, are in
 from vkctask.expect.baseline import BaselineError, Comparison, Recorded
 from vkctask.expect.check import CheckResult, check_log, spec_from_log
 from vkctask.expect.evaluate import Outcome, Window, evaluate
+from vkctask.expect.phases import UnreachedPhase, unreached_phases
 from vkctask.expect.series import LogSeries, RunInfo, Series
 
 __all__ = [
@@ -25,8 +27,10 @@ __all__ = [
     "Recorded",
     "RunInfo",
     "Series",
+    "UnreachedPhase",
     "Window",
     "check_log",
     "evaluate",
     "spec_from_log",
+    "unreached_phases",
 ]

@@ -285,7 +285,7 @@ def compare(
     if run_end < duration - 1e-9:
         why = (
             f"the run covers {run_end:g} s, the baseline the first {duration:g} s "
-            "(a shorter --vkc-duration)"
+            "(a shortened run: vkc run --duration, pytest --vkc-duration)"
         )
         return Comparison("not_compared", path, notes=[why]), None
     got = record(log, cfg, duration)

@@ -18,6 +18,7 @@ from pathlib import Path
 from vkctask.errors import LogError, SpecError
 from vkctask.expect.baseline import Comparison, Recorded, compare
 from vkctask.expect.evaluate import Outcome, evaluate
+from vkctask.expect.phases import UnreachedPhase, unreached_phases
 from vkctask.expect.series import LogSeries
 from vkctask.log import METADATA_NAME
 from vkctask.spec.loader import parse_spec_text
@@ -37,6 +38,8 @@ class CheckResult:
     #: What the run gives for its baseline (to write it under --vkc-update-baselines).
     recorded: Recorded | None = None
     notes: list[str] = field(default_factory=list)
+    #: Later phases of the spec that the (shortened) run never switched to.
+    unreached: list[UnreachedPhase] = field(default_factory=list)
 
     @property
     def failed(self) -> list[Outcome]:
@@ -59,8 +62,11 @@ class CheckResult:
         return not self.failed and (self.baseline is None or self.baseline.ok)
 
     def lines(self) -> list[str]:
-        """The report: one line per expectation, then the baseline's lines and any notes."""
+        """The report: one line per expectation, the phases not reached, then the baseline's
+        lines and any notes.
+        """
         out = [o.line() for o in self.outcomes]
+        out += [p.line() for p in self.unreached]
         if self.baseline is not None:
             out += self.baseline.lines()
         out += [f"note: {n}" for n in self.notes]
@@ -118,4 +124,5 @@ def check_log(log: LogSeries | Path | str, spec: Spec | None = None) -> CheckRes
         else:
             path = spec.resolve(spec.baseline.file)
             comparison, recorded = compare(series, spec.baseline, path, spec.simulation.duration)
-    return CheckResult(series.log.path, spec.name, outcomes, comparison, recorded, notes)
+    unreached = unreached_phases(spec, series.info.ticks, series.info.rate_hz)
+    return CheckResult(series.log.path, spec.name, outcomes, comparison, recorded, notes, unreached)

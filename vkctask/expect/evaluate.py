@@ -188,7 +188,7 @@ def evaluate_one(e: ExpectSpec, log: LogSeries, full_duration: float | None = No
             msg = unknown_metric_message(e.metric, log.names()) or f"no series for `{e.metric}`"
             return Outcome(e.metric, w, "fail", None, bound, None, None, msg)
         out = _evaluate_series(e, name, w, bound, series)
-    if partial and out.status != "fail":
+    if partial:
         note = f" [partial: only t < {end:g} s, the run was shortened from {full:g} s]"
         out = replace(out, partial=True, message=out.message + note)
     return out

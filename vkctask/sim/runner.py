@@ -25,7 +25,7 @@ from vkctask import __version__
 from vkctask.controller import Controller
 from vkctask.conventions import VKC_FRAME
 from vkctask.errors import ScenarioError, SolverError, VkcError
-from vkctask.expect import LogSeries, Outcome, evaluate
+from vkctask.expect import LogSeries, Outcome, UnreachedPhase, evaluate, unreached_phases
 from vkctask.log import LogWriter
 from vkctask.log.scene import build_run_scene
 from vkctask.sim.blocks import BlockRecorder
@@ -104,6 +104,8 @@ class RunResult:
     expectations: list[Outcome]
     #: What the run could not do fully but did anyway (e.g. URDF meshes that did not load).
     warnings: list[str] = field(default_factory=list)
+    #: Later phases a shortened run (``duration`` below the spec's) never switched to.
+    unreached: list[UnreachedPhase] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -297,4 +299,5 @@ def run_spec(
     outcomes = []
     if expect and spec.expect:
         outcomes = evaluate(spec.expect, LogSeries.open(str(path)), spec.simulation.duration)
-    return RunResult(path, summary, outcomes, scene.warnings)
+    unreached = unreached_phases(spec, n, spec.controller.rate_hz)
+    return RunResult(path, summary, outcomes, scene.warnings, unreached)
