@@ -4,8 +4,11 @@ posture that keeps the grasp, the limits and the requested separation."""
 
 from __future__ import annotations
 
+import os
+import re
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 import numpy as np
@@ -129,3 +132,36 @@ def test_vkc_validate_prints_the_posture_report_and_warnings() -> None:
     assert limit == (
         "warning: joint `l_elbow_flex_joint` is 0.01 from its upper limit 0 (closer than 0.116)"
     )
+
+
+def _tutorial_baxter(tmp_path: Path) -> Path:
+    """The tutorial's Baxter spec (docs/tutorial.md, step 3) next to Baxter's URDF from the
+    ``example-robot-data`` test extra."""
+    purelib = Path(sysconfig.get_paths()["purelib"])
+    urdf = purelib / "cmeel.prefix/share/example-robot-data/robots/baxter_description/urdf"
+    if not (urdf / "baxter.urdf").exists():
+        if os.environ.get("CI"):
+            pytest.fail("example-robot-data (the test extra) is not installed")
+        pytest.skip("example-robot-data (the test extra) is not installed")
+    page = (ROOT / "docs" / "tutorial.md").read_text(encoding="utf-8")
+    block = re.search(
+        r"<!-- file: my_baxter/baxter.yaml -->\n```yaml\n(.*?)^```", page, re.S | re.M
+    )
+    assert block is not None
+    (tmp_path / "baxter.urdf").symlink_to(urdf / "baxter.urdf")
+    spec = tmp_path / "baxter.yaml"
+    spec.write_text(block[1], encoding="utf-8")
+    return spec
+
+
+def test_only_the_controlled_joints_are_reported(tmp_path: Path) -> None:
+    """Baxter's head and gripper fingers are on neither arm's path: the controller never moves
+    them, so their room to a limit (the fingers rest at their lower limit) is not reported."""
+    spec = load_spec(_tutorial_baxter(tmp_path))
+    arms = Arms.of(spec)
+    report = assess(spec, arms=arms)
+    names = {j.name for j in report.joints}
+    model = arms.model
+    assert {"head_pan", "r_gripper_l_finger_joint"} <= set(model.joint_names)
+    assert names == {model.joint_names[i] for i in (*arms.index[0], *arms.index[1])}
+    assert not [w for w in report.warnings if "finger" in w or "head" in w]

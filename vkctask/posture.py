@@ -97,6 +97,15 @@ class Arms:
     tips: tuple[str, str]
     index: tuple[np.ndarray, np.ndarray]
 
+    @property
+    def controlled(self) -> list[int]:
+        """Indices in ``q`` of the joints the controller moves: the common chain (root to
+        torso) and both arms, in ``q`` order. Joints on neither path (a head, gripper
+        fingers) stay at their initial value, so their room to a limit does not matter.
+        """
+        common = self.model.indices(self.model.path_joints(self.model.root, self.torso))
+        return sorted({int(i) for i in (*common, *self.index[0], *self.index[1])})
+
     @classmethod
     def of(cls, spec: Spec, model: RobotModel | None = None) -> Arms:
         """The two arms of ``spec`` (torso to tool), on ``model`` or a model built from it."""
@@ -155,7 +164,8 @@ def assess(spec: Spec, q: FloatArray | None = None, arms: Arms | None = None) ->
             )
     margin = joint_limit_margin(spec)
     joints = []
-    for i, name in enumerate(model.joint_names):
+    for i in arms.controlled:
+        name = model.joint_names[i]
         lo, hi = float(model.lower[i]), float(model.upper[i])
         if not (np.isfinite(lo) or np.isfinite(hi)):
             continue
