@@ -85,6 +85,21 @@ def test_cli_reference_lists_every_command_and_option() -> None:
                     assert f"`{opt}`" in page, f"vkc {name} {opt} missing from docs/cli.md"
 
 
+def test_cli_reference_gives_every_command_its_exit_codes() -> None:
+    """Each command's section says how it exits, and no table row has a stray pipe."""
+    page = (ROOT / "docs" / "cli.md").read_text(encoding="utf-8")
+    sections = page.split("\n## `vkc ")[1:]
+    assert len(sections) == len(_commands())
+    for section in sections:
+        name = section.split("`", 1)[0]
+        assert re.search(r"[Ee]xit (codes?:?\s*)?\d", section), f"vkc {name}: no exit codes"
+        header = next((ln for ln in section.splitlines() if ln.startswith("| argument")), None)
+        for row in section.splitlines():
+            if header is not None and row.startswith("| `"):
+                cells = re.split(r"(?<!\\)\|", row)
+                assert len(cells) == len(header.split("|")), f"vkc {name}: {row}"
+
+
 def _check_command_line(line: str, commands: dict[str, Any]) -> list[str]:
     try:
         words = shlex.split(line)

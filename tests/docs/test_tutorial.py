@@ -2,10 +2,11 @@
 
 ``docs/tutorial.md``'s fenced blocks become one shell script, in page order: a ``sh`` block is
 run as it stands; a block right after ``<!-- file: NAME -->`` is written to ``NAME`` first (the
-page tells the reader to save it). ``<!-- expect: TEXT -->`` after a ``sh`` block asserts that
-``TEXT`` appears in what the commands printed so far. The script runs with this environment's
-``python`` and ``vkc`` first on ``PATH``, so ``pip install example-robot-data`` finds the test
-extra already installed and downloads nothing.
+page tells the reader to save it). Each ``<!-- expect: TEXT -->`` right after a ``sh`` block
+(one or more, one per line) asserts that ``TEXT`` appears in what the commands printed. The
+script runs with this environment's ``python`` and ``vkc`` first on ``PATH``, so
+``pip install example-robot-data`` finds the test extra already installed and downloads
+nothing.
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ PAGE = ROOT / "docs" / "tutorial.md"
 
 STEP = re.compile(
     r"(?:<!--\s*file:\s*(?P<file>\S+)\s*-->\s*\n)?```(?P<lang>\w*)[^\n]*\n(?P<body>.*?)^```"
-    r"(?:\s*\n<!--\s*expect:\s*(?P<expect>.*?)\s*-->)?",
+    r"(?P<expects>(?:[ \t]*\n<!--\s*expect:.*?-->)*)",
     flags=re.S | re.M,
 )
+EXPECT = re.compile(r"<!--\s*expect:\s*(.*?)\s*-->", flags=re.S)
 
 
 def walkthrough(text: str) -> tuple[str, list[str]]:
@@ -43,8 +45,7 @@ def walkthrough(text: str) -> tuple[str, list[str]]:
             ]
         elif m["lang"] == "sh":
             lines += [f"echo '+ block {n}'", body]
-        if m["expect"]:
-            expects.append(m["expect"])
+        expects += EXPECT.findall(m["expects"])
     return "\n".join(lines) + "\n", expects
 
 
@@ -52,12 +53,13 @@ def test_walkthrough_parser_sees_files_commands_and_expectations() -> None:
     """The parser is not vacuous: files, commands and expectations are all picked up."""
     page = (
         "<!-- file: a/b.yaml -->\n```yaml\nversion: 1\n```\n\n```sh\nvkc validate a/b.yaml\n```\n"
-        "<!-- expect: ok -->\n"
+        "<!-- expect: ok -->\n<!-- expect: two\n  lines -->\n\n```sh\nvkc run a/b.yaml\n```\n"
+        "\n<!-- expect: not this block's -->\n"
     )
     script, expects = walkthrough(page)
     assert "cat > a/b.yaml <<'VKC_TUTORIAL_EOF_0'\nversion: 1\nVKC_TUTORIAL_EOF_0" in script
-    assert "vkc validate a/b.yaml" in script
-    assert expects == ["ok"]
+    assert "vkc validate a/b.yaml" in script and "vkc run a/b.yaml" in script
+    assert expects == ["ok", "two\n  lines"]  # consecutive comments right after a block only
 
 
 def test_tutorial_runs_as_written(tmp_path: Path) -> None:

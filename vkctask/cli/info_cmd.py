@@ -100,6 +100,8 @@ def info(
     Also says which spec (name and hash) the run came from, whether the file was recovered
     from truncation (a run that was killed before it could finalize its log), and how to view
     it in Foxglove with the layout vkctask ships (3D scene, the paper's plots, constraints).
+
+    Exit codes: 0 described · 1 not a readable run log (one error line) · 2 usage error
     """
     data = describe(LogReader(log))
     typer.echo(json.dumps(data, indent=2) if as_json else _text(data))

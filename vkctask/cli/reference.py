@@ -47,7 +47,8 @@ def _param_row(param: Any, ctx: Any) -> str:
         shown = "" if default in (None, False, (), []) or param.is_flag else f"`{default}`"
         help_text = param.help or ""
     else:
-        names = f"`{param.metavar or (param.name or '').upper()}`"
+        # A pipe in a table cell splits it, inside a code span too (GFM): escape it.
+        names = f"`{param.metavar or (param.name or '').upper()}`".replace("|", "\\|")
         kind = "argument" + (", one or more" if param.nargs == -1 else "")
         shown = ""
         help_text = getattr(param, "help", None) or ""

@@ -14,5 +14,7 @@ def schema() -> None:
 
     Editors that speak the yaml-language-server protocol complete and check a spec that starts
     with `# yaml-language-server: $schema=../docs/spec.schema.json`.
+
+    Exit codes: 0 printed · 2 usage error
     """
     typer.echo(json_schema_text(), nl=False)

@@ -8,5 +8,8 @@ from vkctask.cli import app
 
 @app.command("version")
 def version() -> None:
-    """Print the vkctask version."""
+    """Print the vkctask version.
+
+    Exit codes: 0 printed · 2 usage error
+    """
     typer.echo(__version__)
