@@ -102,7 +102,9 @@ def test_ctrl_c_stops_the_sweep_keeps_finished_runs_and_a_rerun_continues(tmp_pa
     assert sorted(r["run"] for r in rows) == finished
     assert all(r["status"] == "ok" for r in rows)
     for log in (out / "runs").glob("*.mcap"):  # finished and interrupted runs' logs read
-        assert LogReader(log).messages("/joint_states")
+        topics = LogReader(log).topics()  # an interrupted run may stop before its first tick
+        if log.stem in finished:
+            assert topics.get("/joint_states", 0) > 0, (log, topics)
 
     again = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
