@@ -299,33 +299,35 @@ def test_closed_loop_restores_the_grasp() -> None:
     c = controller("pr2_fig4_vkc")
     state = c.initial_state()
     (cl,) = [k for s in c.stages for k in s.constraints if isinstance(k, ClosedLoop)]
-    ref = c.robot.closed_loop_ref.copy()
-    try:
-        c.robot.closed_loop_ref = ref @ exp_se3(np.array([0.01, -0.01, 0.02, 0.02, 0.0, -0.03]))
+    np.testing.assert_array_equal(cl.ref, c.grasp.relative)  # the grasp at the start
+    # Ask for another relative pose than the start's: the rows must drive the arms to it.
+    try:  # (the controller is cached: put the target back)
+        cl.ref = c.grasp.relative @ exp_se3(np.array([0.01, -0.01, 0.02, 0.02, 0.0, -0.03]))
         cmd0 = c.step(state, np.zeros(6), 0.0)
         assert report(cmd0, cl.name).violation > 0.01
         _, cmds = run(c, state, 1000)
         assert report(cmds[-1], cl.name).violation < 1e-3
     finally:
-        c.robot.closed_loop_ref = ref
+        cl.ref = c.grasp.relative
 
 
 def test_coordination_gain_pulls_the_arms_onto_the_vkc() -> None:
     c = controller("pr2_fig4_vkc", "controller.stages[1].constraints[0].gain=2.0")
     state = c.initial_state()
     (co,) = [k for s in c.stages for k in s.constraints if isinstance(k, Coordination)]
-    offsets = c.robot.offsets
-    try:
+    offsets = c.grasp.offsets
+    assert co.offsets is offsets  # the grasp at the start
+    try:  # (the controller is cached: put the target back)
         # Move where the VKC holds the object (one rigid motion for both grasps, so the
         # closed loop stays satisfiable): the arms must follow.
         kick = exp_se3(np.array([0.02, 0.0, -0.01, 0.0, 0.03, 0.0]))
-        c.robot.offsets = (kick @ offsets[0], kick @ offsets[1])
+        co.offsets = (kick @ offsets[0], kick @ offsets[1])
         e0 = np.linalg.norm(co.pose_errors(c.context(state, np.zeros(6), 0.0)))
         end, _ = run(c, state, 600)
         e1 = np.linalg.norm(co.pose_errors(c.context(end, np.zeros(6), 0.0)))
         assert e0 > 0.02 and e1 < 0.1 * e0
     finally:
-        c.robot.offsets = offsets
+        co.offsets = offsets
 
 
 def test_admittance_follows_the_commanded_twist() -> None:

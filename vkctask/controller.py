@@ -26,7 +26,7 @@ import numpy as np
 
 from vkctask.compiler.build import build
 from vkctask.compiler.stage import Stage, StageResult
-from vkctask.constraints.base import ConstraintReport, DualArm, TickContext
+from vkctask.constraints.base import ConstraintReport, DualArm, Grasp, TickContext
 from vkctask.model import RobotModel, VirtualChain, VkcState, midpoint_frame
 from vkctask.types import FloatArray
 
@@ -90,8 +90,11 @@ class Controller:
         *,
         method: str,
         rate_hz: float,
+        grasp: Grasp,
     ) -> None:
         self.robot = robot
+        #: The grasp at the start (the closed-loop metric, the scene and the physics read it).
+        self.grasp = grasp
         self.model: RobotModel = robot.model
         self.chain: VirtualChain | None = robot.chain
         self.stages = stages
@@ -110,7 +113,14 @@ class Controller:
     def from_spec(cls, spec: Spec) -> Controller:
         """Build everything a spec describes (robot model, VKC, constraints, compiled QPs)."""
         b = build(spec)
-        return cls(b.robot, b.stages, State(b.q0, b.chi0), method=b.method, rate_hz=b.rate_hz)
+        return cls(
+            b.robot,
+            b.stages,
+            State(b.q0, b.chi0),
+            method=b.method,
+            rate_hz=b.rate_hz,
+            grasp=b.grasp,
+        )
 
     @property
     def joint_names(self) -> list[str]:

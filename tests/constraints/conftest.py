@@ -70,7 +70,7 @@ def _project(c: Controller, rng: np.random.Generator, spread: float) -> State | 
     lo = np.where(np.isfinite(m.lower), m.lower, -np.inf)
     hi = np.where(np.isfinite(m.upper), m.upper, np.inf)
     q = np.clip(c.initial_state().q + rng.normal(0.0, spread, m.nq), lo + 1e-3, hi - 1e-3)
-    loop = ClosedLoop("projection", r, gain=1.0)
+    loop = ClosedLoop("projection", r, c.grasp.relative, gain=1.0)
     cols = loop.support
     for _ in range(50):
         ctx = c.context(State(q, None), np.zeros(6), 0.0)

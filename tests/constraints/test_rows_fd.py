@@ -62,7 +62,7 @@ def test_closed_loop_rows_are_the_derivative_of_the_error(name: str, seed: int) 
         dt, eps, _ = closed_loop_error(
             kin.relative_pose(a1.tip, r.torso),
             kin.relative_pose(a2.tip, r.torso),
-            r.closed_loop_ref,
+            c.grasp.relative,
         )
         return np.concatenate([dt, eps])
 

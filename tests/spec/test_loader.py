@@ -9,6 +9,7 @@ import pytest
 import yaml
 from pydantic import ValidationError
 
+from vkctask.constraints.targets import target_of
 from vkctask.errors import SpecError, SpecIssue
 from vkctask.spec import (
     ConstantTarget,
@@ -286,12 +287,13 @@ def test_plain_number_target_is_a_constant(good_text: str) -> None:
     height = spec.controller.stages[1].constraints[2]
     assert isinstance(height, HeightConstraint)
     assert isinstance(height.target, ConstantTarget)
-    assert height.target.value(3.0) == 0.7 and height.target.rate(3.0) == 0.0
+    target = target_of(height.target)
+    assert target.value(3.0) == 0.7 and target.rate(3.0) == 0.0
     assert height.model_dump(mode="json")["target"] == {"type": "constant", "value": 0.7}
 
 
 @pytest.mark.parametrize(
-    "target",
+    "spec",
     [
         SineTarget(type="sine", offset=0.2, amplitude=0.1, frequency=0.5, phase=0.3),
         RampTarget(type="ramp", start=1.0, end=-1.0, t_start=0.5, t_end=2.5),
@@ -299,8 +301,9 @@ def test_plain_number_target_is_a_constant(good_text: str) -> None:
     ],
 )
 def test_target_rate_is_the_time_derivative(
-    target: SineTarget | RampTarget | PiecewiseLinearTarget,
+    spec: SineTarget | RampTarget | PiecewiseLinearTarget,
 ) -> None:
+    target = target_of(spec)
     h = 1e-6
     for t in (0.25, 0.75, 1.3, 2.0, 2.9, 4.0):
         fd = (target.value(t + h) - target.value(t - h)) / (2 * h)
@@ -308,7 +311,11 @@ def test_target_rate_is_the_time_derivative(
 
 
 def test_ramp_and_piecewise_values() -> None:
-    ramp = RampTarget(type="ramp", start=1.0, end=3.0, t_start=1.0, t_end=2.0)
+    ramp = target_of(RampTarget(type="ramp", start=1.0, end=3.0, t_start=1.0, t_end=2.0))
     assert [ramp.value(t) for t in (0.0, 1.5, 5.0)] == [1.0, 2.0, 3.0]
-    pw = PiecewiseLinearTarget(type="piecewise_linear", points=[[0, 0], [1, 2], [3, -2]])
-    assert [pw.value(t) for t in (-1.0, 0.5, 2.0, 9.0)] == [0.0, 1.0, 0.0, -2.0]
+    assert [ramp.rate(t) for t in (0.0, 1.0, 1.5, 2.0)] == [0.0, 2.0, 2.0, 0.0]
+    pw = target_of(PiecewiseLinearTarget(type="piecewise_linear", points=[[0, 0], [1, 2], [3, -2]]))
+    assert [pw.value(t) for t in (-1.0, 0.0, 0.5, 1.0, 2.0, 9.0)] == [0.0, 0.0, 1.0, 2.0, 0.0, -2.0]
+    assert [pw.rate(t) for t in (-1.0, 0.0, 0.5, 1.0, 2.9, 3.0)] == [0.0, 2.0, 2.0, -2.0, -2.0, 0.0]
+    sine = target_of(SineTarget(type="sine", offset=1.0, amplitude=2.0, frequency=0.25))
+    assert sine.value(1.0) == pytest.approx(3.0) and sine.rate(0.0) == pytest.approx(math.pi)

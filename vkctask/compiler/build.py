@@ -19,6 +19,7 @@ from vkctask.constraints.base import (
     BoundConstraint,
     Constraint,
     DualArm,
+    Grasp,
     Objective,
 )
 from vkctask.constraints.kind import BuildEnv
@@ -114,11 +115,29 @@ def build_robot(
         arms=(arms[0], arms[1]),
         chain=chain,
         vkc_index=np.arange(nq, nq + nv, dtype=np.int64),
-        offsets=(inv_se3(g_tv0) @ g_t1, inv_se3(g_tv0) @ g_t2),
-        closed_loop_ref=inv_se3(g_t1) @ g_t2,
+        g_e1v=np.asarray(np.linalg.inv(inv_se3(g_tv0) @ g_t1), dtype=np.float64),
         nu=nq + nv,
     )
     return robot, q0, chi0
+
+
+def initial_grasp(robot: DualArm, q0: FloatArray, chi0: VkcState | None) -> Grasp:
+    """The grasp at the start (``q0``, ``χ0``): each tool frame on F_v and tool 2 in tool 1.
+
+    F_v is the VKC's end-effector at ``χ0``, or the tools' midpoint frame without a VKC (as
+    :func:`build_robot` places it).
+    """
+    kin0 = robot.model.forward(q0)
+    g_t1 = kin0.relative_pose(robot.arms[0].tip, robot.torso)
+    g_t2 = kin0.relative_pose(robot.arms[1].tip, robot.torso)
+    if robot.chain is not None and chi0 is not None:
+        g_tv0 = robot.chain.pose(chi0)
+    else:
+        g_tv0 = midpoint_frame(g_t1, g_t2)
+    return Grasp(
+        offsets=(inv_se3(g_tv0) @ g_t1, inv_se3(g_tv0) @ g_t2),
+        relative=inv_se3(g_t1) @ g_t2,
+    )
 
 
 def _objective(o: ObjectiveSpec, robot: DualArm) -> Objective:
@@ -197,6 +216,7 @@ class Built:
     chi0: VkcState | None
     method: str
     rate_hz: float
+    grasp: Grasp
 
 
 def build(spec: Spec) -> Built:
@@ -207,6 +227,7 @@ def build(spec: Spec) -> Built:
     except ModelError as err:
         raise CompileError(str(err)) from err
     urdf_root = tree.root  # the base link, below a planar base
+    grasp = initial_grasp(robot, q0, chi0)
     lay = layout(spec.controller.method)
     master = spec.controller.master
     plan = stage_blocks(lay, robot, master)
@@ -226,7 +247,7 @@ def build(spec: Spec) -> Built:
             else set()
         )
         frozen = [c for c in earlier if refined & set(c.support.tolist())]
-        env = BuildEnv(spec, robot, lay, i, columns, urdf_root)
+        env = BuildEnv(spec, robot, lay, i, columns, urdf_root, grasp)
         rows: list[Constraint] = []
         bounds: list[BoundConstraint] = []
         for entry in sspec.constraints:
@@ -252,4 +273,4 @@ def build(spec: Spec) -> Built:
             )
         )
         earlier += rows
-    return Built(robot, stages, q0, chi0, spec.controller.method, spec.controller.rate_hz)
+    return Built(robot, stages, q0, chi0, spec.controller.method, spec.controller.rate_hz, grasp)

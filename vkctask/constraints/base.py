@@ -55,8 +55,10 @@ class DualArm:
 
     ``base`` is the common serial chain ``q_s`` (root → torso), ``arms`` the two branches, and
     ``chain`` the VKC (``None`` for the master-slave and naive methods, which have no χ).
-    ``offsets[i]`` is ``g_{v,e_i}`` at the start: where each tool frame sits on the object.
-    ``closed_loop_ref`` is ``g_{e1,e2}`` at the start, the relative pose Eqs. (2)–(3) hold.
+    Without a VKC, F_v rides on tool frame 1: ``g_e1v`` is where (``g_{e1,v}``, fixed at the
+    start). The grasp's task targets are not here: they live on the tasks that hold them
+    (:class:`Grasp`, :class:`~vkctask.constraints.closed_loop.ClosedLoop`,
+    :class:`~vkctask.constraints.coordination.Coordination`).
     """
 
     model: RobotModel
@@ -66,8 +68,7 @@ class DualArm:
     arms: tuple[Arm, Arm]
     chain: VirtualChain | None
     vkc_index: IntArray
-    offsets: tuple[FloatArray, FloatArray]
-    closed_loop_ref: FloatArray
+    g_e1v: FloatArray  # (4, 4): F_v in tool frame 1 (read only when there is no VKC)
     nu: int  # len(u)
 
     @property
@@ -81,6 +82,21 @@ class DualArm:
             if a.name == name:
                 return a
         raise KeyError(name)
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """The held object's grasp, fixed at the start of a run (Sec. II-C: fixed grasps).
+
+    ``offsets[i]`` is ``g_{v,e_i}(0)``: where tool frame ``i`` sits on the object frame F_v
+    (the targets of Coordination's gain term). ``relative`` is ``g_{e1,e2}(0)``, the relative
+    pose Eqs. (2)–(3) hold (ClosedLoop's target). The kinds take their targets from it when
+    they are built; the run's closed-loop metric, the logged scene and the physics engine's
+    welds read it from :attr:`vkctask.controller.Controller.grasp`.
+    """
+
+    offsets: tuple[FloatArray, FloatArray]  # (4, 4) each
+    relative: FloatArray  # (4, 4)
 
 
 @dataclass
@@ -188,7 +204,7 @@ class TickContext:
             return self.torso_pose() @ self.g_tv
         # No VKC: F_v rides on the first arm's tool frame, at its starting offset.
         arm = self.robot.arms[0]
-        return self.relative_pose(arm.tip) @ np.linalg.inv(self.robot.offsets[0])
+        return self.relative_pose(arm.tip) @ self.robot.g_e1v
 
 
 @dataclass

@@ -52,6 +52,9 @@ class ClosedLoop(Constraint):
     Rows: ``[ṗ; ε̇] = −k [Δt; ε]``. This departs from the paper's print of (3), whose translation
     Jacobian is not dimensionally consistent (docs/math.md); both rows are checked against
     central finite differences in the tests.
+
+    ``ref`` is the relative pose ``g*_{e1,e2}`` to hold: the grasp's at the start
+    (:attr:`Grasp.relative <vkctask.constraints.base.Grasp>`).
     """
 
     kind = "closed_loop"
@@ -59,17 +62,23 @@ class ClosedLoop(Constraint):
     sense = "eq"
 
     def __init__(
-        self, name: str, robot: DualArm, gain: float = 1.0, slack_weight: float | None = None
+        self,
+        name: str,
+        robot: DualArm,
+        ref: FloatArray,
+        gain: float = 1.0,
+        slack_weight: float | None = None,
     ) -> None:
         support = np.concatenate([a.index for a in robot.arms])
         super().__init__(name, 6, robot.nu, support, gain=gain, slack_weight=slack_weight)
         self.robot = robot
+        self.ref = ref  # (4, 4) g*_{e1,e2}
         n1 = robot.arms[0].index.size
         self._a1, self._a2 = slice(0, n1), slice(n1, support.size)
 
     def errors(self, ctx: TickContext) -> tuple[FloatArray, FloatArray, float]:
         """``(Δt, ε, η)`` of Eqs. (2)–(3) at this tick (see :func:`closed_loop_error`)."""
-        return closed_loop_error(ctx.arm_pose(0), ctx.arm_pose(1), self.robot.closed_loop_ref)
+        return closed_loop_error(ctx.arm_pose(0), ctx.arm_pose(1), self.ref)
 
     def fill(self, ctx: TickContext, out: RowBlock) -> None:
         """Rows ``[ṗ; ε̇]`` over (q̇1, q̇2) and the right side ``−k [Δt; ε]``."""
@@ -109,5 +118,13 @@ class ClosedLoopKind(Kind):
     def build(
         self, entry: ClosedLoopConstraint, env: BuildEnv
     ) -> list[Constraint | BoundConstraint]:
-        """Six rows over both arms."""
-        return [ClosedLoop(entry.name or entry.type, env.robot, entry.gain, entry.slack_weight)]
+        """Six rows over both arms, holding the grasp's relative pose at the start."""
+        return [
+            ClosedLoop(
+                entry.name or entry.type,
+                env.robot,
+                env.grasp.relative,
+                entry.gain,
+                entry.slack_weight,
+            )
+        ]

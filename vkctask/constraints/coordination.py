@@ -36,7 +36,8 @@ class Coordination(Constraint):
         ``J_i q̇_i − J^t_tv χ̇ = k · log(g*_{te_i} g_{te_i}⁻¹)^∨``
 
     (a spatial error twist, so the drift between χ and the arms stays bounded); ``k = 0`` is
-    the paper's form.
+    the paper's form. ``offsets[i]`` is ``g_{v e_i}(0)``, the grasp's at the start
+    (:attr:`Grasp.offsets <vkctask.constraints.base.Grasp>`).
     """
 
     kind = "coordination"
@@ -44,13 +45,19 @@ class Coordination(Constraint):
     sense = "eq"
 
     def __init__(
-        self, name: str, robot: DualArm, gain: float = 0.0, slack_weight: float | None = None
+        self,
+        name: str,
+        robot: DualArm,
+        offsets: tuple[FloatArray, FloatArray],
+        gain: float = 0.0,
+        slack_weight: float | None = None,
     ) -> None:
         if robot.chain is None:
             raise ValueError("coordination needs a VKC")
         support = np.concatenate([*(a.index for a in robot.arms), robot.vkc_index])
         super().__init__(name, 12, robot.nu, support, gain=gain, slack_weight=slack_weight)
         self.robot = robot
+        self.offsets = offsets  # (4, 4) each: g_{v e_i}(0)
         self._error = np.zeros(12)
         n1, n2 = (a.index.size for a in robot.arms)
         self._cols = (slice(0, n1), slice(n1, n1 + n2))
@@ -59,10 +66,9 @@ class Coordination(Constraint):
     def pose_errors(self, ctx: TickContext) -> FloatArray:
         """The two spatial error twists (12,) between the tool frames and their VKC targets."""
         assert ctx.g_tv is not None
-        r = self.robot
         for k in range(2):
             g_te = ctx.arm_pose(k)
-            g_star = ctx.g_tv @ r.offsets[k]
+            g_star = ctx.g_tv @ self.offsets[k]
             self._error[6 * k : 6 * k + 6] = log_se3(g_star @ inv_se3(g_te))
         return self._error
 
@@ -92,5 +98,13 @@ class CoordinationKind(Kind):
     def build(
         self, entry: CoordinationConstraint, env: BuildEnv
     ) -> list[Constraint | BoundConstraint]:
-        """The 12 rows of both arms."""
-        return [Coordination(entry.name or entry.type, env.robot, entry.gain, entry.slack_weight)]
+        """The 12 rows of both arms, following the grasp's offsets on F_v."""
+        return [
+            Coordination(
+                entry.name or entry.type,
+                env.robot,
+                env.grasp.offsets,
+                entry.gain,
+                entry.slack_weight,
+            )
+        ]

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
-from typing import Literal, Protocol
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
 from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
 from vkctask.constraints.kind import BuildEnv, Kind
+from vkctask.constraints.targets import Target, target_of
 from vkctask.schema.constraint import InequalityBase
 from vkctask.schema.targets import TargetSpec
 from vkctask.types import FloatArray
@@ -38,18 +39,6 @@ class HeightConstraint(InequalityBase):
     )
 
 
-class Target(Protocol):
-    """A constant or time-varying target γ_d(t) (Sec. IV-D.2)."""
-
-    def value(self, t: float) -> float:
-        """γ_d(t)."""
-        ...
-
-    def rate(self, t: float) -> float:
-        """∂γ_d/∂t at t."""
-        ...
-
-
 class Height(Constraint):
     """Eq. (11): a frame's origin coordinate along an axis of a reference frame, ``≤`` or ``≥``
     a target ``γ_d(t)``.
@@ -59,6 +48,9 @@ class Height(Constraint):
     gradient of (10); docs/math.md). One inequality row, Sec. IV-D with the time feed-forward:
 
         ``±∂γ/∂q u + ν ≤ −k(±(γ − γ_d) + m) ± γ̇_d``   (``+`` for ``≤``, ``−`` for ``≥``)
+
+    ``target`` is a run-time target (:func:`vkctask.constraints.targets.target_of`, built
+    once from the spec's model), so a tick does arithmetic only.
     """
 
     kind = "height"
@@ -143,7 +135,7 @@ class HeightKind(Kind):
                 entry.reference or env.robot.model.root,
                 entry.axis,
                 entry.sense,
-                entry.target,
+                target_of(entry.target),
                 entry.gain,
                 entry.margin,
                 entry.slack_weight,

@@ -17,7 +17,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
-from vkctask.constraints.base import BoundConstraint, Constraint, DualArm
+from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, Grasp
 from vkctask.layout import Block, Layout
 from vkctask.types import IntArray
 
@@ -58,7 +58,9 @@ class Placement:
 
 @dataclass(frozen=True)
 class BuildEnv:
-    """What a kind's builder may read: the spec, the robot, and the stage it is built for."""
+    """What a kind's builder may read: the spec, the robot, the grasp at the start, and the
+    stage it is built for.
+    """
 
     spec: Any  # vkctask.spec.models.Spec (typed loosely: the spec layer sits above kinds)
     robot: DualArm
@@ -66,6 +68,7 @@ class BuildEnv:
     stage: int
     columns: IntArray  # the stage's own columns of u
     urdf_root: str  # the URDF's root link (below a planar base)
+    grasp: Grasp
 
 
 class Kind(ABC):

@@ -1,8 +1,11 @@
-"""Time-varying task targets γ_d(t) (a number is a constant target)."""
+"""Time-varying task targets γ_d(t) as the spec writes them (a number is a constant target).
+
+These are the spec's models only; what a run evaluates is built from them once, at build
+time (:mod:`vkctask.constraints.targets`).
+"""
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
@@ -25,14 +28,6 @@ class ConstantTarget(_Model):
     type: Literal["constant"] = Field(description="Target kind.")
     level: float = Field(alias="value", description="Target value (unit of the task, e.g. m).")
 
-    def value(self, t: float) -> float:
-        """γ_d(t)."""
-        return self.level
-
-    def rate(self, t: float) -> float:
-        """∂γ_d/∂t at t (1/s times the task unit)."""
-        return 0.0
-
 
 class SineTarget(_Model):
     """γ_d(t) = offset + amplitude · sin(2π · frequency · t + phase)."""
@@ -42,17 +37,6 @@ class SineTarget(_Model):
     amplitude: float = Field(description="Amplitude (unit of the task).")
     frequency: float = Field(ge=0, description="Frequency (Hz).")
     phase: float = Field(default=0.0, description="Phase (rad).")
-
-    def value(self, t: float) -> float:
-        """γ_d(t)."""
-        return self.offset + self.amplitude * math.sin(
-            2 * math.pi * self.frequency * t + self.phase
-        )
-
-    def rate(self, t: float) -> float:
-        """∂γ_d/∂t at t (1/s times the task unit)."""
-        w = 2 * math.pi * self.frequency
-        return self.amplitude * w * math.cos(w * t + self.phase)
 
 
 class RampTarget(_Model):
@@ -73,22 +57,6 @@ class RampTarget(_Model):
                 "ramp_order", "must be > t_start = {t0} (got {t1})", {"t0": t_start, "t1": t_end}
             )
         return t_end
-
-    def value(self, t: float) -> float:
-        """γ_d(t)."""
-        if t <= self.t_start:
-            return self.start
-        if t >= self.t_end:
-            return self.end
-        return self.start + (self.end - self.start) * (t - self.t_start) / (
-            self.t_end - self.t_start
-        )
-
-    def rate(self, t: float) -> float:
-        """∂γ_d/∂t at t (1/s times the task unit)."""
-        if self.t_start <= t < self.t_end:
-            return (self.end - self.start) / (self.t_end - self.t_start)
-        return 0.0
 
 
 class PiecewiseLinearTarget(_Model):
@@ -111,32 +79,6 @@ class PiecewiseLinearTarget(_Model):
                     {"i": i, "t": points[i][0], "prev": points[i - 1][0]},
                 )
         return points
-
-    def _segment(self, t: float) -> int | None:
-        for i in range(len(self.points) - 1):
-            if self.points[i][0] <= t < self.points[i + 1][0]:
-                return i
-        return None
-
-    def value(self, t: float) -> float:
-        """γ_d(t)."""
-        pts = self.points
-        if t <= pts[0][0]:
-            return pts[0][1]
-        if t >= pts[-1][0]:
-            return pts[-1][1]
-        i = self._segment(t)
-        assert i is not None
-        (t0, v0), (t1, v1) = pts[i], pts[i + 1]
-        return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
-
-    def rate(self, t: float) -> float:
-        """∂γ_d/∂t at t (1/s times the task unit)."""
-        i = self._segment(t)
-        if i is None:
-            return 0.0
-        (t0, v0), (t1, v1) = self.points[i], self.points[i + 1]
-        return (v1 - v0) / (t1 - t0)
 
 
 def _number_to_constant(v: Any) -> Any:

@@ -431,7 +431,7 @@ class BlockRecorder:
         tw1, tw2 = np.linalg.norm(v1, axis=1), np.linalg.norm(v2, axis=1)
         diff = np.linalg.norm(v1 - v2, axis=1)
         dual = dual_arm_manipulability_batch(j1, j2)
-        et, er = closed_loop_error_batch(g1, g2, r.closed_loop_ref)
+        et, er = closed_loop_error_batch(g1, g2, self.c.grasp.relative)
         gamma = block[:, s["gamma"]]
         chidot = block[:, self._base.slices["chidot"]]
         gap = manipulability_gap_batch(gamma[:, 0], gamma[:, 1])

@@ -196,7 +196,7 @@ def run_spec(
             spec.urdf_tree(),
             obstacles=spec.simulation.obstacles,
             root=c.model.root,
-            offsets=robot.offsets,
+            offsets=c.grasp.offsets,
             wrenches=scenario.samples,
             wrench_frame=VKC_FRAME,
             vkc_parent=robot.torso if c.chain is not None else None,

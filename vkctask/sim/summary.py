@@ -58,7 +58,7 @@ def tick_metrics(controller: Controller, cmd: Command) -> tuple[dict[str, Any], 
         gamma[arm.name] = ctx.arm_manipulability(k)[0]
     a1, a2 = r.arms
     dual = dual_arm_manipulability(jac[0], jac[1])
-    et, er = closed_loop_error(ctx.arm_pose(0), ctx.arm_pose(1), r.closed_loop_ref)
+    et, er = closed_loop_error(ctx.arm_pose(0), ctx.arm_pose(1), controller.grasp.relative)
     diff = float(np.linalg.norm(twist[a1.name][1] - twist[a2.name][1]))
     g1, g2 = gamma[a1.name], gamma[a2.name]
     p1, p2 = ctx.arm_pose(0), ctx.arm_pose(1)

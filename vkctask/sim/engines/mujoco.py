@@ -75,6 +75,7 @@ class MujocoEngine(Engine):
             controller.robot,
             self._initial.q,
             opts,
+            grasp=controller.grasp,
             planar_base=spec.robot.planar_base is not None,
             locked=dict(spec.robot.locked),
             rate_hz=controller.rate_hz,

@@ -37,7 +37,7 @@ from vkctask.model.tree import local_motion
 from vkctask.urdf import UrdfJoint, UrdfTree
 
 if TYPE_CHECKING:
-    from vkctask.constraints.base import DualArm
+    from vkctask.constraints.base import DualArm, Grasp
     from vkctask.spec.models import MujocoSpec
 
 F64 = NDArray[np.float64]
@@ -146,6 +146,7 @@ def build_mujoco_model(
     q0: F64,
     options: MujocoSpec,
     *,
+    grasp: Grasp,
     planar_base: bool,
     locked: dict[str, float],
     rate_hz: float,
@@ -282,7 +283,7 @@ def build_mujoco_model(
 
     # The object: at F_v of the initial configuration, welded to both tool frames.
     kin0 = model_q.forward(q0)
-    g_ve = [np.asarray(o, dtype=float) for o in robot.offsets]
+    g_ve = [np.asarray(o, dtype=float) for o in grasp.offsets]
     g_wv = kin0.pose(robot.arms[0].tip) @ inv_se3(g_ve[0])  # F_v in the world
     obj = spec.worldbody.add_body(name=OBJECT_BODY, pos=g_wv[:3, 3], quat=_quat_wxyz(g_wv[:3, :3]))
     obj.add_freejoint(name=f"{OBJECT_BODY}_free")
