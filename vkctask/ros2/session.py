@@ -47,7 +47,7 @@ def session_scene(spec: Spec, controller: Controller) -> RunScene:
         spec.urdf_tree(),
         obstacles=spec.simulation.obstacles,
         root=c.model.root,
-        offsets=c.robot.offsets,
+        offsets=c.grasp.offsets,
         wrenches=samples,
         wrench_frame=VKC_FRAME,
         vkc_parent=c.robot.torso if c.chain is not None else None,
