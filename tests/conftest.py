@@ -3,6 +3,11 @@
 Hypothesis explores new examples on every local run. Under CI (``CI`` set) it is
 derandomised, so that a red CI means the change broke something rather than that a new random
 example was drawn; a failure found locally is reproduced with the seed hypothesis prints.
+Every property test must hold for every example, so both profiles draw from the same space.
+
+Neither profile has a deadline: how long an example takes is a benchmark's business
+(benchmarks/), never a unit test's, and on a shared machine hypothesis' default 200 ms per
+example fails correct code (a ros2 test that rebuilt its robot in every example did).
 """
 
 from __future__ import annotations
@@ -20,5 +25,5 @@ pytest_plugins = ["pytester"]
 collect_ignore = ["data"]
 
 settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
-if os.environ.get("CI"):
-    settings.load_profile("ci")
+settings.register_profile("dev", deadline=None, print_blob=True)
+settings.load_profile("ci" if os.environ.get("CI") else "dev")
