@@ -117,6 +117,8 @@ def test_jacobian_derivative_vs_fd(request, mname, frame, ref, sel, seed) -> Non
 )
 @given(seed=SEEDS)
 @example(seed=1101)  # twoarm_base: ∂γ/∂base_y 3e-7 off with plain central FD at h = 1e-6
+@example(seed=1964)  # twoarm_base: ∂γ/∂torso_yaw = 0: plain FD 1.2e-7 off, Richardson 6.4e-10
+@example(seed=569781012)  # twoarm_base: the worst of 1800 random states, Richardson 5.5e-10
 @FAST
 def test_manipulability_gradient_vs_fd(request, mname, frame, ref, sel, seed) -> None:
     model = _fixture(request, mname)
@@ -132,7 +134,15 @@ def test_manipulability_gradient_vs_fd(request, mname, frame, ref, sel, seed) ->
     fd = richardson_fd(
         lambda x: model.forward(full(x)).manipulability(frame, joints, ref)[0], q[idx]
     )
-    np.testing.assert_allclose(grad, fd, atol=1e-7 * max(1.0, gamma))
+    # The tolerance is the FD's own error, not the gradient's. Richardson (h = 1e-3) leaves
+    # truncation O(h⁴) and round-off ≈ 3 ε_γ / h, ε_γ the noise of one evaluation of γ. Where
+    # a component is 0 (twoarm_base: base_x, base_y, base_theta, torso_yaw, as γ of the world
+    # spatial Jacobian is invariant under rigid motions of the whole chain) only round-off is
+    # left: measured ε_γ ≈ 1.6e-13 at σ_min ≈ 2e-3, i.e. ≈ 5e-10; at most 5.5e-10 over 1800
+    # random twoarm_base states and 7.6e-11 over 300 of each other case (σ_min > 1e-3). So:
+    # 1e-6 relative to the component plus 1e-8 absolute (per unit of γ above 1), 18× the worst
+    # round-off measured. (Plain central FD, h = 1e-6, is off by 1.2e-7 at seed 1964.)
+    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-8 * max(1.0, gamma))
 
 
 @given(seed=SEEDS)
