@@ -453,8 +453,8 @@ class BlockRecorder:
         drift: tuple[FloatArray, FloatArray] | None = None
         if self.has_vkc:  # where the VKC says the tools are, against where they are
             g_tv_b = block[:, s["g_tv"]].reshape(nb, 4, 4)
-            d1 = vkc_drift_batch(g1, g_tv_b, r.offsets[0])
-            d2 = vkc_drift_batch(g2, g_tv_b, r.offsets[1])
+            d1 = vkc_drift_batch(g1, g_tv_b, self.c.grasp.offsets[0])
+            d2 = vkc_drift_batch(g2, g_tv_b, self.c.grasp.offsets[1])
             drift = (np.maximum(d1[0], d2[0]), np.maximum(d1[1], d2[1]))
             series["vkc_drift.translation"], series["vkc_drift.rotation"] = drift
         # a phase without a VKC logs no drift: NaN in the run's series, as on the log, so

@@ -96,7 +96,7 @@ def tick_metrics(controller: Controller, cmd: Command) -> tuple[dict[str, Any], 
     if controller.chain is not None and ctx.g_tv is not None:
         d = [
             vkc_drift_batch(p[None], ctx.g_tv[None], off)
-            for p, off in zip((p1, p2), r.offsets, strict=True)
+            for p, off in zip((p1, p2), controller.grasp.offsets, strict=True)
         ]
         dt_, dr_ = max(float(x[0][0]) for x in d), max(float(x[1][0]) for x in d)
         payload["vkc_drift"] = {"translation": dt_, "rotation": dr_}
