@@ -2,30 +2,45 @@
 
     python benchmarks/bench_serve.py [--spec specs/pr2_fig5.yaml] [--messages 1000]
 
-This process plays the robot: every 5 ms it publishes odometry, a wrench and a joint state of
-a recorded trajectory of the spec (so each tick solves the QPs it would solve in `vkc run`),
-and waits for the first message on the right arm's command topic. The latency is the time from
-writing the joint state to taking that command, on one monotonic clock. Measured in one run,
-over DDS on loopback only (the shipped configuration), each in its own process:
+This process plays the robot: on a 5 ms schedule it publishes odometry, a wrench and a joint
+state of a recorded trajectory of the spec (so each tick solves the QPs it would solve in
+`vkc run`), and waits for the first message on the right arm's command topic. One joint state
+is outstanding at a time: the next is sent at the first slot after the answer (a late answer
+skips slots and is counted), so every answer is matched to the joint state that caused it.
+Over DDS on loopback only (the shipped configuration), each node in its own process:
 
 * **echo** — a node that answers each joint state at once with a zero array: DDS both ways,
   Python wake-ups, no control (the floor any bridge pays);
 * **serve --no-log** — `vkc serve` without the session log;
 * **serve** — `vkc serve` as shipped, logging the session (logging happens after publishing);
-* **step** (in this process) — `Controller.step` alone on the same states.
+* **step** (in-process) — `Controller.step` alone on the same states;
+* **decode** (in-process) — the inputs of one tick (joint state, odometry, wrench) decoded
+  from their CDR bytes by CycloneDDS's deserializer and by serve's (`vkctask.ros2.cdr`),
+  interleaved, with their ratio.
 
-Prints medians and p99 in µs and the ratios against echo (the machine is shared and noisy:
-medians and ratios, not means). Goal: serve's median ≤ 1 ms.
+Columns, on one machine's clocks:
+
+* **round trip** — writing the joint state → taking the command (monotonic clock);
+* **to written** — writing the joint state → the command's DDS source timestamp, i.e. the
+  inbound DDS leg plus the node's own work (wall clock, the same machine);
+* **in → out** — serve's own count: waking with the joint state → every command written
+  (serve's `command latency` line); the part of the issue's goal the bridge owns.
+
+Prints medians and p99 in µs and the ratios against echo's round trip, measured in the same
+run (the machine is shared and noisy: medians and ratios, not means). Goal: ≤ 1 ms median.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import re
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +51,8 @@ sys.path.insert(0, str(ROOT))
 from vkctask.ros2.bus import LOOPBACK_CONFIG  # noqa: E402
 
 RIGHT = "/right_arm_velocity_controller/commands"
+#: How long a joint state waits for its command before it counts as unanswered [s].
+ANSWER_WAIT = 0.05
 
 
 def echo(domain: int, seconds: float) -> None:
@@ -74,8 +91,19 @@ def record(spec_path: Path, n: int):
     return spec, c, out, np.asarray(steps)
 
 
-def drive(spec, controller, states, domain: int, period: float) -> np.ndarray:
-    """Publish the states at ``1 / period`` Hz; the latency of each answered one [s]."""
+@dataclass
+class Measured:
+    """One node's answers: round trips and the inbound leg + work [s], late and lost ones."""
+
+    round_trip: list[float] = field(default_factory=list)
+    to_written: list[float] = field(default_factory=list)
+    late: int = 0
+    unanswered: int = 0
+    in_out: tuple[float, float] | None = None  # serve's own (median, p99) [s]
+
+
+def drive(spec, controller, states, domain: int, period: float) -> Measured:
+    """Publish the states on a ``1 / period`` Hz schedule, one outstanding at a time."""
     from vkctask.ros2.bus import Bus
     from vkctask.ros2.layout import command_layout
     from vkctask.ros2.messages import (
@@ -97,7 +125,7 @@ def drive(spec, controller, states, domain: int, period: float) -> np.ndarray:
     reader = bus.reader(RIGHT, Float64MultiArray, depth=16)
     names = list(lay.measured)
 
-    def publish(k: int, q: np.ndarray, w: np.ndarray) -> float:
+    def publish(k: int, q: np.ndarray, w: np.ndarray) -> tuple[float, int]:
         stamp = Time.from_seconds(k * period)
         if lay.base_index is not None:
             x, y, th = (float(v) for v in q[lay.base_index])
@@ -109,9 +137,18 @@ def drive(spec, controller, states, domain: int, period: float) -> np.ndarray:
         force, torque = Vector3(*map(float, w[:3])), Vector3(*map(float, w[3:]))
         w_wrench.write(WrenchStamped(Header(stamp, "vkc"), Wrench(force, torque)))
         js = JointState(Header(stamp, ""), names, q[lay.measured_index].tolist())
-        t = time.perf_counter()
+        wall, t = time.time_ns(), time.perf_counter()
         w_js.write(js)
-        return t
+        return t, wall
+
+    def answer(until: float) -> tuple[float, int] | None:
+        """The first command taken before ``until``: (when, its source timestamp [ns])."""
+        while time.perf_counter() < until:
+            bus.wait(until - time.perf_counter())
+            for s in reader.take(N=16):
+                if getattr(getattr(s, "sample_info", None), "valid_data", False):
+                    return time.perf_counter(), int(s.sample_info.source_timestamp)
+        return None
 
     # Until the node answers (discovery, start-up), then drop what came before.
     deadline = time.monotonic() + 120
@@ -120,41 +157,78 @@ def drive(spec, controller, states, domain: int, period: float) -> np.ndarray:
         q, w = states[0]
         publish(k, q, w)
         k += 1
-        bus.wait(period)
-        if reader.take(N=16):
+        if answer(time.perf_counter() + period) is not None:
             break
-    time.sleep(0.2)
+    time.sleep(0.05)
     reader.take(N=16)
-    lat = []
+    out = Measured()
     start = time.perf_counter()
-    for i, (q, w) in enumerate(states):
-        sent = publish(k + i, q, w)
-        end = start + (i + 1) * period
-        got = None
-        while got is None and time.perf_counter() < end:
-            bus.wait(end - time.perf_counter())
-            if reader.take(N=16):
-                got = time.perf_counter()
-        if got is not None:
-            lat.append(got - sent)
-        left = end - time.perf_counter()
+    slot = 0
+    while slot < len(states):
+        left = start + slot * period - time.perf_counter()
         if left > 0:
             time.sleep(left)
+        reader.take(N=16)  # nothing is outstanding: drop strays (none expected)
+        sent, wall = publish(k + slot, *states[slot])
+        got = answer(sent + ANSWER_WAIT)
+        if got is None:
+            out.unanswered += 1
+            slot += 1
+            continue
+        taken, source_ns = got
+        out.round_trip.append(taken - sent)
+        out.to_written.append((source_ns - wall) * 1e-9)
+        out.late += taken - sent > period
+        slot = max(slot + 1, math.ceil((taken - start) / period))
     bus.close()
-    return np.asarray(lat)
+    return out
 
 
-def measure(cmd: list[str], env: dict[str, str], run) -> np.ndarray:
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+def decode_times(spec, controller, states, rounds: int = 2000) -> tuple[float, float]:
+    """Median time to decode one tick's inputs [s]: CycloneDDS's deserializer, serve's."""
+    from cyclonedds.idl import IdlStruct
+
+    from vkctask.ros2.layout import command_layout
+    from vkctask.ros2.messages import Header, JointState, Odometry, Time, WrenchStamped
+
+    lay = command_layout(spec, controller.robot)
+    q, _ = states[0]
+    msgs = [
+        JointState(Header(Time(1, 2), ""), list(lay.measured), q[lay.measured_index].tolist()),
+        Odometry(Header(Time(1, 2), "odom"), "base_footprint"),
+        WrenchStamped(Header(Time(1, 2), "vkc")),
+    ]
+    data = [(type(m), m.serialize()) for m in msgs]
+    library = IdlStruct.deserialize.__func__  # type: ignore[attr-defined]
+    lib, fast = [], []
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for kind, b in data:
+            library(kind, b)
+        t1 = time.perf_counter()
+        for kind, b in data:
+            kind.deserialize(b)
+        t2 = time.perf_counter()
+        lib.append(t1 - t0)
+        fast.append(t2 - t1)
+    return float(np.median(lib)), float(np.median(fast))
+
+
+def measure(cmd: list[str], env: dict[str, str], run) -> Measured:
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        return run()
+        got = run()
     finally:
         proc.terminate()
         try:
-            proc.wait(timeout=30)
+            stdout, _ = proc.communicate(timeout=30)
         except subprocess.TimeoutExpired:
             proc.kill()
-            proc.wait()
+            stdout, _ = proc.communicate()
+    m = re.search(r"command latency .*?: median (\d+) µs, p99 (\d+) µs", stdout or "")
+    if m:
+        got.in_out = (int(m[1]) * 1e-6, int(m[2]) * 1e-6)
+    return got
 
 
 def main() -> None:
@@ -173,17 +247,18 @@ def main() -> None:
     period = 1.0 / spec.controller.rate_hz
     env = dict(os.environ)
     py = sys.executable
-    runs: dict[str, np.ndarray] = {}
+    runs: dict[str, Measured] = {}
+    load = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         modes = {
             "echo": [py, __file__, "--echo", "--domain", str(args.domain)],
             "serve --no-log": [
                 py, "-m", "vkctask", "serve", str(spec_path), "--domain", str(args.domain),
-                "--no-log", "-q",
+                "--no-log",
             ],
             "serve": [
                 py, "-m", "vkctask", "serve", str(spec_path), "--domain", str(args.domain),
-                "--log", str(Path(tmp) / "serve.mcap"), "-q",
+                "--log", str(Path(tmp) / "serve.mcap"),
             ],
         }  # fmt: skip
         for label, cmd in modes.items():
@@ -192,25 +267,53 @@ def main() -> None:
                 env,
                 lambda: drive(spec, controller, states, args.domain, period),
             )
+    load_after = os.getloadavg()
     print(
-        f"{spec.name}: {len(states)} joint states at {spec.controller.rate_hz:g} Hz over DDS "
-        "(loopback); latency joint state → command"
+        f"{spec.name}: {len(states)} joint-state slots at {spec.controller.rate_hz:g} Hz over "
+        f"DDS (loopback), one outstanding; load average {load[0]:.2f} before, "
+        f"{load_after[0]:.2f} after"
     )
-    base = float(np.median(runs["echo"])) if runs["echo"].size else float("nan")
-    print(f"{'':18}{'answered':>10}{'median µs':>12}{'p99 µs':>10}{'× echo':>9}")
-    for label, lat in runs.items():
-        if not lat.size:
-            print(f"{label:18}{0:>10}")
+    echo_rt = runs["echo"].round_trip
+    base = float(np.median(echo_rt)) if echo_rt else float("nan")
+
+    def us(x: float) -> str:
+        return f"{x * 1e6:.0f}"
+
+    head = ("", "answered", "late", "lost", "round trip", "p99", "× echo", "to written",
+            "in → out", "p99")  # fmt: skip
+    print(f"{head[0]:18}" + "".join(f"{h:>11}" for h in head[1:]))
+    for label, m in runs.items():
+        rt = np.asarray(m.round_trip)
+        if not rt.size:
+            print(f"{label:18}{0:>11}{m.late:>11}{m.unanswered:>11}")
             continue
-        med, p99 = float(np.median(lat)), float(np.percentile(lat, 99))
-        print(f"{label:18}{lat.size:>10}{med * 1e6:>12.0f}{p99 * 1e6:>10.0f}{med / base:>9.2f}")
+        med = float(np.median(rt))
+        cells = [
+            str(rt.size), str(m.late), str(m.unanswered), us(med), us(float(np.percentile(rt, 99))),
+            f"{med / base:.2f}", us(float(np.median(m.to_written))),
+            us(m.in_out[0]) if m.in_out else "–", us(m.in_out[1]) if m.in_out else "–",
+        ]  # fmt: skip
+        print(f"{label:18}" + "".join(f"{c:>11}" for c in cells))
+    sm, s99 = float(np.median(steps)), float(np.percentile(steps, 99))
+    cells = [str(steps.size), "", "", us(sm), us(s99), f"{sm / base:.2f}", "", "", ""]
+    print(f"{'step (in-process)':18}" + "".join(f"{c:>11}" for c in cells))
+    lib, fast = decode_times(spec, controller, states)
     print(
-        f"{'step (in-process)':18}{steps.size:>10}{np.median(steps) * 1e6:>12.0f}"
-        f"{np.percentile(steps, 99) * 1e6:>10.0f}{np.median(steps) / base:>9.2f}"
+        f"decode one tick's inputs (in-process): CycloneDDS {us(lib)} µs, serve's "
+        f"{us(fast)} µs ({lib / fast:.1f}× faster)"
     )
-    med = float(np.median(runs["serve"])) if runs["serve"].size else float("inf")
-    verdict = "met" if med <= 1e-3 else "not met"
-    print(f"goal: serve median ≤ 1000 µs: {verdict} ({med * 1e6:.0f} µs)")
+    serve = runs["serve"]
+    med = float(np.median(serve.round_trip)) if serve.round_trip else float("inf")
+    print(
+        f"goal ≤ 1000 µs median: round trip {'met' if med <= 1e-3 else 'not met'} "
+        f"({us(med)} µs)"
+        + (
+            f"; serve's in → out {'met' if serve.in_out[0] <= 1e-3 else 'not met'} "
+            f"({us(serve.in_out[0])} µs)"
+            if serve.in_out
+            else ""
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -102,6 +102,7 @@ def test_serve_and_robot_sim_reproduce_vkc_run_and_zero_when_the_robot_stops(
         out, err = serve.communicate(timeout=60)
         assert serve.returncode == 0, err
         assert "stopped (SIGTERM)" in out
+        assert re.search(r"command latency .*: median \d+ µs, p99 \d+ µs over \d+ ticks", out)
     finally:
         listen.close()
         bus.close()

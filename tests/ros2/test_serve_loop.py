@@ -126,3 +126,21 @@ def test_a_nan_wrench_is_rejected_with_zeros(loop):
     assert server.log_path is not None
     kinds = [m["kind"] for _, m in LogReader(server.log_path).messages("/events")]
     assert [k for k in kinds if k != "watchdog"] == ["rejected", "stopped"], kinds
+
+
+def test_chi_advances_over_the_time_between_the_stamps(loop):
+    """χ advanced ahead by one period is used only when the next stamp is one period later."""
+    _spec, server, _listen, writers = loop
+    chain, dt = server.c.chain, server.dt
+    for k, (prev, now) in enumerate([(0, 2), (2, 3)]):
+        if k == 0:
+            _send(server, writers, prev)
+            _until(server, lambda: server.stats.ticks >= 1)
+        ticks, zeros = server.stats.ticks, server.stats.zero_commands
+        chi, chi_dot = server.chi, server._chi_dot.copy()
+        assert np.any(chi_dot)
+        _send(server, writers, now)
+        _until(server, lambda: server.stats.ticks > ticks)  # noqa: B023
+        if server.stats.zero_commands == zeros:  # not held by the watchdog in between
+            want = chain.integrate(chi, chi_dot, (now - prev) * dt)
+            np.testing.assert_allclose(server.chi.to_vector(), want.to_vector(), atol=1e-9)

@@ -71,11 +71,18 @@ def serve(
         stats = server.run(stop, duration)
     if not quiet:
         s = stats.summary()
+        lat = stats.latency()
         typer.echo(
             f"stopped ({received[0] if received else 'duration'}): {s['ticks']} ticks, "
             f"{s['watchdog_trips']} watchdog trip(s), {s['rejected']} rejected message(s), "
             f"{s['fallbacks']} fallback(s), {s['clamped']} clamped; zero velocities published"
         )
+        if stats.latencies:
+            median, p99 = lat
+            typer.echo(
+                "command latency (waking with a joint state → every command written): "
+                f"median {median * 1e6:.0f} µs, p99 {p99 * 1e6:.0f} µs over {s['ticks']} ticks"
+            )
         if log_path is not None:
             typer.echo(f"log: {log_path}")
     if "SIGINT" in received:

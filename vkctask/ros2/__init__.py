@@ -4,7 +4,8 @@
 Modules: :mod:`.messages` (ROS 2 message types with ROS 2's DDS naming), :mod:`.layout`
 (``robot_io:`` resolved against the robot: topics, joint groups, limits), :mod:`.inputs`
 (checking incoming messages), :mod:`.bus` (participant, QoS, loopback configuration),
-:mod:`.session` (the live session's log), :mod:`.serve` and :mod:`.robot_sim` (the two loops).
+:mod:`.cdr` (the inputs decoded straight from their CDR bytes), :mod:`.session` (the live
+session's log), :mod:`.serve` and :mod:`.robot_sim` (the two loops).
 Only :mod:`.layout` and :mod:`.inputs` work without CycloneDDS. See docs/robot.md.
 """
 

@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING
 
 from cyclonedds.idl import IdlStruct
 
+from vkctask.ros2 import cdr
+
 if TYPE_CHECKING:  # what the IDL annotations mean to a type checker
     from typing import TypeAlias
 
@@ -62,6 +64,19 @@ class JointState(IdlStruct, typename="sensor_msgs::msg::dds_::JointState_"):
     velocity: sequence[float64] = field(default_factory=list)
     effort: sequence[float64] = field(default_factory=list)
 
+    @classmethod
+    def deserialize(
+        cls, data: bytes, has_header: bool = True, use_version_2: bool | None = None
+    ) -> "JointState":
+        """From CDR bytes: :mod:`vkctask.ros2.cdr`'s fast path, else CycloneDDS's."""
+        if has_header:
+            try:
+                (sec, ns), frame, names, (p, v, e) = cdr.joint_state_fields(data)
+                return cls(Header(Time(sec, ns), frame), names, p, v, e)
+            except cdr.Unsupported:
+                pass
+        return super().deserialize(data, has_header=has_header, use_version_2=use_version_2)
+
 
 @dataclass
 class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
@@ -86,6 +101,20 @@ class WrenchStamped(IdlStruct, typename="geometry_msgs::msg::dds_::WrenchStamped
 
     header: Header = field(default_factory=Header)
     wrench: Wrench = field(default_factory=Wrench)
+
+    @classmethod
+    def deserialize(
+        cls, data: bytes, has_header: bool = True, use_version_2: bool | None = None
+    ) -> "WrenchStamped":
+        """From CDR bytes: :mod:`vkctask.ros2.cdr`'s fast path, else CycloneDDS's."""
+        if has_header:
+            try:
+                (sec, ns), frame, (fx, fy, fz, tx, ty, tz) = cdr.wrench_stamped_fields(data)
+                wrench = Wrench(Vector3(fx, fy, fz), Vector3(tx, ty, tz))
+                return cls(Header(Time(sec, ns), frame), wrench)
+            except cdr.Unsupported:
+                pass
+        return super().deserialize(data, has_header=has_header, use_version_2=use_version_2)
 
 
 @dataclass
@@ -151,6 +180,26 @@ class Odometry(IdlStruct, typename="nav_msgs::msg::dds_::Odometry_"):
     child_frame_id: str = ""
     pose: PoseWithCovariance = field(default_factory=PoseWithCovariance)
     twist: TwistWithCovariance = field(default_factory=TwistWithCovariance)
+
+    @classmethod
+    def deserialize(
+        cls, data: bytes, has_header: bool = True, use_version_2: bool | None = None
+    ) -> "Odometry":
+        """From CDR bytes: :mod:`vkctask.ros2.cdr`'s fast path, else CycloneDDS's."""
+        if has_header:
+            try:
+                (sec, ns), frame, child, p, pc, tw, tc = cdr.odometry_fields(data)
+                pose = Pose(Point(*p[:3]), Quaternion(*p[3:]))
+                twist = Twist(Vector3(*tw[:3]), Vector3(*tw[3:]))
+                return cls(
+                    Header(Time(sec, ns), frame),
+                    child,
+                    PoseWithCovariance(pose, pc),
+                    TwistWithCovariance(twist, tc),
+                )
+            except cdr.Unsupported:
+                pass
+        return super().deserialize(data, has_header=has_header, use_version_2=use_version_2)
 
 
 @dataclass

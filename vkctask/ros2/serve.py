@@ -17,6 +17,15 @@ One loop, woken by DDS whenever an input arrives (or at the latest every control
 3. the watchdog: when any input is older than its timeout (or never arrived), zero velocities
    are published every period until all inputs are fresh again.
 
+Between a joint state and its command lies only what the command needs: taking and checking
+the inputs (decoded from their CDR bytes by :mod:`vkctask.ros2.cdr`), χ (advanced by one
+period right after the previous command was written, in the usual case of a stamp one period
+later), :meth:`Controller.step`, the clamp and the writes. The log row, the status, the
+statistics and the next χ come after the writes; the objects built at start-up are frozen
+out of the garbage collector (``gc.freeze``), so a full collection does not stall a tick.
+:attr:`ServeStats.latencies` counts each tick from waking with its joint state to its last
+command written (``vkc serve`` prints the median and p99 when it stops).
+
 A fallback tick (a failed stage) publishes the controller's safe command, zero. Stopping
 (:meth:`Server.run` returns, on ``stop`` or an error) publishes zeros, waits for them to be
 acknowledged, and finalizes the log. The tick time ``t`` is the joint state's stamp relative
@@ -27,6 +36,7 @@ stamp that does not advance (a driver that sends none) advances by the loop's wa
 from __future__ import annotations
 
 import dataclasses
+import gc
 import threading
 import time
 from dataclasses import dataclass, field
@@ -37,6 +47,7 @@ import orjson
 
 from vkctask.controller import Controller, State
 from vkctask.conventions import VKC_FRAME
+from vkctask.model import VkcState
 from vkctask.ros2.bus import Bus, take_latest
 from vkctask.ros2.inputs import InputRejected, JointStateReader, planar_pose, wrench_at_vkc
 from vkctask.ros2.layout import IoLayout, command_layout
@@ -58,6 +69,9 @@ STATUS_PERIOD = 1.0
 FLUSH_MIN = 20
 #: ... and at the latest when this many seconds of ticks are kept.
 FLUSH_MAX = 2.0
+#: χ advanced by one period right after publishing is used when the next joint state's stamp
+#: is one period later within this much [s] (else χ is advanced over the stamps' difference).
+CHI_AHEAD_TOLERANCE = 1e-6
 
 
 @dataclass
@@ -72,6 +86,8 @@ class ServeStats:
     clamped: int = 0
     forced_flushes: int = 0
     tick_times: list[float] = field(default_factory=list, repr=False)
+    #: Per tick: waking with the joint state → every command written [s] (monotonic clock).
+    latencies: list[float] = field(default_factory=list, repr=False)
 
     def summary(self) -> dict[str, object]:
         """The counters and tick-time statistics as a plain dictionary."""
@@ -85,7 +101,14 @@ class ServeStats:
             "clamped": self.clamped,
             "forced_flushes": self.forced_flushes,
             "tick_time_median": float(np.median(tt)),
+            "latency_median": self.latency()[0],
+            "latency_p99": self.latency()[1],
         }
+
+    def latency(self) -> tuple[float, float]:
+        """Median and p99 of :attr:`latencies` [s] (zeros before the first tick)."""
+        lat = np.asarray(self.latencies) if self.latencies else np.zeros(1)
+        return float(np.median(lat)), float(np.percentile(lat, 99))
 
 
 class Watchdog:
@@ -147,6 +170,8 @@ class Server:
         self._pending: JointState | None = None  # a valid joint state not yet ticked on
         self._raw_wrench: tuple[str, list[float], list[float]] | None = None
         self._chi_dot = np.zeros(self.c.robot.nu - self.c.model.nq)
+        # χ advanced by one period with the χ̇ sent, computed after publishing
+        self._chi_ahead: VkcState | None = None
         self._t0_stamp: float | None = None
         self._t_prev: float | None = None
         self._t_last = 0.0  # session time of the last tick
@@ -176,6 +201,10 @@ class Server:
         zero velocities published and the log finalized.
         """
         stop = stop if stop is not None else threading.Event()
+        # Everything built so far (the model, the compiled problems) lives as long as the
+        # loop: out of the collector's reach, so that a full collection never stalls a tick.
+        gc.collect()
+        gc.freeze()
         start = self._start = time.monotonic()
         try:
             while not stop.is_set():
@@ -187,6 +216,7 @@ class Server:
                 self.step_once(time.monotonic())
         finally:
             self.shutdown("stopped")
+            gc.unfreeze()
         return self.stats
 
     def step_once(self, now: float) -> None:
@@ -253,8 +283,11 @@ class Server:
                 t = self._t_prev + max(now - self._wall_last, 0.0)
         if self._t_prev is not None and self.chi is not None and c.chain is not None:
             hold = min(max(t - self._t_prev, 0.0), max(lay.timeouts.values()))
-            if hold > 0.0 and np.any(self._chi_dot):
+            if self._chi_ahead is not None and abs(hold - self.dt) <= CHI_AHEAD_TOLERANCE:
+                self.chi = self._chi_ahead  # the usual case: one period later, done already
+            elif hold > 0.0 and np.any(self._chi_dot):
                 self.chi = c.chain.integrate(self.chi, self._chi_dot, hold)
+        self._chi_ahead = None
         state = State(self.q.copy(), self.chi)
         assert self._raw_wrench is not None  # fresh by the watchdog
         frame, force, torque = self._raw_wrench
@@ -271,6 +304,7 @@ class Server:
         if ratio > 1.0:
             cmd = dataclasses.replace(cmd, qdot=cmd.qdot / ratio, chi_dot=cmd.chi_dot / ratio)
         self._publish(state.q, cmd.qdot)
+        self.stats.latencies.append(time.monotonic() - now)
         self.stats.ticks += 1
         self.stats.tick_times.append(cmd.tick_time)
         self._chi_dot = cmd.chi_dot.copy() if cmd.chi_dot.size else self._chi_dot
@@ -302,6 +336,8 @@ class Server:
             self._set_status("clamped", f"scaled by 1/{ratio:.3g}", now)
         else:
             self._set_status("running", "", now)
+        if c.chain is not None and self.chi is not None and np.any(self._chi_dot):
+            self._chi_ahead = c.chain.integrate(self.chi, self._chi_dot, self.dt)
 
     def _maybe_flush(self, wake: float) -> None:
         # Writing never falls between a joint state and its command: kept ticks are written
@@ -332,6 +368,7 @@ class Server:
         """Zero velocity on every command topic."""
         self._publish(self.q, np.zeros(self.c.model.nq))
         self._chi_dot[:] = 0.0
+        self._chi_ahead = None
         self.stats.zero_commands += 1
 
     def _watchdog(self, stale: list[str], now: float) -> None:
