@@ -4,8 +4,10 @@ its first tick, no baseline) and carry the scene topics Foxglove draws a run wit
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -105,3 +107,24 @@ def test_a_session_log_has_the_scene_of_a_run(logs) -> None:
         assert len(session.messages(topic)) == len(run.messages(topic)), topic
     for topic in topics[:4]:  # the static ones: the same messages
         assert session.messages(topic) == run.messages(topic), topic
+
+
+def test_a_killed_session_is_checked_up_to_its_last_written_tick(tmp_path: Path) -> None:
+    """SIGKILL leaves no closing record: the session is what was written."""
+    spec = load_spec(FIG5, overrides=[CLAIMS])
+    c = Controller.from_spec(spec)
+    log = SessionLog(spec, c, tmp_path / "serve.mcap", {"mode": "serve"})
+    state, wrench = c.initial_state(), np.array([0.0, 2.0, 1.0, 0.0, 0.0, 0.0])
+    for k in range(60):
+        cmd = c.step(state, wrench, k * c.dt, report=False)
+        log.tick(k * c.dt, state, wrench, cmd)
+        state = c.integrate(state, cmd)
+    log.flush()  # a block boundary: what a kill after it keeps
+    killed = tmp_path / "killed.mcap"
+    shutil.copyfile(tmp_path / "serve.mcap", killed)
+    log.close({})
+    info = LogSeries.open(str(killed)).info
+    assert info.live and info.duration == pytest.approx(60 * c.dt) and info.ticks == 60
+    result = check_log(killed)
+    assert [o.status for o in result.outcomes][-1] == "skipped"
+    assert any("truncated" in n for n in result.notes)
