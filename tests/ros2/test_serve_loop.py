@@ -116,10 +116,15 @@ def test_a_nan_wrench_is_rejected_with_zeros(loop):
     _until(server, lambda: server.stats.rejected >= 1)
     _until(server, lambda: len(listen.get(RIGHT)) >= 2, timeout=2.0)
     assert not any(listen.get(RIGHT)[-1][1].data)
-    states = [json.loads(m.data) for _, m in listen.get("/vkc/status")]
+
+    def states() -> list[dict]:
+        return [json.loads(m.data) for _, m in listen.get("/vkc/status")]
+
     rejected = {"state": "rejected", "message": "wrench: non-finite force or torque", "ticks": 1}
+    # the status is written right after the zeros: it may still be on its way
+    _until(server, lambda: rejected in states(), timeout=2.0)
     # (on a loaded machine the watchdog may hold the robot after it: stale comes later)
-    assert rejected in states and states.index(rejected) >= len(states) - 2, states
+    assert states().index(rejected) >= len(states()) - 2, states()
     server.shutdown("test over")
     from vkctask.log import LogReader
 
