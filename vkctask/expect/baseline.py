@@ -24,7 +24,7 @@ import numpy as np
 
 from vkctask import __version__
 from vkctask.errors import VkcError
-from vkctask.expect.series import LogSeries
+from vkctask.expect.series import TOPIC_SERIES, LogSeries
 from vkctask.log import METADATA_NAME
 from vkctask.metrics import coefficient_of_variation
 from vkctask.spec.models import BaselineSpec
@@ -99,26 +99,18 @@ def _excluded(name: str, patterns: list[str]) -> bool:
 def record(log: LogSeries, cfg: BaselineSpec, duration: float) -> Recorded:
     """The baseline of ``log`` over its first ``duration`` s (ticks with ``t < duration``)."""
     limit = duration - 0.5 * log.info.dt
+    per_series: dict[str, dict[str, float]] = {}
+    for topic in TOPIC_SERIES:  # one topic's series at a time: memory is the largest topic's
+        names = [n for n in log.names([topic]) if not _excluded(n, cfg.exclude)]
+        log.load(names)
+        for name in names:
+            s = log.get(name)
+            assert s is not None
+            per_series[name] = _aggregates(name, s.values[s.t < limit], cfg)
+        log.release(n for n in names if n != "fallback")
     metrics: dict[str, float] = {}
-    for name in log.names():
-        if _excluded(name, cfg.exclude):
-            continue
-        s = log.get(name)
-        assert s is not None
-        v = s.values[s.t < limit]
-        if v.size == 0:
-            continue
-        for agg, value in (
-            ("max", np.max(v)),
-            ("min", np.min(v)),
-            ("mean", np.mean(v)),
-            ("final", v[-1]),
-        ):
-            key = f"{name}.{agg}"
-            if not _excluded(key, cfg.exclude):
-                metrics[key] = float(value)
-        if name == "dual_arm_manipulability" and not _excluded(f"{name}.cv", cfg.exclude):
-            metrics[f"{name}.cv"] = coefficient_of_variation(v)
+    for name in sorted(per_series):
+        metrics.update(per_series[name])
     ticks = round(duration * log.info.rate_hz)
     falls = log.fallback_times()
     for key, value in (("ticks", ticks), ("fallbacks", int(np.count_nonzero(falls < limit)))):
@@ -129,10 +121,30 @@ def record(log: LogSeries, cfg: BaselineSpec, duration: float) -> Recorded:
     return Recorded(duration, metrics, meta.get("spec_name", ""), meta.get("spec_hash", ""), traj)
 
 
+def _aggregates(name: str, v: np.ndarray, cfg: BaselineSpec) -> dict[str, float]:
+    """The recorded aggregates of one series' values ``v`` (none for an empty series)."""
+    out: dict[str, float] = {}
+    if v.size == 0:
+        return out
+    for agg, value in (
+        ("max", np.max(v)),
+        ("min", np.min(v)),
+        ("mean", np.mean(v)),
+        ("final", v[-1]),
+    ):
+        key = f"{name}.{agg}"
+        if not _excluded(key, cfg.exclude):
+            out[key] = float(value)
+    if name == "dual_arm_manipulability" and not _excluded(f"{name}.cv", cfg.exclude):
+        out[f"{name}.cv"] = coefficient_of_variation(v)
+    return out
+
+
 def _trajectories(log: LogSeries, cfg: BaselineSpec, limit: float) -> dict[str, Any]:
     names = [n for n in log.names(["/joint_states"]) if n.endswith(".position")]
     if not names:
         return {"step": cfg.trajectory_step, "t": [], "joints": {}}
+    log.load(names)
     s0 = log.get(names[0])
     assert s0 is not None
     keep = s0.t < limit
@@ -146,6 +158,7 @@ def _trajectories(log: LogSeries, cfg: BaselineSpec, limit: float) -> dict[str, 
         assert s is not None
         v = s.values[keep][pick]
         joints[n.removeprefix("joint.").removesuffix(".position")] = [_enc(float(x)) for x in v]
+    log.release(names)
     return {
         "step": cfg.trajectory_step,
         "t": [round(float(x), 9) for x in t[pick]],

@@ -234,5 +234,27 @@ def _count(e: ExpectSpec, name: MetricName, w: Window, bound: str, log: LogSerie
 def evaluate(
     expectations: Sequence[ExpectSpec], log: LogSeries, full_duration: float | None = None
 ) -> list[Outcome]:
-    """Evaluate every expectation on ``log`` (see :func:`evaluate_one`), in order."""
+    """Evaluate every expectation on ``log`` (see :func:`evaluate_one`), in order.
+
+    The series the entries read are decoded first, in one streaming pass over the log
+    (:meth:`LogSeries.load`): memory is those series, not the log.
+    """
+    log.load(series_needed(expectations))
     return [evaluate_one(e, log, full_duration) for e in expectations]
+
+
+def series_needed(expectations: Sequence[ExpectSpec]) -> list[str]:
+    """The series that evaluating ``expectations`` reads (``fallback`` for a count of
+    fallbacks; none for a count of ticks or an unknown name).
+    """
+    out: dict[str, None] = {}
+    for e in expectations:
+        name = parse_metric(e.metric)
+        if name is None:
+            continue
+        if name.is_count:
+            if name.aggregate != "ticks":
+                out["fallback"] = None
+        elif name.series is not None:
+            out[name.series] = None
+    return list(out)

@@ -4,7 +4,8 @@
 :class:`~vkctask.log.LogReader`, so expectations and baselines are evaluated on what was
 logged, not on state kept by the runner. Names are those of
 :func:`vkctask.spec.series.spec_series` (a test checks the two agree on every shipped spec).
-A topic is decoded on the first request of one of its series.
+The log is read in streaming passes that keep only the series asked for (:class:`LogSeries`),
+so evaluating claims on a long run costs the claims' series, not the run's messages.
 """
 
 from __future__ import annotations
@@ -161,12 +162,26 @@ class RunInfo:
         return 1.0 / self.rate_hz
 
 
+#: Messages decoded at a time per topic while a log's series are read (memory: one block).
+BLOCK = 256
+
+
 class LogSeries:
-    """The series of one run log, decoded per topic on first use."""
+    """The series of one run log, read in streaming passes.
+
+    A series is decoded when it is asked for (:meth:`get`) or announced (:meth:`load`, which
+    reads every series asked for in one pass over the file): the log's messages are streamed
+    in blocks (:meth:`LogReader.iter_blocks`), each block goes through its topic's extractor
+    (:data:`TOPIC_SERIES`), and only the series asked for are kept, as float arrays (the
+    series of one topic share their time array). Memory is the kept series, not the log: a
+    600 s run's claims read a few MB where its messages decoded would be gigabytes.
+    :meth:`release` drops series no longer needed (a baseline goes topic by topic).
+    """
 
     def __init__(self, log: LogReader) -> None:
         self.log = log
-        self._cache: dict[str, dict[str, Series]] = {}
+        self._cache: dict[str, Series | None] = {}
+        self._names: dict[str, list[str]] = {}
         self.info = _run_info(log)
 
     @classmethod
@@ -174,36 +189,83 @@ class LogSeries:
         """Read the log at ``path`` (raises :class:`LogError`)."""
         return cls(LogReader(path))
 
-    def _topic(self, topic: str) -> dict[str, Series]:
-        cached = self._cache.get(topic)
-        if cached is None:
-            if not self.log.has_topic(topic):
-                cached = {}
-            else:
-                msgs = self.log.messages(topic)
-                try:
-                    cached = TOPIC_SERIES[topic](msgs) if msgs else {}
-                except (KeyError, IndexError, TypeError, ValueError) as err:
-                    raise LogError(
-                        f"{self.log.path}: {topic}: messages lack a field: {err!r}"
-                    ) from err
-            self._cache[topic] = cached
-        return cached
+    def load(self, names: Iterable[str]) -> None:
+        """Decode the series ``names`` (those not already kept) in one pass over the log; a
+        name the log lacks is remembered as missing.
+        """
+        want: dict[str, set[str]] = {}
+        for name in names:
+            if name in self._cache:
+                continue
+            for topic in _topics_for(name):
+                if topic in self._names and name not in self._names[topic]:
+                    continue  # this topic was read and has no such series
+                want.setdefault(topic, set()).add(name)
+        if want:
+            self._stream(want)
+        for topics in want.values():
+            for name in topics:
+                self._cache.setdefault(name, None)
+
+    @property
+    def kept(self) -> list[str]:
+        """The series held in memory now."""
+        return [name for name, s in self._cache.items() if s is not None]
+
+    def release(self, names: Iterable[str]) -> None:
+        """Forget the series ``names`` (they are read again if asked for)."""
+        for name in names:
+            if self._cache.get(name) is not None:
+                del self._cache[name]
+
+    def _stream(self, want: dict[str, set[str]]) -> None:
+        """One pass over the log: the series ``want[topic]`` of each topic, and the names of
+        every series of those topics.
+        """
+        topics = [t for t in want if t in TOPIC_SERIES and self.log.has_topic(t)]
+        pieces: dict[str, list[Series]] = {}
+        seen: dict[str, dict[str, None]] = {t: {} for t in topics}
+        for topic, block in self.log.iter_blocks(topics, BLOCK):
+            try:
+                cols = TOPIC_SERIES[topic](block)
+            except (KeyError, IndexError, TypeError, ValueError) as err:
+                raise LogError(f"{self.log.path}: {topic}: messages lack a field: {err!r}") from err
+            names = seen[topic]
+            keep = want[topic]
+            for name, series in cols.items():
+                names[name] = None
+                if name in keep:
+                    pieces.setdefault(name, []).append(series)
+        for topic in topics:
+            self._names[topic] = sorted(seen[topic])
+        for topic in want:
+            self._names.setdefault(topic, [])
+        times: dict[tuple[int, ...], FloatArray] = {}  # series of one topic share their times
+        for name, parts in pieces.items():
+            key = tuple(id(p.t) for p in parts)
+            shared = times.get(key)
+            if shared is None:
+                shared = times[key] = np.concatenate([p.t for p in parts])
+            self._cache[name] = Series(shared, np.concatenate([p.values for p in parts]))
 
     def names(self, topics: Iterable[str] | None = None) -> list[str]:
-        """Every series of the log (of ``topics`` only, if given), sorted."""
+        """Every series of the log (of ``topics`` only, if given), sorted. Reading names
+        keeps no series.
+        """
+        topics = list(topics if topics is not None else TOPIC_SERIES)
+        unread = [t for t in topics if t not in self._names]
+        if unread:
+            self._stream({t: set() for t in unread})
         out: list[str] = []
-        for topic in topics if topics is not None else TOPIC_SERIES:
-            out += self._topic(topic)
+        for topic in topics:
+            out += self._names[topic]
         return sorted(out)
 
     def get(self, name: str) -> Series | None:
         """The series ``name``, or ``None`` if the log has none of that name."""
-        for topic in _topics_for(name):
-            s = self._topic(topic).get(name)
-            if s is not None:
-                return s
-        return None
+        if name not in self._cache:
+            self.load([name])
+        return self._cache.get(name)
 
     def fallback_times(self) -> FloatArray:
         """Times of the ticks that fell back to the safe command (every one is logged)."""

@@ -6,12 +6,13 @@ import io
 import json
 import os
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import orjson
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
@@ -271,6 +272,71 @@ class LogReader:
             raise LogError(f"{self._path}: a message on {topic} is not JSON: {err}") from err
         self._decoded[topic] = decoded
         return decoded
+
+    def iter_blocks(
+        self, topics: Iterable[str], size: int = 256
+    ) -> Iterator[tuple[str, list[tuple[float, dict[str, Any]]]]]:
+        """Stream the messages of ``topics`` in one pass over the file, in blocks.
+
+        Yields ``(topic, block)`` with ``block`` the next at most ``size`` messages of ``topic``
+        as ``(time [s], message)``, in time order (as :meth:`messages`: stable, so messages
+        with equal times keep their order in the file); a topic's blocks come in order. Memory
+        is one chunk of the file and one block per topic, whatever the log's length, so a long
+        run's series can be folded without holding its messages (:class:`vkctask.expect.LogSeries`).
+        A topic the log lacks yields nothing.
+        """
+        names = set(topics)
+        by_channel: dict[int, str] = {}
+        for cid, c in self._contents.channels.items():
+            if c.topic in names:
+                by_channel[cid] = c.topic
+        if not by_channel:
+            return
+        pending: dict[str, list[tuple[float, dict[str, Any]]]] = {}
+
+        def decode(topic: str, ns: int, data: bytes) -> list[tuple[float, dict[str, Any]]] | None:
+            try:
+                msg = orjson.loads(data)
+            except ValueError:  # orjson is strict JSON; the stdlib also reads NaN, Infinity
+                msg = None
+            try:
+                msg = json.loads(data) if msg is None else msg
+            except ValueError as err:
+                raise LogError(f"{self._path}: a message on {topic} is not JSON: {err}") from err
+            block = pending.setdefault(topic, [])
+            block.append((ns / _NS_PER_S, msg))
+            if len(block) >= size:
+                pending[topic] = []
+                return block
+            return None
+
+        if self._contents.raw is not None:  # a scanned (truncated) file: its messages are here
+            items = [
+                (ns, cid, d) for cid in by_channel for ns, d in self._contents.raw.get(cid, ())
+            ]
+            items.sort(key=lambda item: item[0])
+            for ns, cid, data in items:
+                full = decode(by_channel[cid], ns, data)
+                if full is not None:
+                    yield by_channel[cid], full
+        else:
+            wanted = sorted(set(by_channel.values()))
+            with open(self._path, "rb") as f:
+                stream = SeekingReader(f).iter_messages(topics=wanted, log_time_order=True)
+                while True:
+                    try:
+                        item = next(stream, None)
+                    except _BROKEN as err:
+                        raise LogError(f"{self._path}: cannot read messages: {err}") from err
+                    if item is None:
+                        break
+                    _, channel, message = item
+                    full = decode(channel.topic, message.log_time, message.data)
+                    if full is not None:
+                        yield channel.topic, full
+        for topic, block in pending.items():
+            if block:
+                yield topic, block
 
     def series(
         self, topic: str, fn: Callable[[dict[str, Any]], Any]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from array import array
 from dataclasses import dataclass
 from typing import Any
 
@@ -112,7 +113,8 @@ class RunStats:
         for the per-period CV of (12); ``None``: no per-period metrics.
         """
         self.cons: dict[str, ConstraintSummary] = {}
-        self.series: dict[str, list[float]] = {}
+        #: per metric, one float per logged tick (8 bytes each: a 600 s run's series stay small)
+        self.series: dict[str, array[float]] = {}
         self.times: list[float] = []  # the time of each tick of the series
         self.period = period
         self.phases: list[tuple[str, int]] = []  # (phase name, index of its first tick)
@@ -163,12 +165,13 @@ class RunStats:
         if times is not None:
             self.times.extend(np.asarray(times, dtype=float).tolist())
         for key, value in values.items():
-            self.series.setdefault(key, []).extend(np.asarray(value, dtype=float).tolist())
+            a = np.ascontiguousarray(value, dtype=float).ravel()
+            self.series.setdefault(key, array("d")).frombytes(a.tobytes())
 
     def add_series(self, values: dict[str, float]) -> None:
         """Append one tick's scalar metrics."""
         for key, value in values.items():
-            self.series.setdefault(key, []).append(value)
+            self.series.setdefault(key, array("d")).append(value)
 
     def metrics(self) -> dict[str, float]:
         """Flat metrics (``docs/run.md``): per constraint, then max/min/mean/final per series."""
