@@ -12,7 +12,10 @@ example fails correct code (a ros2 test that rebuilt its robot in every example 
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 
 import matplotlib
 from hypothesis import settings
@@ -23,6 +26,13 @@ matplotlib.use("Agg")
 pytest_plugins = ["pytester"]
 #: Spec files under tests/data are inputs of tests (the bad-spec corpus), not spec tests.
 collect_ignore = ["data"]
+
+#: Each test process verifies stage templates afresh (``vkctask/compiler/verified.py``): its own
+#: verification cache, never the user's, removed at exit; subprocesses inherit it.
+if "VKCTASK_CACHE_DIR" not in os.environ:
+    _cache = tempfile.mkdtemp(prefix="vkctask-test-cache-")
+    os.environ["VKCTASK_CACHE_DIR"] = _cache
+    atexit.register(shutil.rmtree, _cache, True)
 
 settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
 settings.register_profile("dev", deadline=None, print_blob=True)

@@ -1,4 +1,4 @@
-"""URDF parsing into a plain joint tree (yourdfpy is used for parsing only, never for kinematics).
+"""URDF parsing into a plain joint tree (lxml only; yourdfpy is the parse the tests compare with).
 
 This is the lowest layer: both the spec cross-checks and the robot model read a URDF through
 :func:`load_urdf`, so both agree on names, parents and joint types.
@@ -136,15 +136,92 @@ def _parse_xml(data: bytes, name: str) -> Any:
     return root
 
 
+def _floats(elem: Any, attr: str, default: str, count: int, where: str) -> NDArray[np.float64]:
+    """``count`` numbers of the attribute ``attr`` of ``elem`` (``default`` when absent)."""
+    text = elem.get(attr, default)
+    try:
+        values = np.array([float(x) for x in text.split()], dtype=float)
+    except ValueError:
+        raise ModelError(f"{where}: {attr}={text!r} is not {count} numbers") from None
+    if values.size != count:
+        raise ModelError(f"{where}: {attr}={text!r} is not {count} numbers")
+    return values
+
+
+def _number(elem: Any, attr: str, where: str) -> float | None:
+    """The attribute ``attr`` of ``elem`` as a float, ``None`` when absent."""
+    text = elem.get(attr)
+    if text is None:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise ModelError(f"{where}: {attr}={text!r} is not a number") from None
+
+
+def _origin(elem: Any, where: str) -> NDArray[np.float64]:
+    """The pose of an ``<origin xyz rpy>`` (identity when absent).
+
+    URDF's ``rpy`` are fixed-axis roll, pitch, yaw: ``R = Rz(y) Ry(p) Rx(r)``, written out as
+    yourdfpy (trimesh's ``euler_matrix(r, p, y, "sxyz")``) does, term by term, so both parses
+    give the same bits (``tests/model/test_urdf.py`` compares them).
+    """
+    g = np.eye(4)
+    if elem is None:
+        return g
+    g[:3, 3] = _floats(elem, "xyz", "0 0 0", 3, where)
+    ai, aj, ak = _floats(elem, "rpy", "0 0 0", 3, where)
+    si, sj, sk = np.sin(ai), np.sin(aj), np.sin(ak)
+    ci, cj, ck = np.cos(ai), np.cos(aj), np.cos(ak)
+    cc, cs = ci * ck, ci * sk
+    sc, ss = si * ck, si * sk
+    g[0, 0] = cj * ck
+    g[0, 1] = sj * sc - cs
+    g[0, 2] = sj * cc + ss
+    g[1, 0] = cj * sk
+    g[1, 1] = sj * ss + cc
+    g[1, 2] = sj * cs - sc
+    g[2, 0] = -sj
+    g[2, 1] = cj * si
+    g[2, 2] = cj * ci
+    return g
+
+
+def _inertial(elem: Any, where: str) -> UrdfInertial:
+    """A link's ``<inertial>`` (absent mass 0, absent inertia zero, as before)."""
+    mass_elem = elem.find("mass")
+    mass = 0.0
+    if mass_elem is not None:
+        m = _number(mass_elem, "value", where)
+        mass = 0.0 if m is None else m
+    inertia = np.zeros((3, 3))
+    ie = elem.find("inertia")
+    if ie is not None:
+        defaults = {"ixx": 1.0, "iyy": 1.0, "izz": 1.0}
+        v = {}
+        for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+            x = _number(ie, key, where)
+            v[key] = defaults.get(key, 0.0) if x is None else x
+        inertia = np.array(
+            [
+                [v["ixx"], v["ixy"], v["ixz"]],
+                [v["ixy"], v["iyy"], v["iyz"]],
+                [v["ixz"], v["iyz"], v["izz"]],
+            ],
+            dtype=np.float64,
+        )
+    return UrdfInertial(mass=mass, inertia=inertia, origin=_origin(elem.find("origin"), where))
+
+
 def load_urdf(source: str | Path, *, text: str | None = None) -> UrdfTree:
     """Parse a URDF file (or ``text``) without loading meshes.
 
     Supports revolute, continuous, prismatic, fixed and mimic joints; ``package://`` mesh
     references are ignored. Floating and planar joints raise :class:`ModelError` (a spec adds
-    a planar base itself, see ``robot.planar_base``).
+    a planar base itself, see ``robot.planar_base``). The XML is read with lxml directly: the
+    run path never imports yourdfpy (and, through it, trimesh and scipy.spatial; about
+    0.5 s of start-up); the tests hold this parse equal to yourdfpy's on every shipped robot.
     """
-    import yourdfpy
-
     name = str(source)
     try:
         data = Path(source).read_bytes() if text is None else text.encode("utf-8")
@@ -153,71 +230,69 @@ def load_urdf(source: str | Path, *, text: str | None = None) -> UrdfTree:
     except OSError as err:
         raise ModelError(f"cannot read URDF {name}: {err.strerror or err}") from err
     root = _parse_xml(data, name)
-    try:
-        robot = yourdfpy.URDF(
-            robot=yourdfpy.URDF._parse_robot(xml_element=root),
-            build_scene_graph=False,
-            load_meshes=False,
-            build_collision_scene_graph=False,
-            load_collision_meshes=False,
-        ).robot
-    except KeyError as err:  # yourdfpy reads required attributes as dict keys
-        raise ModelError(f"URDF {name}: an element lacks its required attribute {err}") from err
-    except Exception as err:  # yourdfpy raises assorted value errors
-        raise ModelError(f"URDF {name}: {err}") from err
 
     joints: dict[str, UrdfJoint] = {}
     parent_joint: dict[str, str] = {}
-    for j in robot.joints:
-        if j.type not in SUPPORTED_TYPES:
+    for elem in root.findall("joint"):
+        jname, jtype = elem.attrib["name"], elem.attrib["type"]
+        where = f"URDF {name}:{elem.sourceline}: joint {jname!r}"
+        if jtype not in SUPPORTED_TYPES:
             raise ModelError(
-                f"URDF {name}: joint {j.name!r} has type {j.type!r}; vkctask supports "
+                f"URDF {name}: joint {jname!r} has type {jtype!r}; vkctask supports "
                 f"{sorted(SUPPORTED_TYPES)} (use robot.planar_base for a mobile base)"
             )
-        origin = np.eye(4) if j.origin is None else np.asarray(j.origin, dtype=float)
-        axis = np.array([1.0, 0.0, 0.0]) if j.axis is None else np.asarray(j.axis, dtype=float)
-        if j.type in MOVABLE_TYPES:
+        parent = elem.find("parent").get("link")
+        child = elem.find("child").get("link")
+        origin = _origin(elem.find("origin"), where)
+        axis_elem = elem.find("axis")
+        axis = (
+            np.array([1.0, 0.0, 0.0])
+            if axis_elem is None
+            else _floats(axis_elem, "xyz", "1 0 0", 3, where)
+        )
+        if jtype in MOVABLE_TYPES:
             norm = float(np.linalg.norm(axis))
             if norm < 1e-12:
-                raise ModelError(f"URDF {name}: joint {j.name!r} has a zero axis")
+                raise ModelError(f"URDF {name}: joint {jname!r} has a zero axis")
             axis = axis / norm
-        lim = j.limit
+        lim = elem.find("limit")
         lower, upper, vel = -np.inf, np.inf, np.inf
         if lim is not None:
-            if j.type != "continuous":
-                lower = -np.inf if lim.lower is None else float(lim.lower)
-                upper = np.inf if lim.upper is None else float(lim.upper)
-            if lim.velocity is not None and lim.velocity > 0:
-                vel = float(lim.velocity)
-        mimic = j.mimic
-        if j.child in parent_joint:
-            raise ModelError(f"URDF {name}: link {j.child!r} has two parent joints")
-        joints[j.name] = UrdfJoint(
-            name=j.name,
-            type=j.type,
-            parent=j.parent,
-            child=j.child,
+            if jtype != "continuous":
+                lo, up = _number(lim, "lower", where), _number(lim, "upper", where)
+                lower = -np.inf if lo is None else lo
+                upper = np.inf if up is None else up
+            v = _number(lim, "velocity", where)
+            if v is not None and v > 0:
+                vel = v
+        mimic = elem.find("mimic")
+        mult = None if mimic is None else _number(mimic, "multiplier", where)
+        off = None if mimic is None else _number(mimic, "offset", where)
+        if child in parent_joint:
+            raise ModelError(f"URDF {name}: link {child!r} has two parent joints")
+        joints[jname] = UrdfJoint(
+            name=jname,
+            type=jtype,
+            parent=parent,
+            child=child,
             origin=origin,
             axis=axis,
             lower=lower,
             upper=upper,
             velocity=vel,
-            mimic_joint=None if mimic is None else mimic.joint,
-            mimic_multiplier=1.0 if mimic is None or mimic.multiplier is None else mimic.multiplier,
-            mimic_offset=0.0 if mimic is None or mimic.offset is None else mimic.offset,
+            mimic_joint=None if mimic is None else mimic.get("joint"),
+            mimic_multiplier=1.0 if mult is None else mult,
+            mimic_offset=0.0 if off is None else off,
         )
-        parent_joint[j.child] = j.name
-    links = [link.name for link in robot.links]
+        parent_joint[child] = jname
+    links: list[str] = []
     inertials: dict[str, UrdfInertial] = {}
-    for link in robot.links:
-        i = link.inertial
-        if i is None:
-            continue
-        inertials[link.name] = UrdfInertial(
-            mass=0.0 if i.mass is None else float(i.mass),
-            inertia=np.zeros((3, 3)) if i.inertia is None else np.asarray(i.inertia, float),
-            origin=np.eye(4) if i.origin is None else np.asarray(i.origin, dtype=float),
-        )
+    for elem in root.findall("link"):
+        links.append(elem.attrib["name"])
+        inertial = elem.find("inertial")
+        if inertial is not None:
+            where = f"URDF {name}:{inertial.sourceline}: link {elem.attrib['name']!r}"
+            inertials[elem.attrib["name"]] = _inertial(inertial, where)
     roots = [link for link in links if link not in parent_joint]
     if len(roots) != 1:
         raise ModelError(f"URDF {name}: expected one root link, found {roots}")
@@ -225,7 +300,7 @@ def load_urdf(source: str | Path, *, text: str | None = None) -> UrdfTree:
         if j.mimic_joint is not None and j.mimic_joint not in joints:
             raise ModelError(f"URDF {name}: joint {j.name!r} mimics unknown {j.mimic_joint!r}")
     return UrdfTree(
-        name=robot.name,
+        name=root.attrib["name"],
         root=roots[0],
         links=links,
         joints=joints,

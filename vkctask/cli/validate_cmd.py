@@ -61,10 +61,14 @@ def validate(
             nl=False,
         )
         return
+    from vkctask.compiler.verified import verify_always
     from vkctask.posture import Arms, assess
     from vkctask.sim.runner import preflight  # cvxpy: the run's own build, before tick 1
 
-    controller, _, _ = preflight(loaded)
+    # validate builds every stage's cvxpy problem and verifies the fast path against it,
+    # whatever the verification cache says (vkctask/compiler/verified.py)
+    with verify_always():
+        controller, _, _ = preflight(loaded)
     typer.echo(f"{spec}: {summary(loaded)}")
     report = assess(loaded, arms=Arms.of(loaded, controller.model))
     for line in report_lines(report):

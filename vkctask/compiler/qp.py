@@ -30,14 +30,16 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from vkctask.errors import CompileError
 from vkctask.types import FloatArray
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 Sense = Literal["eq", "le"]
 
@@ -247,6 +249,8 @@ class CompiledQP:
         ``min ½xᵀHx + fᵀx`` s.t. ``b_low ≤ A x ≤ b_up``. So ``H = P``, ``f = q``, equality rows
         ``AF x = −bg``, inequality rows ``−AF x ≤ bg``.
         """
+        import scipy.sparse as sp  # only a cvxpy problem pays for scipy.sparse (~0.3 s)
+
         pp = self._pp
         nx, m = self.nx, self.n_eq + self.n_in
         self._off_h, self._off_f = 0, nx * nx

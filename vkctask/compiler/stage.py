@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vkctask.compiler import verified
 from vkctask.compiler.direct import DirectQP
 from vkctask.compiler.qp import CompiledQP, QPResult, QPTemplate
 from vkctask.constraints.base import (
@@ -79,9 +80,16 @@ class Stage:
             template.add_rows(_frozen(c), c.rows, c.sense, None)
         self.template = template
         # The cvxpy problem (DPP-checked) defines the stage and is the reference path; the
-        # fast path is DAQP's own arrays, which the constraints' rows are written into.
-        direct = DirectQP(template, template.compile())
-        direct.verify(samples=1)
+        # fast path is DAQP's own arrays, which the constraints' rows are written into. It is
+        # verified against the cvxpy problem once per template (compiler/verified.py); a
+        # template verified before is built without cvxpy, whose problem is then built when a
+        # reference solve or a diagnosis first needs it.
+        if path == "fast" and solver == "daqp" and verified.is_verified(template):
+            direct = DirectQP(template)
+        else:
+            direct = DirectQP(template, template.compile())
+            direct.verify(samples=1)
+            verified.mark_verified(template)
         self.use(direct)
         self._lo = np.full(nu, -BIG)
         self._hi = np.full(nu, BIG)

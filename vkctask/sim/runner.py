@@ -296,8 +296,9 @@ def run_spec(
         engine=engine.name,
         engine_time=engine_t,
     )
-    outcomes = []
+    outcomes: list[Outcome] = []
     if expect and spec.expect:
+        # The evaluation streams the log, keeping only the series the claims read.
         outcomes = evaluate(spec.expect, LogSeries.open(str(path)), spec.simulation.duration)
     unreached = unreached_phases(spec, n, spec.controller.rate_hz)
     return RunResult(path, summary, outcomes, scene.warnings, unreached)

@@ -30,9 +30,10 @@ from vkctask.study.worker import RunRecord, init_worker, run_task, write_record
 #: Tasks queued per worker beyond the one it runs (keeps workers busy between results).
 QUEUE_PER_WORKER = 1
 #: Modules a local worker imports before its first run (the forkserver imports them once; every
-#: worker is forked from it): the runner with cvxpy and DAQP, and yourdfpy (with trimesh and
-#: scipy, seconds of imports that the spec loader would otherwise pay in every worker).
-PRELOAD = ["vkctask.study.worker", "vkctask.sim.runner", "cvxpy", "daqp", "yourdfpy"]
+#: worker is forked from it): the runner with DAQP and scipy.linalg (the tick's LAPACK), and
+#: cvxpy for a stage template not verified yet (``vkctask/compiler/verified.py``). The URDF
+#: parse needs no yourdfpy (nor trimesh) any more.
+PRELOAD = ["vkctask.study.worker", "vkctask.sim.runner", "cvxpy", "daqp", "scipy.linalg"]
 
 
 def failed_record(task: RunTask, error: str) -> RunRecord:
