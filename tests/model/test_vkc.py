@@ -189,3 +189,18 @@ def test_vkc_errors() -> None:
         chain.integrate(chain.zero_state(), np.zeros(5), 0.1)
     with pytest.raises(ModelError, match="state"):
         chain.pose(VkcState(np.zeros(2), np.zeros((1, 3, 3))))
+
+
+@FAST
+@given(seed=SEEDS)
+def test_pose_is_the_product_of_the_joint_factors(seed: int) -> None:
+    """``pose`` (closed form, no identity per joint) equals ``G_1 ⋯ G_n g_tv0`` multiplied out
+    as 4×4 matrices, for the paper's chain and a chain with rotations before prismatic joints."""
+    rng = np.random.default_rng(seed)
+    anchor = make_pose(exp_so3(rng.normal(size=3)), rng.normal(size=3))
+    for chain in (paper_chain(anchor), mixed_chain(anchor)):
+        state = random_state(chain, rng)
+        g = np.eye(4)
+        for r, t in chain._factors(state):
+            g = g @ make_pose(r, t)
+        np.testing.assert_allclose(chain.pose(state), g @ anchor, rtol=0, atol=1e-14)

@@ -83,13 +83,15 @@ class ClosedLoop(Constraint):
     def fill(self, ctx: TickContext, out: RowBlock) -> None:
         """Rows ``[ṗ; ε̇]`` over (q̇1, q̇2) and the right side ``−k [Δt; ε]``."""
         g1, g2 = ctx.arm_pose(0), ctx.arm_pose(1)
-        dt, eps, eta = self.errors(ctx)
+        dt, eps, eta = closed_loop_error(g1, g2, self.robot.closed_loop_ref)
         r1, t1, r2, t2 = g1[:3, :3], g1[:3, 3], g2[:3, :3], g2[:3, 3]
         jt1, jt2 = ctx.arm_point_jacobian(0), ctx.arm_point_jacobian(1)  # (3, n_k)
         jw1, jw2 = ctx.arm_jacobian(0)[3:], ctx.arm_jacobian(1)[3:]  # (3, n_k)
         out.A[:3, self._a1] = r1.T @ (-jt1 + skew(t2 - t1) @ jw1)
         out.A[:3, self._a2] = r1.T @ jt2
-        e = 0.5 * (eta * np.eye(3) + skew(eps)) @ r2.T
+        ex, ey, ez = eps.tolist()
+        # ½(η I + S(ε)) R2ᵀ, the matrix written out (one array, the same numbers)
+        e = 0.5 * np.array([[eta, -ez, ey], [ez, eta, -ex], [-ey, ex, eta]]) @ r2.T
         out.A[3:, self._a1] = -e @ jw1
         out.A[3:, self._a2] = e @ jw2
         out.b[:3] = -self.gain * dt

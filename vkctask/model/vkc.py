@@ -242,15 +242,45 @@ class VirtualChain:
         return out
 
     def pose(self, state: VkcState) -> F64:
-        """``g_tv`` (4×4) in the parent frame."""
+        """``g_tv`` (4×4) in the parent frame: ``G_1 ⋯ G_n · g_tv0``.
+
+        The product of the factors (:meth:`_factors`) in closed form: a prismatic factor only
+        moves ``t`` (``t += R a χ``), a revolute or ball factor ``(R_k, p − R_k p)`` composes
+        ``t += R (p − R_k p)``, ``R ← R R_k``; while ``R`` is still the identity (the prismatic
+        joints before the first rotation) the products with it are skipped. The same numbers
+        as multiplying the factors (``tests/model/test_vkc.py``), without a 3×3 identity per
+        joint.
+        """
         self._check(state)
-        r, t = np.eye(3), np.zeros(3)
-        for rk, tk in self._factors(state):
-            t = t + r @ tk
-            r = r @ rk
-        g = np.eye(4)
-        g[:3, :3] = r @ self.anchor[:3, :3]
-        g[:3, 3] = t + r @ self.anchor[:3, 3]
+        r: F64 | None = None  # rotation so far (None: the identity)
+        t = np.zeros(3)
+        si = bi = 0
+        for j, p in zip(self._spec, self._points, strict=True):
+            if j.kind == "prismatic":
+                assert j.axis is not None
+                d = j.axis * state.positions[si]
+                si += 1
+                t += d if r is None else r @ d
+                continue
+            assert p is not None
+            if j.kind == "revolute":
+                assert j.axis is not None
+                rk = exp_so3(j.axis * state.positions[si])
+                si += 1
+            else:
+                rk = state.rotations[bi]
+                bi += 1
+            tk = p - rk @ p
+            t += tk if r is None else r @ tk
+            r = rk if r is None else r @ rk
+        g = np.zeros((4, 4))
+        g[3, 3] = 1.0
+        if r is None:
+            g[:3, :3] = self.anchor[:3, :3]
+            g[:3, 3] = t + self.anchor[:3, 3]
+        else:
+            g[:3, :3] = r @ self.anchor[:3, :3]
+            g[:3, 3] = t + r @ self.anchor[:3, 3]
         return g
 
     def jacobian(self, state: VkcState) -> F64:
