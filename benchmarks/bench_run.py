@@ -8,10 +8,15 @@ that process:
 
 * imports (vkctask, the spec loader and the runner, from interpreter start),
 * start-up (spec load, controller build with its cvxpy problems, log open),
-* first tick (wall time from launching the process to the end of the first control tick),
+* first tick (wall time from launching the process to the end of the first control tick, and
+  the process's CPU time by then: on a loaded machine the wall time counts others' work),
 * control (steps and integration) and logging (block recording, reports, metrics, /tf, MCAP),
 * end to end (launch to exit, measured by this script), the process's CPU time (on a loaded
   machine wall time counts other people's work too) and its peak RSS.
+
+The repeats share a fresh verification cache (``vkctask/compiler/verified.py``) warmed by one
+short run first, whose start-up is printed as the cold start (a spec's first run: the stages'
+cvxpy problems built and verified); the repeats are what every later run of the spec costs.
 
 Prints medians over the repeats: seconds, × real time, logging / control, peak memory. A
 baseline measured in the same run: the same process with logging off (decimation larger than
@@ -44,11 +49,13 @@ first = []
 def progress(done, total):
     if not first:
         first.append(time.time())
+        first.append(time.process_time())
 spec = load_spec(sys.argv[1], overrides=sys.argv[4:])
 result = run_spec(spec, log_path=sys.argv[2], duration=float(sys.argv[3]), progress=progress)
 s = result.summary
 print(json.dumps({
     "enter": t_enter, "imports": t_imports - t_enter, "first_tick": first[0],
+    "first_tick_cpu": first[1],
     "startup": s.startup_time, "control": s.control_time + s.engine_time,
     "logging": s.logging_time,
     "sim": s.sim_duration, "ticks": s.ticks,
@@ -62,14 +69,16 @@ print(json.dumps({
 NO_LOGGING = ["output.decimation=100000000", "expect=[]"]
 
 
-def run_child(spec: str, out: Path, duration: float, overrides: list[str]) -> dict[str, float]:
+def run_child(
+    spec: str, out: Path, duration: float, overrides: list[str], cache: Path
+) -> dict[str, float]:
     t_launch = time.time()
     proc = subprocess.run(
         [sys.executable, "-c", CHILD, spec, str(out), str(duration), *overrides],
         check=True,
         capture_output=True,
         text=True,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        env={**os.environ, "PYTHONPATH": str(ROOT), "VKCTASK_CACHE_DIR": str(cache)},
     )
     wall = time.time() - t_launch
     data = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -93,10 +102,13 @@ def main() -> None:
     runs, bare = [], []
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run.mcap"
+        cache = Path(tmp) / "cache"  # a fresh verification cache (vkctask/compiler/verified.py)
+        # The first run of a spec builds and verifies its stages' cvxpy problems: cold start.
+        cold = run_child(args.spec, out, 0.05, [], cache)
         for _ in range(args.repeat):  # interleaved: logged, then the no-logging baseline
-            runs.append(run_child(args.spec, out, sim, []))
+            runs.append(run_child(args.spec, out, sim, [], cache))
             # expect=[]: a windowed claim rejects a decimation that logs no tick in its window
-            bare.append(run_child(args.spec, out, sim, NO_LOGGING))
+            bare.append(run_child(args.spec, out, sim, NO_LOGGING, cache))
 
     def med(rows: list[dict[str, float]], key: str) -> float:
         return statistics.median(r[key] for r in rows)
@@ -114,6 +126,11 @@ def main() -> None:
     print(f"  imports                             {med(runs, 'imports'):7.2f} s")
     print(f"  start-up (spec, build, log open)    {med(runs, 'startup'):7.2f} s")
     print(f"  first tick after launch             {med(runs, 'first_tick_latency'):7.2f} s")
+    print(f"    CPU time of the process to then   {med(runs, 'first_tick_cpu'):7.2f} s")
+    print(
+        f"  cold start (the spec's first run, stages verified with cvxpy): start-up "
+        f"{cold['startup']:.2f} s, first tick {cold['first_tick_latency']:.2f} s after launch"
+    )
     print(f"  control (steps + integration)       {ctrl:7.2f} s   {sim / ctrl:6.1f}× real time")
     print(f"  logging (blocks, reports, MCAP)     {logt:7.2f} s   {logt / ctrl:6.2f} of control")
     print(f"  peak RSS                            {med(runs, 'maxrss_mb'):7.0f} MB")
