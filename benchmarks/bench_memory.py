@@ -10,7 +10,8 @@ For each simulated duration, one fresh interpreter runs the spec with every tick
 * at the last tick (the loop: block recorder, run statistics, the MCAP writer's index),
 * the process's peak (``ru_maxrss``), which includes the post-run ``expect:`` evaluation,
 
-then a second fresh interpreter checks the log (:func:`vkctask.expect.check_log`, what
+with a verification cache warmed first (so no run imports cvxpy: a spec's later runs), then a
+second fresh interpreter checks the log (:func:`vkctask.expect.check_log`, what
 ``vkc check LOG`` does) and reports its peak. Prints a table and how much each grows per 100 s
 of simulated time between the shortest and the longest run (the goal: a 600 s run's peak
 ≤ 300 MB, flat in run length apart from the log file, which is on disk). Memory does not
@@ -89,6 +90,10 @@ def main() -> None:
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        # A fresh verification cache, warmed by one short run: every measured run then starts
+        # the way a spec's later runs do (no cvxpy; vkctask/compiler/verified.py).
+        os.environ["VKCTASK_CACHE_DIR"] = str(Path(tmp) / "cache")
+        child(CHILD_RUN, args.spec, str(Path(tmp) / "warm.mcap"), "0.05")
         for d in sorted(args.durations):
             out = Path(tmp) / f"run_{d:g}.mcap"
             t0 = time.perf_counter()
