@@ -25,6 +25,7 @@ markers) are called after each block with the block's times and link poses (:dat
 from __future__ import annotations
 
 import math
+from array import array
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -465,7 +466,7 @@ class BlockRecorder:
             if drift is None and have:
                 series[key] = np.full(nb, np.nan)
             elif drift is not None and not have and done:
-                self.stats.series[key] = [math.nan] * done
+                self.stats.series[key] = array("d", [math.nan] * done)
         self.stats.add_series_block(series, block[:, self._base.slices["t"]][:, 0])
         out["metrics"] = (gamma, dual, et, er, tw1, tw2, diff, gap, ratio, tool, drift)
         # /tf: every link relative to its parent, F_v under the torso, the object under the root
