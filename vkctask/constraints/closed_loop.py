@@ -83,7 +83,7 @@ class ClosedLoop(Constraint):
     def fill(self, ctx: TickContext, out: RowBlock) -> None:
         """Rows ``[ṗ; ε̇]`` over (q̇1, q̇2) and the right side ``−k [Δt; ε]``."""
         g1, g2 = ctx.arm_pose(0), ctx.arm_pose(1)
-        dt, eps, eta = closed_loop_error(g1, g2, self.robot.closed_loop_ref)
+        dt, eps, eta = self.errors(ctx)
         r1, t1, r2, t2 = g1[:3, :3], g1[:3, 3], g2[:3, :3], g2[:3, 3]
         jt1, jt2 = ctx.arm_point_jacobian(0), ctx.arm_point_jacobian(1)  # (3, n_k)
         jw1, jw2 = ctx.arm_jacobian(0)[3:], ctx.arm_jacobian(1)[3:]  # (3, n_k)
