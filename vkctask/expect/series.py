@@ -20,7 +20,7 @@ import numpy as np
 from vkctask.errors import LogError
 from vkctask.log import METADATA_NAME, SESSION_METADATA_NAME, LogReader
 from vkctask.spec.models import WRENCH_AXES
-from vkctask.spec.series import CONSTRAINT_FIELDS
+from vkctask.spec.series import CONSTRAINT_FIELDS, PHYSICS_HEADS
 
 FloatArray = np.ndarray
 
@@ -133,6 +133,42 @@ def _solver(msgs: list[tuple[float, dict[str, Any]]]) -> dict[str, Series]:
     return out
 
 
+def _physics(msgs: list[tuple[float, dict[str, Any]]]) -> dict[str, Series]:
+    """A physics engine's ``/physics`` (``vkctask.sim.physics_log``): the series the runner's
+    physics metrics aggregate (``internal_force``, ``sensing_error.force``, ...), computed the
+    same way from the logged vectors, and the vectors' components.
+    """
+    t, f, _ = _vectors(msgs, "internal_force")
+    _, tau, _ = _vectors(msgs, "internal_torque")
+    _, af, _ = _vectors(msgs, "applied_force")
+    _, at, _ = _vectors(msgs, "applied_torque")
+    _, sf, _ = _vectors(msgs, "sensed_force")
+    _, st, _ = _vectors(msgs, "sensed_torque")
+    _, vm, _ = _vectors(msgs, "velocity_measured")
+    _, vc, _ = _vectors(msgs, "velocity_commanded")
+    _, pos, _ = _vectors(msgs, "object_position")
+    applied = np.hstack([af, at])
+    sensed = np.hstack([sf, st])
+    track = np.abs(vm - vc)
+    out = {
+        "internal_force": Series(t, np.linalg.norm(f, axis=1)),
+        "internal_torque": Series(t, np.linalg.norm(tau, axis=1)),
+        "sensing_error.force": Series(t, np.linalg.norm(sf - af, axis=1)),
+        "sensing_error.torque": Series(t, np.linalg.norm(st - at, axis=1)),
+        "velocity_tracking_error": Series(
+            t, track.max(axis=1) if track.shape[1] else np.zeros(len(t))
+        ),
+    }
+    for k, a in enumerate(("x", "y", "z")):
+        out[f"internal_force.{a}"] = Series(t, f[:, k])
+        out[f"internal_torque.{a}"] = Series(t, tau[:, k])
+        out[f"object_position.{a}"] = Series(t, pos[:, k])
+    for k, a in enumerate(WRENCH_AXES):
+        out[f"applied_wrench.{a}"] = Series(t, applied[:, k])
+        out[f"sensed_wrench.{a}"] = Series(t, sensed[:, k])
+    return out
+
+
 #: Topic → how its messages become series.
 TOPIC_SERIES: dict[str, Extract] = {
     "/metrics": _metrics,
@@ -141,6 +177,7 @@ TOPIC_SERIES: dict[str, Extract] = {
     "/wrench": _wrench,
     "/constraints": _constraints,
     "/solver": _solver,
+    "/physics": _physics,
 }
 
 
@@ -278,6 +315,8 @@ class LogSeries:
 def _topics_for(name: str) -> tuple[str, ...]:
     """The topics a series of this name may come from (cheap routing before decoding)."""
     head = name.split(".", 1)[0]
+    if head in PHYSICS_HEADS:
+        return ("/physics",)
     return {
         "joint": ("/joint_states",),
         "vkc": ("/vkc",),

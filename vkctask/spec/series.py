@@ -41,6 +41,28 @@ CONSTRAINT_ALIASES = {
 }
 #: Series fields of each constraint report (``/constraints``).
 CONSTRAINT_FIELDS = ("violation", "slack_cost", "active")
+#: Engines that log ``/physics`` (``simulation.engine``).
+PHYSICS_ENGINES = ("mujoco",)
+#: Components of a 3-vector series (``internal_force.x``).
+_XYZ = ("x", "y", "z")
+#: The series of a physics engine's ``/physics`` topic (``docs/physics.md``): the internal
+#: wrench between the hands (norms, and components in the object frame), what the wrist
+#: sensors told the controller against what the scenario applied, how well the joints tracked
+#: their commands, where the object is.
+PHYSICS_SERIES = (
+    "internal_force",
+    *(f"internal_force.{a}" for a in _XYZ),
+    "internal_torque",
+    *(f"internal_torque.{a}" for a in _XYZ),
+    "sensing_error.force",
+    "sensing_error.torque",
+    "velocity_tracking_error",
+    *(f"applied_wrench.{a}" for a in WRENCH_AXES),
+    *(f"sensed_wrench.{a}" for a in WRENCH_AXES),
+    *(f"object_position.{a}" for a in _XYZ),
+)
+#: The first word of every ``/physics`` series (routing a name to its topic).
+PHYSICS_HEADS = frozenset(n.split(".", 1)[0] for n in PHYSICS_SERIES)
 
 
 @dataclass(frozen=True)
@@ -197,6 +219,8 @@ def spec_series(spec: Spec, chains: Chains) -> list[str]:
     stages = list(dict.fromkeys(st.name for ps in phases for st in ps.controller.stages))
     for stage_name in stages:
         out += [f"solver.{stage_name}.solve_time", f"solver.{stage_name}.iterations"]
+    if spec.simulation.engine in PHYSICS_ENGINES:
+        out += PHYSICS_SERIES
     return out
 
 
@@ -250,6 +274,21 @@ def name_issues(spec: Spec, smap: SourceMap, chains: Chains) -> list[SpecIssue]:
     series = spec_series(spec, chains)
     for i, e in enumerate(spec.expect):
         msg = unknown_metric_message(e.metric, series)
+        if msg is not None and spec.simulation.engine not in PHYSICS_ENGINES:
+            msg = _physics_hint(e.metric, spec.simulation.engine) or msg
         if msg is not None:
             issues.append(smap.issue(("expect", i, "metric"), msg))
     return issues
+
+
+def _physics_hint(metric: str, engine: str) -> str | None:
+    """Why a ``/physics`` metric is unknown to a spec whose engine logs no physics."""
+    parsed = parse_metric(metric)
+    name = metric if parsed is None or parsed.series is None else parsed.series
+    if name not in PHYSICS_SERIES:
+        return None
+    engines = " or ".join(PHYSICS_ENGINES)
+    return (
+        f"`{name}` is logged only by a physics engine (simulation.engine: {engines}); "
+        f"this spec runs the {engine} engine"
+    )
