@@ -124,3 +124,12 @@ def test_the_entry_point_installs_the_handler_before_importing_the_cli() -> None
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "True"
+
+
+def test_raising_scope_restores_python_behaviour_for_code_that_cleans_up() -> None:
+    """``vkc sweep`` shuts its workers down on KeyboardInterrupt: inside ``raising()`` the
+    handler raises it (outside, it would exit the process at once)."""
+    state = Interrupt()
+    with state.raising(), pytest.raises(KeyboardInterrupt):
+        state._handle(signal.SIGINT, None)
+    assert state.requested()

@@ -9,7 +9,9 @@ installs its own handler *before* the CLI and its dependencies are imported, wit
   at once, whatever is being imported or computed;
 * **deferred** (from the moment a run is about to open its log, see
   :class:`vkctask.sim.runner.StopRequest`): record the request; the runner stops after the
-  current tick and finalizes the log, and the CLI prints one line and exits 130.
+  current tick and finalizes the log, and the CLI prints one line and exits 130;
+* **raising** (:meth:`Interrupt.raising`, around code that handles ``KeyboardInterrupt``
+  itself, such as a study shutting down its workers): Python's own behaviour.
 
 A SIGINT that the parent process ignores (a background job of a non-interactive shell) stays
 ignored, as it would without vkctask.
@@ -33,6 +35,7 @@ class Interrupt:
     def __init__(self) -> None:
         self._requested = False
         self._deferred = False
+        self._raising = False
         self.installed = False
 
     def install(self) -> bool:
@@ -45,6 +48,8 @@ class Interrupt:
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         self._requested = True
+        if self._raising:
+            raise KeyboardInterrupt
         if not self._deferred:
             exit_interrupted()
 
@@ -57,6 +62,15 @@ class Interrupt:
     def requested(self) -> bool:
         """Whether Ctrl-C was pressed."""
         return self._requested
+
+    @contextmanager
+    def raising(self) -> Iterator[None]:
+        """Within: Ctrl-C raises ``KeyboardInterrupt``, for code that cleans up on it."""
+        self._raising = True
+        try:
+            yield
+        finally:
+            self._raising = False
 
     @contextmanager
     def run_scope(self) -> Iterator[Interrupt]:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import signal
 import sys
 from enum import StrEnum
 from pathlib import Path
@@ -231,9 +230,9 @@ def sweep(
             typer.echo(f"{task.name}\t{' '.join(task.overrides)}")
         return
     workers = jobs or os.cpu_count() or 1
-    ex = make_executor(executor.value, workers, scheduler)
     bar: Progress | None = None
     on_record = None
+    counts = {"ok": 0, "bad": 0}
     if not quiet:
         bar = Progress(
             TextColumn("[bold]{task.description}"),
@@ -244,8 +243,7 @@ def sweep(
             console=console,
             transient=True,
         )
-        bar_id = bar.add_task(f"{plan.name} ({ex.description})", total=len(plan.tasks), ok=0, bad=0)
-        counts = {"ok": 0, "bad": 0}
+        bar_id = bar.add_task(plan.name, total=len(plan.tasks), ok=0, bad=0)
 
         def on_record(record: object) -> None:
             status = getattr(record, "status", "")
@@ -253,19 +251,32 @@ def sweep(
             assert bar is not None
             bar.update(bar_id, advance=1, ok=counts["ok"], bad=counts["bad"])
 
-    # From here Ctrl-C is a KeyboardInterrupt that run_study handles (stop the workers, keep
-    # every finished run, write the summary), not the launcher's immediate exit.
-    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        if bar is not None:
-            with bar:
-                result = run_study(plan, ex, on_record=on_record)
-        else:
-            result = run_study(plan, ex)
-    except StudyInterrupted as err:
-        typer.echo(str(err), err=True)
-        sys.exit(EXIT_INTERRUPTED)
+    from vkctask.launch import INTERRUPT
+
+    # From here Ctrl-C is a KeyboardInterrupt (the launcher's ``raising`` scope; its immediate
+    # exit again afterwards) that this code handles: while the executor starts, what was
+    # started is stopped (DaskExecutor closes its cluster); during the study, run_study stops
+    # the workers, keeps every finished run and writes the summary.
+    with INTERRUPT.raising():
+        try:
+            ex = make_executor(executor.value, workers, scheduler)
+        except KeyboardInterrupt:
+            typer.echo("interrupted before any run started", err=True)
+            sys.exit(EXIT_INTERRUPTED)
+        try:
+            if bar is not None:
+                bar.update(bar_id, description=f"{plan.name} ({ex.description})")
+                with bar:
+                    result = run_study(plan, ex, on_record=on_record)
+            else:
+                result = run_study(plan, ex)
+        except StudyInterrupted as err:
+            typer.echo(str(err), err=True)
+            sys.exit(EXIT_INTERRUPTED)
+        except KeyboardInterrupt:  # after the executor started, before run_study took over
+            ex.close()
+            typer.echo("interrupted before any run started", err=True)
+            sys.exit(EXIT_INTERRUPTED)
     if quiet:
         bad = result.total - result.counts.get("ok", 0)
         if bad:

@@ -153,6 +153,9 @@ class DaskExecutor:
             self.close()
             where = scheduler or "a local cluster"
             raise StudyError(f"cannot reach Dask ({where}): {err}") from None
+        except BaseException:  # Ctrl-C while the cluster starts: stop what was started
+            self.close()
+            raise
 
     def _slots(self) -> int:
         info = self._client.scheduler_info()
