@@ -68,6 +68,9 @@ class Command:
     reason: str | None = None
     diagnosis: list[tuple[str, float]] = field(default_factory=list)
     tick_time: float = 0.0
+    #: ``on_infeasible: relax`` re-solved a stage with its hard rows as slack: a solution,
+    #: but the hard constraints in ``diagnosis`` are not held this tick (``reason`` says so).
+    degraded: bool = False
 
     def velocities(self) -> dict[str, float]:
         """Joint velocity by joint name (rad/s or m/s)."""
@@ -91,7 +94,14 @@ class Controller:
         method: str,
         rate_hz: float,
         grasp: Grasp,
+        on_infeasible: str = "stop",
     ) -> None:
+        if on_infeasible not in ("stop", "relax"):
+            raise ValueError(f"on_infeasible must be 'stop' or 'relax', got {on_infeasible!r}")
+        self.on_infeasible = on_infeasible
+        if on_infeasible == "relax":
+            for stage in stages:
+                stage.prepare_relaxed()  # built once, like the stages themselves
         self.robot = robot
         #: The grasp at the start (the closed-loop metric, the scene and the physics read it).
         self.grasp = grasp
@@ -120,6 +130,7 @@ class Controller:
             method=b.method,
             rate_hz=b.rate_hz,
             grasp=b.grasp,
+            on_infeasible=spec.controller.on_infeasible,
         )
 
     @property
@@ -174,7 +185,9 @@ class Controller:
 
         Returns the safe command (zero velocity) if any stage fails or any input is not
         finite; ``Command.reason`` says why and ``Command.diagnosis`` names the hard
-        constraints that needed slack, largest first.
+        constraints that needed slack, largest first. With ``on_infeasible="relax"`` a failed
+        stage is re-solved with its hard rows as heavily weighted slack instead, and the
+        command is marked ``degraded`` (same ``reason`` and ``diagnosis``).
         """
         t0 = time.perf_counter()
         self.last_context, self._last = None, None  # nothing stale after an early fallback
@@ -188,14 +201,42 @@ class Controller:
         ctx = self.context(state, wrench, t)
         self.last_context = ctx
         results: list[StageResult] = []
+        degraded: list[str] = []
+        needs: list[tuple[str, float]] = []
         for stage in self.stages:
             res = stage.run(ctx, u)
             results.append(res)
-            if not res.qp.ok:
-                return self._safe(
-                    state, results, f"stage {stage.name}: {res.qp.status}", t0, stage.diagnose()
-                )
-        return self._command(ctx, u.copy(), results, t0, report)
+            if res.qp.ok:
+                continue
+            if self.on_infeasible == "relax":
+                t1 = time.perf_counter()
+                relaxed = stage.relax()
+                if relaxed.ok:
+                    u[stage.columns] = relaxed.u
+                    results[-1] = StageResult(
+                        stage.name, relaxed, res.total_time + time.perf_counter() - t1
+                    )
+                    hard = stage.hard_groups()
+                    slack = [
+                        (name, float(np.linalg.norm(nu)))
+                        for name, nu in relaxed.slacks.items()
+                        if name in hard and np.linalg.norm(nu) > 1e-9
+                    ]
+                    slack.sort(key=lambda nv: -nv[1])
+                    needs += slack
+                    held = ", ".join(f"{n} ({v:.3g})" for n, v in slack) or "none"
+                    degraded.append(
+                        f"stage {stage.name}: {res.qp.status}; relaxed, hard rows as slack of "
+                        f"weight {stage.relax_weight:g}: {held}"
+                    )
+                    continue
+            return self._safe(
+                state, results, f"stage {stage.name}: {res.qp.status}", t0, stage.diagnose()
+            )
+        cmd = self._command(ctx, u.copy(), results, t0, report)
+        if degraded:
+            cmd.degraded, cmd.reason, cmd.diagnosis = True, "; ".join(degraded), needs
+        return cmd
 
     def integrate(self, state: State, command: Command, dt: float | None = None) -> State:
         """Apply a command for ``dt`` (default one tick): q on its manifold, χ on SO(3)."""
@@ -255,9 +296,11 @@ class Controller:
             for k, c in enumerate(stage.constraints):
                 value, bound = c.task_value(ctx, u)
                 nu = slacks.get(c.name)
-                slack = np.zeros(c.rows) if nu is None else nu
+                row_slack = np.zeros(c.rows) if nu is None else nu
+                # In the shape of the task value; hard rows have no slack variable, so none.
+                slack = np.zeros(0) if c.slack_weight is None else c.report_slack(row_slack)
                 w = c.slack_weight or 0.0
-                active = stage.active(k, u, slack)
+                active = stage.active(k, u, row_slack)
                 reports.append(
                     ConstraintReport(
                         name=c.name,
@@ -268,7 +311,7 @@ class Controller:
                         bound=bound.tolist(),
                         margin=c.margin,
                         slack=slack.tolist(),
-                        slack_cost=float(w * slack @ slack),
+                        slack_cost=float(w * row_slack @ row_slack),
                         active=active,
                         violation=c.violation(value, bound),
                     )

@@ -77,6 +77,11 @@ def print_summary(console: Console, result: RunResult, full: float | None = None
     ]
     if s.fallbacks:
         lines.append(f"[yellow]{s.fallbacks} solver fallback(s); first at {s.first_fallback}[/]")
+    if s.degraded:
+        lines.append(
+            f"[yellow]{s.degraded} degraded tick(s) (relaxed: hard rows as slack); "
+            f"first at {s.first_degraded}[/]"
+        )
     for line in lines:
         console.print(line)
     marks = {"pass": "[green]pass[/]", "fail": "[red]FAIL[/]", "skipped": "[yellow]skip[/]"}

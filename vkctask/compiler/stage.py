@@ -20,6 +20,8 @@ from vkctask.types import FloatArray, IntArray
 
 #: Stand-in for "unbounded" in QP bounds (the fast path's inputs must be finite).
 BIG = 1e6
+#: Slack weight of the hard rows when ``controller.on_infeasible: relax`` re-solves a stage.
+RELAX_WEIGHT = 1e6
 #: A row is reported active when it holds with equality to this tolerance.
 ACTIVE_TOL = 1e-7
 
@@ -95,6 +97,8 @@ class Stage:
         self._hi = np.full(nu, BIG)
         self._c = np.zeros(nu)
         self._diagnostic: CompiledQP | None = None
+        self._relaxed: CompiledQP | None = None
+        self.relax_weight = RELAX_WEIGHT
         # Per constraint, once: where its support columns sit among this stage's columns
         # (``pos``: stage positions, ``sel``: block columns) and which are decided earlier
         # (``known_sel`` block columns of ``known_cols``, in column order).
@@ -195,6 +199,38 @@ class Stage:
             return True
         lhs = self._a[k] @ u[self.columns] + slack
         return bool(np.any(lhs >= self._b[k] - ACTIVE_TOL))
+
+    def prepare_relaxed(self, weight: float = RELAX_WEIGHT) -> None:
+        """Compile, once at build time, the relaxed problem of :meth:`relax`: the same stage
+        with every hard row group (frozen rows included) soft with slack weight ``weight``;
+        soft groups keep their weights, the bounds stay hard (they always contain 0)."""
+        t = QPTemplate(f"{self.name}.relaxed")
+        t.blocks = list(self.template.blocks)
+        t.quadratic = list(self.template.quadratic)
+        for g in self.template.groups:
+            w = weight if g.slack_weight is None else g.slack_weight
+            t.add_rows(g.name, g.rows, g.sense, w)
+        self._relaxed = t.compile(verify=False)
+        self.relax_weight = weight
+
+    def relax(self) -> QPResult:
+        """Re-solve the loaded (infeasible) QP relaxed (see :meth:`prepare_relaxed`); always
+        feasible, since u = 0 is within the bounds and every row has a slack."""
+        relaxed = self._relaxed
+        if relaxed is None:
+            raise RuntimeError(f"stage {self.name}: prepare_relaxed() was not called")
+        for what in ("lower", "upper", "linear_cost"):
+            relaxed.view(what)[:] = self.qp.view(what)
+        for g in self.template.groups:
+            relaxed.view(f"{g.name}.A")[:] = self.qp.view(f"{g.name}.A")
+            relaxed.view(f"{g.name}.b")[:] = self.qp.view(f"{g.name}.b")
+        relaxed.theta[~np.isfinite(relaxed.theta)] = 0.0
+        return relaxed.solve_fast()
+
+    def hard_groups(self) -> set[str]:
+        """Names of the row groups without slack (hard constraints and frozen rows)."""
+        hard = {c.name for c in self.constraints if c.slack_weight is None}
+        return hard | {_frozen(c) for c in self.frozen}
 
     def diagnose(self) -> list[tuple[str, float]]:
         """Which constraints make the loaded QP fail: re-solve with every row group soft

@@ -318,6 +318,11 @@ class Constraint(ABC):
         """
         return self.block.A @ u[self.support], self.block.b.copy()
 
+    def report_slack(self, nu: FloatArray) -> FloatArray:
+        """The rows' slack ``ν`` in the shape of :meth:`task_value` (default: one entry per
+        row, for kinds whose value is one entry per row)."""
+        return nu
+
     def violation(self, value: FloatArray, bound: FloatArray) -> float:
         """How far the task is from satisfied, ≥ 0, in the units of :meth:`task_value`."""
         diff = value - bound

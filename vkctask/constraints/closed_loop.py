@@ -14,6 +14,10 @@ from vkctask.model.lie import matrix_to_quat, skew
 from vkctask.schema.constraint import ConstraintBase
 from vkctask.types import FloatArray
 
+#: The share of each arm joint's velocity limit the closed-loop feedback may ask for; the rest
+#: is left for the task (coordination, height, ...).
+SATURATION_FRACTION = 0.5
+
 
 class ClosedLoopConstraint(ConstraintBase):
     """Hold the relative pose of tool frame 2 seen from tool frame 1 at its start value (2)–(3)."""
@@ -49,9 +53,11 @@ class ClosedLoop(Constraint):
     * orientation, ``ε`` the vector part of the error quaternion of ``R_err = R*ᵀ R1ᵀ R2``, whose
       body angular velocity is ``R2ᵀ(ω2 − ω1)``: ``ε̇ = ½(η I + S(ε)) R2ᵀ (Jω_2 q̇2 − Jω_1 q̇1)``.
 
-    Rows: ``[ṗ; ε̇] = −k [Δt; ε]``. This departs from the paper's print of (3), whose translation
-    Jacobian is not dimensionally consistent (docs/math.md); both rows are checked against
-    central finite differences in the tests.
+    Rows: ``[ṗ; ε̇] = −k [Δt; ε]``, the feedback saturated so that it never asks for more than
+    the arms can do within their velocity limits (:meth:`_saturation`; it acts only on large
+    errors, e.g. a start off the grasp or after a disturbance). This departs from the paper's
+    print of (3), whose translation Jacobian is not dimensionally consistent (docs/math.md);
+    both rows are checked against central finite differences in the tests.
 
     ``ref`` is the relative pose ``g*_{e1,e2}`` to hold: the grasp's at the start
     (:attr:`Grasp.relative <vkctask.constraints.base.Grasp>`).
@@ -68,6 +74,8 @@ class ClosedLoop(Constraint):
         ref: FloatArray,
         gain: float = 1.0,
         slack_weight: float | None = None,
+        *,
+        saturate: bool = True,
     ) -> None:
         support = np.concatenate([a.index for a in robot.arms])
         super().__init__(name, 6, robot.nu, support, gain=gain, slack_weight=slack_weight)
@@ -75,6 +83,13 @@ class ClosedLoop(Constraint):
         self.ref = ref  # (4, 4) g*_{e1,e2}
         n1 = robot.arms[0].index.size
         self._a1, self._a2 = slice(0, n1), slice(n1, support.size)
+        #: Feedback saturation (see :meth:`fill`): the joint speed it may ask of each arm joint.
+        self.saturate = saturate
+        vmax = SATURATION_FRACTION * np.asarray(robot.model.velocity_limit, float)[support]
+        self._inv_vmax = np.where(np.isfinite(vmax) & (vmax > 0), 1.0 / vmax, 0.0)
+        self._feedback = np.zeros(6)
+        #: The factor (≤ 1) the last tick's feedback was scaled by.
+        self.last_scale = 1.0
 
     def errors(self, ctx: TickContext) -> tuple[FloatArray, FloatArray, float]:
         """``(Δt, ε, η)`` of Eqs. (2)–(3) at this tick (see :func:`closed_loop_error`)."""
@@ -94,14 +109,35 @@ class ClosedLoop(Constraint):
         e = 0.5 * np.array([[eta, -ez, ey], [ez, eta, -ex], [-ey, ex, eta]]) @ r2.T
         out.A[3:, self._a1] = -e @ jw1
         out.A[3:, self._a2] = e @ jw2
-        out.b[:3] = -self.gain * dt
-        out.b[3:] = -self.gain * eps
+        fb = self._feedback
+        fb[:3] = -self.gain * dt
+        fb[3:] = -self.gain * eps
+        self.last_scale = self._saturation(out.A, fb) if self.saturate else 1.0
+        np.multiply(fb, self.last_scale, out=out.b)
+
+    def _saturation(self, a: FloatArray, fb: FloatArray) -> float:
+        """The factor ``s ≤ 1`` that keeps the feedback achievable within the arms' velocity
+        limits: the least-norm joint motion for the rows, ``q̇* = Aᵀ(AAᵀ)⁻¹ s·fb``, stays within
+        ``SATURATION_FRACTION`` of each joint's limit. Without it a large closed-loop error
+        asks for more than the limits allow and makes the stage infeasible by itself."""
+        if not fb.any() or not self._inv_vmax.any():
+            return 1.0
+        try:
+            qstar = a.T @ np.linalg.solve(a @ a.T, fb)
+        except np.linalg.LinAlgError:  # singular arms: the least-squares motion
+            qstar = np.linalg.lstsq(a, fb, rcond=None)[0]
+        need = float(np.max(np.abs(qstar) * self._inv_vmax))
+        return 1.0 if need <= 1.0 else 1.0 / need
 
     def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Translation error norm (m) and rotation error angle (rad), against 0."""
         dt, eps, _ = self.errors(ctx)
         angle = 2.0 * float(np.arcsin(min(1.0, float(np.linalg.norm(eps)))))
         return np.array([float(np.linalg.norm(dt)), angle]), np.zeros(2)
+
+    def report_slack(self, nu: FloatArray) -> FloatArray:
+        """The slack norms of the translation rows and of the orientation rows."""
+        return np.array([float(np.linalg.norm(nu[:3])), float(np.linalg.norm(nu[3:]))])
 
 
 class ClosedLoopKind(Kind):

@@ -94,6 +94,10 @@ class BaseTwistLimits(Constraint):
         v = np.array([[c, s], [-s, c]]) @ u[self.support]
         return np.abs(v), np.full(2, self.linear)
 
+    def report_slack(self, nu: FloatArray) -> FloatArray:
+        """Per base-frame component, the larger slack of its two rows (``+v ≤`` and ``−v ≤``)."""
+        return np.maximum(nu[:2], nu[2:])
+
 
 class VelocityLimitsKind(Kind):
     """``type: velocity_limits``: bounds, plus the base twist rows when the stage moves the

@@ -221,8 +221,10 @@ class BlockRecorder:
             for k, con in enumerate(stage.constraints):
                 value, bound = con.task_value(ctx, u)
                 nu = slacks.get(con.name)
-                slack = np.zeros(con.rows) if nu is None else nu
-                active = stage.active(k, u, slack)
+                row_slack = np.zeros(con.rows) if nu is None else nu
+                # Hard rows have no slack variable: nothing to log (a fixed size per block).
+                slack = np.zeros(0) if con.slack_weight is None else con.report_slack(row_slack)
+                active = stage.active(k, u, row_slack)
                 values += [np.asarray(value, float), np.asarray(bound, float), slack]
                 values.append(np.array([1.0 if active else 0.0]))
                 if first:
@@ -388,6 +390,10 @@ class BlockRecorder:
                     "/events", t, {"kind": "fallback", "stage": None, "message": cmd.reason or ""}
                 )
                 continue
+            if cmd.degraded:  # on_infeasible: relax solved it with hard rows as slack
+                log.write(
+                    "/events", t, {"kind": "degraded", "stage": None, "message": cmd.reason or ""}
+                )
             assert derived is not None
             self._write_solved(t, row, derived, k_solved)
             k_solved += 1

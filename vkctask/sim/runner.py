@@ -88,6 +88,9 @@ class RunSummary:
     tick_times: list[float] = field(repr=False, default_factory=list)
     engine: str = "kinematic"
     engine_time: float = 0.0  # the engine's sense + advance (integration or physics), s
+    #: Ticks solved by ``controller.on_infeasible: relax`` with hard rows as slack.
+    degraded: int = 0
+    first_degraded: str | None = None
 
     @property
     def wall_time(self) -> float:
@@ -183,6 +186,7 @@ def run_spec(
     decimation = spec.output.decimation
     state = engine.initial_state()
     fallbacks, first_fallback = 0, None
+    degraded, first_degraded = 0, None
     control, logging_t, engine_t = 0.0, 0.0, 0.0
     tick_times: list[float] = []
     k = 0
@@ -242,7 +246,10 @@ def run_spec(
                 if cmd.fallback:
                     fallbacks += 1
                     first_fallback = first_fallback or f"t = {t:.3f} s: {cmd.reason}"
-                if k % decimation == 0 or cmd.fallback:
+                if cmd.degraded:
+                    degraded += 1
+                    first_degraded = first_degraded or f"t = {t:.3f} s: {cmd.reason}"
+                if k % decimation == 0 or cmd.fallback or cmd.degraded:
                     rec.tick(t, state, wrench, cmd, engine.sample())
                 t2 = time.perf_counter()
                 if cmd.fallback and strict:
@@ -287,6 +294,8 @@ def run_spec(
         sim_duration=n * dt,
         fallbacks=fallbacks,
         first_fallback=first_fallback,
+        degraded=degraded,
+        first_degraded=first_degraded,
         constraints=list(rec.stats.cons.values()),
         metrics=metrics,
         startup_time=startup,

@@ -105,10 +105,9 @@ class TopicWriter:
             },
         )
         log.write("/solver", t, solver_payload(cmd))
-        if cmd.fallback:
-            log.write(
-                "/events", t, {"kind": "fallback", "stage": None, "message": cmd.reason or ""}
-            )
+        if cmd.fallback or cmd.degraded:
+            kind = "fallback" if cmd.fallback else "degraded"
+            log.write("/events", t, {"kind": kind, "stage": None, "message": cmd.reason or ""})
 
     def constraints(self, t: float, reports: list[ConstraintReport]) -> None:
         """Every constraint's report on ``/constraints``."""

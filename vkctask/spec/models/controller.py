@@ -79,6 +79,14 @@ class ControllerSpec(_Model):
         ),
     )
     solver: SolverSpec = Field(default_factory=SolverSpec, description="QP solver settings.")
+    on_infeasible: Literal["stop", "relax"] = Field(
+        default="stop",
+        description=(
+            "When a stage has no solution: `stop` commands zero velocity for that tick (the "
+            "safe command); `relax` re-solves it with its hard rows as slack of weight 1e6 "
+            "and goes on, the tick marked degraded in the log and the summary."
+        ),
+    )
     stages: list[StageSpec] = Field(
         description=(
             "vkc: exactly 2 (stage 1 over (q̇s, χ̇), stage 2 over (q̇1, q̇2)); master_slave and "
