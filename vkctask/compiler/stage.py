@@ -203,7 +203,8 @@ class Stage:
     def prepare_relaxed(self, weight: float = RELAX_WEIGHT) -> None:
         """Compile, once at build time, the relaxed problem of :meth:`relax`: the same stage
         with every hard row group (frozen rows included) soft with slack weight ``weight``;
-        soft groups keep their weights, the bounds stay hard (they always contain 0)."""
+        soft groups keep their weights, the bounds stay hard (they always contain 0).
+        """
         t = QPTemplate(f"{self.name}.relaxed")
         t.blocks = list(self.template.blocks)
         t.quadratic = list(self.template.quadratic)
@@ -215,7 +216,8 @@ class Stage:
 
     def relax(self) -> QPResult:
         """Re-solve the loaded (infeasible) QP relaxed (see :meth:`prepare_relaxed`); always
-        feasible, since u = 0 is within the bounds and every row has a slack."""
+        feasible, since u = 0 is within the bounds and every row has a slack.
+        """
         relaxed = self._relaxed
         if relaxed is None:
             raise RuntimeError(f"stage {self.name}: prepare_relaxed() was not called")

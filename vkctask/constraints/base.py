@@ -320,7 +320,8 @@ class Constraint(ABC):
 
     def report_slack(self, nu: FloatArray) -> FloatArray:
         """The rows' slack ``ν`` in the shape of :meth:`task_value` (default: one entry per
-        row, for kinds whose value is one entry per row)."""
+        row, for kinds whose value is one entry per row).
+        """
         return nu
 
     def violation(self, value: FloatArray, bound: FloatArray) -> float:

@@ -119,7 +119,8 @@ class ClosedLoop(Constraint):
         """The factor ``s ≤ 1`` that keeps the feedback achievable within the arms' velocity
         limits: the least-norm joint motion for the rows, ``q̇* = Aᵀ(AAᵀ)⁻¹ s·fb``, stays within
         ``SATURATION_FRACTION`` of each joint's limit. Without it a large closed-loop error
-        asks for more than the limits allow and makes the stage infeasible by itself."""
+        asks for more than the limits allow and makes the stage infeasible by itself.
+        """
         if not fb.any() or not self._inv_vmax.any():
             return 1.0
         try:
