@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from tests.constraints.conftest import H, controller, q_fd, random_state, twist_fd
 from vkctask.constraints.admittance import Admittance
-from vkctask.constraints.closed_loop import ClosedLoop, closed_loop_error
+from vkctask.constraints.closed_loop import SATURATION_FRACTION, ClosedLoop, closed_loop_error
 from vkctask.constraints.coordination import Coordination
 from vkctask.constraints.height import Height
 from vkctask.constraints.objectives import Manipulability
@@ -68,7 +68,25 @@ def test_closed_loop_rows_are_the_derivative_of_the_error(name: str, seed: int) 
 
     for j in np.concatenate([a1.index, a2.index]):
         np.testing.assert_allclose(cl_A[:, j], q_fd(err, state.q, int(j)), atol=1e-6)
-    np.testing.assert_allclose(cl_b, -cl.gain * err(state.q), atol=1e-12)
+    # The right side: the feedback -k [Δt; ε] of (2)-(3), scaled by s ∈ (0, 1] so that the
+    # least-norm joint motion achieving it stays within the limits' share (saturation).
+    feedback = -cl.gain * err(state.q)
+    s = cl.last_scale
+    assert 0.0 < s <= 1.0
+    np.testing.assert_allclose(cl_b, s * feedback, atol=1e-12)
+    support = np.concatenate([a1.index, a2.index])
+    a = cl_A[:, support]
+    qstar = a.T @ np.linalg.solve(a @ a.T, cl_b)
+    share = SATURATION_FRACTION * c.model.velocity_limit[support]
+    need = float(np.max(np.abs(qstar) / share))
+    assert need <= 1.0 + 1e-9
+    if s < 1.0:  # saturated: exactly at the share on the binding joint, not below it
+        assert need == pytest.approx(1.0, rel=1e-9)
+    cl.saturate = False  # without saturation, the paper's right side exactly
+    try:
+        np.testing.assert_allclose(cl.evaluate(ctx_at(c, state))[1], feedback, atol=1e-12)
+    finally:
+        cl.saturate = True
 
 
 @pytest.mark.parametrize("name", SPECS)
