@@ -135,8 +135,17 @@ class Controller:
 
     @property
     def joint_names(self) -> list[str]:
-        """Names of ``Command.qdot``'s entries (fixed for the controller's life)."""
+        """Names of ``Command.qdot``'s entries (fixed for the controller's life): the controlled
+        joints only (the planar base's, the common chain's, the arms').
+        """
         return self._joint_names
+
+    @property
+    def held_joints(self) -> dict[str, float]:
+        """Joints nothing controls, by name, at the position they are held at: neither in ``q``
+        nor in a command, so a driver leaves them alone (:attr:`RobotModel.held`).
+        """
+        return dict(self.model.held)
 
     @property
     def vkc_names(self) -> list[str]:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vkctask.compiler.build import build_model
+from vkctask.compiler.build import build_model, initial_q
 from vkctask.errors import VkcError
 from vkctask.metrics import dual_arm_manipulability, manipulability
 from vkctask.model import RobotModel
@@ -149,7 +149,7 @@ def assess(spec: Spec, q: FloatArray | None = None, arms: Arms | None = None) ->
     """Measure the posture ``q`` (default: the spec's ``robot.initial``)."""
     arms = Arms.of(spec) if arms is None else arms
     model = arms.model
-    q = model.q_from(dict(spec.robot.initial)) if q is None else np.asarray(q, dtype=float)
+    q = initial_q(spec, model) if q is None else np.asarray(q, dtype=float)
     (g1, g2), (j1, j2) = arms.poses_and_jacobians(q)
     reports = []
     warnings = []
@@ -226,7 +226,7 @@ def improve(
 
     arms = Arms.of(spec)
     model = arms.model
-    q0 = model.q_from(dict(spec.robot.initial))
+    q0 = initial_q(spec, model)
     (g1, g2), _ = arms.poses_and_jacobians(q0)
     ref = inv_se3(g1) @ g2  # the grasp: g_e1e2 at the spec's posture
     if separation is not None:

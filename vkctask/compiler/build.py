@@ -37,21 +37,58 @@ from vkctask.types import FloatArray, IntArray
 from vkctask.urdf import UrdfTree
 
 
+def uncontrolled_joints(spec: Spec, tree: UrdfTree) -> dict[str, float]:
+    """The URDF's movable joints that nothing controls, each with the position it is held at.
+
+    Controlled are the joints on the paths root → torso → each arm's tip (the common chain and
+    the arms) and the masters of mimic joints among them. Every other movable joint (a head,
+    grippers and their fingers, wheels, casters) is held at its ``robot.initial`` value (or 0,
+    moved into its URDF limits), out of ``q`` and out of every command, unless
+    ``robot.locked`` already holds it. A mimic joint follows its master either way.
+    """
+    controlled: set[str] = set()
+    for a in spec.robot.arms:
+        for name in tree.path_joints(tree.root, a.tip):
+            j = tree.joints[name]
+            while j.mimic_joint is not None and j.mimic_joint in tree.joints:
+                j = tree.joints[j.mimic_joint]
+            controlled.add(j.name)
+    held: dict[str, float] = {}
+    for name, j in tree.joints.items():
+        if not j.movable or j.mimic_joint is not None or name in controlled:
+            continue
+        if name in spec.robot.locked:
+            continue
+        value = float(spec.robot.initial.get(name, 0.0))
+        held[name] = min(max(value, j.lower), j.upper) if j.type != "continuous" else value
+    return held
+
+
 def build_model(spec: Spec, tree: UrdfTree | None = None) -> RobotModel:
     """The robot model a spec describes: its URDF, the planar base, locked joints, limits.
 
+    ``q`` holds the controlled joints only: the planar base's, the common chain's and the
+    arms'; the others are held (:func:`uncontrolled_joints`, :attr:`RobotModel.held`).
     ``tree`` is the spec's parsed URDF (default: :meth:`Spec.urdf_tree`, parsed once per spec).
     """
+    tree = spec.urdf_tree() if tree is None else tree
+    held = uncontrolled_joints(spec, tree)
     limits: dict[str, float] = {}
     if spec.robot.planar_base is not None:
         limits["base_theta"] = spec.robot.planar_base.angular_velocity
-    limits.update(spec.robot.velocity_limits)
+    limits.update((k, v) for k, v in spec.robot.velocity_limits.items() if k not in held)
     return RobotModel.from_tree(
-        spec.urdf_tree() if tree is None else tree,
+        tree,
         planar_base=spec.robot.planar_base is not None,
         locked=dict(spec.robot.locked),
         velocity_limits=limits,
+        held=held,
     )
+
+
+def initial_q(spec: Spec, model: RobotModel) -> FloatArray:
+    """``robot.initial`` as a ``q`` of ``model`` (entries of held joints are in the model)."""
+    return model.q_from({k: v for k, v in spec.robot.initial.items() if k not in model.held})
 
 
 def _virtual_joints(spec: Spec) -> list[VirtualJoint]:
@@ -73,7 +110,7 @@ def build_robot(
     """The :class:`DualArm` of a spec, its initial ``q`` and the VKC's initial state."""
     model = build_model(spec) if model is None else model
     torso = spec.robot.torso
-    q0 = model.q_from(dict(spec.robot.initial))
+    q0 = initial_q(spec, model)
     kin0 = model.forward(q0)
     base_joints = tuple(model.path_joints(model.root, torso))
     arms = []

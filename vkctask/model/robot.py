@@ -69,11 +69,14 @@ class RobotModel:
         locked: Mapping[str, float] | None = None,
         velocity_limits: Mapping[str, float] | None = None,
         engine: str = "pinocchio",
+        held: Mapping[str, float] | None = None,
     ) -> RobotModel:
         """Load a URDF (through :func:`vkctask.urdf.load_urdf`) and build the model.
 
         ``locked`` holds joints fixed at the given value (they leave ``q``; e.g. the PR2 torso
-        lift in the paper's 17-DOF setup). ``velocity_limits`` overrides limits by joint name
+        lift in the paper's 17-DOF setup). ``held`` does the same for joints that nothing
+        controls (a head, grippers, wheels: see :func:`vkctask.compiler.build.build_model`),
+        listed apart as :attr:`held`. ``velocity_limits`` overrides limits by joint name
         (e.g. the planar base's, which the URDF does not have: default unbounded).
         """
         return cls.from_tree(
@@ -82,6 +85,7 @@ class RobotModel:
             locked=locked,
             velocity_limits=velocity_limits,
             engine=engine,
+            held=held,
         )
 
     @classmethod
@@ -92,6 +96,7 @@ class RobotModel:
         locked: Mapping[str, float] | None = None,
         velocity_limits: Mapping[str, float] | None = None,
         engine: str = "pinocchio",
+        held: Mapping[str, float] | None = None,
     ) -> RobotModel:
         """Build the model from a parsed :class:`~vkctask.urdf.UrdfTree` (see :meth:`from_urdf`)."""
         return cls(
@@ -100,6 +105,7 @@ class RobotModel:
             locked=locked,
             velocity_limits=velocity_limits,
             engine=engine,
+            held=held,
         )
 
     def __init__(
@@ -109,6 +115,7 @@ class RobotModel:
         locked: Mapping[str, float] | None = None,
         velocity_limits: Mapping[str, float] | None = None,
         engine: str = "pinocchio",
+        held: Mapping[str, float] | None = None,
     ) -> None:
         """Build the model (prefer :meth:`from_urdf` / :meth:`from_tree`).
 
@@ -120,8 +127,17 @@ class RobotModel:
             raise ModelError(f"unknown kinematics engine {engine!r}; expected one of {ENGINES}")
         self.name = tree.name
         self.planar_base = planar_base
-        bt = body_table(tree, planar_base, locked)
-        self.locked = bt.locked
+        locked = dict(locked or {})
+        held_f = {k: float(v) for k, v in (held or {}).items()}
+        both = sorted(set(locked) & set(held_f))
+        if both:
+            raise ModelError(f"joints {both} are both locked and held")
+        bt = body_table(tree, planar_base, {**locked, **held_f})
+        #: Joints fixed at a position by ``robot.locked`` (not in ``q``).
+        self.locked = {k: v for k, v in bt.locked.items() if k not in held_f}
+        #: Joints nothing controls, fixed at their initial position (not in ``q``, not
+        #: commanded): off the root → torso → tool paths (a head, grippers, wheels).
+        self.held = held_f
         b_name, b_master, b_parent = bt.b_name, bt.b_master, bt.b_parent
         b_mult, b_off, b_prism = bt.b_mult, bt.b_off, bt.b_prism
         b_origin, b_axis = bt.b_origin, bt.b_axis
@@ -238,6 +254,11 @@ class RobotModel:
             return ModelError(f"joint {name!r} is a mimic joint and not part of q")
         if name in self.locked:
             return ModelError(f"joint {name!r} is locked and not part of q")
+        if name in self.held:
+            return ModelError(
+                f"joint {name!r} is not controlled (on neither the torso's nor an arm's path); "
+                f"it is held at {self.held[name]:g} and not part of q"
+            )
         return unknown("joint", name, self.joint_names)
 
     def frame_id(self, name: str) -> int:

@@ -2,7 +2,7 @@
 
 Every period ``dt`` (the spec's control rate, stretched by ``1 / real_time_factor`` of wall
 time) it publishes what a ros2_control robot would: ``sensor_msgs/JointState`` (the controlled
-joints and the locked ones), ``nav_msgs/Odometry`` (planar base), and the spec's wrench
+joints, the locked and the held ones), ``nav_msgs/Odometry`` (planar base), and the spec's wrench
 scenario as ``geometry_msgs/WrenchStamped`` in frame ``vkc`` (h_v at F_v). Messages are
 stamped with simulated time ``k·dt``. It then integrates, over the period, the newest velocity
 command received before the period's end, exactly as ``vkc run`` integrates a tick's command
@@ -85,8 +85,9 @@ class RobotSim:
         self.period = self.dt / real_time_factor
         self.timeout = spec.robot_io.timeout
         self.stats = RobotSimStats()
-        self._names = [*lay.measured, *self.model.locked]
-        self._locked = [float(v) for v in self.model.locked.values()]
+        fixed = {**self.model.locked, **self.model.held}  # published at their positions
+        self._names = [*lay.measured, *fixed]
+        self._locked = [float(v) for v in fixed.values()]
         self._js = bus.writer(lay.topics["joint_states"], JointState)
         self._wrench = bus.writer(lay.topics["wrench"], WrenchStamped)
         self._odom = (

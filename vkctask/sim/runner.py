@@ -178,6 +178,8 @@ def run_spec(
         "rate_hz": spec.controller.rate_hz,
         "duration": duration,
         "engine": engine.name,
+        # Joints nothing controls (not in q, not commanded), at the positions they are held at.
+        "held_joints": " ".join(f"{k}={v:g}" for k, v in c.model.held.items()),
     }
     attachments = {
         "spec.yaml": (resolved, "application/yaml"),

@@ -77,7 +77,7 @@ class MujocoEngine(Engine):
             opts,
             grasp=controller.grasp,
             planar_base=spec.robot.planar_base is not None,
-            locked=dict(spec.robot.locked),
+            locked={**spec.robot.locked, **controller.model.held},
             rate_hz=controller.rate_hz,
         )
         self.mm = mm

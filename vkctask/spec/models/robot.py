@@ -60,7 +60,11 @@ class RobotSpec(_Model):
     )
     initial: dict[str, float] = Field(
         default={},
-        description="Initial position of joints, joint name → position (rad or m); others 0.",
+        description=(
+            "Initial position of joints, joint name → position (rad or m); others 0. A joint on "
+            "neither the torso's nor an arm's path (a head, a gripper) is held at this position: "
+            "not controlled, not in q, never commanded."
+        ),
     )
     velocity_limits: dict[str, Annotated[float, Field(gt=0)]] = Field(
         default={},
