@@ -162,6 +162,8 @@ def test_only_the_controlled_joints_are_reported(tmp_path: Path) -> None:
     report = assess(spec, arms=arms)
     names = {j.name for j in report.joints}
     model = arms.model
-    assert {"head_pan", "r_gripper_l_finger_joint"} <= set(model.joint_names)
+    # Not in q at all: nothing controls them, so the model holds them (issue 14, item 9).
+    assert {"head_pan", "r_gripper_l_finger_joint"} <= set(model.held)
+    assert not {"head_pan", "r_gripper_l_finger_joint"} & set(model.joint_names)
     assert names == {model.joint_names[i] for i in (*arms.index[0], *arms.index[1])}
     assert not [w for w in report.warnings if "finger" in w or "head" in w]
