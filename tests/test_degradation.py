@@ -53,7 +53,7 @@ def test_saturated_feedback_keeps_stage_2_feasible_far_from_the_grasp() -> None:
 
 def test_the_saturated_loop_closes_the_grasp_again() -> None:
     c, state, cl = _off_the_grasp(gain=20.0)
-    ref = c.robot.closed_loop_ref
+    ref = c.grasp.relative
     errors = []
     for k in range(400):
         ctx = c.context(state, np.zeros(6), k * c.dt)
