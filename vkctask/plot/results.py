@@ -628,7 +628,7 @@ def render(ev: Evidence, out: Path, fig_dir: Path, *, command: str) -> str:
         [
             f"`{r.short}`",
             r.name,
-            f"`{os.path.relpath(r.spec, Path.cwd()) if os.path.isabs(r.spec) else r.spec}`",
+            f"`{_spec_name(r.spec)}`",
             "<br>".join(f"`{o}`" for o in r.overrides) or "—",
         ]
         for r in ev.runs
@@ -637,6 +637,12 @@ def render(ev: Evidence, out: Path, fig_dir: Path, *, command: str) -> str:
     if ev.unfinished:
         L += ["Not finished:", "", *[f"- {u}" for u in ev.unfinished], ""]
     return "\n".join(L).rstrip() + "\n"
+
+
+def _spec_name(spec: str) -> str:
+    """A run's spec file as the repository names it (``specs/<file>``), wherever it ran."""
+    p = Path(spec)
+    return f"{p.parent.name}/{p.name}" if p.parent.name else p.name
 
 
 def _first(ev: Evidence, column: str) -> str:
