@@ -125,10 +125,9 @@ def test_a_phase_after_the_end_is_reported_not_reached(tmp_path: Path) -> None:
     line = "NOT REACHED phase master_slave (from t = 10 s): the run ends at 0.5 s"
     assert line in res.output.splitlines()
     quiet = runner.invoke(app, ["run", str(SWITCH), "-d", "0.5", "-q", "-o", str(out)])
-    assert (
-        quiet.stderr.strip()
-        == "note: --duration ran 0.5 s of the spec's 20 s: 1 phase(s) not reached"
-    )
+    note = quiet.stderr.strip()  # the spec's own claims over the run are partly evaluated too
+    assert note.startswith("note: --duration ran 0.5 s of the spec's 20 s: "), note
+    assert note.endswith("1 phase(s) not reached"), note
     checked = runner.invoke(app, ["check", str(out)])
     assert checked.exit_code == 0 and line in checked.output.splitlines()
     # The log holds one phase only: no switch event.
