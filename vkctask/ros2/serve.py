@@ -12,8 +12,9 @@ One loop, woken by DDS whenever an input arrives (or at the latest every control
    coordinated) and published: the base twist and one array per joint group; then the tick is
    kept for the log (a row of numbers, as ``vkc run``'s block recorder keeps it). Kept ticks
    are written when the time left before the next joint state allows, or while the
-   watchdog holds the robot; only when two seconds of ticks are kept is a block written
-   regardless (``ServeStats.forced_flushes``);
+   watchdog holds the robot; only when 0.2 s of ticks are kept is a block written
+   regardless (``ServeStats.forced_flushes``): a short stall (a few tens of ms), well under
+   the watchdog's timeout, rather than a long one;
 3. the watchdog: when any input is older than its timeout (or never arrived), zero velocities
    are published every period until all inputs are fresh again.
 
@@ -67,8 +68,11 @@ from vkctask.spec.models import Spec
 STATUS_PERIOD = 1.0
 #: Kept ticks are written in blocks of at least this many ...
 FLUSH_MIN = 20
-#: ... and at the latest when this many seconds of ticks are kept.
-FLUSH_MAX = 2.0
+#: ... and at the latest when this many seconds of ticks are kept. A forced block stalls the
+#: loop for its writing (measured: 0.5-0.8 ms a tick with the scene topics on a loaded
+#: machine, so 2 s of ticks took 0.2-0.3 s, beyond the watchdog's 0.1 s); 0.2 s keeps a
+#: forced block at a few tens of ms.
+FLUSH_MAX = 0.2
 #: χ advanced by one period right after publishing is used when the next joint state's stamp
 #: is one period later within this much [s] (else χ is advanced over the stamps' difference).
 CHI_AHEAD_TOLERANCE = 1e-6
