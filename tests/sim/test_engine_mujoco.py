@@ -28,6 +28,7 @@ from vkctask.log import LogReader
 from vkctask.model.lie import quat_to_matrix
 from vkctask.sim import run_spec
 from vkctask.sim.engines.mujoco import MujocoEngine
+from vkctask.sim.physics_log import physics_row, physics_width
 from vkctask.spec import load_spec
 
 SPECS = Path(__file__).resolve().parents[2] / "specs"
@@ -168,6 +169,36 @@ def test_sensed_wrench_is_the_push_on_a_held_object() -> None:
     s = e.sample()
     assert s is not None
     np.testing.assert_array_equal(s.applied, h)
+
+
+def test_a_tick_is_measured_into_the_logs_row() -> None:
+    """The engine measures a tick into one array in the log's row layout, which the log keeps as
+    it is; its slices are the sample's fields, each what it names."""
+    c, e = engine_for("pr2_fig5.yaml", "simulation.mujoco.settle_time=0")
+    h = np.array([0.5, -1.0, 2.0, 0.1, 0.0, -0.2])
+    state = e.initial_state()
+    cmd = c._safe(state, [], "held", 0.0)
+    for _ in range(3):
+        e.sense(h)
+        state = e.advance(state, cmd, h)
+    sensed = e.sense(h)
+    s = e.sample()
+    assert s is not None and s.row is not None
+    row = physics_row(s)
+    assert row is s.row and len(row) == physics_width(len(c.joint_names))
+    fields = [s.internal_force, s.internal_torque, s.applied, s.sensed, s.velocity, s.object_pose]
+    np.testing.assert_array_equal(row, np.concatenate(fields))
+    assert all(np.shares_memory(f, row) for f in fields)
+    mm, d = e.mm, e.data
+    np.testing.assert_array_equal(s.applied, h)
+    np.testing.assert_array_equal(s.sensed, sensed)
+    np.testing.assert_array_equal(s.velocity, d.qvel[mm.dof_index])
+    oq = mm.object_qpos
+    np.testing.assert_array_equal(s.object_pose[:3], d.qpos[oq : oq + 3])
+    np.testing.assert_array_equal(s.object_pose[3:], d.qpos[[oq + 4, oq + 5, oq + 6, oq + 3]])
+    hands = s.hand_wrenches
+    np.testing.assert_array_equal(s.internal_force, 0.5 * (hands[:3] - hands[6:9]))
+    np.testing.assert_array_equal(s.internal_torque, 0.5 * (hands[3:6] - hands[9:12]))
 
 
 def test_engines_agree_on_a_quiet_scenario(tmp_path: Path) -> None:

@@ -29,7 +29,11 @@ def physics_width(nq: int) -> int:
 
 
 def physics_row(sample: PhysicsSample) -> FloatArray:
-    """The tick's physics numbers, flat (module docstring)."""
+    """The tick's physics numbers, flat (module docstring): the sample's own ``row`` when the
+    engine measured into one (the mujoco engine does), else its fields concatenated.
+    """
+    if sample.row is not None:
+        return sample.row
     return np.concatenate(
         [
             sample.internal_force,

@@ -34,6 +34,9 @@ class PhysicsSample:
     * ``hand_wrenches``: each hand's wrench on the object (12 numbers, object frame).
     * ``velocity``: measured joint velocities, in ``RobotModel.joint_names`` order.
     * ``object_pose``: position (m) and quaternion ``x, y, z, w`` of the object in the world.
+    * ``row`` (optional): the same numbers as one flat array in the log's row layout
+      (:func:`vkctask.sim.physics_log.physics_row`), when the engine measured into it (the
+      fields are then views of it): the log keeps it as it is instead of concatenating.
     """
 
     internal_force: FloatArray
@@ -43,6 +46,18 @@ class PhysicsSample:
     hand_wrenches: FloatArray
     velocity: FloatArray
     object_pose: FloatArray
+    row: FloatArray | None = None
+
+    @classmethod
+    def from_row(cls, row: FloatArray, hand_wrenches: FloatArray) -> PhysicsSample:
+        """The sample whose fields are views of ``row``, a flat array in the log's layout:
+        internal force (3), internal torque (3), applied (6), sensed (6), velocity (nq), object
+        pose (7).
+        """
+        v = len(row) - 7
+        return cls(
+            row[0:3], row[3:6], row[6:12], row[12:18], hand_wrenches, row[18:v], row[v:], row
+        )
 
 
 class Engine(ABC):

@@ -107,6 +107,15 @@ class MujocoEngine(Engine):
         self._sensor_idx = np.concatenate(
             [np.r_[fa : fa + 3, ta : ta + 3] for fa, ta in mm.sensor_adr]
         ).astype(np.int64)
+        # The four sensors are added one after the other, so their readings are one run of
+        # sensordata: a view, read with no gather (the gather stays for any other layout).
+        first = int(self._sensor_idx[0])
+        contiguous = np.array_equal(self._sensor_idx, np.arange(first, first + 12))
+        self._sensor_run: FloatArray | None = (
+            d.sensordata[first : first + 12] if contiguous else None
+        )
+        # −[Ad_{g_{e_1 v}}ᵀ  Ad_{g_{e_2 v}}ᵀ]: the hands' wrenches are the readings' opposites
+        self._neg_ad_t_both = -self._ad_t_both
         # The weight of what hangs below each wrist sensor (the gripper's links), in the world
         # (None: a massless tool frame, nothing to subtract, as for the shipped robots).
         self._gripper_weight_w = [
@@ -127,7 +136,12 @@ class MujocoEngine(Engine):
         self._no_sensor = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
         self._sample: PhysicsSample | None = None
         self._weld_rows: slice | None = None
-        self._weld_ids = np.concatenate([np.full(6, w, dtype=np.int64) for w in mm.welds])
+        self._ne = -1  # equality rows when the weld rows were found
+        self._weld_j = np.zeros((12, 6), dtype=np.int64)  # their object columns in efc_J
+        self._row_width = 3 + 3 + 6 + 6 + n + 7  # PhysicsSample.from_row's layout
+        self._vel = slice(18, 18 + n)
+        self._pose = slice(18 + n, 25 + n)
+        self._opt: Any = m.opt  # a view of the model's options (read each period)
         # Views of MjData's fixed-size arrays (their memory never moves; the efc_* arrays
         # do, with the number of active constraints, and are read afresh each tick).
         self._qpos: FloatArray = d.qpos
@@ -140,6 +154,7 @@ class MujocoEngine(Engine):
         self._qfrc_applied: FloatArray = d.qfrc_applied
         self._xfrc_pair: FloatArray = d.xfrc_applied[mm.object_body].reshape(2, 3)
         self._r_object: FloatArray = d.xmat[mm.object_body].reshape(3, 3)
+        self._r_object_t: FloatArray = self._r_object.T
         self._r_tool0: FloatArray = d.xmat[mm.tool_bodies[0]].reshape(3, 3)
         self._object_pos: FloatArray = d.xpos[mm.object_body]
         self._half_weight = -0.5 * self._gravity  # each hand's share of the payload (N)
@@ -154,10 +169,10 @@ class MujocoEngine(Engine):
         # (the welds are soft constraints: they carry the weight only once slightly loaded).
         # MuJoCo resets a diverging simulation to the model's qpos0 and warns: the settling is
         # checked like every tick, so a run never starts from that reset state.
-        warnings_before = self._unstable_count()
+        self._warnings = self._unstable_count()
         for _ in range(round(opts.settle_time * controller.rate_hz)):
             self._period(np.zeros(self._n), np.zeros(6))
-        self._check_diverged(warnings_before, "while settling, before t = 0")
+        self._check_diverged("while settling, before t = 0")
 
     # -- Engine ------------------------------------------------------------------------
     def initial_state(self) -> State:
@@ -170,10 +185,14 @@ class MujocoEngine(Engine):
         # the sensor (the gripper's links and, through the weld, the object), in the sensor
         # (tool) frame. The object's action on the hand is its opposite less the gripper's own
         # weight below the sensor, which a real pipeline also subtracts.
-        on_hand = -self._sensordata[self._sensor_idx]
-        if self._any_gripper_weight:
-            on_hand -= self._gripper_weights()
-        total = self._ad_t_both @ on_hand
+        run = self._sensor_run
+        if run is not None and not self._any_gripper_weight:
+            total = self._neg_ad_t_both @ run  # −Ad ᵀ s = Adᵀ (−s), exactly
+        else:
+            on_hand = -self._sensordata[self._sensor_idx]
+            if self._any_gripper_weight:
+                on_hand -= self._gripper_weights()
+            total = self._ad_t_both @ on_hand
         if self.options.compensate_weight:
             r_wv = self._r_tool0 @ self._r_ve0.T  # R_{w,v}, from the measured tool frame
             total[:3] -= r_wv.T @ self._gravity
@@ -181,26 +200,26 @@ class MujocoEngine(Engine):
             self._filtered = total
         else:
             self._filtered += self._alpha * (total - self._filtered)
-        sensed = self._filtered.copy()
+        # The tick's numbers measured straight into one row in the log's layout
+        # (PhysicsSample.from_row), which the log keeps as it is.
+        row = np.empty(self._row_width)
         hands = self._hand_wrenches()
-        w_int = 0.5 * (hands[:6] - hands[6:])
-        self._sample = PhysicsSample(
-            internal_force=w_int[:3],
-            internal_torque=w_int[3:],
-            applied=np.array(applied, dtype=float),
-            sensed=sensed,
-            hand_wrenches=hands,
-            velocity=self._qvel[self.mm.dof_index],
-            object_pose=self._qpos[self._pose_idx],  # x y z, qx qy qz qw
-        )
+        w_int = row[0:6]
+        np.subtract(hands[:6], hands[6:], out=w_int)
+        w_int *= 0.5
+        row[6:12] = applied
+        sensed = row[12:18]
+        sensed[:] = self._filtered
+        np.take(self._qvel, self.mm.dof_index, out=row[self._vel])
+        np.take(self._qpos, self._pose_idx, out=row[self._pose])  # x y z, qx qy qz qw
+        self._sample = PhysicsSample.from_row(row, hands)
         return sensed
 
     def advance(self, state: State, command: Command, applied: FloatArray) -> State:
         """One control period of physics; returns the measured ``q`` and the integrated ``χ``."""
-        warnings_before = self._unstable_count()
         self._period(command.qdot, applied)
         self._t += self.controller.dt
-        self._check_diverged(warnings_before, f"before t = {self._t:.3f} s")
+        self._check_diverged("before t = {:.3f} s", self._t)
         chi = state.chi
         chain = self.controller.chain
         if chain is not None and chi is not None and command.chi_dot.size:
@@ -211,13 +230,17 @@ class MujocoEngine(Engine):
         a, b, c = self._unstable
         return int(a.number + b.number + c.number)
 
-    def _check_diverged(self, warnings_before: int, when: str) -> None:
+    def _check_diverged(self, when: str, t: float | None = None) -> None:
         """:class:`EngineError` if MuJoCo warned of a bad position, velocity or acceleration
-        since ``warnings_before`` (it then resets the simulation) or the state is not finite.
+        since the last check (it then resets the simulation) or the state is not finite;
+        ``when`` says when (formatted with ``t`` if given, only on the error path).
         """
-        if self._unstable_count() != warnings_before or not math.isfinite(self._qpos.sum()):
+        count = self._unstable_count()
+        if count != self._warnings or not math.isfinite(self._qpos.sum()):
+            self._warnings = count
+            where = when if t is None else when.format(t)
             raise EngineError(
-                f"mujoco: the physics diverged {when} (unstable accelerations); lower "
+                f"mujoco: the physics diverged {where} (unstable accelerations); lower "
                 "simulation.mujoco gains or raise physics_rate_hz"
             )
 
@@ -243,8 +266,8 @@ class MujocoEngine(Engine):
         if self.options.payload_feedforward:
             self._payload_torques()
         # the push, force and torque from the object's frame to the world's: (R f, R τ)
-        np.matmul(np.reshape(applied, (2, 3)), self._r_object.T, out=self._xfrc_pair)
-        opt = m.opt
+        np.matmul(applied.reshape(2, 3), self._r_object_t, out=self._xfrc_pair)
+        opt = self._opt
         flags = opt.disableflags
         if mm.substeps > 1:
             opt.disableflags = flags | self._no_sensor
@@ -271,8 +294,9 @@ class MujocoEngine(Engine):
         mj, m, d = self._mj, self.model, self.data
         tau = self._qfrc_applied
         tau[:] = 0.0
-        for b in self.mm.tool_bodies:
-            mj.mj_applyFT(m, d, self._half_weight, self._zero3, self._object_pos, b, tau)
+        f, c, b1, b2 = self._half_weight, self._object_pos, *self.mm.tool_bodies
+        mj.mj_applyFT(m, d, f, self._zero3, c, b1, tau)
+        mj.mj_applyFT(m, d, f, self._zero3, c, b2, tau)
         tau[self._obj_dofs] = 0.0
 
     def _gripper_weights(self) -> FloatArray:
@@ -290,32 +314,43 @@ class MujocoEngine(Engine):
             out[6 * k + 3 : 6 * k + 6] = rt @ tau
         return out
 
+    def _find_weld_rows(self) -> None:
+        """The welds' twelve constraint rows (and where their object columns are in the flat
+        ``efc_J``), checked to be the welds' and contiguous.
+        """
+        d, mm = self.data, self.mm
+        nefc = int(d.nefc)
+        eq = d.efc_type[:nefc] == self._eq_type
+        ids = d.efc_id[:nefc]
+        found = np.concatenate([np.flatnonzero(eq & (ids == w)) for w in mm.welds])
+        if found.size != 12 or not np.array_equal(found, np.arange(found[0], found[0] + 12)):
+            raise EngineError("mujoco: the welds' constraint rows are not contiguous")
+        start = int(found[0])
+        self._weld_rows = slice(start, start + 12)
+        nv, o = int(self.model.nv), mm.object_dof
+        self._weld_j = (found[:, None] * nv + np.arange(o, o + 6)).astype(np.int64)
+        self._ne = int(d.ne)
+
     def _hand_wrenches(self) -> FloatArray:
         """Each hand's wrench on the object from its weld's constraint force: ``J_iᵀ f_i`` on
         the object's free joint, force and torque at the object's origin in its frame (12).
 
         Equality rows come first in MuJoCo's constraint list, in equality order, and every
-        equality here is always active: the two welds' twelve rows are found once and their
-        ids checked each tick.
+        equality here is always active: the two welds' twelve rows are found (and their ids
+        checked) again only when the number of equality rows ``ne`` changes, which it never
+        does here.
         """
-        d, mm = self.data, self.mm
-        nv = self.model.nv
-        if self._weld_rows is None:
-            nefc = int(d.nefc)
-            eq = d.efc_type[:nefc] == self._eq_type
-            ids = d.efc_id[:nefc]
-            found = np.concatenate([np.flatnonzero(eq & (ids == w)) for w in mm.welds])
-            if found.size != 12 or not np.array_equal(found, np.arange(found[0], found[0] + 12)):
-                raise EngineError("mujoco: the welds' constraint rows are not contiguous")
-            self._weld_rows = slice(int(found[0]), int(found[0]) + 12)
+        d = self.data
+        if self._weld_rows is None or d.ne != self._ne:
+            self._find_weld_rows()
         rows = self._weld_rows
-        if not (d.efc_id[rows] == self._weld_ids).all():
-            raise EngineError("mujoco: the weld constraint rows moved (internal error)")
+        assert rows is not None
         jac = d.efc_J
-        o = mm.object_dof
-        j = jac[rows.start * nv : rows.stop * nv].reshape(12, nv) if jac.ndim == 1 else jac[rows]
+        # the object's six columns of the welds' twelve rows, (12, 6), in one gather
+        j = jac.take(self._weld_j) if jac.ndim == 1 else jac[rows, self._obj_dofs]
+        j *= d.efc_force[rows].reshape(12, 1)
         # g[k] = J_kᵀ f_k on the object's six dofs, both welds at once (2 × 6)
-        g = (j[:, o : o + 6] * d.efc_force[rows][:, None]).reshape(2, 6, 6).sum(axis=1)
+        g = j.reshape(2, 6, 6).sum(axis=1)
         out = np.empty((2, 6))
         np.matmul(g[:, :3], self._r_object, out=out[:, :3])  # free joint: world force, R_owᵀ
         out[:, 3:] = g[:, 3:]  # body-frame torque
