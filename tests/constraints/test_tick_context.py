@@ -79,3 +79,41 @@ def test_a_context_stays_valid_after_later_ticks() -> None:
         fresh.relative_pose(r.arms[1].tip, r.arms[0].tip),
         atol=1e-15,
     )
+
+
+@pytest.mark.parametrize("name", SPECS)
+@given(seed=st.integers(0, 2**32 - 1))
+@settings(max_examples=10, deadline=None)
+def test_every_chain_of_one_fold_equals_the_two_step_reference(name: str, seed: int) -> None:
+    """The objectives' chains of Eq. (9) are folded together once per tick: each chain's
+    (γ, ∇γ) equals the two-step reference on its own Jacobian (also for a chain that no
+    objective registered, folded alone), and each objective's linear cost is −w ∇γ.
+    """
+    from vkctask.constraints.objectives import Manipulability
+    from vkctask.model.chain import serial_jacobian_derivative
+
+    c = controller(name)
+    state = random_state(c, np.random.default_rng(seed))
+    ctx = c.context(state, np.zeros(6), 0.0)
+    r = c.robot
+    registered = {key for key, _, _ in r.manip_plan.entries}
+    objectives = [o for s in c.stages for o in s.objectives if isinstance(o, Manipulability)]
+    assert objectives and {o._key for o in objectives} <= registered
+    chains: dict[object, tuple[np.ndarray, np.ndarray | None]] = {
+        k: (ctx.arm_jacobian(k), None) for k in (0, 1)
+    }
+    if ctx.j_tv is not None:
+        groups = np.asarray(r.chain.groups)
+        nb = r.base_index.size
+        chains["vkc"] = (ctx.j_tv, groups)
+        chains["extended"] = (ctx.extended, np.concatenate([np.arange(nb), nb + groups]))
+    for key, (jac, groups) in chains.items():
+        gamma, grad = ctx.manipulability(key)
+        g_ref, d_ref = manipulability_and_gradient(jac, serial_jacobian_derivative(jac, groups))
+        assert gamma == pytest.approx(g_ref, rel=1e-10), key
+        np.testing.assert_allclose(grad, d_ref, atol=1e-10 * max(1.0, np.abs(d_ref).max()))
+        assert ctx.manipulability(key)[1] is grad  # computed once per tick
+    for obj in objectives:
+        np.testing.assert_array_equal(
+            obj.linear(ctx), -obj.weight * ctx.manipulability(obj._key)[1]
+        )

@@ -18,6 +18,7 @@ Velocity-level tasks ((7), (8)) have no ``γ``: their right side is the commande
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
@@ -49,6 +50,26 @@ class Arm:
     joints: tuple[str, ...]
     index: IntArray  # columns of u
     handle: JacobianHandle
+
+
+#: A chain of Eq. (9): an arm's index (0, 1), ``"vkc"`` (``J^t_tv``) or ``"extended"`` (``C``).
+ManipKey = int | str
+
+
+@dataclass(frozen=True)
+class ManipPlan:
+    """One fold of Eq. (9) over several chains side by side, laid out at build time:
+    ``parts`` the matrices in order (``"arms"``: both arms' ``J^t_te``, ``"vkc"``, ``"extended"``),
+    ``sizes`` and ``later`` what :func:`~vkctask.model.chain.serial_fold` takes, ``entries``
+    ``(chain, index of its γ, its gradient's slice)``; ``mimic``: both arms by
+    :meth:`Kinematics.manipulabilities` instead (arms with mimic joints).
+    """
+
+    parts: tuple[str, ...]
+    sizes: tuple[int, ...]
+    later: FloatArray
+    entries: tuple[tuple[ManipKey, int, slice], ...]
+    mimic: bool
 
 
 @dataclass
@@ -84,10 +105,12 @@ class DualArm:
     #: or ``None`` if an arm is not direct.
     arm_inst: IntArray | slice | None = field(init=False)
     arm_sizes: tuple[int, int] = field(init=False)
-    arm_later: FloatArray = field(init=False)
     #: The memo keys of the generic :meth:`TickContext.jacobian` / :meth:`relative_pose` that
     #: the per-tick arm and base quantities answer (so a kind asking by name gets them too).
     fast_keys: dict[tuple[object, ...], tuple[str, int]] = field(init=False)
+    #: The chains whose Eq. (9) the built objectives read (:meth:`request_manipulability`):
+    #: a tick folds them all at once (:meth:`TickContext.manipulability`).
+    manip_plan: ManipPlan = field(init=False)
 
     def __post_init__(self) -> None:
         m = self.model
@@ -101,7 +124,6 @@ class DualArm:
         else:
             self.arm_inst = inst
         self.arm_sizes = (h1.n, h2.n)
-        self.arm_later = block_later(self.arm_sizes)  # Lemma 1's order of both arms' columns
         keys: dict[tuple[object, ...], tuple[str, int]] = {
             ("pose", self.torso, None): ("torso", 0),
             (self.torso, "spatial", self.base_joints, m.root): ("base", 0),
@@ -113,6 +135,65 @@ class DualArm:
             keys[(a.tip, "spatial", a.joints, self.torso)] = ("spatial", k)
             keys[(a.tip, "point", a.joints, self.torso)] = ("point", k)
         self.fast_keys = keys
+        self._manip_keys: list[ManipKey] = []
+        self._single: dict[ManipKey, ManipPlan] = {}
+        self.manip_plan = self._plan_of([])
+
+    def request_manipulability(self, chain: ManipKey) -> None:
+        """Register, at build time, that an objective reads Eq. (9) of ``chain`` (an arm's
+        index 0 or 1, ``"vkc"`` or ``"extended"``): every registered chain is then folded in
+        one pass per tick (:meth:`TickContext.manipulability`).
+        """
+        if chain in ("vkc", "extended") and self.chain is None:
+            raise ValueError(f"manipulability of chain {chain!r} needs a VKC")
+        if chain not in (0, 1, "vkc", "extended"):
+            raise ValueError(f"unknown manipulability chain {chain!r}")
+        if chain not in self._manip_keys:
+            self._manip_keys.append(chain)
+            self.manip_plan = self._plan_of(self._manip_keys)
+
+    def plan_for(self, chain: ManipKey) -> ManipPlan:
+        """The fold of ``chain`` alone (one no objective registered), built once."""
+        plan = self._single.get(chain)
+        if plan is None:
+            plan = self._single[chain] = self._plan_of([chain])
+        return plan
+
+    def _plan_of(self, chains: Sequence[ManipKey]) -> ManipPlan:
+        """Lay out one fold of Eq. (9) over ``chains``: both arms (together, when either is
+        asked for), then the VKC, then the extended chain, side by side.
+        """
+        parts: list[str] = []
+        sizes: list[int] = []
+        groups: list[IntArray | None] = []
+        entries: list[tuple[ManipKey, int, slice]] = []
+        mimic = False
+        o = 0
+        if 0 in chains or 1 in chains:
+            if self.arm_inst is None:
+                mimic = True  # arms with mimic joints: Kinematics.manipulabilities
+            else:
+                parts.append("arms")
+                for k, n in enumerate(self.arm_sizes):
+                    entries.append((k, len(sizes), slice(o, o + n)))
+                    sizes.append(n)
+                    groups.append(None)
+                    o += n
+        for name in ("vkc", "extended"):
+            if name not in chains:
+                continue
+            assert self.chain is not None
+            g = np.asarray(self.chain.groups, dtype=np.int64)
+            if name == "extended":
+                nb = self.base_index.size
+                g = np.concatenate([np.arange(nb), nb + g])
+            parts.append(name)
+            entries.append((name, len(sizes), slice(o, o + g.size)))
+            sizes.append(int(g.size))
+            groups.append(g)
+            o += int(g.size)
+        later = block_later(tuple(sizes), groups) if sizes else np.zeros((0, 0))
+        return ManipPlan(tuple(parts), tuple(sizes), later, tuple(entries), mimic)
 
     @property
     def nq(self) -> int:
@@ -188,7 +269,8 @@ class TickContext:
     * :attr:`base_jacobian` (``J_bt`` over the base joints, root frame);
     * :attr:`extended` (``C = [J_bt, Ad_{g_bt} J^t_tv]``, Eq. (7)'s matrix and the extended
       chain of Sec. II-C(d)) and :meth:`vkc_in_base` (its VKC columns);
-    * :meth:`arm_manipulability` (both arms' ``(γ, ∇γ)`` of Eq. (9), together).
+    * :meth:`manipulability` (``(γ, ∇γ)`` of Eq. (9) of every chain the objectives read,
+      in one fold).
 
     Other requests (:meth:`relative_pose`, :meth:`jacobian` by name) are memoised per tick;
     those that name one of the quantities above return it.
@@ -206,7 +288,7 @@ class TickContext:
     _arms: ArmKinematics | None = None
     _base: FloatArray | None = None
     _extended: FloatArray | None = None
-    _manip: list[tuple[float, FloatArray]] | None = None
+    _manip: dict[ManipKey, tuple[float, FloatArray]] | None = None
     _tools: FloatArray | None = None
 
     # -- the per-tick quantities ---------------------------------------------------------
@@ -335,25 +417,52 @@ class TickContext:
         """``∂t_{t,e_k}/∂q_k``, 3 × n_k."""
         return self.arms.point(k)
 
-    def arm_manipulability(self, k: int) -> tuple[float, FloatArray]:
-        """``(γ_m, ∇γ_m)`` of arm k (Eq. (9)); both arms are computed together, once per tick.
+    def manipulability(self, chain: ManipKey) -> tuple[float, FloatArray]:
+        """``(γ_m, ∇γ_m)`` of Eq. (9) for ``chain`` (an arm's index: ``J^t_te_k`` over q_k;
+        ``"vkc"``: ``J^t_tv`` over χ; ``"extended"``: ``C`` over (q_s, χ)).
 
-        For arms without mimic joints (``handle.direct``) the torso is an ancestor of the tip,
-        so Lemma 1's serial form applies to ``J^t_te`` itself, folded into the gradient, both
-        arms in one pass over their columns side by side (:func:`vkctask.model.chain.serial_fold`).
+        Every chain the built objectives registered (:meth:`DualArm.request_manipulability`)
+        is computed in one fold, once per tick, on the first request: the chains side by side,
+        Lemma 1's serial form folded into the gradient (:func:`vkctask.model.chain.serial_fold`;
+        for the arms the torso is an ancestor of the tip, so it applies to ``J^t_te`` itself).
+        A chain nobody registered is folded alone on its first request.
         """
-        both = self._manip
-        if both is None:
+        m = self._manip
+        if m is None:
+            m = self._manip = self._fold(self.robot.manip_plan)
+        out = m.get(chain)
+        if out is None:
+            m.update(self._fold(self.robot.plan_for(chain)))
+            out = m[chain]
+        return out
+
+    def _fold(self, plan: ManipPlan) -> dict[ManipKey, tuple[float, FloatArray]]:
+        out: dict[ManipKey, tuple[float, FloatArray]] = {}
+        if plan.mimic:
             arms = self.robot.arms
-            jac = self.arms.both
-            if jac is not None:
-                n1 = arms[0].index.size
-                (g1, g2), grad = serial_fold(jac, self.robot.arm_sizes, self.robot.arm_later)
-                both = [(g1, grad[:n1]), (g2, grad[n1:])]
+            out[0], out[1] = self.kin.manipulabilities([a.handle for a in arms])
+        if not plan.parts:
+            return out
+        mats = []
+        for part in plan.parts:
+            if part == "arms":
+                both = self.arms.both
+                assert both is not None
+                mats.append(both)
+            elif part == "vkc":
+                assert self.j_tv is not None
+                mats.append(self.j_tv)
             else:
-                both = self.kin.manipulabilities([a.handle for a in arms])
-            self._manip = both
-        return both[k]
+                mats.append(self.extended)
+        jcat = mats[0] if len(mats) == 1 else np.concatenate(mats, axis=1)
+        gammas, grad = serial_fold(jcat, plan.sizes, plan.later)
+        for key, g, cols in plan.entries:
+            out[key] = (gammas[g], grad[cols])
+        return out
+
+    def arm_manipulability(self, k: int) -> tuple[float, FloatArray]:
+        """``(γ_m, ∇γ_m)`` of arm k (Eq. (9)): :meth:`manipulability` of chain ``k``."""
+        return self.manipulability(k)
 
     def vkc_in_base(self) -> FloatArray:
         """``Ad_{g_bt} J^t_tv``: the VKC's columns of ``C`` (Eq. (7)), 6 × nv."""

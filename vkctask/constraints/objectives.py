@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vkctask.constraints.base import DualArm, Objective, TickContext
-from vkctask.model.chain import _later_mask, serial_fold
+from vkctask.constraints.base import DualArm, ManipKey, Objective, TickContext
 from vkctask.types import FloatArray, IntArray
 
 
@@ -44,21 +43,19 @@ class Manipulability(Objective):
         if chain in ("vkc", "extended"):
             if robot.chain is None:
                 raise ValueError(f"manipulability of chain {chain!r} needs a VKC")
-            self._groups = _vkc_groups(
-                robot, offset=len(robot.base_joints) if chain == "extended" else 0
-            )
             self.index: IntArray = (
                 robot.vkc_index
                 if chain == "vkc"
                 else np.concatenate([robot.base_index, robot.vkc_index])
             )
-            n = self.index.size
-            self._sizes = (n,)
-            self._later = _later_mask(n, self._groups)  # Lemma 1's "column i after j", once
+            self._key: ManipKey = chain
         else:
             self.arm = robot.arm(chain)
             self.arm_k = [a.name for a in robot.arms].index(chain)
             self.index = self.arm.index
+            self._key = self.arm_k
+        # every chain an objective reads is folded with the others once per tick
+        robot.request_manipulability(self._key)
         idx = self.index
         contiguous = idx.size > 0 and bool(np.array_equal(idx, np.arange(idx[0], idx[-1] + 1)))
         self._dest: slice | IntArray = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
@@ -70,22 +67,9 @@ class Manipulability(Objective):
         return self._c
 
     def linear(self, ctx: TickContext) -> FloatArray:
-        """``−w ∇γ_m`` over :attr:`index` (the chain's columns) for this tick (Eq. (9))."""
-        if self.chain == "vkc" or self.chain == "extended":
-            jac = ctx.j_tv if self.chain == "vkc" else ctx.extended
-            assert jac is not None
-            gammas, grad = serial_fold(jac, self._sizes, self._later)
-            gamma = gammas[0]
-        else:
-            gamma, grad = ctx.arm_manipulability(self.arm_k)
-        self.gamma = float(gamma)
+        """``−w ∇γ_m`` over :attr:`index` (the chain's columns) for this tick (Eq. (9)):
+        :meth:`TickContext.manipulability`, all the objectives' chains in one fold.
+        """
+        gamma, grad = ctx.manipulability(self._key)
+        self.gamma = gamma
         return -self.weight * grad
-
-
-def _vkc_groups(robot: DualArm, offset: int) -> IntArray:
-    """Chain position of each coordinate (base joints first when ``offset`` > 0); the
-    coordinates of one spherical joint share a position, so they do not depend on each other.
-    """
-    assert robot.chain is not None
-    base = np.arange(offset)
-    return np.concatenate([base, offset + np.asarray(robot.chain.groups, dtype=np.int64)])

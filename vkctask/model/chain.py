@@ -183,20 +183,28 @@ def serial_manipulability(J: ArrayLike, groups: ArrayLike | None = None) -> tupl
     return gammas[0], grad
 
 
-_BLOCKS: dict[tuple[int, ...], F64] = {}
+_BLOCKS: dict[tuple[object, ...], F64] = {}
 
 
-def block_later(sizes: tuple[int, ...]) -> F64:
-    """The block-diagonal :func:`_later_mask` of chains of ``sizes`` columns side by side."""
-    m = _BLOCKS.get(sizes)
+def block_later(sizes: tuple[int, ...], groups: Sequence[ArrayLike | None] | None = None) -> F64:
+    """The block-diagonal :func:`_later_mask` of chains of ``sizes`` columns side by side
+    (``groups[c]``: chain c's column positions, as for :func:`serial_manipulability`; default
+    every column its own position).
+    """
+    gs = list(groups) if groups is not None else [None] * len(sizes)
+    key: tuple[object, ...] = (
+        sizes,
+        *(None if g is None else tuple(np.asarray(g).tolist()) for g in gs),
+    )
+    m = _BLOCKS.get(key)
     if m is None:
         n = sum(sizes)
         m = np.zeros((n, n))
         o = 0
-        for s in sizes:
-            m[o : o + s, o : o + s] = _later_mask(s, None)
+        for s, g in zip(sizes, gs, strict=True):
+            m[o : o + s, o : o + s] = _later_mask(s, g)
             o += s
-        _BLOCKS[sizes] = m
+        _BLOCKS[key] = m
     return m
 
 
@@ -235,31 +243,35 @@ def serial_fold(jcat: F64, sizes: tuple[int, ...], later: F64) -> tuple[list[flo
     ``jcat`` (``sizes`` their column counts), ``later`` the (n, n) mask ``L[i, j] = 1`` when
     column i comes after column j in the same chain (see :func:`serial_manipulability`).
 
-    Per chain one ``dposv`` gives ``U`` (``γ = Π diag U``) and ``K = μ⁻¹ J`` scaled by ``−γ``;
-    then, for all chains at once, ``w_i = ad_{ξ'_i}ᵀ K_i`` is one product with the constant
-    (6, 36) map, the suffix sums one product with ``later``, and ``∇γ_j = ξ'_j · Σ_{i>j} w_i``.
+    Per chain one ``dposv`` gives ``U`` (``γ = Π diag U``) and ``K = μ⁻¹ J``; then, for all
+    chains at once, ``K`` is scaled by ``−γ`` per column, ``w_i = ad_{ξ'_i}ᵀ K_i`` is one
+    product with the constant (6, 36) map, the suffix sums one product with ``later``, and
+    ``∇γ_j = ξ'_j · Σ_{i>j} w_i``. The rank test (:data:`RANK_TOL`) reads ``tr μ`` as the
+    sum of the chain's squared entries, all chains' column norms from one product.
     """
     lapack_ = _LAPACK[0] if _LAPACK else lapack()
     gammas: list[float] = []
     ks: list[F64] = []
+    norms = _ONES6.dot(jcat * jcat).tolist()  # ‖ξ'_i‖², so tr(JJᵀ) = tr(JᵀJ) = Σ_i ‖ξ'_i‖²
+    scale: list[float] = []
     o = 0
     for n in sizes:
         jac = jcat if len(sizes) == 1 else jcat[:, o : o + n]
         wide = n >= 6
+        k = 6 if wide else n
         gram = jac.dot(jac.T) if wide else jac.T.dot(jac)
-        k = gram.shape[0]
         chol, x, info = lapack_.dposv(gram, jac if wide else jac.T)
         gamma = math.prod(chol.diagonal().tolist()) if info == 0 else 0.0
-        mean = sum(gram.diagonal().tolist()) / k
-        if mean > 0.0 and gamma * gamma > RANK_TOL * mean**k:
-            x *= -gamma  # dposv's own solution array
-            ks.append(x if wide else x.T)
-        else:
+        mean = sum(norms[o : o + n]) / k
+        if not (mean > 0.0 and gamma * gamma > RANK_TOL * mean**k):
             gamma = 0.0
-            ks.append(np.zeros((6, n)))
+            x = np.zeros((6, n)) if wide else np.zeros((n, 6))
+        ks.append(x if wide else x.T)
         gammas.append(gamma)
+        scale += [-gamma] * n
         o += n
     kmat = ks[0] if len(ks) == 1 else np.concatenate(ks, axis=1)
+    kmat *= scale  # −γ_c on chain c's columns (dposv's own solution arrays)
     n = jcat.shape[1]
     outer = (jcat[:, None, :] * kmat[None, :, :]).reshape(36, n)
     return gammas, _ONES6.dot(_ADT.dot(outer).dot(later) * jcat)
