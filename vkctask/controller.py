@@ -18,6 +18,7 @@ Driving it from your own loop::
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -180,7 +181,12 @@ class Controller:
     def context(self, state: State, wrench: FloatArray, t: float) -> TickContext:
         """Kinematics for this tick, computed once (also used by the runner's metrics)."""
         kin = self.model.forward(state.q)
-        ctx = TickContext(self.robot, t, state.q, kin, state.chi, np.asarray(wrench, float))
+        w = (
+            wrench
+            if type(wrench) is np.ndarray and wrench.dtype == float
+            else np.asarray(wrench, float)
+        )
+        ctx = TickContext(self.robot, t, state.q, kin, state.chi, w)
         if self.chain is not None and state.chi is not None:
             ctx.g_tv, ctx.j_tv = self.chain.pose_and_jacobian(state.chi)
         return ctx
@@ -202,9 +208,9 @@ class Controller:
         u = self._u
         u[:] = 0.0
         wrench = np.asarray(wrench, dtype=float)
-        if wrench.shape != (6,) or not np.isfinite(wrench).all():
+        if wrench.shape != (6,) or not _finite(wrench):
             return self._safe(state, [], f"non-finite or malformed wrench {wrench!r}", t0)
-        if not np.isfinite(state.q).all():
+        if not _finite(state.q):
             return self._safe(state, [], "non-finite joint positions", t0)
         ctx = self.context(state, wrench, t)
         self.last_context = ctx
@@ -350,3 +356,13 @@ class Controller:
             diagnosis=list(diagnosis or []),
             tick_time=time.perf_counter() - t0,
         )
+
+
+def _finite(x: FloatArray) -> bool:
+    """Whether every entry of ``x`` is finite: ``x · x`` is NaN or infinite if one is not (one
+    call); only when it is not finite (a NaN, an infinity, or an overflow of large finite
+    entries) are the entries looked at one by one.
+    """
+    if type(x) is not np.ndarray:
+        x = np.asarray(x, dtype=float)
+    return math.isfinite(x.dot(x)) or bool(np.isfinite(x).all())

@@ -52,7 +52,7 @@ class DirectQP:
         self.m = m = sum(g.rows for g in self.groups)
         h = np.zeros(nx)
         h[:n] = 2.0 * np.asarray(template.quadratic, dtype=float)
-        # DAQP's arrays, one buffer: a single reduction checks that every input is finite.
+        # DAQP's arrays, one buffer: a single product checks that every input is finite.
         self._buf = np.zeros(m * nx + nx + 2 * (nx + m))
         cut = np.cumsum([m * nx, nx, nx + m])
         self.A = self._buf[: cut[0]].reshape(m, nx)
@@ -102,16 +102,18 @@ class DirectQP:
     def inputs_finite(self) -> bool:
         """Whether every loaded parameter is finite (a NaN never reaches the solver).
 
-        One reduction over DAQP's arrays: a NaN or an infinity anywhere makes the sum NaN or
-        infinite (``inf − inf`` is NaN). Only when the sum is not finite are the entries
-        looked at one by one (finite entries can overflow a sum).
+        One product over DAQP's arrays: a NaN or an infinity anywhere makes ``x · x`` NaN or
+        infinite (a BLAS ``ddot``, cheaper than a ufunc reduction). Only when it is not finite
+        are the entries looked at one by one (large finite entries can overflow it).
         """
-        return math.isfinite(_sum(self._buf)) or bool(np.isfinite(self._buf).all())
+        buf = self._buf
+        return math.isfinite(buf.dot(buf)) or bool(np.isfinite(buf).all())
 
     def solve_fast(self, options: dict[str, object] | None = None) -> QPResult:
         """One tick: equality rows' lower bounds, then the persistent DAQP model."""
         t0 = time.perf_counter()
-        if not math.isfinite(_sum(self._buf)) and not np.isfinite(self._buf).all():
+        buf = self._buf
+        if not math.isfinite(buf.dot(buf)) and not np.isfinite(buf).all():
             return self._failed("non-finite input", t0)
         for lo, up in self._eq_views:
             lo[...] = up
@@ -197,9 +199,7 @@ class DirectQP:
         )
 
 
-#: ``np.add.reduce``, looked up once (the finiteness check of every tick).
-_sum = np.add.reduce
-# The sum of inputs that are not all finite may raise numpy's floating-point warnings
+# The product of inputs that are not all finite may raise numpy's floating-point warnings
 # (``inf − inf``, an overflow); those inputs give the "non-finite input" status instead.
 warnings.filterwarnings("ignore", category=RuntimeWarning, module=__name__)
 

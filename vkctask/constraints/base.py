@@ -257,7 +257,7 @@ class ArmKinematics:
         return p
 
 
-@dataclass
+@dataclass(slots=True)
 class TickContext:
     """Everything a constraint may read during one tick, computed once by the controller.
 

@@ -243,8 +243,8 @@ def serial_fold(jcat: F64, sizes: tuple[int, ...], later: F64) -> tuple[list[flo
     ``jcat`` (``sizes`` their column counts), ``later`` the (n, n) mask ``L[i, j] = 1`` when
     column i comes after column j in the same chain (see :func:`serial_manipulability`).
 
-    Per chain one ``dposv`` gives ``U`` (``γ = Π diag U``) and ``K = μ⁻¹ J``; then, for all
-    chains at once, ``K`` is scaled by ``−γ`` per column, ``w_i = ad_{ξ'_i}ᵀ K_i`` is one
+    Per chain one ``dposv`` gives ``U`` (``γ = Π diag U``) and ``K = μ⁻¹ J`` scaled by ``−γ``;
+    then, for all chains at once, ``w_i = ad_{ξ'_i}ᵀ K_i`` is one
     product with the constant (6, 36) map, the suffix sums one product with ``later``, and
     ``∇γ_j = ξ'_j · Σ_{i>j} w_i``. The rank test (:data:`RANK_TOL`) reads ``tr μ`` as the
     sum of the chain's squared entries, all chains' column norms from one product.
@@ -253,7 +253,6 @@ def serial_fold(jcat: F64, sizes: tuple[int, ...], later: F64) -> tuple[list[flo
     gammas: list[float] = []
     ks: list[F64] = []
     norms = _ONES6.dot(jcat * jcat).tolist()  # ‖ξ'_i‖², so tr(JJᵀ) = tr(JᵀJ) = Σ_i ‖ξ'_i‖²
-    scale: list[float] = []
     o = 0
     for n in sizes:
         jac = jcat if len(sizes) == 1 else jcat[:, o : o + n]
@@ -263,15 +262,15 @@ def serial_fold(jcat: F64, sizes: tuple[int, ...], later: F64) -> tuple[list[flo
         chol, x, info = lapack_.dposv(gram, jac if wide else jac.T)
         gamma = math.prod(chol.diagonal().tolist()) if info == 0 else 0.0
         mean = sum(norms[o : o + n]) / k
-        if not (mean > 0.0 and gamma * gamma > RANK_TOL * mean**k):
+        if mean > 0.0 and gamma * gamma > RANK_TOL * mean**k:
+            x *= -gamma  # dposv's own solution array
+            ks.append(x if wide else x.T)
+        else:
             gamma = 0.0
-            x = np.zeros((6, n)) if wide else np.zeros((n, 6))
-        ks.append(x if wide else x.T)
+            ks.append(np.zeros((6, n)))
         gammas.append(gamma)
-        scale += [-gamma] * n
         o += n
     kmat = ks[0] if len(ks) == 1 else np.concatenate(ks, axis=1)
-    kmat *= scale  # −γ_c on chain c's columns (dposv's own solution arrays)
     n = jcat.shape[1]
     outer = (jcat[:, None, :] * kmat[None, :, :]).reshape(36, n)
     return gammas, _ONES6.dot(_ADT.dot(outer).dot(later) * jcat)
