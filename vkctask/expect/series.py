@@ -18,7 +18,9 @@ from typing import Any
 import numpy as np
 
 from vkctask.errors import LogError
+from vkctask.expect.fast import RAW_SERIES
 from vkctask.log import METADATA_NAME, SESSION_METADATA_NAME, LogReader
+from vkctask.log.reader import decode_messages
 from vkctask.spec.models import WRENCH_AXES
 from vkctask.spec.series import CONSTRAINT_FIELDS, PHYSICS_HEADS
 
@@ -262,11 +264,8 @@ class LogSeries:
         topics = [t for t in want if t in TOPIC_SERIES and self.log.has_topic(t)]
         pieces: dict[str, list[Series]] = {}
         seen: dict[str, dict[str, None]] = {t: {} for t in topics}
-        for topic, block in self.log.iter_blocks(topics, BLOCK):
-            try:
-                cols = TOPIC_SERIES[topic](block)
-            except (KeyError, IndexError, TypeError, ValueError) as err:
-                raise LogError(f"{self.log.path}: {topic}: messages lack a field: {err!r}") from err
+        for topic, log_times, datas in self.log.iter_raw(topics, BLOCK):
+            cols = _extract(self.log, topic, log_times, datas)
             names = seen[topic]
             keep = want[topic]
             for name, series in cols.items():
@@ -310,6 +309,25 @@ class LogSeries:
         if s is None:
             return np.zeros(0)
         return s.t[s.values > 0.5]
+
+
+def _extract(log: LogReader, topic: str, times: list[int], datas: list[bytes]) -> dict[str, Series]:
+    """The series of one block of ``topic``'s messages: through the topic's extractor from
+    undecoded messages (:data:`vkctask.expect.fast.RAW_SERIES`) where it has one and the block
+    is of the shape it reads, else by the definition (:data:`TOPIC_SERIES`) on the decoded
+    messages.
+    """
+    t = np.array(times, dtype=np.int64) / 1e9  # the reader's ns / 1e9, element by element
+    fast = RAW_SERIES.get(topic)
+    if fast is not None:
+        cols = fast(t, datas)
+        if cols is not None:
+            return {name: Series(tt, vv) for name, (tt, vv) in cols.items()}
+    block = list(zip(t.tolist(), decode_messages(datas, log.path, topic), strict=True))
+    try:
+        return TOPIC_SERIES[topic](block)
+    except (KeyError, IndexError, TypeError, ValueError) as err:
+        raise LogError(f"{log.path}: {topic}: messages lack a field: {err!r}") from err
 
 
 def _topics_for(name: str) -> tuple[str, ...]:

@@ -19,6 +19,8 @@ from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Me
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from vkctask.errors import LogError
+from vkctask.log import chunks as chunk_reader
+from vkctask.log.chunks import ChunkRef
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEADER = struct.Struct("<BQ")
@@ -41,6 +43,8 @@ class _Contents:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: dict[str, Attachment] = field(default_factory=dict)
     raw: dict[int, list[tuple[int, bytes]]] | None = None
+    #: The summary's chunk indexes (a finalized file; empty for a scanned one).
+    chunks: list[ChunkRef] = field(default_factory=list)
     library: str = ""
     scanned: int = 0
 
@@ -117,6 +121,7 @@ class LogReader:
                     counts=dict(summary.statistics.channel_message_counts),
                     start_ns=summary.statistics.message_start_time,
                     end_ns=summary.statistics.message_end_time,
+                    chunks=[ChunkRef.of(c) for c in summary.chunk_indexes],
                 )
                 for meta in reader.iter_metadata():
                     contents.metadata[meta.name] = dict(meta.metadata)
@@ -246,14 +251,71 @@ class LogReader:
     def _raw(self) -> dict[int, list[tuple[int, bytes]]]:
         if self._contents.raw is None:
             raw: dict[int, list[tuple[int, bytes]]] = {}
-            with open(self._path, "rb") as f:
-                try:
-                    for _, channel, message in SeekingReader(f).iter_messages(log_time_order=False):
-                        raw.setdefault(channel.id, []).append((message.log_time, message.data))
-                except _BROKEN as err:
-                    raise LogError(f"{self._path}: cannot read messages: {err}") from err
-            self._contents.raw = raw
+            for cid in self._contents.channels:  # one topic per channel here
+                raw[cid] = []
+            every = {cid: str(cid) for cid in self._contents.channels}
+            for batch in self._batches(every):
+                for key, (times, datas) in batch.items():
+                    raw[int(key)] += zip(times, datas, strict=True)
+            self._contents.raw = {cid: items for cid, items in raw.items() if items}
         return self._contents.raw
+
+    def _batches(self, channels: dict[int, str]) -> Iterator[dict[str, chunk_reader.Messages]]:
+        """The messages of ``channels`` (id → topic) by topic, each topic's in log-time order
+        (as mcap's reader orders them), in batches.
+
+        A scanned file's messages are in memory already; a finalized one is read chunk by
+        chunk (:mod:`vkctask.log.chunks`), or, for what that reader does not handle (no
+        chunk index, an unknown compression), through mcap's own reader.
+        """
+        contents = self._contents
+        if contents.raw is not None:
+            by_topic: dict[str, list[tuple[int, bytes]]] = {}
+            for cid, topic in channels.items():
+                by_topic.setdefault(topic, []).extend(contents.raw.get(cid, ()))
+            batch: dict[str, chunk_reader.Messages] = {}
+            for topic, items in by_topic.items():
+                items.sort(key=lambda item: item[0])  # stable: file order for equal times
+                batch[topic] = ([ns for ns, _ in items], [d for _, d in items])
+            yield batch
+            return
+        with open(self._path, "rb") as f:
+            if contents.chunks and chunk_reader.supported(contents.chunks):
+                try:
+                    yield from chunk_reader.iter_messages(f, contents.chunks, channels)
+                except LogError as err:
+                    raise LogError(f"{self._path}: cannot read messages: {err}") from err
+                return
+            yield from self._mcap_batches(f, channels)
+
+    def _mcap_batches(
+        self, f: io.BufferedReader, channels: dict[int, str], size: int = 1024
+    ) -> Iterator[dict[str, chunk_reader.Messages]]:
+        """:meth:`_batches` through mcap's reader (``SeekingReader.iter_messages``)."""
+        wanted = sorted({self._contents.channels[cid].topic for cid in channels})
+        stream = SeekingReader(f).iter_messages(topics=wanted, log_time_order=True)
+        batch: dict[str, chunk_reader.Messages] = {}
+        count = 0
+        while True:
+            try:
+                item = next(stream, None)
+            except _BROKEN as err:
+                raise LogError(f"{self._path}: cannot read messages: {err}") from err
+            if item is None:
+                break
+            _, channel, message = item
+            key = channels.get(channel.id)
+            if key is None:
+                continue
+            times, datas = batch.setdefault(key, ([], []))
+            times.append(message.log_time)
+            datas.append(message.data)
+            count += 1
+            if count >= size:
+                yield batch
+                batch, count = {}, 0
+        if batch:
+            yield batch
 
     def messages(self, topic: str) -> list[tuple[float, dict[str, Any]]]:
         """``(time [s], message)`` of every message on ``topic``, in time order."""
@@ -273,70 +335,52 @@ class LogReader:
         self._decoded[topic] = decoded
         return decoded
 
+    def iter_raw(
+        self, topics: Iterable[str], size: int = 256
+    ) -> Iterator[tuple[str, list[int], list[bytes]]]:
+        """Stream the undecoded messages of ``topics`` in one pass over the file, in blocks.
+
+        Yields ``(topic, log times [ns], data)`` with the next at most ``size`` messages of
+        ``topic``, in time order (as :meth:`messages`: stable, so messages with equal times
+        keep their order in the file); a topic's blocks come in order. Memory is one chunk of
+        the file and one block per topic, whatever the log's length. A topic the log lacks
+        yields nothing.
+        """
+        names = set(topics)
+        by_channel = {
+            cid: c.topic for cid, c in self._contents.channels.items() if c.topic in names
+        }
+        if not by_channel:
+            return
+        pending: dict[str, tuple[list[int], list[bytes]]] = {}
+        for batch in self._batches(by_channel):
+            for topic, (times, datas) in batch.items():
+                block = pending.get(topic)
+                if block is None:
+                    block = pending[topic] = ([], [])
+                block[0].extend(times)
+                block[1].extend(datas)
+                while len(block[0]) >= size:
+                    yield topic, block[0][:size], block[1][:size]
+                    del block[0][:size], block[1][:size]
+        for topic, (ns_list, data_list) in pending.items():
+            if ns_list:
+                yield topic, ns_list, data_list
+
     def iter_blocks(
         self, topics: Iterable[str], size: int = 256
     ) -> Iterator[tuple[str, list[tuple[float, dict[str, Any]]]]]:
         """Stream the messages of ``topics`` in one pass over the file, in blocks.
 
         Yields ``(topic, block)`` with ``block`` the next at most ``size`` messages of ``topic``
-        as ``(time [s], message)``, in time order (as :meth:`messages`: stable, so messages
-        with equal times keep their order in the file); a topic's blocks come in order. Memory
-        is one chunk of the file and one block per topic, whatever the log's length, so a long
-        run's series can be folded without holding its messages (:class:`vkctask.expect.LogSeries`).
+        as ``(time [s], message)``, in the order of :meth:`iter_raw`. Memory is one chunk of
+        the file and one block per topic, whatever the log's length, so a long run's series
+        can be folded without holding its messages (:class:`vkctask.expect.LogSeries`).
         A topic the log lacks yields nothing.
         """
-        names = set(topics)
-        by_channel: dict[int, str] = {}
-        for cid, c in self._contents.channels.items():
-            if c.topic in names:
-                by_channel[cid] = c.topic
-        if not by_channel:
-            return
-        pending: dict[str, list[tuple[float, dict[str, Any]]]] = {}
-
-        def decode(topic: str, ns: int, data: bytes) -> list[tuple[float, dict[str, Any]]] | None:
-            try:
-                msg = orjson.loads(data)
-            except ValueError:  # orjson is strict JSON; the stdlib also reads NaN, Infinity
-                msg = None
-            try:
-                msg = json.loads(data) if msg is None else msg
-            except ValueError as err:
-                raise LogError(f"{self._path}: a message on {topic} is not JSON: {err}") from err
-            block = pending.setdefault(topic, [])
-            block.append((ns / _NS_PER_S, msg))
-            if len(block) >= size:
-                pending[topic] = []
-                return block
-            return None
-
-        if self._contents.raw is not None:  # a scanned (truncated) file: its messages are here
-            items = [
-                (ns, cid, d) for cid in by_channel for ns, d in self._contents.raw.get(cid, ())
-            ]
-            items.sort(key=lambda item: item[0])
-            for ns, cid, data in items:
-                full = decode(by_channel[cid], ns, data)
-                if full is not None:
-                    yield by_channel[cid], full
-        else:
-            wanted = sorted(set(by_channel.values()))
-            with open(self._path, "rb") as f:
-                stream = SeekingReader(f).iter_messages(topics=wanted, log_time_order=True)
-                while True:
-                    try:
-                        item = next(stream, None)
-                    except _BROKEN as err:
-                        raise LogError(f"{self._path}: cannot read messages: {err}") from err
-                    if item is None:
-                        break
-                    _, channel, message = item
-                    full = decode(channel.topic, message.log_time, message.data)
-                    if full is not None:
-                        yield channel.topic, full
-        for topic, block in pending.items():
-            if block:
-                yield topic, block
+        for topic, times, datas in self.iter_raw(topics, size):
+            messages = decode_messages(datas, self._path, topic)
+            yield topic, [(ns / _NS_PER_S, m) for ns, m in zip(times, messages, strict=True)]
 
     def series(
         self, topic: str, fn: Callable[[dict[str, Any]], Any]
@@ -359,6 +403,30 @@ class LogReader:
     def __repr__(self) -> str:
         state = ", truncated" if self._truncated else ""
         return f"LogReader({str(self._path)!r}{state})"
+
+
+def decode_messages(datas: list[bytes], path: Path, topic: str) -> list[Any]:
+    """The JSON messages ``datas`` of ``topic``, decoded by orjson (a vkctask log is strict
+    JSON: NaN is written as ``null``); a message orjson refuses (``NaN`` or ``Infinity`` from
+    another writer) is read by the stdlib, and one neither reads raises
+    :class:`~vkctask.errors.LogError`.
+    """
+    loads = orjson.loads
+    try:
+        return [loads(d) for d in datas]
+    except orjson.JSONDecodeError:
+        return [_decode_one(d, path, topic) for d in datas]
+
+
+def _decode_one(data: bytes, path: Path, topic: str) -> Any:
+    try:
+        return orjson.loads(data)
+    except orjson.JSONDecodeError:  # orjson is strict JSON; the stdlib also reads NaN, Infinity
+        pass
+    try:
+        return json.loads(data)
+    except ValueError as err:
+        raise LogError(f"{path}: a message on {topic} is not JSON: {err}") from err
 
 
 def _complete_prefix(data: bytes) -> int:
