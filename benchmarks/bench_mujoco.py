@@ -19,9 +19,10 @@ end to end. The load average is printed before and after.
 ``--against REV`` adds the engine alone, old against new: one closed-loop mujoco run's
 commands are recorded, then replayed open loop (``sense`` + ``advance`` only, which is the
 engine's whole work; the physics is deterministic, so both replay the same trajectory)
-through this tree's engine and through ``vkctask/sim/engines/mujoco.py`` as it was at
-``REV`` (``git show``), ``--repeat`` times; medians of the process time per
-tick, their ratio, and the largest difference of the replayed joint positions.
+through this tree's engine and through ``vkctask/sim/engines/mujoco.py`` with its model
+builder ``mujoco_model.py`` as they were at ``REV`` (``git show``), ``--repeat`` times;
+medians of the process time per tick, their ratio, the part of it in ``mj_step`` per
+physics step (and its ratio), and the largest difference of the replayed joint positions.
 """
 
 from __future__ import annotations
@@ -85,34 +86,47 @@ def record_commands(spec_path: str, duration: float) -> list[tuple[Any, np.ndarr
     return out
 
 
-def engine_at(rev: str) -> type:
-    """``MujocoEngine`` as it was at git revision ``rev`` (loaded from ``git show``)."""
+def _module_at(rev: str, path: str, name: str) -> Any:
+    """The module ``path`` as it was at git revision ``rev`` (loaded from ``git show``)."""
     text = subprocess.run(
-        ["git", "show", f"{rev}:vkctask/sim/engines/mujoco.py"],
-        cwd=ROOT,
-        check=True,
-        capture_output=True,
-        text=True,
+        ["git", "show", f"{rev}:{path}"], cwd=ROOT, check=True, capture_output=True, text=True
     ).stdout
-    path = Path(tempfile.mkdtemp()) / f"mujoco_{rev}.py"
-    path.write_text(text)
-    spec = importlib.util.spec_from_file_location(f"mujoco_engine_{rev}", path)
+    file = Path(tempfile.mkdtemp()) / f"{name}.py"
+    file.write_text(text)
+    spec = importlib.util.spec_from_file_location(name, file)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # a dataclass looks its module up while being defined
     spec.loader.exec_module(module)
-    return module.MujocoEngine  # type: ignore[no-any-return]
+    return module
+
+
+def engine_at(rev: str) -> type:
+    """``MujocoEngine`` as it was at git revision ``rev``, with the model builder of ``rev``
+    too (both files loaded from ``git show``), so that a change of the model is compared
+    as well as a change of the engine.
+    """
+    model = _module_at(rev, "vkctask/sim/engines/mujoco_model.py", f"mujoco_model_{rev}")
+    engine = _module_at(rev, "vkctask/sim/engines/mujoco.py", f"mujoco_engine_{rev}")
+    engine.build_mujoco_model = model.build_mujoco_model
+    engine.import_mujoco = model.import_mujoco
+    return engine.MujocoEngine  # type: ignore[no-any-return]
 
 
 def replay_both(
     engines: dict[str, type], spec_path: str, ticks: list[tuple[Any, np.ndarray]]
-) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+) -> tuple[dict[str, float], dict[str, float], dict[str, np.ndarray]]:
     """Process time of each engine's ``sense`` + ``advance`` over the recorded ticks, the
     engines stepped in lockstep (their order alternating tick by tick, so that a change of
-    machine load hits both alike), and each one's final ``q``.
+    machine load hits both alike), the part of it in ``mj_step`` per physics step, and each
+    one's final ``q``.
     """
     spec = load_spec(spec_path, overrides=["simulation.engine=mujoco"])
     c = Controller.from_spec(spec)
     live = {name: cls(c, spec) for name, cls in engines.items()}
+    steps = {name: _StepClock(e._mj) for name, e in live.items()}
+    for name, e in live.items():
+        e._mj = steps[name]  # from here on (the settling is not timed)
     states = {name: e.initial_state() for name, e in live.items()}
     spent = dict.fromkeys(live, 0.0)
     order = list(live)
@@ -125,7 +139,8 @@ def replay_both(
             states[name] = e.advance(states[name], cmd, applied)
             spent[name] += clock() - t0
         order.reverse()
-    return spent, {name: s.q for name, s in states.items()}
+    per_step = {name: steps[name].spent / (len(ticks) * e.mm.substeps) for name, e in live.items()}
+    return spent, per_step, {name: s.q for name, s in states.items()}
 
 
 class EngineClock:
@@ -219,18 +234,24 @@ def engine_against(spec_path: str, rev: str, repeat: int) -> None:
     ticks = record_commands(spec_path, sim)
     load0 = os.getloadavg()
     times: dict[str, list[float]] = {"old": [], "new": []}
+    step_times: dict[str, list[float]] = {"old": [], "new": []}
     finals: dict[str, np.ndarray] = {}
     for _ in range(repeat):
-        spent, finals = replay_both({"old": old_cls, "new": MujocoEngine}, spec_path, ticks)
+        spent, per_step, finals = replay_both(
+            {"old": old_cls, "new": MujocoEngine}, spec_path, ticks
+        )
         for name, t in spent.items():
             times[name].append(t)
+            step_times[name].append(per_step[name])
     old, new = (statistics.median(times[k]) for k in ("old", "new"))
+    s_old, s_new = (statistics.median(step_times[k]) for k in ("old", "new"))
     n = len(ticks)
     print(
         f"engine alone, {n} recorded ticks replayed (process time, medians of {repeat}; load "
         f"{load0[0]:.2f} -> {os.getloadavg()[0]:.2f}): {rev} {1e6 * old / n:.0f} µs/tick, "
-        f"this tree {1e6 * new / n:.0f} µs/tick, ratio {new / old:.2f}; final q differs by "
-        f"{np.abs(finals['new'] - finals['old']).max():.1g}"
+        f"this tree {1e6 * new / n:.0f} µs/tick, ratio {new / old:.2f}; of which mj_step "
+        f"{1e6 * s_old:.1f} and {1e6 * s_new:.1f} µs/step, ratio {s_new / s_old:.2f}; final q "
+        f"differs by {np.abs(finals['new'] - finals['old']).max():.1g}"
     )
 
 
