@@ -4,7 +4,8 @@ object (built by :mod:`vkctask.sim.engines.mujoco_model`).
 Per control tick (period ``dt``, ``substeps`` physics steps):
 
 * **actuation**: every controlled joint follows its command through a velocity servo
-  ``τ = k (q̇_cmd − q̇)`` (the robot's bodies gravity-compensated), plus the known payload's
+  ``τ = k (q̇_cmd − q̇)`` (the robot gravity-compensated exactly: gravity acts on the object
+  only, as its weight ``m g`` applied at its centre each period), plus the known payload's
   gravity feed-forward (each hand carries half the object's weight, ``J_iᵀ (−m g / 2)``), or,
   with ``integral_time``, a PI servo ``+ (k / T_i) ∫ (q̇_cmd − q̇) dt`` whose integral is
   clamped to ``±windup_limit`` at each tick (in a closed chain every inconsistency between
@@ -12,12 +13,13 @@ Per control tick (period ``dt``, ``substeps`` physics steps):
 * **the human's push**: the scenario's wrench ``h_v(t_k)`` (force and torque at the object's
   frame, in its coordinates) is applied to the object body for the whole period;
 * **sensing**: the wrist force-torque sensors (MuJoCo ``force`` and ``torque`` sensors at the
-  tool frames) give, once the weight of what hangs below each sensor is removed (the
-  gripper's links, known mass and centre of mass), the wrench ``s_i`` the object exerts on
-  hand i; both are moved to the object frame F_v and added, which gives ``h + m g − m a``
-  (the push, the weight, the object's inertia); the object's known weight is subtracted (a
-  real force-torque pipeline's payload compensation, with the orientation of F_v from the
-  measured tool frame), then a first-order low-pass filter (``sensor_cutoff_hz``):
+  tool frames) give the wrench ``s_i`` the object exerts on hand i (what a real pipeline
+  gives once it removed the weight of the gripper's links below the sensor, which the
+  gravity-compensated robot does not load the sensor with); both are moved to the object
+  frame F_v and added, which gives ``h + m g − m a`` (the push, the weight, the object's
+  inertia); the object's known weight is subtracted (a real force-torque pipeline's payload
+  compensation, with the orientation of F_v from the measured tool frame), then a
+  first-order low-pass filter (``sensor_cutoff_hz``):
   ``ĥ_v = LPF(Σ_i Ad_{g_{e_i v}}ᵀ s_i − (R_vᵀ m g, 0))``. At rest this is zero; under a
   steady push it is the push. The object's inertia ``−m a`` stays in the signal and the
   admittance law feeds it back: measured here, the loop is stable while
@@ -98,7 +100,7 @@ class MujocoEngine(Engine):
             d.act[self._act_adr] = d.qpos[mm.qpos_index]
         mujoco.mj_forward(m, d)
         self._t = 0.0
-        self._g = np.asarray(m.opt.gravity, dtype=float)
+        self._g = np.asarray(mm.gravity, dtype=float)  # on the object only (MuJoCo's is off)
         self._gravity = mm.object_mass * self._g
         # Per tick: the two wrists' sensor readings in one gather, both moved to F_v in one
         # product with the stacked [Ad_{g_{e_1 v}}ᵀ  Ad_{g_{e_2 v}}ᵀ] (6 × 12).
@@ -116,13 +118,6 @@ class MujocoEngine(Engine):
         )
         # −[Ad_{g_{e_1 v}}ᵀ  Ad_{g_{e_2 v}}ᵀ]: the hands' wrenches are the readings' opposites
         self._neg_ad_t_both = -self._ad_t_both
-        # The weight of what hangs below each wrist sensor (the gripper's links), in the world
-        # (None: a massless tool frame, nothing to subtract, as for the shipped robots).
-        self._gripper_weight_w = [
-            float(m.body_subtreemass[b]) * self._g if m.body_subtreemass[b] > 0.0 else None
-            for b in mm.tool_bodies
-        ]
-        self._any_gripper_weight = any(f is not None for f in self._gripper_weight_w)
         o = mm.object_dof
         self._obj_dofs = slice(o, o + 6)
         oq = mm.object_qpos
@@ -146,9 +141,6 @@ class MujocoEngine(Engine):
         # do, with the number of active constraints, and are read afresh each tick).
         self._qpos: FloatArray = d.qpos
         self._qvel: FloatArray = d.qvel
-        self._xmat: FloatArray = d.xmat
-        self._xpos: FloatArray = d.xpos
-        self._subtree_com: FloatArray = d.subtree_com
         self._sensordata: FloatArray = d.sensordata
         self._ctrl: FloatArray = d.ctrl
         self._qfrc_applied: FloatArray = d.qfrc_applied
@@ -183,16 +175,13 @@ class MujocoEngine(Engine):
         """The sensed wrench ``ĥ_v`` (module docstring), and the tick's :class:`PhysicsSample`."""
         # MuJoCo's force/torque sensors give the wrench the hand transmits to what hangs below
         # the sensor (the gripper's links and, through the weld, the object), in the sensor
-        # (tool) frame. The object's action on the hand is its opposite less the gripper's own
-        # weight below the sensor, which a real pipeline also subtracts.
+        # (tool) frame. The object's action on the hand is its opposite: the gripper's links
+        # are gravity-compensated, so they add no weight to subtract (module docstring).
         run = self._sensor_run
-        if run is not None and not self._any_gripper_weight:
-            total = self._neg_ad_t_both @ run  # −Ad ᵀ s = Adᵀ (−s), exactly
+        if run is not None:
+            total = self._neg_ad_t_both @ run  # −Adᵀ s = Adᵀ (−s), exactly
         else:
-            on_hand = -self._sensordata[self._sensor_idx]
-            if self._any_gripper_weight:
-                on_hand -= self._gripper_weights()
-            total = self._ad_t_both @ on_hand
+            total = self._ad_t_both @ -self._sensordata[self._sensor_idx]
         if self.options.compensate_weight:
             r_wv = self._r_tool0 @ self._r_ve0.T  # R_{w,v}, from the measured tool frame
             total[:3] -= r_wv.T @ self._gravity
@@ -265,8 +254,10 @@ class MujocoEngine(Engine):
             d.act[self._act_adr] = q + np.clip(d.act[self._act_adr] - q, -lim, lim)
         if self.options.payload_feedforward:
             self._payload_torques()
-        # the push, force and torque from the object's frame to the world's: (R f, R τ)
+        # the push, force and torque from the object's frame to the world's: (R f, R τ), and
+        # the object's weight at its centre (MuJoCo's gravity is off: module docstring)
         np.matmul(applied.reshape(2, 3), self._r_object_t, out=self._xfrc_pair)
+        self._xfrc_pair[0] += self._gravity
         opt = self._opt
         flags = opt.disableflags
         if mm.substeps > 1:
@@ -298,21 +289,6 @@ class MujocoEngine(Engine):
         mj.mj_applyFT(m, d, f, self._zero3, c, b1, tau)
         mj.mj_applyFT(m, d, f, self._zero3, c, b2, tau)
         tau[self._obj_dofs] = 0.0
-
-    def _gripper_weights(self) -> FloatArray:
-        """The gravity wrench of what hangs below each wrist sensor (without the object), at
-        the sensor in its frame: force ``m_g g``, torque ``(c − p) × m_g g`` (12: both wrists).
-        """
-        out = np.zeros(12)
-        for k, f in enumerate(self._gripper_weight_w):
-            if f is None:
-                continue
-            b = self.mm.tool_bodies[k]
-            rt = self._xmat[b].reshape(3, 3).T
-            tau = np.cross(self._subtree_com[b] - self._xpos[b], f)
-            out[6 * k : 6 * k + 3] = rt @ f
-            out[6 * k + 3 : 6 * k + 6] = rt @ tau
-        return out
 
     def _find_weld_rows(self) -> None:
         """The welds' twelve constraint rows (and where their object columns are in the flat

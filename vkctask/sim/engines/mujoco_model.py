@@ -10,8 +10,12 @@ reach MuJoCo. On top of the URDF:
 * a locked joint is folded into its child body's pose at its locked value (no joint); a mimic
   joint is a joint with a joint equality ``q = offset + multiplier · q_master``;
 * every controlled joint (``RobotModel.joint_names``) has a velocity servo
-  ``τ = k (q̇_cmd − q̇)`` (``simulation.mujoco.gains``), the robot's bodies are
-  gravity-compensated (``gravcomp``), the object is not;
+  ``τ = k (q̇_cmd − q̇)`` (``simulation.mujoco.gains``);
+* the robot is gravity-compensated exactly, the object is not: MuJoCo's gravity is off and the
+  world's gravity (``MujocoModel.gravity``, MuJoCo's default) acts on the object only, as its
+  weight, which the engine applies at its centre of mass (the same dynamics as gravity plus
+  MuJoCo's per-body ``gravcomp``, without the per-body Jacobian products of the latter in
+  every step: ``docs/physics.md``, "Speed");
 * the object is a free body at F_v of the initial configuration (a box of the spec's mass and
   size, inertia of a solid box, no collisions), welded to both tool frames at their initial
   relative poses (set explicitly, not from ``qpos0``);
@@ -95,6 +99,7 @@ class MujocoModel:
     substeps: int  # physics steps per control tick
     integral: bool  # PI servos: actuators n..2n-1 integrate q̇_cmd in their activations
     g_object_tool: tuple[F64, F64]  # g_{v,e_i}: each tool frame in the object frame
+    gravity: F64  # the world's gravity (m/s², world frame): the object's weight is m · gravity
 
 
 def _quat_wxyz(r: F64) -> F64:
@@ -222,13 +227,14 @@ def build_mujoco_model(
     spec.compiler.discardvisual = True
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
     spec.option.timestep = 1.0 / options.physics_rate_hz
+    gravity = np.array(spec.option.gravity, dtype=float)  # acts on the object only (module doc)
+    spec.option.gravity = np.zeros(3)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE  # the weld forces read efc_J rows
 
     hinge, slide = mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE
 
     def set_inertial(body: Any, link: str) -> None:
-        body.gravcomp = 1.0
         i = tree.inertials.get(link)
         if i is None or i.mass <= 0.0:
             return
@@ -409,4 +415,5 @@ def build_mujoco_model(
         substeps=substeps,
         integral=options.integral_time is not None,
         g_object_tool=(g_ve[0], g_ve[1]),
+        gravity=gravity,
     )
