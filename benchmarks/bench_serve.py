@@ -13,6 +13,9 @@ Over DDS on loopback only (the shipped configuration), each node in its own proc
   Python wake-ups, no control (the floor any bridge pays);
 * **serve --no-log** — `vkc serve` without the session log;
 * **serve** — `vkc serve` as shipped, logging the session (logging happens after publishing);
+* **serve, asleep** — `vkc serve --no-log --no-prewarm --spin-us 0`: no rehearsal of the tick
+  before a joint state is due and no polling, the loop asleep on the wait set between
+  joint states (what the two options buy, measured in the same run);
 * **step** (in-process) — `Controller.step` alone on the same states, back to back;
 * **step paced** (in-process) — the same, one step per 5 ms period with the process asleep in
   between, as serve's steps are (a step after a sleep finds colder caches: on this shared
@@ -116,6 +119,7 @@ class Measured:
     late: int = 0
     unanswered: int = 0
     in_out: tuple[float, float] | None = None  # serve's own (median, p99) [s]
+    rehearsals: str = ""  # serve's count of its rehearsals
 
 
 def drive(spec, controller, states, domain: int, period: float) -> Measured:
@@ -285,6 +289,9 @@ def measure(cmd: list[str], env: dict[str, str], run) -> Measured:
     m = re.search(r"command latency .*?: median (\d+) µs, p99 (\d+) µs", stdout or "")
     if m:
         got.in_out = (int(m[1]) * 1e-6, int(m[2]) * 1e-6)
+    m = re.search(r"rehearsals: (.*)", stdout or "")
+    if m:
+        got.rehearsals = m[1]
     return got
 
 
@@ -316,6 +323,10 @@ def main() -> None:
             "serve": [
                 py, "-m", "vkctask", "serve", str(spec_path), "--domain", str(args.domain),
                 "--log", str(Path(tmp) / "serve.mcap"),
+            ],
+            "serve, asleep": [
+                py, "-m", "vkctask", "serve", str(spec_path), "--domain", str(args.domain),
+                "--no-log", "--no-prewarm", "--spin-us", "0",
             ],
         }  # fmt: skip
         for label, cmd in modes.items():
@@ -355,6 +366,9 @@ def main() -> None:
         sm, s99 = float(np.median(times)), float(np.percentile(times, 99))
         cells = [str(times.size), "", "", us(sm), us(s99), f"{sm / base:.2f}", "", "", ""]
         print(f"{label:18}" + "".join(f"{c:>11}" for c in cells))
+    for label, m in runs.items():
+        if m.rehearsals:
+            print(f"{label}: rehearsals: {m.rehearsals}")
     lib, fast = decode_times(spec, controller, states)
     print(
         f"decode one tick's inputs (in-process): CycloneDDS {us(lib)} µs, serve's "

@@ -103,6 +103,9 @@ def test_serve_and_robot_sim_reproduce_vkc_run_and_zero_when_the_robot_stops(
         assert serve.returncode == 0, err
         assert "stopped (SIGTERM)" in out
         assert re.search(r"command latency .*: median \d+ µs, p99 \d+ µs over \d+ ticks", out)
+        # the tick was rehearsed before joint states (robot-sim's 10 ms periods leave time)
+        rehearsed = re.search(r"rehearsals: (\d+) before a joint state", out)
+        assert rehearsed and int(rehearsed[1]) > 0, out
     finally:
         listen.close()
         bus.close()

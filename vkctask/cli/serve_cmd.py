@@ -1,4 +1,6 @@
-"""``vkc serve SPEC [--domain N] [--namespace NS] [--log OUT.mcap | --no-log] [--duration S]``."""
+"""``vkc serve SPEC [--domain N] [--namespace NS] [--log OUT.mcap | --no-log] [--duration S]``
+``[--no-prewarm] [--spin-us US]``.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ import typer
 from vkctask.cli import EXIT_INTERRUPTED, app
 from vkctask.cli.options import SetOption, SpecArgument, load_spec_from_cli
 from vkctask.cli.ros2_options import DomainOption, NamespaceOption, domain_id, stop_on_signals
+from vkctask.ros2 import SPIN_US
 
 
 @app.command("serve")
@@ -27,6 +30,23 @@ def serve(
         float | None,
         typer.Option("--duration", "-d", min=0.0, help="Stop after this many seconds."),
     ] = None,
+    prewarm: Annotated[
+        bool,
+        typer.Option(
+            "--prewarm/--no-prewarm",
+            help="Rehearse the tick on a second controller just before each joint state is "
+            "due, so the step finds its code in the caches (one more step of CPU a tick).",
+        ),
+    ] = True,
+    spin_us: Annotated[
+        float,
+        typer.Option(
+            "--spin-us",
+            min=0.0,
+            help="Poll the inputs instead of sleeping this many µs before and after each "
+            "joint state is due (a core busy meanwhile; 0: always sleep).",
+        ),
+    ] = SPIN_US,
     sets: SetOption = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print only errors.")] = False,
 ) -> None:
@@ -56,7 +76,14 @@ def serve(
     log_path = None if no_log else (log or Path("runs") / f"{loaded.name}.serve.mcap")
     bus = Bus(domain_id(domain))
     with stop_on_signals() as (stop, received):
-        server = Server(loaded, bus, namespace=namespace, log_path=log_path)
+        server = Server(
+            loaded,
+            bus,
+            namespace=namespace,
+            log_path=log_path,
+            prewarm=prewarm,
+            spin=spin_us * 1e-6,
+        )
         if not quiet:
             lay = server.layout
             ins = [lay.topics[r] for r in lay.inputs]
@@ -82,6 +109,12 @@ def serve(
             typer.echo(
                 "command latency (waking with a joint state → every command written): "
                 f"median {median * 1e6:.0f} µs, p99 {p99 * 1e6:.0f} µs over {s['ticks']} ticks"
+            )
+        if prewarm:
+            typer.echo(
+                f"rehearsals: {stats.rehearsals} before a joint state, "
+                f"{stats.rehearsals_stopped} stopped by one arriving, "
+                f"{stats.rehearsals_skipped} skipped for want of time"
             )
         if log_path is not None:
             typer.echo(f"log: {log_path}")

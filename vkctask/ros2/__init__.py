@@ -5,7 +5,8 @@ Modules: :mod:`.messages` (ROS 2 message types with ROS 2's DDS naming), :mod:`.
 (``robot_io:`` resolved against the robot: topics, joint groups, limits), :mod:`.inputs`
 (checking incoming messages), :mod:`.bus` (participant, QoS, loopback configuration),
 :mod:`.cdr` (the inputs decoded straight from their CDR bytes), :mod:`.session` (the live
-session's log), :mod:`.serve` and :mod:`.robot_sim` (the two loops).
+session's log), :mod:`.warm` (the tick kept warm between joint states), :mod:`.serve` and
+:mod:`.robot_sim` (the two loops).
 Only :mod:`.layout` and :mod:`.inputs` work without CycloneDDS. See docs/robot.md.
 """
 
@@ -14,6 +15,10 @@ from __future__ import annotations
 import importlib.util
 
 from vkctask.errors import VkcError
+
+#: How long before and after each joint state is due ``vkc serve`` polls its inputs instead of
+#: sleeping [µs] (``--spin-us``; measured in benchmarks/bench_serve.py).
+SPIN_US = 150.0
 
 
 class Ros2Unavailable(VkcError):

@@ -93,6 +93,7 @@ class Bus:
         self._topics: dict[str, Topic[Any]] = {}
         self._waitset = WaitSet(self.participant)
         self._conditions: list[ReadCondition] = []
+        self._condition_of: dict[int, ReadCondition] = {}
         self._writers: list[DataWriter[Any]] = []
 
     def _topic(self, name: str, data_type: type[T]) -> Topic[T]:
@@ -114,6 +115,7 @@ class Bus:
         cond = ReadCondition(reader, SampleState.NotRead | ViewState.Any | InstanceState.Any)
         self._waitset.attach(cond)
         self._conditions.append(cond)
+        self._condition_of[id(reader)] = cond
         return reader
 
     def writer(self, name: str, data_type: type[T]) -> DataWriter[T]:
@@ -139,9 +141,19 @@ class Bus:
         probes = [(0.0, 0.0, 0.0), (0.25, -1.0 / 3.0, np.pi)]
         return CdrWriter(self.writer(name, Twist), cdr.twist, twist_message, probes)
 
-    def wait(self, timeout: float) -> None:
-        """Sleep until a reader has data or ``timeout`` seconds have passed."""
-        self._waitset.wait(duration(seconds=max(timeout, 0.0)))
+    def wait(self, timeout: float) -> bool:
+        """Sleep until a reader has data (True) or ``timeout`` seconds have passed (False)."""
+        return self._waitset.wait(duration(seconds=max(timeout, 0.0))) > 0
+
+    def ready(self) -> bool:
+        """Whether a reader has data, without sleeping (a poll: a few µs)."""
+        return self._waitset.wait(0) > 0
+
+    def has_data(self, reader: DataReader[Any]) -> Callable[[], bool]:
+        """A check whether ``reader`` (one of ours) has a sample not taken yet, without
+        sleeping (a few µs a call).
+        """
+        return self._condition_of[id(reader)].is_triggered
 
     def flush(self, timeout: float = 0.2) -> None:
         """Wait (at most ``timeout`` s) until every reader matched by our writers has
@@ -156,6 +168,7 @@ class Bus:
         for cond in self._conditions:
             self._waitset.detach(cond)
         self._conditions.clear()
+        self._condition_of.clear()
         self._writers.clear()
         self._topics.clear()
         del self.participant

@@ -1,6 +1,9 @@
 """``vkc serve``: the spec's controller against live ROS 2 topics, with a watchdog.
 
-One loop, woken by DDS whenever an input arrives (or at the latest every control period):
+One loop, woken by DDS whenever an input arrives (or at the latest every control period);
+once the joint states come in a rhythm, the loop rehearses the tick on a second controller
+just before the next one is due and polls the readers around that time instead of sleeping
+(``prewarm``, ``spin``: :mod:`vkctask.ros2.warm`, measured in benchmarks/bench_serve.py):
 
 1. take the newest odometry and wrench, then the newest joint state; each is checked
    (:mod:`vkctask.ros2.inputs`) and a bad one is rejected: zero velocities, a status message,
@@ -54,7 +57,7 @@ import orjson
 from vkctask.controller import Controller, State
 from vkctask.conventions import VKC_FRAME
 from vkctask.model import VkcState
-from vkctask.ros2 import cdr
+from vkctask.ros2 import SPIN_US, cdr
 from vkctask.ros2.bus import Bus, take_newest_bytes
 from vkctask.ros2.inputs import InputRejected, JointStateReader, planar_pose, wrench_at_vkc
 from vkctask.ros2.layout import IoLayout, command_layout
@@ -67,6 +70,7 @@ from vkctask.ros2.messages import (
     wrench_fields,
 )
 from vkctask.ros2.session import SessionLog
+from vkctask.ros2.warm import MARGIN, Rehearsal, Schedule, poll
 from vkctask.spec.models import Spec
 
 #: How often the status topic repeats an unchanged state [s].
@@ -76,6 +80,9 @@ FLUSH_MIN = 20
 #: ... and at the latest when this many seconds of ticks are kept (what a killed server can
 #: lose: the writer process writes everything handed over).
 FLUSH_MAX = 0.2
+#: How long before and after the next joint state is due the loop polls instead of sleeping
+#: [s] (``vkc serve --spin-us``).
+SPIN = SPIN_US * 1e-6
 #: χ advanced by one period right after publishing is used when the next joint state's stamp
 #: is one period later within this much [s] (else χ is advanced over the stamps' difference).
 CHI_AHEAD_TOLERANCE = 1e-6
@@ -92,6 +99,11 @@ class ServeStats:
     fallbacks: int = 0
     clamped: int = 0
     forced_flushes: int = 0
+    #: Rehearsals of the tick before a joint state (vkctask.ros2.warm): done, stopped by an
+    #: input arriving, skipped for want of time before the joint state was due.
+    rehearsals: int = 0
+    rehearsals_stopped: int = 0
+    rehearsals_skipped: int = 0
     tick_times: list[float] = field(default_factory=list, repr=False)
     #: Per tick: waking with the joint state → every command written [s] (monotonic clock).
     latencies: list[float] = field(default_factory=list, repr=False)
@@ -107,6 +119,9 @@ class ServeStats:
             "fallbacks": self.fallbacks,
             "clamped": self.clamped,
             "forced_flushes": self.forced_flushes,
+            "rehearsals": self.rehearsals,
+            "rehearsals_stopped": self.rehearsals_stopped,
+            "rehearsals_skipped": self.rehearsals_skipped,
             "tick_time_median": float(np.median(tt)),
             "latency_median": self.latency()[0],
             "latency_p99": self.latency()[1],
@@ -166,6 +181,8 @@ class Server:
         namespace: str = "",
         log_path: Path | None = None,
         controller: Controller | None = None,
+        prewarm: bool = True,
+        spin: float = SPIN,
     ) -> None:
         self.spec = spec
         self.bus = bus
@@ -203,6 +220,12 @@ class Server:
         self._flush_cost = 0.0  # running mean of handing one kept tick over [s]
         self._period = self.dt  # running mean of the wall time between ticks [s]
         self._start = time.monotonic()
+        # Between joint states (vkctask.ros2.warm): a rehearsal of the tick just before the
+        # next is due, and polling the readers around it instead of sleeping.
+        self._rehearsal = Rehearsal(spec, lay) if prewarm else None
+        self._schedule = Schedule(spin, self._rehearsal.cost if self._rehearsal else 0.0)
+        self._last_js: bytes | None = None  # the last accepted joint state's CDR bytes
+        self._burst = False  # a side input came since the last tick: its joint state is near
         self.log: SessionLog | None = None
         self.log_path = log_path
         if log_path is not None:
@@ -215,6 +238,7 @@ class Server:
         # The DDS entities last: a robot (or robot-sim) that waits for our subscription starts
         # when the server is ready, not while its log writer is still starting.
         self._js = bus.reader(lay.topics["joint_states"], JointState)
+        self._js_arrived = bus.has_data(self._js)
         self._wrench_reader = bus.reader(lay.topics["wrench"], WrenchStamped)
         self._odom = (
             bus.reader(lay.topics["odometry"], Odometry) if "odometry" in lay.topics else None
@@ -246,7 +270,7 @@ class Server:
                 if duration is not None and now - start >= duration:
                     break
                 wake = min(self.dt, self.watchdog.next_deadline(now) + 1e-4)
-                self.bus.wait(wake)
+                self._wait(now, now + wake)
                 self.step_once(time.monotonic())
         finally:
             self.shutdown("stopped")
@@ -255,6 +279,53 @@ class Server:
                 gc.enable()
         return self.stats
 
+    def _wait(self, now: float, limit: float) -> None:
+        """Until an input arrives or the clock passes ``limit``: asleep on the wait set, but
+        first rehearsing the tick to end :data:`~vkctask.ros2.warm.MARGIN` before the next
+        joint state is due (if there is the time for it), and polling from ``spin`` before
+        it is due to ``spin`` after (:mod:`vkctask.ros2.warm`).
+        """
+        sched = self._schedule
+        due = sched.due(now)
+        if due is None or (self._rehearsal is None and sched.spin <= 0.0):  # sleep
+            self.bus.wait(limit - now)
+            return
+        poll_from = due - sched.spin
+        rehearsal = self._rehearsal if sched.rehearsed_for != due else None
+        start = poll_from
+        if rehearsal is not None:
+            start = min(poll_from, due - MARGIN) - sched.lead
+            # not this period: no time left for it, or the joint state's burst has begun
+            if now >= start or self._raw_wrench is None or self._burst:
+                rehearsal, start = None, poll_from
+                sched.rehearsed_for = due
+                self.stats.rehearsals_skipped += 1
+                if sched.spin <= 0.0:
+                    self.bus.wait(limit - now)
+                    return
+        if now < start:
+            if self.bus.wait(min(start, limit) - now):
+                return  # an input came first
+            if time.monotonic() >= limit:
+                return
+        if rehearsal is not None and self._raw_wrench is not None:
+            sched.rehearsed_for = due
+            chi = self._chi_ahead if self._chi_ahead is not None else self.chi
+            state, t = State(self.q, chi), self._t_last + self.dt
+            if rehearsal.run(self._last_js, state, self._raw_wrench, t, self._js_arrived):
+                sched.rehearsed(time.monotonic() - start)
+                self.stats.rehearsals += 1
+            else:
+                self.stats.rehearsals_stopped += 1
+                return  # an input arrived during it
+            now = time.monotonic()
+            if sched.spin <= 0.0:
+                self.bus.wait(limit - now)
+                return
+            if now < poll_from and self.bus.wait(min(poll_from, limit) - now):
+                return
+        poll(self.bus.ready, min(due + sched.spin, limit))
+
     def step_once(self, now: float) -> None:
         """Take what arrived, then tick, or publish zeros if an input is stale."""
         rejected = self._poll_side_inputs(now)
@@ -262,6 +333,7 @@ class Server:
         if data is not None:
             try:
                 self._pending = self._read_joint_state(data)
+                self._last_js = data
                 self.watchdog.feed("joint_states", now)
             except InputRejected as err:
                 rejected = err
@@ -294,6 +366,7 @@ class Server:
         rejected: InputRejected | None = None
         data = take_newest_bytes(self._wrench_reader)
         if data is not None:
+            self._burst = True
             frame_id, values = wrench_fields(data)
             frame = self.layout.wrench_frame or frame_id or VKC_FRAME
             if all(math.isfinite(v) for v in values):
@@ -304,6 +377,7 @@ class Server:
         if self._odom is not None:
             data = take_newest_bytes(self._odom)
             if data is not None:
+                self._burst = True
                 x, y, _z, qx, qy, qz, qw = odometry_pose(data)
                 try:
                     pose = planar_pose(x, y, qx, qy, qz, qw)
@@ -352,6 +426,8 @@ class Server:
             cmd = dataclasses.replace(cmd, qdot=cmd.qdot / ratio, chi_dot=cmd.chi_dot / ratio)
         self._publish(state.q, cmd.qdot)
         self.stats.latencies.append(time.monotonic() - now)
+        self._schedule.arrived(now, t)
+        self._burst = False
         self.stats.ticks += 1
         self.stats.tick_times.append(cmd.tick_time)
         self._chi_dot = cmd.chi_dot.copy() if cmd.chi_dot.size else self._chi_dot
