@@ -106,9 +106,8 @@ class Admittance(Constraint):
         v_des = admittance_twist(ctx.vkc_world_pose(), self.damping, ctx.wrench)
         nb = self._nb
         if self.through == "vkc":
-            assert ctx.j_tv is not None
-            out.A[:, :nb] = ctx.jacobian(r.torso, "spatial", r.base_joints, self._root)  # (6, nb)
-            out.A[:, nb:] = ctx.vkc_in_base()  # (6, nv)
+            # C = [J_bt, Ad_{g_bt} J^t_tv] over (base, χ): the block itself
+            out.A[...] = ctx.extended
             out.b[:] = v_des
             return
         for k, arm in enumerate(self._arms):

@@ -173,7 +173,8 @@ class ClosedLoop(Constraint):
         _, x, info = lapack().dposv(a.dot(a.T), err)
         # singular arms: the least-squares motion
         qstar = a.T.dot(x) if info == 0 else np.linalg.lstsq(a, err, rcond=None)[0]
-        need = gain * float(np.maximum.reduce(np.abs(qstar) * self._inv_vmax))
+        ratios = (qstar * self._inv_vmax).tolist()  # max |q̇*_j| / v_j in floats
+        need = gain * max(max(ratios), -min(ratios))
         return 1.0 if need <= 1.0 else 1.0 / need
 
     def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:

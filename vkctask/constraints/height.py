@@ -95,13 +95,24 @@ class Height(Constraint):
         return float(ctx.relative_pose(self.frame, self.reference)[self.axis, 3])
 
     def fill(self, ctx: TickContext, out: RowBlock) -> None:
-        """One row ``±e_aᵀ Jt`` and its right side with the target's feed-forward."""
-        jt = ctx.jacobian(self.frame, "point", self.joints, self.reference)  # (3, n)
-        gamma = self.height(ctx)
-        s = self.sign
-        out.A[0] = s * jt[self.axis]
+        """One row ``±e_aᵀ Jt`` and its right side with the target's feed-forward.
+
+        With ``J`` the spatial Jacobian in the reference frame and ``t = t_{ref,frame}``,
+        ``Jt = J_v − S(t) J_ω`` and ``e_aᵀ S(t) = −(t × e_a)ᵀ``, so the row is the 6-vector
+        ``±(e_a, t × e_a)`` times ``J``: one product, no point Jacobian.
+        """
+        g = ctx.relative_pose(self.frame, self.reference)
+        jac = ctx.jacobian(self.frame, "spatial", self.joints, self.reference)  # (6, n)
+        t = g[:3, 3].tolist()
+        a, s = self.axis, self.sign
+        b, c = (a + 1) % 3, (a + 2) % 3  # t × e_a has t_c at b and −t_b at c
+        w = [0.0] * 6
+        w[a] = s
+        w[3 + b] = s * t[c]
+        w[3 + c] = -s * t[b]
+        out.A[0] = np.dot(w, jac)
         gd, rate = self.target.value(ctx.t), self.target.rate(ctx.t)
-        out.b[0] = -self.gain * (s * (gamma - gd) + self.margin) + s * rate
+        out.b[0] = -self.gain * (s * (t[a] - gd) + self.margin) + s * rate
 
     def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Height (m) against the target (m)."""

@@ -126,8 +126,8 @@ class ObstacleAvoidance(Constraint):
         """One row per obstacle: ``−∂γ_o/∂q`` and ``k(γ_o − γ_d)``, the rows ``−2 P(t − t_o)``
         times ``Jt`` in one matrix product.
         """
-        jt = ctx.jacobian(self.frame, "point", self.joints, None)  # (3, n)
         if len(self._few) > FEW:
+            jt = ctx.jacobian(self.frame, "point", self.joints, None)  # (3, n)
             diffs = ctx.relative_pose(self.frame)[:3, 3] - self._center  # (m, 3)
             diffs *= self._keep  # P: no vertical part for a cylinder
             np.matmul(diffs, jt, out=out.A)
@@ -135,14 +135,18 @@ class ObstacleAvoidance(Constraint):
             np.subtract(_sum(diffs * diffs, 1), self._gamma_d, out=out.b)
             out.b *= self.gain
             return
+        # Jt = J_v − S(t) J_ω and rᵀ S(t) = −(t × r)ᵀ: row r of Jt is (r, t × r)ᵀ J, with J
+        # the frame's spatial Jacobian (root frame); one product for all obstacles.
+        jac = ctx.jacobian(self.frame, "spatial", self.joints, None)  # (6, n)
         tx, ty, tz = ctx.relative_pose(self.frame)[:3, 3].tolist()
         k = self.gain
         rows, rhs = [], []
         for cx, cy, cz, planar, gd in self._few:
             dx, dy, dz = tx - cx, ty - cy, 0.0 if planar else tz - cz
-            rows.append((-2.0 * dx, -2.0 * dy, -2.0 * dz))
+            rx, ry, rz = -2.0 * dx, -2.0 * dy, -2.0 * dz
+            rows.append((rx, ry, rz, ty * rz - tz * ry, tz * rx - tx * rz, tx * ry - ty * rx))
             rhs.append(k * (dx * dx + dy * dy + dz * dz - gd))
-        np.matmul(rows, jt, out=out.A)
+        np.matmul(rows, jac, out=out.A)
         out.b[:] = rhs
 
     def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
