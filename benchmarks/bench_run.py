@@ -30,8 +30,13 @@ it, and an editable install writes it at the first import unless ``PYTHONDONTWRI
 is set (it is on the shared development machine, where otherwise every process would compile
 vkctask's ~100 modules from source, ~0.2 s).
 
-Prints medians over the repeats: seconds, × real time, logging / control, peak memory, and
-two baselines measured in the same run, interleaved with the repeats:
+Prints medians over the repeats: seconds, × real time, logging / control, peak memory (and
+the writer process's CPU time and peak RSS: ``vkc run`` writes its log in a writer process,
+``RunLog`` in ``vkctask/sim/block_process.py``), and three baselines measured in the same
+run, interleaved with the repeats:
+
+* the same run with its log written in the run's own process (``VKC_LOG_PROCESS=0``, what
+  ``vkc run`` did before the writer process), so the writer's gain is measured in one run;
 
 * the same run with logging off (decimation larger than the run, and no ``expect:`` claims,
   which a log without ticks could not satisfy), so the logging share is measured, not assumed;
@@ -126,6 +131,10 @@ print(json.dumps({
     "sim": s.sim_duration, "ticks": s.ticks,
     "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     "cpu": sum(resource.getrusage(resource.RUSAGE_SELF)[:2]),
+    "log_process": s.log_process,
+    # the writer process (ended and waited for when the log closed)
+    "writer_cpu": sum(resource.getrusage(resource.RUSAGE_CHILDREN)[:2]),
+    "writer_maxrss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
 }))
 """
 
@@ -143,8 +152,15 @@ print(json.dumps({
 NO_LOGGING = ["output.decimation=100000000", "expect=[]"]
 
 
-def _env(cache: Path) -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(ROOT), "VKCTASK_CACHE_DIR": str(cache)}
+#: Where the log is written: the default (a writer process, ``RunLog``) and, as the baseline
+#: measured in the same run, the run's own process.
+IN_PROCESS = {"VKC_LOG_PROCESS": "0"}
+
+
+def _env(cache: Path, extra: dict[str, str] | None = None) -> dict[str, str]:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "VKCTASK_CACHE_DIR": str(cache)}
+    env.pop("VKC_LOG_PROCESS", None)
+    return {**env, **(extra or {})}
 
 
 def run_child(
@@ -154,6 +170,7 @@ def run_child(
     overrides: list[str],
     cache: Path,
     quiet: bool,
+    env: dict[str, str] | None = None,
 ) -> dict[str, float]:
     """One fresh ``vkc run`` process; its phases in seconds."""
     args = [spec, "-o", str(out), "--duration", repr(duration)]
@@ -163,7 +180,7 @@ def run_child(
         [sys.executable, "-c", CHILD, *args],
         capture_output=True,
         text=True,
-        env=_env(cache),
+        env=_env(cache, env),
     )
     wall = time.time() - t_launch
     if proc.returncode != 0:
@@ -185,6 +202,8 @@ def run_child(
         "evaluation": run_time - data["wall_in_run"],
         "exit": t_launch + wall - m["run.out"][0],
         "log_mb": out.stat().st_size / 1e6,
+        "cpu_total": data["cpu"] + data["writer_cpu"],
+        "rss_total": data["maxrss_mb"] + (data["writer_maxrss_mb"] if data["log_process"] else 0),
     }
 
 
@@ -211,14 +230,16 @@ def main() -> None:
     spec = load_spec(args.spec)
     sim = args.duration if args.duration is not None else spec.simulation.duration
     compileall.compile_dir(ROOT / "vkctask", quiet=1)  # as any install leaves it (module doc)
-    runs, bare, floor = [], [], []
+    runs, inproc, bare, floor = [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run.mcap"
         cache = Path(tmp) / "cache"  # a fresh verification cache (vkctask/compiler/verified.py)
         # The first run of a spec builds and verifies its stages' cvxpy problems: cold start.
         cold = run_child(args.spec, out, 0.05, [], cache, args.quiet)
-        for _ in range(args.repeat):  # interleaved: logged, no-logging baseline, import floor
+        # interleaved: logged (writer process), logged in process, no logging, import floor
+        for _ in range(args.repeat):
             runs.append(run_child(args.spec, out, sim, [], cache, args.quiet))
+            inproc.append(run_child(args.spec, out, sim, [], cache, args.quiet, IN_PROCESS))
             # expect=[]: a windowed claim rejects a decimation that logs no tick in its window
             bare.append(run_child(args.spec, out, sim, NO_LOGGING, cache, args.quiet))
             floor.append(run_floor(cache))
@@ -237,6 +258,8 @@ def main() -> None:
     print(f"end to end (launch → exit)            {wall:7.2f} s   {sim / wall:6.1f}× real time")
     cpu = med(runs, "cpu")
     print(f"  CPU time of the process             {cpu:7.2f} s   {sim / cpu:6.1f}× real time")
+    if all(r["log_process"] for r in runs):
+        print(f"  CPU time of the writer process      {med(runs, 'writer_cpu'):7.2f} s")
     for label, key in [
         ("interpreter start", "interpreter"),
         ("imports, argument parsing", "imports"),
@@ -262,7 +285,21 @@ def main() -> None:
     print(f"  expect: evaluation after the run    {med(runs, 'evaluation'):7.2f} s")
     print(f"  output and exit                     {med(runs, 'exit'):7.2f} s")
     print(f"  peak RSS                            {med(runs, 'maxrss_mb'):7.0f} MB")
+    if all(r["log_process"] for r in runs):
+        print(f"  peak RSS of the writer process      {med(runs, 'writer_maxrss_mb'):7.0f} MB")
     print(f"  log file                            {med(runs, 'log_mb'):7.1f} MB")
+    iw, ic, il = med(inproc, "wall"), med(inproc, "control"), med(inproc, "logging")
+    print(
+        f"baseline, log written in the run's process (VKC_LOG_PROCESS=0): end to end {iw:.2f} s "
+        f"({sim / iw:.1f}× real time), control {ic:.2f} s, logging {il:.2f} s "
+        f"({il / ic:.2f} of control), CPU {med(inproc, 'cpu'):.2f} s, "
+        f"peak RSS {med(inproc, 'maxrss_mb'):.0f} MB"
+    )
+    print(
+        f"  writer process / in process: end to end ×{wall / iw:.2f}, logging ×{logt / il:.2f}, "
+        f"CPU (both processes) ×{med(runs, 'cpu_total') / med(inproc, 'cpu'):.2f}, "
+        f"peak RSS (both processes) {med(runs, 'rss_total'):.0f} MB"
+    )
     print(
         f"baseline, no logging: end to end      {med(bare, 'wall'):7.2f} s; "
         f"control {med(bare, 'control'):.2f} s; peak RSS {med(bare, 'maxrss_mb'):.0f} MB"

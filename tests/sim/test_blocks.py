@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.sim.logwait import wait_finalized
 from vkctask.controller import Controller
 from vkctask.errors import VkcError
 from vkctask.log import LogReader, LogWriter
@@ -164,30 +165,42 @@ from vkctask.spec import load_spec
 def progress(done, total):
     if done == 251:
         {action}
-run_spec(load_spec(sys.argv[1]), log_path=sys.argv[2], duration=3.0, progress=progress)
+run_spec(load_spec(sys.argv[1]), log_path=sys.argv[2], duration=3.0, progress=progress,
+         log_process=sys.argv[3] == "writer_process")
 """
+
+WHERE = ["in_process", "writer_process"]
 
 
 @pytest.mark.skipif(sys.platform == "win32", reason="SIGKILL")
-def test_sigkill_loses_at_most_the_block_in_progress(tmp_path: Path) -> None:
-    """At 200 Hz a block is 200 ticks; killed after tick 250, ticks 0–199 are on disk."""
+@pytest.mark.parametrize("where", WHERE)
+def test_sigkill_loses_at_most_the_block_in_progress(tmp_path: Path, where: str) -> None:
+    """At 200 Hz a block is 200 ticks; killed after tick 250, ticks 0–199 are on disk. Written
+    in process, the file is left unfinished (the reader recovers it); a writer process
+    finalizes it when the run's end of the pipe closes, with every block handed over.
+    """
     out = tmp_path / "killed.mcap"
     code = _KILL_AT.format(action="os.kill(os.getpid(), signal.SIGKILL)")
     proc = subprocess.run(
-        [sys.executable, "-c", code, str(SPECS / "pr2_fig5.yaml"), str(out)],
+        [sys.executable, "-c", code, str(SPECS / "pr2_fig5.yaml"), str(out), where],
         capture_output=True,
         timeout=300,
     )
     assert proc.returncode == -9, proc.stderr.decode()
-    log = LogReader(out)
-    assert log.truncated
+    if where == "in_process":
+        log = LogReader(out)
+        assert log.truncated
+    else:
+        log = wait_finalized(out)
+        assert not log.truncated
     times = [t for t, _ in log.messages("/joint_states")]
     assert 200 <= len(times) <= 251
     assert times == sorted(times) and times[199] == pytest.approx(0.995)
     assert len(log.messages("/tf")) == len(times)
 
 
-def test_ctrl_c_loses_nothing(tmp_path: Path) -> None:
+@pytest.mark.parametrize("where", WHERE)
+def test_ctrl_c_loses_nothing(tmp_path: Path, where: str) -> None:
     """Ctrl-C after tick 250: all 251 ticks, the block in progress included, are in the log."""
     from vkctask.sim.runner import RunInterrupted
 
@@ -198,7 +211,13 @@ def test_ctrl_c_loses_nothing(tmp_path: Path) -> None:
             raise KeyboardInterrupt
 
     with pytest.raises(RunInterrupted):
-        run_spec(load_spec(SPECS / "pr2_fig5.yaml"), log_path=out, duration=3.0, progress=progress)
+        run_spec(
+            load_spec(SPECS / "pr2_fig5.yaml"),
+            log_path=out,
+            duration=3.0,
+            progress=progress,
+            log_process=where == "writer_process",
+        )
     log = LogReader(out)
     assert not log.truncated
     for topic in ("/joint_states", "/constraints", "/metrics", "/tf"):

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.sim.logwait import wait_finalized
 from vkctask.errors import SolverError, SpecError
 from vkctask.log import LogReader
 from vkctask.model import RobotModel
@@ -179,8 +180,8 @@ def test_without_strict_failures_are_logged_and_the_run_goes_on(tmp_path: Path) 
         assert np.all(np.isfinite(m["position"]))
 
 
-def _cli(*args: str) -> subprocess.Popen[bytes]:
-    env = {**os.environ, "MPLBACKEND": "Agg"}
+def _cli(*args: str, env_extra: dict[str, str] | None = None) -> subprocess.Popen[bytes]:
+    env = {**os.environ, "MPLBACKEND": "Agg", **(env_extra or {})}
     return subprocess.Popen(
         [sys.executable, "-m", "vkctask", *args],
         stdout=subprocess.PIPE,
@@ -200,10 +201,26 @@ def _wait_for_growth(path: Path, proc: subprocess.Popen[bytes], size: int = 300_
     raise AssertionError("the log never grew")
 
 
+@pytest.mark.parametrize("log_process", ["0", "1"], ids=["in_process", "writer_process"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
-def test_an_interrupted_run_leaves_a_readable_log(tmp_path: Path, sig: signal.Signals) -> None:
+def test_an_interrupted_run_leaves_a_readable_log(
+    tmp_path: Path, sig: signal.Signals, log_process: str
+) -> None:
+    """Ctrl-C: the run stops after the tick and the log is finalized with every tick. SIGKILL:
+    written in process, the file is left unfinished (the reader recovers its blocks); a
+    writer process (``VKC_LOG_PROCESS=1``) finalizes it with every block handed over.
+    """
     out = tmp_path / "long.mcap"
-    proc = _cli("run", str(SPECS / "twoarm_vkc.yaml"), "-o", str(out), "-d", "600", "-q")
+    proc = _cli(
+        "run",
+        str(SPECS / "twoarm_vkc.yaml"),
+        "-o",
+        str(out),
+        "-d",
+        "600",
+        "-q",
+        env_extra={"VKC_LOG_PROCESS": log_process},
+    )
     try:
         _wait_for_growth(out, proc)
         proc.send_signal(sig)
@@ -212,6 +229,8 @@ def test_an_interrupted_run_leaves_a_readable_log(tmp_path: Path, sig: signal.Si
         if proc.poll() is None:
             proc.kill()
     log = LogReader(out)
+    if sig == signal.SIGKILL and log_process == "1":
+        log = wait_finalized(out)
     counts = log.topics()
     assert counts["/joint_states"] > 50
     if sig == signal.SIGINT:
@@ -220,7 +239,7 @@ def test_an_interrupted_run_leaves_a_readable_log(tmp_path: Path, sig: signal.Si
         assert not log.truncated
     else:
         assert proc.returncode == -signal.SIGKILL
-        assert log.truncated
+        assert log.truncated == (log_process == "0")
     _t, last = log.messages("/joint_states")[-1]
     assert np.all(np.isfinite(last["position"]))
 

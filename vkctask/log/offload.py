@@ -14,11 +14,18 @@ Commands go through a pipe in order; the child applies them to its ``LogWriter``
 ``setup`` (a picklable callable, e.g. a top-level function or a ``functools.partial`` of one)
 is called in the child with the open ``LogWriter`` and returns the handler of
 :meth:`LogProcess.submit` payloads: this is how a block logger's encoding
-(:class:`vkctask.sim.block_process.OffloadedRecorder`) runs in the child. An error in the
-child is kept and raised as :class:`~vkctask.errors.LogError` by the next :meth:`sync` or by
-:meth:`close`; the child then ignores further commands and still finalizes the file.
+(:class:`vkctask.sim.block_process.OffloadedRecorder`, and ``vkc run``'s
+:class:`~vkctask.sim.block_process.RunLog`) runs in the child; what the handler's ``result()``
+gives at the end comes back from :meth:`LogProcess.close`. An error in the child is kept and
+raised as :class:`~vkctask.errors.LogError` by the next :meth:`~LogProcess.submit`,
+:meth:`~LogProcess.sync` or by :meth:`~LogProcess.close`; the child then ignores further
+commands and still finalizes the file.
 
-Crash safety: the child ignores Ctrl-C (the caller decides when to close). If the caller dies
+The child is a fresh interpreter started with ``python -c`` (not multiprocessing's spawn,
+which would re-run an unguarded script's top level), given the caller's ``sys.path`` first.
+
+Crash safety: the child ignores Ctrl-C and runs in its own process group (the caller decides
+when to close). If the caller dies
 (even by SIGKILL), the child reads the end of the pipe, applies what it received and finalizes
 the log, so nothing handed over is lost. If the child itself is killed, the file keeps its
 complete chunks, as a killed ``vkc run`` does.
@@ -27,12 +34,17 @@ complete chunks, as a killed ``vkc run`` does.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing as mp
+import importlib
+import os
+import pickle
 import queue
 import signal
+import subprocess
+import sys
 import threading
 import traceback
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
@@ -100,45 +112,92 @@ class _Worker:
             if self.error is None:
                 self.error = traceback.format_exc()
 
+    def result(self) -> Any:
+        """What the handler reports at the end (its ``result()``, if it has one), else ``None``."""
+        report = getattr(self.handler, "result", None)
+        if report is None or self.error is not None:
+            return None
+        try:
+            return report()
+        except BaseException:
+            self.error = traceback.format_exc()
+            return None
 
-def _child_main(
-    conn: Any,
-    path: str,
-    metadata: Mapping[str, object] | None,
-    attachments: Mapping[str, tuple[bytes, str]] | None,
-    options: dict[str, Any],
-    setup: Setup | None,
-) -> None:
+
+def _child_main(rfd: int, wfd: int) -> None:
+    """The writer process's main (``python -c`` of :data:`_CHILD`): commands in on ``rfd``,
+    replies out on ``wfd``.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the caller decides when the log ends
-    worker = _Worker(path, metadata, attachments, options, setup)
+    rconn = Connection(rfd, writable=False)
+    wconn = Connection(wfd, readable=False)
+    # The first message: the caller's import path (so that ``setup`` callables of its modules
+    # unpickle here, as multiprocessing's spawn does), then the modules to import at once.
+    sys_path, preload = pickle.loads(rconn.recv_bytes())
+    sys.path[:] = [p for p in sys_path if p not in sys.path] + sys.path
     # A thread empties the pipe as commands arrive, so the caller's send never waits for the
-    # block being written (a pipe holds only ~64 kB).
+    # block being written (a pipe holds only what its buffer does).
     inbox: queue.Queue[tuple[Any, ...]] = queue.Queue()
 
     def receive() -> None:
         while True:
             try:
-                cmd = conn.recv()
+                cmd = rconn.recv()
             except (EOFError, OSError):  # the caller is gone: write what came, finalize
                 inbox.put(("close",))
                 return
+            except BaseException:  # a command that does not unpickle here
+                inbox.put(("error", traceback.format_exc()))
+                continue
             inbox.put(cmd)
             if cmd[0] == "close":
                 return
 
-    conn.send(("started", worker.error))
     threading.Thread(target=receive, name="vkctask-log-inbox", daemon=True).start()
+    # The imports the writer will need, while the caller builds what it needs itself.
+    preload_error: str | None = None
+    for name in preload:
+        try:
+            importlib.import_module(name)
+        except BaseException:
+            preload_error = traceback.format_exc()
+    worker: _Worker | None = None
+
+    def reply(*message: Any) -> None:
+        with contextlib.suppress(OSError):  # the caller may be gone: go on, then finalize
+            wconn.send(message)
+
     while True:
         cmd = inbox.get()
-        if cmd[0] == "sync":
-            conn.send(("synced", worker.error))
-            continue
-        if cmd[0] == "close":
+        op = cmd[0]
+        if op == "open":
+            _, path, metadata, attachments, options, setup = cmd
+            worker = _Worker(path, metadata, attachments, options, setup)
+            if preload_error is not None and worker.error is None:
+                worker.error = preload_error
+            reply("opened", worker.error)
+        elif op == "sync":
+            reply("synced", None if worker is None else worker.error)
+        elif op == "close":
             break
-        worker.apply(cmd)
-    worker.close()
-    with contextlib.suppress(BrokenPipeError, OSError):  # the caller may be gone
-        conn.send(("closed", worker.error))
+        elif worker is None:  # nothing opened: only close is expected
+            continue
+        elif op == "error":
+            if worker.error is None:
+                worker.error = cmd[1]
+        else:
+            worker.apply(cmd)
+    result = None
+    if worker is not None:
+        worker.close()
+        result = worker.result()
+    error = None if worker is None else worker.error
+    try:
+        closed = pickle.dumps(("closed", error, result))
+    except BaseException:  # a result that does not pickle
+        closed = pickle.dumps(("closed", error or traceback.format_exc(), None))
+    with contextlib.suppress(OSError):  # the caller may be gone
+        wconn.send_bytes(closed)
 
 
 class _Commands:
@@ -178,80 +237,195 @@ class _Commands:
         self._send(("flush",))
 
 
+#: The writer process's command line after the interpreter (``python -c``): no ``__main__``
+#: of the caller is re-imported (multiprocessing's ``spawn`` would run an unguarded script's
+#: top level again), and the child's process group is its own, so a terminal's Ctrl-C reaches
+#: only the caller, which decides when the log ends.
+_CHILD = (
+    "import sys; from vkctask.log.offload import _child_main; "
+    "_child_main(int(sys.argv[1]), int(sys.argv[2]))"
+)
+
+#: Bytes the command pipe holds (Linux raises a pipe to at most ``/proc/sys/fs/pipe-max-size``,
+#: 1 MiB by default): a block of rows fits while the writer is busy.
+PIPE_BYTES = 1 << 20
+
+
+def _grow_pipe(fd: int) -> None:
+    try:
+        import fcntl
+
+        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), PIPE_BYTES)
+    except (ImportError, OSError):  # not Linux, or above the system's limit: the default
+        pass
+
+
 class LogProcess(_Commands):
-    """A :class:`LogWriter` in a child process (``spawn``: safe beside threads and DDS).
+    """A :class:`LogWriter` in a child process (a fresh interpreter: safe beside threads and
+    DDS, and importable from any script, guarded by ``if __name__ == "__main__"`` or not).
 
     ``LogProcess(path, metadata, attachments, setup=None, **options)``: ``options`` go to
     ``LogWriter`` (``chunk_size``, ``compression``). The constructor waits until the child
     has opened the file (raising :class:`LogError` if it could not). The methods mirror
     ``LogWriter``'s and return at once; :meth:`sync` waits until the child has applied
-    everything sent, :meth:`close` finalizes the file and ends the child. Usable as a context
-    manager (closed on exit).
+    everything sent, :meth:`close` finalizes the file and ends the child, returning what the
+    handler's ``result()`` gave (if the handler has one; also kept as :attr:`result`). Usable
+    as a context manager (closed on exit).
+
+    Started early: ``LogProcess(preload=("module", ...))`` without a path starts the child
+    and lets it import those modules while the caller goes on; :meth:`open` (``wait=False``:
+    without waiting for the child) then opens the log. A child closed before it was opened
+    writes no file.
+
+    A command is pickled and written into the pipe by the caller (one ``write`` while the pipe
+    has room: it holds :data:`PIPE_BYTES`, and a thread of the child empties it as commands
+    arrive), so what a send returned from is the child's even if the caller dies next.
     """
 
     def __init__(
+        self,
+        path: str | Path | None = None,
+        metadata: Mapping[str, object] | None = None,
+        attachments: Mapping[str, tuple[bytes, str]] | None = None,
+        *,
+        setup: Setup | None = None,
+        preload: Sequence[str] = (),
+        wait: bool = True,
+        **options: Any,
+    ) -> None:
+        self.path = Path(path) if path is not None else Path("<not opened>")
+        self.result: Any = None
+        self._closed = False
+        self._opened = False
+        self._error: str | None = None  # the child's error, once seen
+        cmd_r, cmd_w = os.pipe()
+        reply_r, reply_w = os.pipe()
+        _grow_pipe(cmd_w)
+        env = dict(os.environ)
+        env.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices; the caller has the core
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-c", _CHILD, str(cmd_r), str(reply_w)],
+                pass_fds=(cmd_r, reply_w),
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                env=env,
+                process_group=0,
+            )
+        except OSError as err:
+            for fd in (cmd_r, cmd_w, reply_r, reply_w):
+                os.close(fd)
+            raise LogError(f"{path}: could not start the log process: {err}") from err
+        os.close(cmd_r)
+        os.close(reply_w)
+        self._out = Connection(cmd_w, readable=False)
+        self._in = Connection(reply_r, writable=False)
+        self._send_bytes(pickle.dumps((list(sys.path), list(preload))))
+        if path is not None:
+            self.open(path, metadata, attachments, setup=setup, wait=wait, **options)
+
+    def open(
         self,
         path: str | Path,
         metadata: Mapping[str, object] | None = None,
         attachments: Mapping[str, tuple[bytes, str]] | None = None,
         *,
         setup: Setup | None = None,
+        wait: bool = True,
         **options: Any,
     ) -> None:
+        """Open the log in the child (once); ``wait=False`` returns at once (an error opening
+        it is raised by the next :meth:`submit`, :meth:`sync` or :meth:`close`).
+        """
+        if self._opened:
+            raise LogError(f"{self.path}: the log process has opened its log already")
         self.path = Path(path)
-        ctx = mp.get_context("spawn")
-        parent, child = ctx.Pipe()
-        self._conn = parent
-        self._proc = ctx.Process(
-            target=_child_main,
-            args=(child, str(self.path), metadata, attachments, options, setup),
-            name="vkctask-log",
-            daemon=True,
-        )
-        self._proc.start()
-        child.close()
-        self._closed = False
-        self._reply("started")
+        self._send(("open", str(self.path), metadata, attachments, options, setup))
+        self._opened = True
+        if wait:
+            self._reply("opened")
 
     @property
     def pid(self) -> int | None:
         """The child's process id."""
         return self._proc.pid
 
-    def _reply(self, expect: str) -> None:
+    def _fail(self, error: str) -> LogError:
+        self._error = error
+        return LogError(f"{self.path}: the log process failed:\n{error}")
+
+    def _recv(self) -> tuple[Any, ...]:
         try:
-            kind, error = self._conn.recv()
+            reply: tuple[Any, ...] = self._in.recv()
         except (EOFError, OSError) as err:
-            self._proc.join(timeout=5.0)
-            raise LogError(f"{self.path}: the log process ended unexpectedly") from err
-        assert kind == expect, (kind, expect)
-        if error is not None:
-            raise LogError(f"{self.path}: the log process failed:\n{error}")
+            self._proc.wait(timeout=5.0)
+            code = self._proc.returncode
+            raise LogError(
+                f"{self.path}: the log process ended unexpectedly (exit status {code})"
+            ) from err
+        return reply
+
+    def _reply(self, expect: str) -> tuple[Any, ...]:
+        """Read replies up to ``expect``'s; raise the child's error, if any."""
+        while True:
+            reply = self._recv()
+            if reply[1] is not None:
+                raise self._fail(reply[1])
+            if reply[0] == expect:
+                return reply
+
+    def _check(self) -> None:
+        """Raise the child's error if a reply has reported one (without waiting)."""
+        if self._error is not None:
+            raise self._fail(self._error)
+        while self._in.poll():
+            reply = self._recv()
+            if reply[1] is not None:
+                raise self._fail(reply[1])
+
+    def _send_bytes(self, data: bytes) -> None:
+        try:
+            self._out.send_bytes(data)
+        except OSError as err:  # EPIPE: the child is gone
+            raise LogError(f"{self.path}: the log process is gone") from err
 
     def _send(self, cmd: tuple[Any, ...]) -> None:
         if self._closed:
             raise LogError(f"{self.path}: log is closed")
-        try:
-            self._conn.send(cmd)
-        except (BrokenPipeError, OSError) as err:
-            raise LogError(f"{self.path}: the log process is gone") from err
+        self._send_bytes(pickle.dumps(cmd, protocol=pickle.HIGHEST_PROTOCOL))
+
+    def submit(self, payload: Any) -> None:
+        """Hand ``payload`` to the handler ``setup`` made in the writer (raises the child's
+        error, if one has been reported by then).
+        """
+        self._check()
+        self._send(("submit", payload))
 
     def sync(self) -> None:
         """Wait until the child has applied every command sent; raise its error, if any."""
         self._send(("sync",))
         self._reply("synced")
 
-    def close(self) -> None:
-        """Finalize the file in the child and wait for it to end (idempotent)."""
+    def close(self) -> Any:
+        """Finalize the file in the child and wait for it to end (idempotent); returns the
+        handler's ``result()`` (``None`` without one).
+        """
         if self._closed:
-            return
+            return self.result
         self._send(("close",))
         self._closed = True
         try:
-            self._reply("closed")
+            reply = self._reply("closed")
+            self.result = reply[2]
         finally:
-            self._proc.join(timeout=30.0)
-            self._conn.close()
+            try:
+                self._proc.wait(timeout=30.0)
+            except subprocess.TimeoutExpired:  # pragma: no cover - a writer that hangs
+                self._proc.kill()
+                self._proc.wait()
+            self._out.close()
+            self._in.close()
+        return self.result
 
     def __enter__(self) -> LogProcess:
         return self
@@ -280,6 +454,7 @@ class LogThread(_Commands):
         if self._worker.error is not None:
             raise LogError(f"{self.path}: the log writer failed:\n{self._worker.error}")
         self._thread = threading.Thread(target=self._run, name="vkctask-log", daemon=True)
+        self.result: Any = None
         self._closed = False
         self._thread.start()
 
@@ -293,6 +468,7 @@ class LogThread(_Commands):
                 continue
             self._worker.apply(cmd)
         self._worker.close()
+        self.result = self._worker.result()
 
     def _send(self, cmd: tuple[Any, ...]) -> None:
         if self._closed:
@@ -310,14 +486,17 @@ class LogThread(_Commands):
         done.wait()
         self._raise()
 
-    def close(self) -> None:
-        """Finalize the file and end the thread (idempotent)."""
+    def close(self) -> Any:
+        """Finalize the file and end the thread (idempotent); returns the handler's
+        ``result()``, as :meth:`LogProcess.close`.
+        """
         if self._closed:
-            return
+            return self.result
         self._send(("close",))
         self._closed = True
         self._thread.join()
         self._raise()
+        return self.result
 
     def __enter__(self) -> LogThread:
         return self

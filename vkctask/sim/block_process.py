@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,13 +25,14 @@ import numpy as np
 
 from vkctask.controller import Command, Controller, State
 from vkctask.conventions import VKC_FRAME
-from vkctask.errors import ScenarioError
+from vkctask.errors import LogError, ScenarioError
 from vkctask.log import LogWriter
 from vkctask.log.offload import LogProcess, LogThread
 from vkctask.log.scene import RunScene, build_run_scene
 from vkctask.sim.blocks import BLOCK_SECONDS, BlockRecorder, KeptBlock
 from vkctask.sim.engines import PhysicsSample
-from vkctask.sim.scenario import wrench_scenario
+from vkctask.sim.scenario import wrench_period, wrench_scenario
+from vkctask.sim.summary import RunStats
 from vkctask.spec.models import Spec
 from vkctask.types import FloatArray
 
@@ -159,3 +161,251 @@ class OffloadedRecorder:
         """Hand over the kept ticks, then finalize the log and end the writer."""
         self.flush()
         self.log.close()
+
+
+# -- a run's log (vkc run / run_spec) -----------------------------------------------------
+
+
+def _phase_event(name: str, method: str, t: float) -> dict[str, object]:
+    """The ``/events`` message that marks the start of a phase."""
+    return {"kind": "phase", "stage": None, "message": f"phase {name}: {method} from t = {t:g} s"}
+
+
+@dataclass
+class RunLogResult:
+    """What the writer of a run's log gives back at the end: the run's statistics (reports and
+    metric series folded in block by block) and the scene's warnings.
+    """
+
+    stats: RunStats
+    warnings: list[str]
+
+
+class RunWriter:
+    """The writing side of a run's log, in the run's process or in the writer process: the
+    scene (static topics, warnings), the phase events and each phase's :class:`BlockRecorder`
+    folding into one :class:`RunStats`.
+
+    ``RunWriter(log, spec, duration, physics, controllers=None, wrenches=None)``: one
+    controller per phase of ``spec`` (built from the spec when not given: the writer
+    process's own, the same as the run's), the scenario's wrench samples (sampled from the
+    spec for ``duration`` when not given) for the scene's arrow scale. Commands
+    (:meth:`__call__`, the :class:`~vkctask.log.offload.LogProcess` handler): ``("block",
+    KeptBlock)`` writes a block, ``("phase", i, t)`` starts phase ``i`` at ``t``.
+    """
+
+    def __init__(
+        self,
+        log: LogWriter,
+        spec: Spec,
+        duration: float,
+        physics: bool,
+        controllers: list[Controller] | None = None,
+        wrenches: FloatArray | None = None,
+    ) -> None:
+        self.log = log
+        self.phases = spec.phase_specs()
+        if controllers is None:
+            controllers = [Controller.from_spec(spec)]
+            controllers += [Controller.from_spec(ps) for _, _, ps in self.phases[1:]]
+        self.controllers = controllers
+        c = controllers[0]
+        if wrenches is None:
+            wrenches = wrench_scenario(spec, c.dt, duration).samples
+        self.physics = physics
+        self.scene = build_run_scene(
+            spec.urdf_path,
+            spec.urdf_tree(),
+            obstacles=spec.simulation.obstacles,
+            root=c.model.root,
+            offsets=c.grasp.offsets,
+            wrenches=wrenches,
+            wrench_frame=VKC_FRAME,
+            vkc_parent=c.robot.torso if c.chain is not None else None,
+        )
+        self.scene.register(log)
+        self.scene.write_static(log)
+        for warning in self.scene.warnings:
+            log.write("/events", 0.0, {"kind": "warning", "stage": None, "message": warning})
+        self.stats = RunStats(period=wrench_period(spec.simulation.wrench))
+        self.rec = BlockRecorder(c, log, scene=self.scene, physics=physics, stats=self.stats)
+        if len(self.phases) > 1:
+            self.stats.mark_phase(self.phases[0][0])
+            log.write("/events", 0.0, _phase_event(self.phases[0][0], c.method, 0.0))
+
+    def switch(self, i: int, t: float) -> None:
+        """Phase ``i`` starts at ``t``: the block in progress written, the phase's event, its
+        recorder (its constraints summarised as ``<phase>.<name>``).
+        """
+        self.rec.flush()
+        name = self.phases[i][0]
+        c = self.controllers[i]
+        self.log.write("/events", t, _phase_event(name, c.method, t))
+        self.stats.mark_phase(name)
+        self.rec = BlockRecorder(
+            c,
+            self.log,
+            scene=self.scene,
+            physics=self.physics,
+            stats=self.stats,
+            prefix=f"{name}.",
+        )
+
+    def __call__(self, cmd: tuple[Any, ...]) -> None:
+        """Apply one command of the run (see the class doc)."""
+        if cmd[0] == "block":
+            self.rec.write(cmd[1])
+        elif cmd[0] == "phase":
+            self.switch(cmd[1], cmd[2])
+        else:
+            raise LogError(f"unknown run log command {cmd[0]!r}")
+
+    def result(self) -> RunLogResult:
+        """The run's statistics and the scene's warnings (after the last block)."""
+        return RunLogResult(self.stats, list(self.scene.warnings))
+
+
+def _run_writer_setup(spec: Spec, duration: float, physics: bool, log: LogWriter) -> RunWriter:
+    """In the writer process: the run's writer, with its own controllers (a :data:`Setup`)."""
+    return RunWriter(log, spec, duration, physics)
+
+
+class RunLog:
+    """A run's log as :mod:`vkctask.sim.runner` drives it: :meth:`tick` keeps a tick's row,
+    :meth:`switch` starts a phase, :meth:`write` an ``/events`` message, :meth:`close`
+    writes the rest and finalizes the file, returning the :class:`RunLogResult`.
+
+    In process (:meth:`in_process`): the run's own :class:`RunWriter`, blocks written as the
+    loop goes (what ``vkc run`` did before). Offloaded (:meth:`start`, then :meth:`open`): a
+    :class:`~vkctask.log.offload.LogProcess` started before the run builds its controllers
+    (its interpreter imports the writer's modules meanwhile) builds its own from the spec and
+    writes the same file; the run keeps only the rows and hands over one block per simulated
+    second (:class:`BlockRecorder` with a sink). A SIGKILL of the run loses at most the block
+    in progress (the writer finalizes the file on the pipe's end); Ctrl-C loses nothing; an
+    error in the writer is raised as :class:`~vkctask.errors.LogError` at the next block.
+    """
+
+    def __init__(self) -> None:
+        self._writer: RunWriter | None = None
+        self._proc: LogProcess | None = None
+        self._log: LogWriter | None = None
+        self.rec: BlockRecorder
+
+    @classmethod
+    def start(cls) -> RunLog:
+        """Start the writer process (it imports while the caller builds the run)."""
+        self = cls()
+        self._proc = LogProcess(preload=("vkctask.sim.block_process",))
+        return self
+
+    def open(
+        self,
+        spec: Spec,
+        duration: float,
+        controllers: list[Controller],
+        physics: bool,
+        path: Path,
+        metadata: Mapping[str, object],
+        attachments: Mapping[str, tuple[bytes, str]],
+    ) -> None:
+        """Open the log in the writer process :meth:`start` started (without waiting for it:
+        its error opening the file is raised at the first block or at :meth:`close`).
+        """
+        assert self._proc is not None, "RunLog.start() first (or RunLog.in_process)"
+        self._physics = physics
+        self._controllers = controllers
+        setup = functools.partial(_run_writer_setup, spec, duration, physics)
+        self._proc.open(path, metadata, attachments, setup=setup, wait=False)
+        self.rec = self._recorder(controllers[0])
+
+    @classmethod
+    def in_process(
+        cls,
+        spec: Spec,
+        duration: float,
+        controllers: list[Controller],
+        physics: bool,
+        path: Path,
+        metadata: Mapping[str, object],
+        attachments: Mapping[str, tuple[bytes, str]],
+        wrenches: FloatArray,
+    ) -> RunLog:
+        """The log written by the run's own process."""
+        self = cls()
+        self._log = LogWriter(path, metadata=metadata, attachments=attachments)
+        self._log.open()
+        try:
+            self._writer = RunWriter(self._log, spec, duration, physics, controllers, wrenches)
+        except BaseException:
+            self._log.close()
+            raise
+        self.rec = self._writer.rec
+        return self
+
+    @property
+    def offloaded(self) -> bool:
+        """Whether a writer process writes the log."""
+        return self._proc is not None
+
+    @property
+    def pid(self) -> int | None:
+        """The writer process's id (``None`` in process)."""
+        return self._proc.pid if self._proc is not None else None
+
+    def _recorder(self, controller: Controller) -> BlockRecorder:
+        """A recorder that keeps the rows and hands each block to the writer process (which
+        folds it into the run's statistics under the phase's prefix).
+        """
+        assert self._proc is not None
+        proc = self._proc
+        return BlockRecorder(
+            controller, None, physics=self._physics, sink=lambda b: proc.submit(("block", b))
+        )
+
+    def tick(
+        self,
+        t: float,
+        state: State,
+        wrench: FloatArray,
+        cmd: Command,
+        physics: PhysicsSample | None = None,
+    ) -> None:
+        """Keep a tick (:meth:`BlockRecorder.tick`; a full block is written or handed over)."""
+        self.rec.tick(t, state, wrench, cmd, physics)
+
+    def switch(self, i: int, t: float) -> None:
+        """Phase ``i`` starts at ``t`` (the block in progress first)."""
+        if self._writer is not None:
+            self._writer.switch(i, t)
+            self.rec = self._writer.rec
+            return
+        assert self._proc is not None
+        self.rec.flush()
+        self._proc.submit(("phase", i, t))
+        self.rec = self._recorder(self._controllers[i])
+
+    def flush(self) -> None:
+        """Write (or hand over) the block in progress."""
+        self.rec.flush()
+
+    def close(self) -> RunLogResult:
+        """The block in progress, then the file finalized; the run's statistics."""
+        if self._writer is not None:
+            assert self._log is not None
+            try:
+                self.rec.flush()
+            finally:
+                self._log.close()
+            return self._writer.result()
+        assert self._proc is not None
+        try:
+            self.rec.flush()
+        finally:
+            result = self._proc.close()
+        assert isinstance(result, RunLogResult)
+        return result
+
+    def abort(self) -> None:
+        """End a writer process that was started but never opened (no file is written)."""
+        if self._proc is not None:
+            self._proc.close()

@@ -13,6 +13,9 @@ are evaluated on the finished log by :mod:`vkctask.expect`.
 
 from __future__ import annotations
 
+import contextlib
+import multiprocessing as mp
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,15 +26,12 @@ import numpy as np
 
 from vkctask import __version__
 from vkctask.controller import Controller
-from vkctask.conventions import VKC_FRAME
-from vkctask.errors import ScenarioError, SolverError, VkcError
+from vkctask.errors import LogError, ScenarioError, SolverError, VkcError
 from vkctask.expect import LogSeries, Outcome, UnreachedPhase, evaluate, unreached_phases
-from vkctask.log import LogWriter
-from vkctask.log.scene import build_run_scene
-from vkctask.sim.blocks import BlockRecorder
+from vkctask.sim.block_process import RunLog
 from vkctask.sim.engines import make_engine
-from vkctask.sim.scenario import WrenchScenario, wrench_period, wrench_scenario
-from vkctask.sim.summary import ConstraintSummary, RunStats
+from vkctask.sim.scenario import WrenchScenario, wrench_scenario
+from vkctask.sim.summary import ConstraintSummary
 from vkctask.spec.digest import resolved_yaml, spec_hash
 from vkctask.spec.models import Spec
 from vkctask.types import FloatArray
@@ -93,6 +93,8 @@ class RunSummary:
     #: Ticks solved by ``controller.on_infeasible: relax`` with hard rows as slack.
     degraded: int = 0
     first_degraded: str | None = None
+    #: Whether a writer process wrote the log (:func:`use_log_process`).
+    log_process: bool = False
 
     @property
     def wall_time(self) -> float:
@@ -118,9 +120,37 @@ class RunResult:
         return all(e.ok for e in self.expectations)
 
 
-def _phase_event(name: str, method: str, t: float) -> dict[str, object]:
-    """The ``/events`` message that marks the start of a phase."""
-    return {"kind": "phase", "stage": None, "message": f"phase {name}: {method} from t = {t:g} s"}
+#: The environment variable that chooses where a run's log is written: ``0`` (or ``false``,
+#: ``no``, ``off``) in the run's own process, ``1`` (``true``, ``yes``, ``on``) in a writer
+#: process; unset: :func:`use_log_process` decides.
+LOG_PROCESS_ENV = "VKC_LOG_PROCESS"
+
+
+def use_log_process(requested: bool | None = None, controller: Controller | None = None) -> bool:
+    """Whether a run writes its log in a writer process (:class:`~.block_process.RunLog`).
+
+    ``requested`` if given, else :data:`LOG_PROCESS_ENV` if set, else yes unless
+
+    * the caller passed its own ``controller`` (the writer builds its controllers from the
+      spec, so it could not know of changes made to the caller's),
+    * this is a daemonic process (multiprocessing pool workers, Dask's worker processes: a
+      daemonic process is not meant to have children of its own, and is ended without
+      waiting for them),
+    * this process may use only one core (a writer would only take turns with the loop).
+    """
+    if requested is not None:
+        return requested
+    env = os.environ.get(LOG_PROCESS_ENV, "").strip().lower()
+    if env in ("0", "false", "no", "off"):
+        return False
+    if env in ("1", "true", "yes", "on"):
+        return True
+    if env:
+        raise VkcError(f"{LOG_PROCESS_ENV}={env!r}: expected 0 or 1")
+    if controller is not None or mp.current_process().daemon:
+        return False
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return (cores or 1) >= 2
 
 
 def preflight(
@@ -150,6 +180,7 @@ def run_spec(
     controller: Controller | None = None,
     stop: StopRequest | None = None,
     expect: bool = True,
+    log_process: bool | None = None,
 ) -> RunResult:
     """Run a spec's simulation to its log. Raises :class:`SolverError` at the first fallback
     under ``strict``, :class:`RunInterrupted` on Ctrl-C (a ``KeyboardInterrupt`` in the loop,
@@ -158,13 +189,27 @@ def run_spec(
     With ``expect`` (the default) the spec's ``expect:`` entries are evaluated on the finished
     log (:func:`vkctask.expect.evaluate`); callers that check the log themselves (the pytest
     plugin, with the baseline too) pass ``expect=False``.
+
+    ``log_process``: write the log in a writer process (``True``: the loop keeps a row per
+    tick and hands over a block per simulated second; the writer computes the reports,
+    metrics and ``/tf``, encodes and writes them on another core) or in this one
+    (``False``); the file is the same either way. ``None``: :func:`use_log_process` decides
+    (a writer process unless ``VKC_LOG_PROCESS=0``, a ``controller`` is given, this process is
+    daemonic or has one core).
     """
     t_start = time.perf_counter()
-    c, scenario, n = preflight(spec, duration=duration, controller=controller)
-    # Every phase's problems are built before the first tick (spec.phases, paper Fig. 4).
-    phases = spec.phase_specs()
-    controllers = [c] + [Controller.from_spec(ps) for _, _, ps in phases[1:]]
-    engine = make_engine(spec, c)
+    # The writer process starts first: its interpreter imports while this one builds the run.
+    runlog = RunLog.start() if use_log_process(log_process, controller) else None
+    try:
+        c, scenario, n = preflight(spec, duration=duration, controller=controller)
+        # Every phase's problems are built before the first tick (spec.phases, paper Fig. 4).
+        phases = spec.phase_specs()
+        controllers = [c] + [Controller.from_spec(ps) for _, _, ps in phases[1:]]
+        engine = make_engine(spec, c)
+    except BaseException:
+        if runlog is not None:
+            runlog.abort()  # never opened: no file
+        raise
     dt = c.dt
     switch_at = {round(start / dt): i for i, (_, start, _) in enumerate(phases) if i > 0}
     duration = spec.simulation.duration if duration is None else duration
@@ -197,91 +242,64 @@ def run_spec(
     stopped = False
     if stop is not None:
         stop.begin()
-    with LogWriter(path, metadata=metadata, attachments=attachments) as log:
-        robot = c.robot
-        scene = build_run_scene(
-            spec.urdf_path,
-            spec.urdf_tree(),
-            obstacles=spec.simulation.obstacles,
-            root=c.model.root,
-            offsets=c.grasp.offsets,
-            wrenches=scenario.samples,
-            wrench_frame=VKC_FRAME,
-            vkc_parent=robot.torso if c.chain is not None else None,
-        )
-        scene.register(log)
-        scene.write_static(log)
-        for warning in scene.warnings:
-            log.write("/events", 0.0, {"kind": "warning", "stage": None, "message": warning})
-        stats = RunStats(period=wrench_period(spec.simulation.wrench))
-        rec = BlockRecorder(c, log, scene=scene, physics=engine.physical, stats=stats)
-        if len(phases) > 1:
-            rec.stats.mark_phase(phases[0][0])
-            log.write("/events", 0.0, _phase_event(phases[0][0], c.method, 0.0))
-        startup = time.perf_counter() - t_start
-        try:
-            for k in range(n):
-                if stop is not None and stop.requested():
-                    stopped = True
-                    break
-                t = k * dt
-                if k in switch_at:  # a new phase: same log, same statistics, the state carried
-                    i = switch_at[k]
-                    name = phases[i][0]
-                    rec.flush()
-                    c = controllers[i]
-                    state = c.continue_from(state)
-                    log.write("/events", t, _phase_event(name, c.method, t))
-                    rec.stats.mark_phase(name)
-                    rec = BlockRecorder(
-                        c,
-                        log,
-                        scene=scene,
-                        physics=engine.physical,
-                        stats=rec.stats,
-                        prefix=f"{name}.",
-                    )
-                applied = scenario.at_tick(k)
-                tw = time.perf_counter()
-                wrench = engine.sense(applied)
-                t0 = time.perf_counter()
-                cmd = c.step(state, wrench, t, report=False)
-                t1 = time.perf_counter()
-                if cmd.fallback:
-                    fallbacks += 1
-                    first_fallback = first_fallback or f"t = {t:.3f} s: {cmd.reason}"
-                if cmd.degraded:
-                    degraded += 1
-                    first_degraded = first_degraded or f"t = {t:.3f} s: {cmd.reason}"
-                if k % decimation == 0 or cmd.fallback or cmd.degraded:
-                    rec.tick(t, state, wrench, cmd, engine.sample())
-                t2 = time.perf_counter()
-                if cmd.fallback and strict:
-                    raise SolverError(
-                        f"solver failure at t = {t:.3f} s: {cmd.reason}"
-                        + (f" (needs slack: {cmd.diagnosis[0][0]})" if cmd.diagnosis else "")
-                    )
-                state = engine.advance(state, cmd, applied)
-                t3 = time.perf_counter()
-                control += t1 - t0
-                engine_t += (t0 - tw) + (t3 - t2)
-                logging_t += t2 - t1
-                tick_times[k] = cmd.tick_time
-                if progress is not None and (k % 50 == 0 or k == n - 1):
-                    progress(k + 1, n)
-        except KeyboardInterrupt:
-            rec.flush()  # the block in progress too: Ctrl-C loses nothing
-            log.close()
-            raise RunInterrupted(path, k) from None
-        except BaseException:
-            rec.flush()
-            raise
-        t_close = time.perf_counter()
-        rec.flush()
+    log_args = (spec, duration, controllers, engine.physical, path, metadata, attachments)
+    if runlog is not None:
+        runlog.open(*log_args)
+    else:
+        runlog = RunLog.in_process(*log_args, wrenches=scenario.samples)
+    startup = time.perf_counter() - t_start
+    try:
+        for k in range(n):
+            if stop is not None and stop.requested():
+                stopped = True
+                break
+            t = k * dt
+            if k in switch_at:  # a new phase: same log, same statistics, the state carried
+                i = switch_at[k]
+                runlog.switch(i, t)
+                c = controllers[i]
+                state = c.continue_from(state)
+            applied = scenario.at_tick(k)
+            tw = time.perf_counter()
+            wrench = engine.sense(applied)
+            t0 = time.perf_counter()
+            cmd = c.step(state, wrench, t, report=False)
+            t1 = time.perf_counter()
+            if cmd.fallback:
+                fallbacks += 1
+                first_fallback = first_fallback or f"t = {t:.3f} s: {cmd.reason}"
+            if cmd.degraded:
+                degraded += 1
+                first_degraded = first_degraded or f"t = {t:.3f} s: {cmd.reason}"
+            if k % decimation == 0 or cmd.fallback or cmd.degraded:
+                runlog.tick(t, state, wrench, cmd, engine.sample())
+            t2 = time.perf_counter()
+            if cmd.fallback and strict:
+                raise SolverError(
+                    f"solver failure at t = {t:.3f} s: {cmd.reason}"
+                    + (f" (needs slack: {cmd.diagnosis[0][0]})" if cmd.diagnosis else "")
+                )
+            state = engine.advance(state, cmd, applied)
+            t3 = time.perf_counter()
+            control += t1 - t0
+            engine_t += (t0 - tw) + (t3 - t2)
+            logging_t += t2 - t1
+            tick_times[k] = cmd.tick_time
+            if progress is not None and (k % 50 == 0 or k == n - 1):
+                progress(k + 1, n)
+    except KeyboardInterrupt:
+        runlog.close()  # the block in progress too: Ctrl-C loses nothing
+        raise RunInterrupted(path, k) from None
+    except BaseException:
+        with contextlib.suppress(LogError):  # the run's own error is the one to raise
+            runlog.close()
+        raise
+    t_close = time.perf_counter()
+    logged = runlog.close()
     if stopped:
         raise RunInterrupted(path, k)
     logging_t += time.perf_counter() - t_close
-    metrics = rec.stats.metrics()
+    metrics = logged.stats.metrics()
     tt = tick_times if n else np.zeros(1)
     metrics.update(
         {
@@ -300,7 +318,7 @@ def run_spec(
         first_fallback=first_fallback,
         degraded=degraded,
         first_degraded=first_degraded,
-        constraints=list(rec.stats.cons.values()),
+        constraints=list(logged.stats.cons.values()),
         metrics=metrics,
         startup_time=startup,
         control_time=control,
@@ -308,10 +326,11 @@ def run_spec(
         tick_times=tick_times,
         engine=engine.name,
         engine_time=engine_t,
+        log_process=runlog.offloaded,
     )
     outcomes: list[Outcome] = []
     if expect and spec.expect:
         # The evaluation streams the log, keeping only the series the claims read.
         outcomes = evaluate(spec.expect, LogSeries.open(str(path)), spec.simulation.duration)
     unreached = unreached_phases(spec, n, spec.controller.rate_hz)
-    return RunResult(path, summary, outcomes, scene.warnings, unreached)
+    return RunResult(path, summary, outcomes, logged.warnings, unreached)

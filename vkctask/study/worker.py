@@ -182,7 +182,9 @@ def _run(task: RunTask) -> RunRecord:
                 old.index, old.reused = task.index, True
                 return old
         log.parent.mkdir(parents=True, exist_ok=True)
-        result = run_spec(spec, log_path=log, stop=_STOP)
+        # In process: a study already runs one run per core (a writer process per run would
+        # take turns with the other runs, and start an interpreter per run).
+        result = run_spec(spec, log_path=log, stop=_STOP, log_process=False)
         record.metrics = result.summary.metrics
         record.expectations = [
             {"metric": e.metric, "ok": e.ok, "value": e.value, "message": e.message}

@@ -1,0 +1,156 @@
+"""``vkc run``'s log written by a writer process (``RunLog`` in ``vkctask/sim/block_process.py``
+over ``vkctask/log/offload.py``): the same file content and the same summary as the log
+written in the run's own process, on both engines, across phases and fallbacks; a daemonic
+process logs in process; the writer's errors reach the run as :class:`LogError`.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from pathlib import Path
+from typing import Any
+
+import orjson
+import pytest
+
+from vkctask.errors import LogError, VkcError
+from vkctask.log import LogReader
+from vkctask.sim import run_spec
+from vkctask.sim.runner import RunResult, use_log_process
+from vkctask.spec import load_spec
+
+SPECS = Path(__file__).resolve().parents[2] / "specs"
+INFEASIBLE = "controller.stages[1].constraints[0]={type: coordination, gain: 1.0}"
+
+CASES = {
+    # the scene, the VKC, two blocks and a part
+    "pr2_fig5": ("pr2_fig5.yaml", [], 2.2),
+    # a phase switch mid-block: its event, the second controller, phase metrics
+    "switch": ("pr2_fig4_switch.yaml", ["phases[0].start=0.7"], 1.5),
+    # fallbacks: their events, rows without a solution
+    "fallbacks": ("twoarm_vkc.yaml", [INFEASIBLE], 0.3),
+}
+
+
+def _timing_free(data: bytes) -> bytes:
+    """A ``/solver`` message without its wall-clock timings (the only data that differs
+    between two runs of a spec).
+    """
+    msg = orjson.loads(data)
+    msg.pop("tick_time", None)
+    for s in msg.get("stages", []):
+        s.pop("solve_time", None)
+        s.pop("total_time", None)
+    return orjson.dumps(msg)
+
+
+def _content(path: Path) -> dict[str, Any]:
+    from mcap.reader import make_reader
+
+    topics: dict[str, list[tuple[int, bytes]]] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for _, ch, m in reader.iter_messages(log_time_order=False):
+            data = _timing_free(m.data) if ch.topic == "/solver" else m.data
+            topics.setdefault(ch.topic, []).append((m.log_time, data))
+        f.seek(0)
+        attachments = [(a.name, a.media_type, a.data) for a in reader.iter_attachments()]
+        f.seek(0)
+        metadata = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
+    return {"topics": topics, "attachments": attachments, "metadata": metadata}
+
+
+def _untimed(result: RunResult) -> dict[str, Any]:
+    s = result.summary
+    return {
+        # NaN (a phase without a VKC has no drift) as a string, so equal metrics compare equal
+        "metrics": {k: repr(v) for k, v in s.metrics.items() if not k.startswith("tick_time")},
+        "constraints": s.constraints,
+        "fallbacks": (s.fallbacks, s.first_fallback, s.ticks),
+        "warnings": result.warnings,
+        "expectations": [(e.metric, e.ok, e.value) for e in result.expectations],
+    }
+
+
+def _both(tmp_path: Path, spec_file: str, overrides: list[str], duration: float) -> list[Any]:
+    spec = load_spec(SPECS / spec_file, overrides=overrides)
+    out = []
+    for offloaded in (False, True):
+        path = tmp_path / f"{'writer' if offloaded else 'in_process'}.mcap"
+        result = run_spec(spec, log_path=path, duration=duration, log_process=offloaded)
+        assert result.summary.log_process is offloaded
+        assert not LogReader(path).truncated
+        out.append((_content(path), _untimed(result)))
+    return out
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_writer_process_writes_the_in_process_log(tmp_path: Path, case: str) -> None:
+    """Every message of every topic the same bytes in the same order (``/solver`` without its
+    timings), the same metadata and attachments, the same metrics and constraint summaries.
+    """
+    (a, sa), (b, sb) = _both(tmp_path, *CASES[case])
+    assert list(a["topics"]) == list(b["topics"])
+    for topic, messages in a["topics"].items():
+        assert b["topics"][topic] == messages, topic
+    assert b["metadata"] == a["metadata"] and b["attachments"] == a["attachments"]
+    assert sb == sa
+    if case == "switch":
+        assert any(k.startswith("phase.") for k in sa["metrics"])
+        assert any(c.name.startswith("master_slave.") for c in sa["constraints"])
+    if case == "fallbacks":
+        assert sa["fallbacks"][0] > 0 and len(a["topics"]["/events"]) >= sa["fallbacks"][0]
+
+
+def test_the_writer_process_logs_physics(tmp_path: Path) -> None:
+    """The mujoco engine's ``/physics`` and its metric series, through the writer process."""
+    pytest.importorskip("mujoco")
+    (a, sa), (b, sb) = _both(tmp_path, "pr2_fig5_mujoco.yaml", [], 1.2)
+    assert len(a["topics"]["/physics"]) == 240
+    assert b["topics"] == a["topics"] and sb == sa
+    assert "internal_force.max" in sa["metrics"]
+
+
+def _run_here(spec_file: str, log_path: str) -> tuple[bool, int]:
+    result = run_spec(load_spec(SPECS / spec_file), log_path=log_path, duration=0.3)
+    return result.summary.log_process, LogReader(log_path).topics()["/joint_states"]
+
+
+def test_a_daemonic_process_logs_in_process(tmp_path: Path) -> None:
+    """A pool's workers (and Dask's) are daemonic: the run logs in its own process there."""
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(1) as pool:
+        offloaded, ticks = pool.apply(_run_here, ("twoarm_vkc.yaml", str(tmp_path / "d.mcap")))
+    assert offloaded is False and ticks == 60
+    assert use_log_process() is True  # this process may have a writer
+
+
+def test_the_choice_of_writer(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("VKC_LOG_PROCESS", raising=False)
+    assert use_log_process(False) is False and use_log_process(True) is True
+    assert use_log_process(None, controller=object()) is False  # type: ignore[arg-type]
+    monkeypatch.setenv("VKC_LOG_PROCESS", "0")
+    assert use_log_process() is False and use_log_process(True) is True
+    monkeypatch.setenv("VKC_LOG_PROCESS", "maybe")
+    with pytest.raises(VkcError, match="VKC_LOG_PROCESS"):
+        use_log_process()
+
+
+@pytest.mark.parametrize("offloaded", [False, True], ids=["in_process", "writer_process"])
+def test_a_log_that_cannot_be_written_is_a_log_error(tmp_path: Path, offloaded: bool) -> None:
+    """The writer process's error (here: the log path is a directory) is the run's
+    :class:`LogError`, naming the file, as in process.
+    """
+    target = tmp_path / "taken.mcap"
+    target.mkdir()
+    spec = load_spec(SPECS / "twoarm_vkc.yaml")
+    with pytest.raises(LogError, match=r"taken\.mcap"):
+        run_spec(spec, log_path=target, duration=1.5, log_process=offloaded)
+
+
+def test_a_run_that_fails_before_its_log_writes_no_file(tmp_path: Path) -> None:
+    """The writer process starts first; a run that fails to build ends it without a file."""
+    spec = load_spec(SPECS / "twoarm_vkc.yaml")
+    with pytest.raises(VkcError, match="shorter than one control tick"):
+        run_spec(spec, log_path=tmp_path / "none.mcap", duration=1e-4, log_process=True)
+    assert not (tmp_path / "none.mcap").exists()
