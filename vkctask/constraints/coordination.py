@@ -6,6 +6,7 @@ from collections.abc import Iterable
 from typing import Literal
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 from pydantic import Field
 
 from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
@@ -62,6 +63,7 @@ class Coordination(Constraint):
         n1, n2 = (a.index.size for a in robot.arms)
         self._cols = (slice(0, n1), slice(n1, n1 + n2))
         self._vkc = slice(n1 + n2, support.size)
+        self._views: tuple[FloatArray, FloatArray] | None = None
 
     def pose_errors(self, ctx: TickContext) -> FloatArray:
         """The two spatial error twists (12,) between the tool frames and their VKC targets."""
@@ -72,13 +74,37 @@ class Coordination(Constraint):
             self._error[6 * k : 6 * k + 6] = log_se3(g_star @ inv_se3(g_te))
         return self._error
 
+    def bind(self, block: RowBlock) -> None:
+        """Bind ``block`` and lay out, once, two strided views of its rows: both arms' diagonal
+        blocks as one (2, 6, n) array and both rows' VKC columns as one (2, 6, nv) array
+        (arms of equal size; else the rows are written arm by arm).
+        """
+        super().bind(block)
+        n1, n2 = (c.stop - c.start for c in self._cols)
+        self._views = None
+        if n1 == n2:
+            a = block.A
+            s0, s1 = a.strides
+            arms = as_strided(a, shape=(2, 6, n1), strides=(6 * s0 + n1 * s1, s0, s1))
+            nv = self.support.size - n1 - n2
+            vkc = as_strided(a[:, self._vkc], shape=(2, 6, nv), strides=(6 * s0, s0, s1))
+            self._views = (arms, vkc)
+
     def fill(self, ctx: TickContext, out: RowBlock) -> None:
         """Rows ``[J_i, −J^t_tv]`` per arm over (q̇_i, χ̇); right side ``k`` times the errors."""
         assert ctx.j_tv is not None
-        for k in range(2):
-            rows = slice(6 * k, 6 * k + 6)
-            out.A[rows, self._cols[k]] = ctx.arm_jacobian(k)  # (6, n_k)
-            np.negative(ctx.j_tv, out=out.A[rows, self._vkc])  # (6, nv)
+        both = ctx.arms.both
+        views = self._views if out is self.block else None
+        if views is not None and both is not None:
+            # both arms' J (side by side in `both`) into their diagonal blocks, −J^t_tv twice
+            arms, vkc = views
+            arms[...] = both.reshape(6, 2, -1).transpose(1, 0, 2)
+            np.negative(ctx.j_tv, out=vkc)
+        else:
+            for k in range(2):
+                rows = slice(6 * k, 6 * k + 6)
+                out.A[rows, self._cols[k]] = ctx.arm_jacobian(k)  # (6, n_k)
+                np.negative(ctx.j_tv, out=out.A[rows, self._vkc])  # (6, nv)
         out.b[:] = self.gain * self.pose_errors(ctx) if self.gain > 0 else 0.0
 
 

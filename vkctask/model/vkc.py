@@ -204,6 +204,10 @@ class VirtualChain:
             assert ball is not None
             self._ball = ball
             self._ball_to_anchor = anchor[:3, 3] - ball  # t_0 − c_0, fixed on the ball
+            #: F_v on the ball's frame (R_0, t_0 − c_0), so g_tv = (R_b, c) · this
+            self._anchor_on_ball = np.eye(4)
+            self._anchor_on_ball[:3, :3] = anchor[:3, :3]
+            self._anchor_on_ball[:3, 3] = self._ball_to_anchor
 
     @property
     def joints(self) -> list[VirtualJoint]:
@@ -382,11 +386,11 @@ class VirtualChain:
             jac[1, npre + 2] = -x
             jac[2, npre] = -y
             jac[2, npre + 1] = x
-            rb = state.rotations[0]
+            # g_tv = (R_b, c) · (R_0, t_0 − c_0): one 4×4 product
             g = self._g0.copy()  # the bottom row (0, 0, 0, 1)
-            g[:3, :3] = rb.dot(self.anchor[:3, :3])
-            g[:3, 3] = c + rb.dot(self._ball_to_anchor)
-            return g, jac
+            g[:3, :3] = state.rotations[0]
+            g[:3, 3] = c
+            return g.dot(self._anchor_on_ball), jac
         t = self._pre_axes @ pos[:npre] if npre else np.zeros(3)
         jac = self._jac0.copy()
         r: F64 | None = None  # rotation so far (None: the identity)
