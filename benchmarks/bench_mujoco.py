@@ -14,6 +14,17 @@ in this process. A last line times the physics alone: the mujoco engine stepped 
 commands for the same simulated time, no controller and no log. Goal: mujoco ≥ 5× real time
 end to end. The load average is printed before and after.
 
+    python benchmarks/bench_mujoco.py --fresh 3     # also `vkc run` in fresh processes
+
+``--fresh N`` adds what a user's command costs, beside the in-process runs (which it does not
+replace): ``vkc run specs/pr2_fig5.yaml`` and ``vkc run specs/pr2_fig5_mujoco.yaml`` (the same
+robot, controller and scenario on the mujoco engine, with its own claims), each in a fresh
+interpreter, interleaved, ``N`` times; medians of the wall time from launch to exit
+(interpreter start, imports, spec load, start-up, the run, the ``expect:`` evaluation and the
+output), × real time. As in ``bench_run.py``, vkctask's bytecode is compiled first (as any
+install leaves it), and the runs share a fresh verification cache that one short run of
+each spec warms first (a spec's first run builds and verifies its cvxpy problems, once).
+
     python benchmarks/bench_mujoco.py --against c9f4e45     # also the engine of that commit
 
 ``--against REV`` adds the engine alone, old against new: one closed-loop mujoco run's
@@ -28,6 +39,7 @@ physics step (and its ratio), and the largest difference of the replayed joint p
 from __future__ import annotations
 
 import argparse
+import compileall
 import importlib.util
 import os
 import statistics
@@ -392,6 +404,49 @@ def import_cost(n: int) -> None:
     )
 
 
+#: A fresh ``vkc`` process: the console script's entry point with these arguments.
+VKC = "import sys; sys.argv = ['vkc', *sys.argv[1:]]; from vkctask.launch import main; main()"
+
+
+def fresh_processes(kinematic_spec: str, mujoco_spec: str, repeat: int) -> None:
+    """``vkc run`` of both specs in fresh processes, interleaved (module doc)."""
+    compileall.compile_dir(ROOT / "vkctask", quiet=1)  # as any install leaves it
+    specs = {"kinematic": kinematic_spec, "mujoco": mujoco_spec}
+    sims = {k: load_spec(v).simulation.duration for k, v in specs.items()}
+    walls: dict[str, list[float]] = {k: [] for k in specs}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "PYTHONPATH": str(ROOT), "VKCTASK_CACHE_DIR": f"{tmp}/cache"}
+
+        def launch(name: str, *extra: str) -> float:
+            args = ["run", specs[name], "-o", f"{tmp}/{name}.mcap", "-q", *extra]
+            t0 = time.perf_counter()
+            proc = subprocess.run(
+                [sys.executable, "-c", VKC, *args], env=env, capture_output=True, text=True
+            )
+            wall = time.perf_counter() - t0
+            if proc.returncode != 0:
+                raise SystemExit(f"vkc {' '.join(args)} exited {proc.returncode}:\n{proc.stdout}")
+            return wall
+
+        for name in specs:  # the verification cache warmed: a spec's first run, once
+            launch(name, "--duration", "0.05")
+        load0 = os.getloadavg()
+        for _ in range(repeat):
+            for name in specs:
+                walls[name].append(launch(name))
+    load1 = os.getloadavg()
+    print(
+        f"fresh process `vkc run -q` (launch to exit, medians of {repeat}; load average "
+        f"{load0[0]:.2f} -> {load1[0]:.2f}):"
+    )
+    med = {k: statistics.median(v) for k, v in walls.items()}
+    for name, wall in med.items():
+        print(
+            f"  {name:10} {Path(specs[name]).name:22} {wall:6.2f} s  {sims[name] / wall:5.1f}× RT"
+        )
+    print(f"  ratio mujoco / kinematic: {med['mujoco'] / med['kinematic']:.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spec", default=str(ROOT / "specs" / "pr2_fig5.yaml"))
@@ -400,9 +455,15 @@ def main() -> None:
     ap.add_argument("--engine-only", action="store_true", help="skip the end-to-end runs")
     ap.add_argument("--options", action="store_true", help="MuJoCo option variants")
     ap.add_argument("--imports", type=int, default=0, metavar="N", help="time MuJoCo's import")
+    ap.add_argument(
+        "--fresh", type=int, default=0, metavar="N", help="also `vkc run` in N fresh processes"
+    )
+    ap.add_argument("--mujoco-spec", default=str(ROOT / "specs" / "pr2_fig5_mujoco.yaml"))
     args = ap.parse_args()
     if not args.engine_only:
         end_to_end(args.spec, args.repeat)
+    if args.fresh:
+        fresh_processes(args.spec, args.mujoco_spec, args.fresh)
     if args.options:
         options_against_shipped(args.spec, args.repeat)
     if args.imports:
