@@ -16,15 +16,15 @@ from ``χ̇`` as the controller does.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from vkctask.controller import Command, State
 from vkctask.types import FloatArray
 
 
-@dataclass(frozen=True)
-class PhysicsSample:
-    """What a physics engine measured at one control tick (every vector a flat array).
+class PhysicsSample(NamedTuple):
+    """What a physics engine measured at one control tick (every vector a flat array; an
+    immutable record, made once per tick).
 
     * ``internal_force`` / ``internal_torque``: the internal wrench between the hands, in the
       object frame (N, N·m): half the difference of the two hands' wrenches on the object at

@@ -133,6 +133,7 @@ class MujocoEngine(Engine):
         self._weld_rows: slice | None = None
         self._ne = -1  # equality rows when the weld rows were found
         self._weld_j = np.zeros((12, 6), dtype=np.int64)  # their object columns in efc_J
+        self._rot6 = np.eye(6)  # diag(R_ow, I), the rotation written in each tick
         self._row_width = 3 + 3 + 6 + 6 + n + 7  # PhysicsSample.from_row's layout
         self._vel = slice(18, 18 + n)
         self._pose = slice(18 + n, 25 + n)
@@ -322,12 +323,12 @@ class MujocoEngine(Engine):
         rows = self._weld_rows
         assert rows is not None
         jac = d.efc_J
-        # the object's six columns of the welds' twelve rows, (12, 6), in one gather
+        # the object's six columns of the welds' twelve rows, (2, 6, 6), in one gather
         j = jac.take(self._weld_j) if jac.ndim == 1 else jac[rows, self._obj_dofs]
-        j *= d.efc_force[rows].reshape(12, 1)
-        # g[k] = J_kᵀ f_k on the object's six dofs, both welds at once (2 × 6)
-        g = j.reshape(2, 6, 6).sum(axis=1)
-        out = np.empty((2, 6))
-        np.matmul(g[:, :3], self._r_object, out=out[:, :3])  # free joint: world force, R_owᵀ
-        out[:, 3:] = g[:, 3:]  # body-frame torque
+        # g[k] = J_kᵀ f_k on the object's six dofs, both welds in one (batched) product
+        g = d.efc_force[rows].reshape(2, 1, 6) @ j.reshape(2, 6, 6)
+        # free joint: world force, R_owᵀ (the rotation in the block diagonal's corner), and
+        # body-frame torque
+        self._rot6[:3, :3] = self._r_object
+        out: FloatArray = g.reshape(2, 6) @ self._rot6
         return out.ravel()
