@@ -291,13 +291,15 @@ def option_variants() -> dict[str, dict[str, int | float]]:
     return {
         "solver PGS": {"solver": int(solver.mjSOL_PGS)},
         "solver CG": {"solver": int(solver.mjSOL_CG)},
+        "integrator implicitfast": {"integrator": int(integ.mjINT_IMPLICITFAST)},
         "integrator implicit": {"integrator": int(integ.mjINT_IMPLICIT)},
-        "integrator Euler": {"integrator": int(integ.mjINT_EULER)},
+        "Euler, damping explicit": {"disableflags": int(off.mjDSBL_EULERDAMP)},
         "iterations 3": {"iterations": 3},
         "tolerance 1e-6": {"tolerance": 1e-6},
         "no warmstart": {"disableflags": int(off.mjDSBL_WARMSTART)},
         "no contact stage": {"disableflags": int(off.mjDSBL_CONTACT)},
         "no joint limits": {"disableflags": int(off.mjDSBL_LIMIT)},
+        "no constraint islands": {"disableflags": int(off.mjDSBL_ISLAND)},
     }
 
 

@@ -10,7 +10,9 @@ reach MuJoCo. On top of the URDF:
 * a locked joint is folded into its child body's pose at its locked value (no joint); a mimic
   joint is a joint with a joint equality ``q = offset + multiplier · q_master``;
 * every controlled joint (``RobotModel.joint_names``) has a velocity servo
-  ``τ = k (q̇_cmd − q̇)`` (``simulation.mujoco.gains``);
+  ``τ = k (q̇_cmd − q̇)`` (``simulation.mujoco.gains``), built as its two terms: a motor of
+  gain ``k`` driven by ``q̇_cmd`` and the joint's damping ``k`` (so that the Euler integrator
+  integrates the damping implicitly, below);
 * the robot is gravity-compensated exactly, the object is not: MuJoCo's gravity is off and the
   world's gravity (``MujocoModel.gravity``, MuJoCo's default) acts on the object only, as its
   weight, which the engine applies at its centre of mass (the same dynamics as gravity plus
@@ -21,8 +23,11 @@ reach MuJoCo. On top of the URDF:
   relative poses (set explicitly, not from ``qpos0``);
 * a force and a torque sensor on a site at each tool frame: the wrist force-torque sensors.
 
-Integrator ``implicitfast`` (the velocity servos' damping is integrated implicitly), time step
-``1 / physics_rate_hz``. Every link moved by a joint needs mass: a URDF without ``<inertial>``
+Integrator Euler with MuJoCo's implicit joint damping (``eulerdamp``, on by default): each step
+solves ``(M + h D) q̈ = f``, the same update ``implicitfast`` makes for velocity actuators
+(``M − h ∂f/∂q̇`` with ``∂f/∂q̇ = −D``) without forming the actuators' velocity derivatives, so
+the servos' damping is integrated implicitly at the cost of the explicit integrator; time step
+``h = 1 / physics_rate_hz``. Every link moved by a joint needs mass: a URDF without ``<inertial>``
 where physics needs one is refused naming the link (:class:`EngineError`).
 """
 
@@ -229,7 +234,8 @@ def build_mujoco_model(
     spec.option.timestep = 1.0 / options.physics_rate_hz
     gravity = np.array(spec.option.gravity, dtype=float)  # acts on the object only (module doc)
     spec.option.gravity = np.zeros(3)
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # Euler with implicit joint damping: the servos' damping is the joints' (module doc)
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
     spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE  # the weld forces read efc_J rows
 
     hinge, slide = mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE
@@ -292,9 +298,12 @@ def build_mujoco_model(
         for name in joint_names
     ]
     for name, gain in zip(joint_names, gains, strict=True):
+        # τ = k q̇_cmd (the motor) − k q̇ (the joint's damping, integrated implicitly)
+        spec.joint(name).damping = [gain, 0.0, 0.0]
         act = spec.add_actuator(name=f"servo_{name}", target=name)
         act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        act.set_to_velocity(kv=gain)
+        act.set_to_motor()
+        act.gainprm[0] = gain
     if options.integral_time is not None:
         # The integral part: MuJoCo's integrated-velocity actuator, activation ∫ q̇_cmd dt,
         # force (k / T_i)(act − q) = (k / T_i) ∫ (q̇_cmd − q̇) dt from a common start.
