@@ -236,6 +236,9 @@ def build_mujoco_model(
     spec.option.gravity = np.zeros(3)
     # Euler with implicit joint damping: the servos' damping is the joints' (module doc)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    # The welds join the robot and the object into one constraint island: discovering islands
+    # every step finds that one again (docs/physics.md, "Speed")
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
     spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE  # the weld forces read efc_J rows
 
     hinge, slide = mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE
