@@ -19,6 +19,7 @@ hold them equal bit for bit on every shipped spec's log (``tests/expect/test_fas
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import msgspec
 import numpy as np
@@ -103,9 +104,9 @@ def _gather(
     prefix: str,
     fields: tuple[str, ...],
 ) -> Columns | None:
-    """The series ``{prefix}.{entry name}.{field}`` from ``values`` (one row per entry of every
-    message, in message order; one column per field), or ``None`` if a message names an entry
-    twice. A name absent from some messages has the times of the messages that hold it.
+    """The series ``{prefix}.{entry name}.{field}`` from ``values`` (one row per field; one
+    column per entry of every message, in message order), or ``None`` if a message names an
+    entry twice. A name absent from some messages has the times of the messages that hold it.
     """
     parts: dict[str, tuple[list[np.ndarray], list[np.ndarray]]] = {}
     row = 0
@@ -115,13 +116,13 @@ def _gather(
         k = len(names)
         if len(set(names)) != k:
             return None
-        block = values[row : row + (end - start) * k].reshape(end - start, k, len(fields))
+        block = values[:, row : row + (end - start) * k].reshape(len(fields), end - start, k)
         row += (end - start) * k
         for j, name in enumerate(names):
             for f, field in enumerate(fields):
                 tt, vv = parts.setdefault(f"{prefix}.{name}.{field}", ([], []))
                 tt.append(run_t)
-                vv.append(block[:, j, f])
+                vv.append(block[f, :, j])
     out: Columns = {}
     for key, (tt, vv) in parts.items():
         times = tt[0] if len(tt) == 1 else np.concatenate(tt)
@@ -136,9 +137,12 @@ def constraints(t: np.ndarray, datas: list[bytes]) -> Columns | None:
         msgs = [_DECODE_CONSTRAINTS(d) for d in datas]
     except (msgspec.DecodeError, msgspec.ValidationError):
         return None
-    signatures = [tuple(c.name for c in m.constraints) for m in msgs]
-    flat = [x for m in msgs for c in m.constraints for x in (c.violation, c.slack_cost, c.active)]
-    values = np.array(flat, dtype=float).reshape(-1, len(CONSTRAINT_FIELDS))
+    signatures = [tuple([c.name for c in m.constraints]) for m in msgs]
+    cs = [c for m in msgs for c in m.constraints]
+    values = np.array(
+        [[c.violation for c in cs], [c.slack_cost for c in cs], [c.active for c in cs]],
+        dtype=float,
+    ).reshape(len(CONSTRAINT_FIELDS), len(cs))
     return _gather(t, signatures, values, "constraint", CONSTRAINT_FIELDS)
 
 
@@ -150,11 +154,14 @@ def solver(t: np.ndarray, datas: list[bytes]) -> Columns | None:
         msgs = [_DECODE_SOLVER(d) for d in datas]
     except (msgspec.DecodeError, msgspec.ValidationError):
         return None
-    head = np.array([(m.tick_time, bool(m.fallback)) for m in msgs], dtype=float).reshape(-1, 2)
-    out: Columns = {"tick_time": (t, head[:, 0].copy()), "fallback": (t, head[:, 1].copy())}
-    signatures = [tuple(s.name for s in m.stages) for m in msgs]
-    flat = [x for m in msgs for s in m.stages for x in (s.solve_time, s.iterations)]
-    values = np.array(flat, dtype=float).reshape(-1, 2)
+    tick = np.array([m.tick_time for m in msgs], dtype=float)
+    fallback = np.array([bool(m.fallback) for m in msgs], dtype=float)
+    out: Columns = {"tick_time": (t, tick), "fallback": (t, fallback)}
+    signatures = [tuple([s.name for s in m.stages]) for m in msgs]
+    ss = [s for m in msgs for s in m.stages]
+    values = np.array(
+        [[s.solve_time for s in ss], [s.iterations for s in ss]], dtype=float
+    ).reshape(2, len(ss))
     stages = _gather(t, signatures, values, "solver", ("solve_time", "iterations"))
     if stages is None:
         return None
@@ -185,48 +192,29 @@ def metrics(t: np.ndarray, datas: list[bytes]) -> Columns | None:
     except (msgspec.DecodeError, msgspec.ValidationError):
         return None
     first = msgs[0]
-    names = [f"manipulability.{a}" for a in first.manipulability]
-    names += [f"twist_norm.{a}" for a in first.twist_norm]
-    names += [
-        "dual_arm_manipulability",
-        "closed_loop.translation_error",
-        "closed_loop.rotation_error",
-        "twist_difference_norm",
-    ]
-    optional = [k for k in _OPTIONAL if not isinstance(getattr(first, k), UnsetType)]
-    names += optional
-    drift = any(not isinstance(m.vkc_drift, UnsetType) for m in msgs)
-    if drift:
-        names += ["vkc_drift.translation", "vkc_drift.rotation"]
-    arms, twists = list(first.manipulability), list(first.twist_norm)
+    columns: dict[str, list[Any]] = {}
     try:
-        rows = [
-            (
-                *[m.manipulability[a] for a in arms],
-                *[m.twist_norm[a] for a in twists],
-                m.dual_arm_manipulability,
-                m.closed_loop_translation_error,
-                m.closed_loop_rotation_error,
-                m.twist_difference_norm,
-                *[_unset(getattr(m, k)) for k in optional],
-                *(_drift(m.vkc_drift) if drift else ()),
-            )
-            for m in msgs
-        ]
-    except KeyError:
+        for a in first.manipulability:
+            columns[f"manipulability.{a}"] = [m.manipulability[a] for m in msgs]
+        for a in first.twist_norm:
+            columns[f"twist_norm.{a}"] = [m.twist_norm[a] for m in msgs]
+    except KeyError:  # an arm missing from a later message: the definition says so
         return None
-    values = np.array(rows, dtype=float).reshape(len(msgs), len(names))
-    return {name: (t, values[:, k].copy()) for k, name in enumerate(names)}
-
-
-def _unset(x: _Value | UnsetType) -> _Value:
-    return None if isinstance(x, UnsetType) else x
-
-
-def _drift(d: dict[str, _Value] | UnsetType | None) -> tuple[_Value, _Value]:
-    if isinstance(d, UnsetType) or not d:
-        return None, None
-    return d.get("translation"), d.get("rotation")
+    columns["dual_arm_manipulability"] = [m.dual_arm_manipulability for m in msgs]
+    columns["closed_loop.translation_error"] = [m.closed_loop_translation_error for m in msgs]
+    columns["closed_loop.rotation_error"] = [m.closed_loop_rotation_error for m in msgs]
+    columns["twist_difference_norm"] = [m.twist_difference_norm for m in msgs]
+    for key in _OPTIONAL:  # a series if the first message has it; absent later → NaN
+        if getattr(first, key) is not UNSET:
+            column = [getattr(m, key) for m in msgs]
+            columns[key] = [None if x is UNSET else x for x in column]
+    drifts = [m.vkc_drift for m in msgs]
+    if any(d is not UNSET for d in drifts):
+        ds = [d if isinstance(d, dict) else {} for d in drifts]
+        columns["vkc_drift.translation"] = [d.get("translation") for d in ds]
+        columns["vkc_drift.rotation"] = [d.get("rotation") for d in ds]
+    values = np.array(list(columns.values()), dtype=float).reshape(len(columns), len(msgs))
+    return {name: (t, values[k]) for k, name in enumerate(columns)}
 
 
 #: Topic → its extractor from undecoded messages (the other topics are decoded with orjson and
