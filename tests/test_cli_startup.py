@@ -1,7 +1,9 @@
 """The CLI starts fast: registering the commands (``vkc --help``, ``vkc validate``) imports
 neither the plotting stack nor the QP stack; each command imports what it needs when run; a
 command line that names a command registers only that one (``vkc run`` loads no other command
-module, and no rich with ``--quiet``); the ``vkc`` process runs OpenBLAS single-threaded."""
+module, and no rich with ``--quiet``); a run loads the log's read side (the ``expect:`` pass)
+only after its last tick; the ``vkc`` process runs OpenBLAS single-threaded and does not scan
+the installed packages for pydantic plugins."""
 
 from __future__ import annotations
 
@@ -78,3 +80,48 @@ def test_vkc_runs_with_single_threaded_blas_unless_told_otherwise() -> None:
         if (os.cpu_count() or 1) >= 2:  # a pool of two where there are two cores
             two = {**env, "OPENBLAS_NUM_THREADS": "2"}
             assert _vkc_in_process(["version"], two, loaded) == "2"
+
+
+def test_a_run_loads_the_logs_read_side_only_after_its_last_tick(tmp_path: Path) -> None:
+    """The first tick waits for nothing a run needs only afterwards: the ``expect:`` pass and
+    the log's reader (mcap's reader, msgspec) load after the loop, and they do load then."""
+    env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache")}
+    read_side = ["vkctask.expect", "vkctask.log.reader", "mcap.reader", "msgspec"]
+    code = (
+        "import sys\n"
+        "import vkctask.controller as c\n"
+        "step, seen = c.Controller.step, []\n"
+        "def first(self, *a, **k):\n"
+        f"    seen.extend(m for m in {read_side!r} if m in sys.modules)\n"
+        "    c.Controller.step = step\n"
+        "    return step(self, *a, **k)\n"
+        "c.Controller.step = first\n"
+        f"sys.argv = ['vkc', 'run', {str(SPEC)!r}, '-q', '-d', '0.02', '-o', "
+        f"{str(tmp_path / 'r.mcap')!r}]\n"
+        "from vkctask.launch import main\n"
+        "try:\n"
+        "    main()\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        f"print('at the first tick:', ','.join(seen))\n"
+        f"print('at the end:', ','.join(m for m in {read_side!r} if m in sys.modules))\n"
+    )
+    for _ in range(2):  # cold (the stages verified), then warm
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+        )
+        lines = dict(line.split(":", 1) for line in out.stdout.splitlines() if ":" in line)
+        assert lines["at the first tick"].strip() == ""
+        assert lines["at the end"].strip().split(",") == read_side  # the claims were read
+
+
+def test_vkc_does_not_scan_for_pydantic_plugins_unless_told_otherwise(tmp_path: Path) -> None:
+    show = "os.environ.get('PYDANTIC_DISABLE_PLUGINS')"
+    env = {k: v for k, v in os.environ.items() if k != "PYDANTIC_DISABLE_PLUGINS"}
+    assert _vkc_in_process(["version"], env, show) == "__all__"
+    assert _vkc_in_process(["version"], {**env, "PYDANTIC_DISABLE_PLUGINS": ""}, show) == ""
+    # validating a spec then never reads the installed packages' entry points
+    args = ["validate", str(SPEC)]
+    scanned = "__import__('pydantic.plugin._loader').plugin._loader._plugins is not None"
+    assert _vkc_in_process(args, env, scanned) == "False"
+    assert _vkc_in_process(args, {**env, "PYDANTIC_DISABLE_PLUGINS": ""}, scanned) == "True"

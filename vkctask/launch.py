@@ -103,11 +103,17 @@ INTERRUPT = Interrupt()
 #: processes running side by side want too.
 SINGLE_THREADED_BLAS = {"OPENBLAS_NUM_THREADS": "1"}
 
+#: pydantic looks for plugins (validation hooks such as tracing) in every installed
+#: distribution's entry points when the first model class is built: a scan of every package's
+#: metadata (~130 here) that the first tick waited for. vkctask's spec models use no plugin.
+#: Set before the CLI imports pydantic, unless the user set it (an empty value keeps plugins).
+NO_PYDANTIC_PLUGINS = {"PYDANTIC_DISABLE_PLUGINS": "__all__"}
+
 
 def main() -> None:
     """``vkc``: install the Ctrl-C handler, then import and run the CLI."""
     INTERRUPT.install()
-    for key, value in SINGLE_THREADED_BLAS.items():
+    for key, value in {**SINGLE_THREADED_BLAS, **NO_PYDANTIC_PLUGINS}.items():
         os.environ.setdefault(key, value)
     from vkctask.cli import main as cli_main
 

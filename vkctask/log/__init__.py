@@ -6,7 +6,8 @@ finalized file through its summary and recovers a truncated one by scanning it, 
 ``foxglove.FrameTransforms`` on ``/tf``). See ``docs/log.md``.
 """
 
-from vkctask.log.reader import LogReader
+from typing import TYPE_CHECKING, Any
+
 from vkctask.log.schemas import TOPICS, TopicSpec
 from vkctask.log.transforms import quaternion_from_matrix, quaternion_from_rotation
 from vkctask.log.writer import (
@@ -16,6 +17,21 @@ from vkctask.log.writer import (
     LogWriter,
     encode_json,
 )
+
+if TYPE_CHECKING:
+    from vkctask.log.reader import LogReader
+
+
+def __getattr__(name: str) -> Any:
+    """:class:`LogReader` on first use: a run writes its log long before anything reads one,
+    and the reader brings mcap's reader, lz4 and zstandard's decompression with it.
+    """
+    if name == "LogReader":
+        from vkctask.log.reader import LogReader
+
+        return LogReader
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "DEFAULT_CHUNK_SIZE",

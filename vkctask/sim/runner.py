@@ -20,14 +20,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from vkctask import __version__
 from vkctask.controller import Controller
 from vkctask.errors import LogError, ScenarioError, SolverError, VkcError
-from vkctask.expect import LogSeries, Outcome, UnreachedPhase, evaluate, unreached_phases
 from vkctask.sim.block_process import RunLog
 from vkctask.sim.engines import make_engine
 from vkctask.sim.scenario import WrenchScenario, wrench_scenario
@@ -35,6 +34,9 @@ from vkctask.sim.summary import ConstraintSummary
 from vkctask.spec.digest import resolved_yaml, spec_hash
 from vkctask.spec.models import Spec
 from vkctask.types import FloatArray
+
+if TYPE_CHECKING:  # vkctask.expect (and the log's reader) load after the run, when it is read
+    from vkctask.expect import Outcome, UnreachedPhase
 
 __all__ = [
     "ConstraintSummary",
@@ -328,6 +330,8 @@ def run_spec(
         engine_time=engine_t,
         log_process=runlog.offloaded,
     )
+    from vkctask.expect import LogSeries, evaluate, unreached_phases
+
     outcomes: list[Outcome] = []
     if expect and spec.expect:
         # The evaluation streams the log, keeping only the series the claims read.
