@@ -43,8 +43,8 @@ def serve(
         typer.Option(
             "--spin-us",
             min=0.0,
-            help="Poll the inputs instead of sleeping this many µs before and after each "
-            "joint state is due (a core busy meanwhile; 0: always sleep).",
+            help="Poll the inputs instead of sleeping until this many µs after each joint state "
+            "is due, from the rehearsal or as long before (a core busy meanwhile; 0: sleep).",
         ),
     ] = SPIN_US,
     sets: SetOption = None,

@@ -83,6 +83,9 @@ FLUSH_MAX = 0.2
 #: How long before and after the next joint state is due the loop polls instead of sleeping
 #: [s] (``vkc serve --spin-us``).
 SPIN = SPIN_US * 1e-6
+#: How long after a side input (odometry, wrench) the loop polls for its joint state [s] (with
+#: ``spin`` > 0): robots publish them together, the joint state is the one a tick waits for.
+BURST_POLL = 1e-3
 #: χ advanced by one period right after publishing is used when the next joint state's stamp
 #: is one period later within this much [s] (else χ is advanced over the stamps' difference).
 CHI_AHEAD_TOLERANCE = 1e-6
@@ -226,6 +229,7 @@ class Server:
         self._schedule = Schedule(spin, self._rehearsal.cost if self._rehearsal else 0.0)
         self._last_js: bytes | None = None  # the last accepted joint state's CDR bytes
         self._burst = False  # a side input came since the last tick: its joint state is near
+        self._burst_at = 0.0  # when that side input was taken (monotonic) [s]
         self.log: SessionLog | None = None
         self.log_path = log_path
         if log_path is not None:
@@ -282,10 +286,15 @@ class Server:
     def _wait(self, now: float, limit: float) -> None:
         """Until an input arrives or the clock passes ``limit``: asleep on the wait set, but
         first rehearsing the tick to end :data:`~vkctask.ros2.warm.MARGIN` before the next
-        joint state is due (if there is the time for it), and polling from ``spin`` before
-        it is due to ``spin`` after (:mod:`vkctask.ros2.warm`).
+        joint state is due (if there is the time for it), then polling until ``spin`` after
+        it is due (from ``spin`` before it without a rehearsal), and polling for the joint
+        state once its side inputs came (:mod:`vkctask.ros2.warm`).
         """
         sched = self._schedule
+        if self._burst and sched.spin > 0.0 and now < self._burst_at + BURST_POLL:
+            # the side inputs came: their joint state is near (late or not), poll for it
+            poll(self._js_arrived, min(self._burst_at + BURST_POLL, limit))
+            return
         due = sched.due(now)
         if due is None or (self._rehearsal is None and sched.spin <= 0.0):  # sleep
             self.bus.wait(limit - now)
@@ -318,12 +327,12 @@ class Server:
             else:
                 self.stats.rehearsals_stopped += 1
                 return  # an input arrived during it
-            now = time.monotonic()
             if sched.spin <= 0.0:
-                self.bus.wait(limit - now)
+                self.bus.wait(limit - time.monotonic())
                 return
-            if now < poll_from and self.bus.wait(min(poll_from, limit) - now):
-                return
+            # Poll from here on, not sleep: measured in one process, a step 0.3 ms after a
+            # rehearsal took 556 µs with the core polling meanwhile, 702 µs with it asleep
+            # (other processes ran and took the caches back), 747 µs without a rehearsal.
         poll(self.bus.ready, min(due + sched.spin, limit))
 
     def step_once(self, now: float) -> None:
@@ -366,7 +375,7 @@ class Server:
         rejected: InputRejected | None = None
         data = take_newest_bytes(self._wrench_reader)
         if data is not None:
-            self._burst = True
+            self._burst_started(now)
             frame_id, values = wrench_fields(data)
             frame = self.layout.wrench_frame or frame_id or VKC_FRAME
             if all(math.isfinite(v) for v in values):
@@ -377,7 +386,7 @@ class Server:
         if self._odom is not None:
             data = take_newest_bytes(self._odom)
             if data is not None:
-                self._burst = True
+                self._burst_started(now)
                 x, y, _z, qx, qy, qz, qw = odometry_pose(data)
                 try:
                     pose = planar_pose(x, y, qx, qy, qz, qw)
@@ -387,6 +396,10 @@ class Server:
                 except InputRejected as err:
                     rejected = err
         return rejected
+
+    def _burst_started(self, now: float) -> None:
+        if not self._burst:
+            self._burst, self._burst_at = True, now
 
     # -- one tick ----------------------------------------------------------------------------
     def _session_time(self, now: float) -> float:

@@ -15,11 +15,13 @@ effect (the joint state's decoding into a scratch vector, the wrench transform, 
 the commands' encoding, no write), in parts, so that a joint state arriving meanwhile stops
 it. :class:`Schedule` predicts when the next joint state arrives (the robot's stamps give
 the period and the phase; medians, so a late or lost message does not shift it) and when a
-rehearsal must start to end :data:`MARGIN` before then; the serve loop polls the readers
-(:func:`poll`, a few µs a check) instead of sleeping on the wait set from ``spin`` before the
-joint state is due to ``spin`` after, which saves a thread's wake-up. The cost: one more
-step's CPU per tick (0.3-1 ms measured at 200 Hz) and a core busy while polling (``2 spin``
-per period), and a second controller built at start-up.
+rehearsal must start to end :data:`MARGIN` before then; the serve loop then polls the
+readers (:func:`poll`, a few µs a check) instead of sleeping on the wait set until ``spin``
+after the joint state is due: a thread's wake-up saved, and the rehearsal's work still in the
+caches (measured in one process: a step 0.3 ms after a rehearsal 556 µs with the core polling
+in between, 702 µs with it asleep, 747 µs without a rehearsal). The cost: one more step's CPU
+per tick (0.3-1 ms measured at 200 Hz), a core busy while polling (``MARGIN + spin`` per
+period), and a second controller built at start-up.
 """
 
 from __future__ import annotations
