@@ -267,6 +267,13 @@ class Stage:
         lhs, b = self.active_inputs(k, u, slack)
         return bool(np.any(lhs >= b - ACTIVE_TOL))
 
+    def loaded_rows(self, k: int) -> tuple[FloatArray, FloatArray]:
+        """Constraint ``k``'s rows as each tick loads them: ``(A, b)``, views of the solver's
+        arrays over the stage's columns (what :meth:`active_inputs` reads; for a reader that
+        keeps them, e.g. the block logger's per-tick plan, not to be written).
+        """
+        return self._a[k], self._b[k]
+
     def active_inputs(
         self, k: int, u: FloatArray, slack: FloatArray
     ) -> tuple[FloatArray, FloatArray]:

@@ -57,7 +57,7 @@ from vkctask.metrics import (
     vkc_drift_batch,
 )
 from vkctask.model.batch import link_poses_batch
-from vkctask.model.lie import inv_se3, quaternions_from_rotations
+from vkctask.model.lie import inv_se3, quaternion_from_rotation, quaternions_from_rotations
 from vkctask.sim.engines import PhysicsSample
 from vkctask.sim.physics_log import (
     measured_velocity,
@@ -195,16 +195,21 @@ class BlockRecorder:
         r = controller.robot
         nq = controller.model.nq
         nv = len(controller.vkc_names)
-        nchi = 0
+        # χ is kept as it is (scalar joints, then each ball's rotation matrix, row-major) and
+        # turned into the logged vector (a quaternion per ball, VkcState.to_vector) per block
+        nchi, self._chi_scalars, self._chi_balls = 0, 0, 0
         if self.has_vkc:
             s0 = controller.initial_state().chi
-            nchi = 0 if s0 is None else s0.to_vector().size
+            if s0 is not None:
+                nchi = s0.to_vector().size
+                self._chi_scalars, self._chi_balls = s0.positions.size, len(s0.rotations)
+        self._chi_zeros = np.zeros(self._chi_scalars + 9 * self._chi_balls)
         self.physics = physics
         self._base = _Layout(
             [
                 ("t", 1),
                 ("q", nq),
-                ("chi", nchi),
+                ("chi", self._chi_zeros.size),
                 ("qdot", nq),
                 ("chidot", nv),
                 ("wrench", 6),
@@ -216,6 +221,7 @@ class BlockRecorder:
         self._n1, self._n2 = (len(a.joints) for a in r.arms)
         self._solved_layout: _Layout | None = None
         self._entries: list[_Entry] = []
+        self._plan: list[Any] | None = None  # the per-tick reads (:meth:`_make_plan`)
         self._rows: list[FloatArray] = []
         self._cmds: list[Command] = []
         self._t0 = 0.0
@@ -289,19 +295,90 @@ class BlockRecorder:
             self.flush()
         if not self._rows:
             self._t0 = t
-        chi = (
-            state.chi.to_vector()
-            if self.has_vkc and state.chi is not None
-            else np.zeros(self._base.slices["chi"].stop - self._base.slices["chi"].start)
-        )
-        parts = [np.array([t]), state.q, chi, cmd.qdot, cmd.chi_dot, np.asarray(wrench, float)]
+        chi = state.chi if self.has_vkc else None
+        parts: list[Any] = [np.array([t]), state.q]
+        if chi is not None:
+            parts += (chi.positions, chi.rotations.ravel())
+        else:
+            parts.append(self._chi_zeros)
+        parts += (cmd.qdot, cmd.chi_dot, np.asarray(wrench, float))
         if self.physics:
             assert physics is not None, "a physics recorder needs each tick's PhysicsSample"
             parts.append(physics_row(physics))
         if not cmd.fallback:
-            parts += self._solved_parts()
+            if self._plan is None:
+                parts += self._solved_parts()
+            else:
+                self._solved_fast(parts)
         self._rows.append(np.concatenate(parts))
         self._cmds.append(cmd)
+
+    def _make_plan(self) -> None:
+        """What :meth:`_solved_fast` reads per tick, in :meth:`_solved_parts`'s row order: per
+        stage its columns, then per constraint (itself, whether its report is per block,
+        whether it logs slack, the rows as loaded (A, b views of the solver's arrays) for
+        the active flag, zeros for a tick without its slack) and per bound (itself, whether
+        its report is per block, the stage's columns).
+        """
+        plan = []
+        for stage in self.c.stages:
+            cons = []
+            for k, con in enumerate(stage.constraints):
+                rows = None if con.sense == "eq" else stage.loaded_rows(k)
+                cons.append(
+                    (
+                        con,
+                        bool(con.block_report),
+                        con.slack_weight is not None,
+                        rows,
+                        np.zeros(con.rows),
+                    )
+                )
+            bounds = [(bc, bool(bc.block_report)) for bc in stage.bounds]
+            plan.append((stage.columns, cons, bounds))
+        self._plan = plan
+
+    def _solved_fast(self, values: list[Any]) -> None:
+        """:meth:`_solved_parts` after the first solved tick (the layout known): the same
+        numbers appended to ``values``, read through :meth:`_make_plan`'s plan.
+        """
+        c = self.c
+        ctx = c.last_context
+        assert ctx is not None and c._last is not None and self._plan is not None
+        u, results = c._last
+        slacks: dict[str, FloatArray] = {}
+        for res in results:
+            slacks.update(res.qp.slacks)
+        append = values.append
+        for cols, cons, bounds in self._plan:
+            uc = u[cols]
+            for con, block, soft, rows, zeros in cons:
+                nu = slacks.get(con.name)
+                if block:
+                    append(con.report_inputs(ctx, u))
+                else:
+                    values += con.task_value(ctx, u)
+                if soft:
+                    append(con.report_slack(zeros if nu is None else nu))
+                if rows is not None:
+                    a, b = rows
+                    append(a @ uc + (zeros if nu is None else nu))
+                    append(b.copy())
+            for bc, block in bounds:
+                if not block:
+                    values += bc.task_value(ctx, u, cols)[:2]
+                values += (bc.lo[cols], bc.hi[cols])
+        g_tv = (
+            ctx.g_tv if ctx.g_tv is not None else inv_se3(ctx.torso_pose()) @ ctx.vkc_world_pose()
+        )
+        values += (
+            ctx.arm_jacobian(0).ravel(),
+            ctx.arm_jacobian(1).ravel(),
+            ctx.arm_pose(0).ravel(),
+            ctx.arm_pose(1).ravel(),
+            np.array([ctx.arm_manipulability(0)[0], ctx.arm_manipulability(1)[0]]),
+            g_tv.ravel(),
+        )
 
     def _solved_parts(self) -> list[FloatArray]:
         """Report and metric inputs of the last solved tick (read before the next step): per
@@ -374,6 +451,7 @@ class BlockRecorder:
                 ("g_tv", 16),
             ]
             self._set_layout(sizes, entries)
+            self._make_plan()
         return values
 
     def _set_layout(self, sizes: list[tuple[str, int]], entries: list[tuple[Any, ...]]) -> None:
@@ -496,7 +574,7 @@ class BlockRecorder:
             velocity = qdot
         js = self._js.encode(np.concatenate([q, velocity], axis=1))
         vkc = (
-            self._vkc.encode(np.concatenate([base[:, b["chi"]], chidot], axis=1))
+            self._vkc.encode(np.concatenate([self._chi_vectors(base[:, b["chi"]]), chidot], axis=1))
             if self.has_vkc
             else None
         )
@@ -552,6 +630,20 @@ class BlockRecorder:
             for hook in self.hooks:
                 hook(log, Block(times[solved], derived["links"]))
         log.flush()
+
+    def _chi_vectors(self, raw: FloatArray) -> FloatArray:
+        """The logged χ of a block's kept χ rows (B, scalars + 9 per ball): the scalars, then a
+        quaternion per ball, the numbers :meth:`VkcState.to_vector` gives (the same function
+        of the same nine entries).
+        """
+        ns, nb = self._chi_scalars, self._chi_balls
+        if nb == 0:
+            return raw
+        quats = [
+            quaternion_from_rotation(*r)
+            for r in raw[:, ns:].reshape(-1, 9).tolist()  # (B · balls, 9), row-major
+        ]
+        return np.concatenate([raw[:, :ns], np.array(quats).reshape(len(raw), 4 * nb)], axis=1)
 
     def _derive(self, block: FloatArray) -> dict[str, Any]:
         """Everything vectorised over the block's solved ticks (their rows, (S, width))."""
