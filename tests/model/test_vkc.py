@@ -249,3 +249,19 @@ def test_fused_pose_and_jacobian_equal_the_reference(seed: int) -> None:
         g0, j0 = chain.pose_and_jacobian(state)  # the template is copied, never written
         np.testing.assert_array_equal(j0, jac)
         np.testing.assert_array_equal(g0, g)
+
+
+@given(seed=SEEDS, scale=st.sampled_from([1e-9, 1e-3, 0.1, 2.0]))
+@FAST
+def test_integrate_equals_the_numpy_reference(seed: int, scale: float) -> None:
+    """The ball's step uses pinocchio's exp3: the same as exp_so3 (Rodrigues, series near 0)
+    followed by the same Newton step, to rounding, from tiny to large steps.
+    """
+    rng = np.random.default_rng(seed)
+    chain = paper_chain(make_pose(exp_so3(rng.normal(size=3)), rng.normal(size=3)))
+    state = VkcState(rng.normal(size=3), exp_so3(rng.normal(size=3))[None])
+    v = scale * rng.normal(size=6)
+    got = chain.integrate(state, v, 0.5)
+    r = exp_so3(v[3:] * 0.5) @ state.rotations[0]
+    np.testing.assert_allclose(got.rotations[0], 1.5 * r - 0.5 * r @ r.T @ r, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(got.positions, state.positions + 0.5 * v[:3], rtol=0, atol=1e-15)

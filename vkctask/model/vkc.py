@@ -25,7 +25,7 @@ derivative along its velocity coordinate, ``R → exp(ε ê_j) R``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,8 +36,8 @@ from vkctask.model.chain import serial_jacobian_derivative
 from vkctask.model.lie import (
     exp_so3,
     half_rotation,
-    matrix_to_quat,
     quat_to_matrix,
+    quaternion_from_rotation,
     skew,
 )
 from vkctask.types import FloatArray as F64
@@ -121,9 +121,16 @@ class VkcState:
         return VkcState(self.positions.copy(), self.rotations.copy())
 
     def to_vector(self) -> F64:
-        """Flat vector: scalar joints, then a quaternion ``(x, y, z, w)`` per ball (logging)."""
-        quats = [matrix_to_quat(r) for r in self.rotations]
-        return np.concatenate([self.positions, *quats]) if quats else self.positions.copy()
+        """Flat vector: scalar joints, then a quaternion ``(x, y, z, w)`` per ball (logging;
+        :func:`~vkctask.model.lie.quaternion_from_rotation` on each ball's nine entries, the
+        vector built once from floats).
+        """
+        if not self.rotations.shape[0]:
+            return self.positions.copy()
+        out = self.positions.tolist()
+        for r in self.rotations.reshape(-1, 9).tolist():
+            out += quaternion_from_rotation(*r)
+        return np.array(out)
 
     @classmethod
     def from_vector(cls, vector: ArrayLike, n_spherical: int) -> VkcState:
@@ -444,19 +451,25 @@ class VirtualChain:
         return serial_jacobian_derivative(self.jacobian(state), self.groups)
 
     def integrate(self, state: VkcState, chidot: ArrayLike, dt: float) -> VkcState:
-        """Scalar joints ``χ += χ̇ dt``; each ball ``R ← exp(ω̂ dt) R`` (then re-orthonormalised)."""
+        """Scalar joints ``χ += χ̇ dt``; each ball ``R ← exp(ω̂ dt) R`` (then re-orthonormalised).
+
+        ``exp`` is pinocchio's ``exp3`` (Rodrigues in C++; :func:`~vkctask.model.lie.exp_so3`
+        is the readable reference the tests hold it to), so a tick's step costs a few
+        products.
+        """
         self._check(state)
         v = np.asarray(chidot, dtype=float)
         if v.shape != (self.nv,):
             raise ModelError(f"chidot must have shape ({self.nv},), got {v.shape}")
         pos = state.positions.copy()
         rots = state.rotations.copy()
+        exp3 = _EXP3[0] if _EXP3 else _exp3()
         si = bi = col = 0
         for j in self._spec:
             if j.kind == "spherical":
-                r = exp_so3(v[col : col + 3] * dt) @ rots[bi]
+                r = exp3(v[col : col + 3] * dt).dot(rots[bi])
                 # one Newton step of the polar decomposition keeps R orthonormal to rounding
-                rots[bi] = 1.5 * r - 0.5 * r @ r.T @ r
+                rots[bi] = 1.5 * r - 0.5 * r.dot(r.T).dot(r)
                 bi += 1
                 col += 3
             else:
@@ -464,3 +477,20 @@ class VirtualChain:
                 si += 1
                 col += 1
         return VkcState(pos, rots)
+
+
+_EXP3: list[Callable[[F64], F64]] = []
+
+
+def _exp3() -> Callable[[F64], F64]:
+    """``exp(ŵ)`` for the tick's integration: pinocchio's ``exp3`` (the run-time kinematics
+    engine's), or :func:`~vkctask.model.lie.exp_so3` without pinocchio; looked up once.
+    """
+    try:
+        import pinocchio
+
+        fn: Callable[[F64], F64] = pinocchio.exp3
+    except ImportError:  # pragma: no cover - pin is a runtime dependency
+        fn = exp_so3
+    _EXP3.append(fn)
+    return fn
