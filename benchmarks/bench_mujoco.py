@@ -25,6 +25,10 @@ output), × real time. As in ``bench_run.py``, vkctask's bytecode is compiled fi
 install leaves it), and the runs share a fresh verification cache that one short run of
 each spec warms first (a spec's first run builds and verifies its cvxpy problems, once).
 
+``--startup N`` times the engine's model build and its whole construction (the build, MjData
+and the settling) N times in this process; ``--imports N`` MuJoCo's import in fresh
+interpreters; ``--options`` MuJoCo option variants against the shipped options.
+
     python benchmarks/bench_mujoco.py --against c9f4e45     # also the engine of that commit
 
 ``--against REV`` adds the engine alone, old against new: one closed-loop mujoco run's
@@ -449,6 +453,43 @@ def fresh_processes(kinematic_spec: str, mujoco_spec: str, repeat: int) -> None:
     print(f"  ratio mujoco / kinematic: {med['mujoco'] / med['kinematic']:.2f}")
 
 
+def startup_cost(spec_path: str, n: int) -> None:
+    """The engine's model build and its whole construction (build, MjData, settling), ``n``
+    times in this process after one warm-up (the controller built once).
+    """
+    import vkctask.sim.engines.mujoco as engine_module
+
+    spec = load_spec(spec_path, overrides=["simulation.engine=mujoco"])
+    c = Controller.from_spec(spec)
+    MujocoEngine(c, spec)  # MuJoCo imported, first-use costs paid
+    names = vars(engine_module)
+    shipped_build = names["build_mujoco_model"]
+    builds: list[float] = []
+
+    def timed_build(*a: Any, **k: Any) -> Any:
+        t0 = time.perf_counter()
+        mm = shipped_build(*a, **k)
+        builds.append(time.perf_counter() - t0)
+        return mm
+
+    whole: list[float] = []
+    load0 = os.getloadavg()
+    names["build_mujoco_model"] = timed_build
+    try:
+        for _ in range(n):
+            t0 = time.perf_counter()
+            MujocoEngine(c, spec)
+            whole.append(time.perf_counter() - t0)
+    finally:
+        names["build_mujoco_model"] = shipped_build
+    b, w = statistics.median(builds), statistics.median(whole)
+    print(
+        f"engine start-up (medians of {n}; load {load0[0]:.2f} -> {os.getloadavg()[0]:.2f}): "
+        f"model build {1e3 * b:.1f} ms, whole engine {1e3 * w:.1f} ms (MjData and the "
+        f"{spec.simulation.mujoco.settle_time:g} s settling {1e3 * (w - b):.1f} ms)"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spec", default=str(ROOT / "specs" / "pr2_fig5.yaml"))
@@ -461,6 +502,9 @@ def main() -> None:
         "--fresh", type=int, default=0, metavar="N", help="also `vkc run` in N fresh processes"
     )
     ap.add_argument("--mujoco-spec", default=str(ROOT / "specs" / "pr2_fig5_mujoco.yaml"))
+    ap.add_argument(
+        "--startup", type=int, default=0, metavar="N", help="time the engine's construction"
+    )
     args = ap.parse_args()
     if not args.engine_only:
         end_to_end(args.spec, args.repeat)
@@ -470,6 +514,8 @@ def main() -> None:
         options_against_shipped(args.spec, args.repeat)
     if args.imports:
         import_cost(args.imports)
+    if args.startup:
+        startup_cost(args.spec, args.startup)
     if args.against:
         engine_against(args.spec, args.against, args.repeat)
 
