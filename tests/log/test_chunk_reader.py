@@ -222,3 +222,47 @@ def test_the_chunk_reader_is_what_a_finalized_file_uses() -> None:
         assert chunk_reader._decompressor(name) is not None
     assert chunk_reader._decompressor("bz2") is None
     assert reader_module.chunk_reader is chunk_reader
+
+
+def _mcap_contents(path: Path) -> dict[str, object]:
+    """What mcap's SeekingReader says of a finalized file's summary, header and metadata."""
+    with open(path, "rb") as f:
+        reader = SeekingReader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        return {
+            "schemas": dict(summary.schemas),
+            "channels": dict(summary.channels),
+            "counts": dict(summary.statistics.channel_message_counts),
+            "times": (summary.statistics.message_start_time, summary.statistics.message_end_time),
+            "chunks": [chunk_reader.ChunkRef.of(c) for c in summary.chunk_indexes],
+            "metadata": {m.name: dict(m.metadata) for m in reader.iter_metadata()},
+            "attachments": {a.name: a for a in reader.iter_attachments()},
+            "library": reader.get_header().library,
+        }
+
+
+def _ours(path: Path) -> dict[str, object]:
+    c = LogReader(path)._contents
+    return {
+        "schemas": c.schemas,
+        "channels": c.channels,
+        "counts": c.counts,
+        "times": (c.start_ns, c.end_ns),
+        "chunks": c.chunks,
+        "metadata": c.metadata,
+        "attachments": c.attachments,
+        "library": c.library,
+    }
+
+
+def test_the_summary_reads_as_mcap_reads_it(run_log: Path, tmp_path: Path) -> None:
+    """The summary walk (chunk indexes parsed here, the rest by mcap.records) gives what
+    mcap's reader gives: on a run log (metadata, attachments), on mcap's own files."""
+    want = _mcap_contents(run_log)
+    assert want["metadata"] and want["attachments"] and len(want["chunks"]) > 3  # type: ignore[arg-type]
+    assert _ours(run_log) == want
+    for k, index_types in enumerate((IndexType.ALL, IndexType.CHUNK)):
+        path = foreign(tmp_path / f"f{k}.mcap", index_types=index_types)
+        assert _ours(path) == _mcap_contents(path)
+        assert not LogReader(path).truncated

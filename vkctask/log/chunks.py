@@ -43,6 +43,10 @@ _MESSAGE_FIXED = struct.Struct("<HIQQ")
 _MESSAGE_DATA = _RECORD.size + _MESSAGE_FIXED.size  # the data's offset in its record
 #: A MessageIndex record's fields before its entries: channel id, the entries' byte length.
 _INDEX_FIXED = struct.Struct("<HI")
+#: A ChunkIndex record's fields up to its message index offsets: start, end, offset, length.
+_CHUNK_INDEX_FIXED = struct.Struct("<QQQQ")
+#: One entry of a ChunkIndex's message index offsets: channel id, offset.
+_INDEX_ENTRY = struct.Struct("<HQ")
 
 
 @dataclass(frozen=True)
@@ -57,6 +61,35 @@ class ChunkRef:
     index_offsets: Mapping[int, int]
     index_length: int
     compression: str
+
+    @classmethod
+    def parse(cls, body: bytes) -> ChunkRef:
+        """From the body of a ChunkIndex record (what ``mcap.records.ChunkIndex.read`` reads,
+        without its per-field stream calls: a summary holds one per chunk).
+        """
+        start, end, offset, length = _CHUNK_INDEX_FIXED.unpack_from(body, 0)
+        pos = _CHUNK_INDEX_FIXED.size
+        (n,) = _U32.unpack_from(body, pos)
+        pos += _U32.size
+        if n % _INDEX_ENTRY.size or pos + n > len(body):
+            raise LogError("a chunk index's message index offsets are malformed")
+        entries = struct.unpack_from("<" + "HQ" * (n // _INDEX_ENTRY.size), body, pos)
+        pos += n
+        (index_length,) = _U64.unpack_from(body, pos)
+        pos += _U64.size
+        (k,) = _U32.unpack_from(body, pos)
+        pos += _U32.size
+        compression = body[pos : pos + k].decode()
+        _U64.unpack_from(body, pos + k + _U64.size)  # the two sizes follow: the record is whole
+        return cls(
+            start=start,
+            end=end,
+            offset=offset,
+            length=length,
+            index_offsets=dict(zip(entries[0::2], entries[1::2], strict=True)),
+            index_length=index_length,
+            compression=compression,
+        )
 
     @classmethod
     def of(cls, index: Any) -> ChunkRef:

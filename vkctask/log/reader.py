@@ -13,9 +13,20 @@ from typing import Any
 
 import numpy as np
 import orjson
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import SeekingReader
-from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.records import (
+    Attachment,
+    Channel,
+    Chunk,
+    Footer,
+    Header,
+    Message,
+    Metadata,
+    Schema,
+    Statistics,
+)
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from vkctask.errors import LogError
@@ -101,36 +112,17 @@ class LogReader:
     # -- opening ----------------------------------------------------------------------------
 
     def _read_summary(self) -> _Contents | None:
-        """Contents from the summary section, or ``None`` if the file has no valid footer."""
-        with open(self._path, "rb") as f:
-            f.seek(0, io.SEEK_END)
-            if f.tell() < 2 * len(MCAP_MAGIC):
-                return None
-            f.seek(-len(MCAP_MAGIC), io.SEEK_END)
-            if f.read() != MCAP_MAGIC:
-                return None
-            f.seek(0)
-            try:
-                reader = SeekingReader(f)
-                summary = reader.get_summary()
-                if summary is None or summary.statistics is None:
-                    return None
-                contents = _Contents(
-                    schemas=dict(summary.schemas),
-                    channels=dict(summary.channels),
-                    counts=dict(summary.statistics.channel_message_counts),
-                    start_ns=summary.statistics.message_start_time,
-                    end_ns=summary.statistics.message_end_time,
-                    chunks=[ChunkRef.of(c) for c in summary.chunk_indexes],
-                )
-                for meta in reader.iter_metadata():
-                    contents.metadata[meta.name] = dict(meta.metadata)
-                for att in reader.iter_attachments():
-                    contents.attachments[att.name] = att
-                contents.library = reader.get_header().library
-            except _BROKEN:
-                return None
-        return contents
+        """Contents from the summary section, or ``None`` if the file has no valid footer.
+
+        The summary's records are walked here; the few schemas, channels, statistics,
+        metadata and attachments are parsed by ``mcap.records``, the chunk indexes (one per
+        chunk) by :meth:`ChunkRef.parse`.
+        """
+        try:
+            with open(self._path, "rb") as f:
+                return _summary(f)
+        except (*_BROKEN, LogError, KeyError):
+            return None
 
     def _scan(self) -> _Contents:
         """Read every complete record from the start; stop at the first broken one."""
@@ -427,6 +419,90 @@ def _decode_one(data: bytes, path: Path, topic: str) -> Any:
         return json.loads(data)
     except ValueError as err:
         raise LogError(f"{path}: a message on {topic} is not JSON: {err}") from err
+
+
+_FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary start, summary offset start, CRC
+_OPCODE_HEADER, _OPCODE_SCHEMA, _OPCODE_CHANNEL = 0x01, 0x03, 0x04
+_OPCODE_CHUNK_INDEX, _OPCODE_ATTACHMENT_INDEX, _OPCODE_STATISTICS = 0x08, 0x0A, 0x0B
+_OPCODE_METADATA_INDEX = 0x0D
+
+
+def _record_at(f: io.BufferedReader, offset: int, opcode: int) -> bytes:
+    """The body of the record at ``offset``, which must be of ``opcode``."""
+    f.seek(offset)
+    head = f.read(_RECORD_HEADER.size)
+    op, length = _RECORD_HEADER.unpack(head)
+    if op != opcode:
+        raise LogError(f"expected a record of opcode {opcode:#x} at {offset}, found {op:#x}")
+    body = f.read(length)
+    if len(body) != length:
+        raise LogError(f"the record at {offset} runs past the end of the file")
+    return body
+
+
+def _summary(f: io.BufferedReader) -> _Contents | None:
+    """A finalized file's contents from its footer and summary section (``None``: none)."""
+    f.seek(0, io.SEEK_END)
+    size = f.tell()
+    if size < 2 * len(MCAP_MAGIC) + _FOOTER.size:
+        return None
+    f.seek(size - len(MCAP_MAGIC) - _FOOTER.size)
+    tail = f.read()
+    if tail[_FOOTER.size :] != MCAP_MAGIC:
+        return None
+    opcode, length, start, _, _ = _FOOTER.unpack_from(tail)
+    if opcode != _FOOTER_OPCODE or length != _FOOTER.size - _RECORD_HEADER.size or start == 0:
+        return None
+    end = size - len(MCAP_MAGIC) - _FOOTER.size
+    if not len(MCAP_MAGIC) <= start <= end:
+        return None
+    f.seek(start)
+    section = f.read(end - start)
+    contents = _Contents()
+    stats: Statistics | None = None
+    meta_at: list[int] = []
+    attach_at: list[int] = []
+    pos = 0
+    while pos < len(section):
+        opcode, length = _RECORD_HEADER.unpack_from(section, pos)
+        body = section[pos + _RECORD_HEADER.size : pos + _RECORD_HEADER.size + length]
+        if len(body) != length:
+            return None
+        pos += _RECORD_HEADER.size + length
+        if opcode == _OPCODE_CHUNK_INDEX:
+            contents.chunks.append(ChunkRef.parse(body))
+        elif opcode == _OPCODE_SCHEMA:
+            schema = Schema.read(_stream(body))
+            contents.schemas[schema.id] = schema
+        elif opcode == _OPCODE_CHANNEL:
+            channel = Channel.read(_stream(body))
+            contents.channels[channel.id] = channel
+        elif opcode == _OPCODE_STATISTICS:
+            stats = Statistics.read(_stream(body))
+        elif opcode == _OPCODE_METADATA_INDEX:
+            meta_at.append(_U64_FIRST.unpack_from(body)[0])
+        elif opcode == _OPCODE_ATTACHMENT_INDEX:
+            attach_at.append(_U64_FIRST.unpack_from(body)[0])
+    if stats is None:
+        return None
+    contents.counts = dict(stats.channel_message_counts)
+    contents.start_ns, contents.end_ns = stats.message_start_time, stats.message_end_time
+    for at in meta_at:
+        meta = Metadata.read(_stream(_record_at(f, at, _OPCODE_METADATA)))
+        contents.metadata[meta.name] = dict(meta.metadata)
+    for at in attach_at:
+        att = Attachment.read(_stream(_record_at(f, at, _OPCODE_ATTACHMENT)))
+        contents.attachments[att.name] = att
+    contents.library = Header.read(_stream(_record_at(f, len(MCAP_MAGIC), _OPCODE_HEADER))).library
+    return contents
+
+
+_U64_FIRST = struct.Struct("<Q")
+_OPCODE_ATTACHMENT, _OPCODE_METADATA = 0x09, 0x0C
+
+
+def _stream(body: bytes) -> ReadDataStream:
+    return ReadDataStream(io.BytesIO(body))
 
 
 def _complete_prefix(data: bytes) -> int:
