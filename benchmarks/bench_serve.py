@@ -13,9 +13,10 @@ Over DDS on loopback only (the shipped configuration), each node in its own proc
   Python wake-ups, no control (the floor any bridge pays);
 * **serve --no-log** — `vkc serve` without the session log;
 * **serve** — `vkc serve` as shipped, logging the session (logging happens after publishing);
-* **serve, asleep** — `vkc serve --no-log --no-prewarm --spin-us 0`: no rehearsal of the tick
-  before a joint state is due and no polling, the loop asleep on the wait set between
-  joint states (what the two options buy, measured in the same run);
+* **serve --prewarm** — `vkc serve --no-log --prewarm --spin-us 150`: the tick rehearsed on a
+  second controller before each joint state is due, and the readers polled around it
+  instead of sleeping (`vkctask/ros2/warm.py`; what the two options buy against
+  **serve --no-log**, measured in the same run);
 * **step** (in-process) — `Controller.step` alone on the same states, back to back;
 * **step paced** (in-process) — the same, one step per 5 ms period with the process asleep in
   between, as serve's steps are (a step after a sleep finds colder caches: on this shared
@@ -324,9 +325,9 @@ def main() -> None:
                 py, "-m", "vkctask", "serve", str(spec_path), "--domain", str(args.domain),
                 "--log", str(Path(tmp) / "serve.mcap"),
             ],
-            "serve, asleep": [
+            "serve --prewarm": [
                 py, "-m", "vkctask", "serve", str(spec_path), "--domain", str(args.domain),
-                "--no-log", "--no-prewarm", "--spin-us", "0",
+                "--no-log", "--prewarm", "--spin-us", "150",
             ],
         }  # fmt: skip
         for label, cmd in modes.items():

@@ -68,9 +68,10 @@ def test_serve_and_robot_sim_reproduce_vkc_run_and_zero_when_the_robot_stops(
     )
     try:
         d = str(domain)
+        # with the tick rehearsed before each joint state: the trajectory must not change
         serve = procs.vkc(
             "serve", str(FIG5), "--domain", d, "--log", str(tmp_path / "serve.mcap"),
-            "--duration", "120", env=dds_env, cwd=tmp_path,
+            "--duration", "120", "--prewarm", "--spin-us", "150", env=dds_env, cwd=tmp_path,
         )  # fmt: skip
         sim = procs.vkc(
             "robot-sim", str(FIG5), "--domain", d, "--duration", str(duration),

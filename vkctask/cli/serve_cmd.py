@@ -1,5 +1,5 @@
 """``vkc serve SPEC [--domain N] [--namespace NS] [--log OUT.mcap | --no-log] [--duration S]``
-``[--no-prewarm] [--spin-us US]``.
+``[--prewarm] [--spin-us US]``.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import typer
 from vkctask.cli import EXIT_INTERRUPTED, app
 from vkctask.cli.options import SetOption, SpecArgument, load_spec_from_cli
 from vkctask.cli.ros2_options import DomainOption, NamespaceOption, domain_id, stop_on_signals
-from vkctask.ros2 import SPIN_US
 
 
 @app.command("serve")
@@ -35,18 +34,20 @@ def serve(
         typer.Option(
             "--prewarm/--no-prewarm",
             help="Rehearse the tick on a second controller just before each joint state is "
-            "due, so the step finds its code in the caches (one more step of CPU a tick).",
+            "due, so the step finds its code in the caches (one more step of CPU a tick; "
+            "for an otherwise idle computer: on a loaded one it was measured slower).",
         ),
-    ] = True,
+    ] = False,
     spin_us: Annotated[
         float,
         typer.Option(
             "--spin-us",
             min=0.0,
             help="Poll the inputs instead of sleeping until this many µs after each joint state "
-            "is due, from the rehearsal or as long before (a core busy meanwhile; 0: sleep).",
+            "is due, from the rehearsal or as long before (a core busy meanwhile; 0: sleep; "
+            "150 measured best with --prewarm).",
         ),
-    ] = SPIN_US,
+    ] = 0.0,
     sets: SetOption = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print only errors.")] = False,
 ) -> None:

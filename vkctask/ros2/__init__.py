@@ -16,10 +16,6 @@ import importlib.util
 
 from vkctask.errors import VkcError
 
-#: How long before and after each joint state is due ``vkc serve`` polls its inputs instead of
-#: sleeping [µs] (``--spin-us``; measured in benchmarks/bench_serve.py).
-SPIN_US = 150.0
-
 
 class Ros2Unavailable(VkcError):
     """The ``ros2`` extra (CycloneDDS) is not installed."""

@@ -1,9 +1,10 @@
 """``vkc serve``: the spec's controller against live ROS 2 topics, with a watchdog.
 
 One loop, woken by DDS whenever an input arrives (or at the latest every control period);
-once the joint states come in a rhythm, the loop rehearses the tick on a second controller
-just before the next one is due and polls the readers around that time instead of sleeping
-(``prewarm``, ``spin``: :mod:`vkctask.ros2.warm`, measured in benchmarks/bench_serve.py):
+optionally (``prewarm``, ``spin``: :mod:`vkctask.ros2.warm`; off by default, see
+docs/robot.md for when they help and when they hurt), once the joint states come in a
+rhythm, the loop rehearses the tick on a second controller just before the next one is due
+and polls the readers around that time instead of sleeping:
 
 1. take the newest odometry and wrench, then the newest joint state; each is checked
    (:mod:`vkctask.ros2.inputs`) and a bad one is rejected: zero velocities, a status message,
@@ -57,7 +58,7 @@ import orjson
 from vkctask.controller import Controller, State
 from vkctask.conventions import VKC_FRAME
 from vkctask.model import VkcState
-from vkctask.ros2 import SPIN_US, cdr
+from vkctask.ros2 import cdr
 from vkctask.ros2.bus import Bus, take_newest_bytes
 from vkctask.ros2.inputs import InputRejected, JointStateReader, planar_pose, wrench_at_vkc
 from vkctask.ros2.layout import IoLayout, command_layout
@@ -80,9 +81,6 @@ FLUSH_MIN = 20
 #: ... and at the latest when this many seconds of ticks are kept (what a killed server can
 #: lose: the writer process writes everything handed over).
 FLUSH_MAX = 0.2
-#: How long before and after the next joint state is due the loop polls instead of sleeping
-#: [s] (``vkc serve --spin-us``).
-SPIN = SPIN_US * 1e-6
 #: How long after a side input (odometry, wrench) the loop polls for its joint state [s] (with
 #: ``spin`` > 0): robots publish them together, the joint state is the one a tick waits for.
 BURST_POLL = 1e-3
@@ -184,8 +182,8 @@ class Server:
         namespace: str = "",
         log_path: Path | None = None,
         controller: Controller | None = None,
-        prewarm: bool = True,
-        spin: float = SPIN,
+        prewarm: bool = False,
+        spin: float = 0.0,
     ) -> None:
         self.spec = spec
         self.bus = bus
