@@ -9,6 +9,9 @@ For each simulated duration, one fresh interpreter runs the spec with every tick
 * at the first tick (imports, the built controller, the open log),
 * at the last tick (the loop: block recorder, run statistics, the MCAP writer's index),
 * the process's peak (``ru_maxrss``), which includes the post-run ``expect:`` evaluation,
+* the writer process's (``vkc run`` writes its log in one, ``RunLog``): its RSS at the last
+  tick and its peak, and both peaks added (more than the two ever hold at once: the
+  ``expect:`` evaluation runs after the writer has ended),
 
 with a verification cache warmed first (so no run imports cvxpy: a spec's later runs), then a
 second fresh interpreter checks the log (:func:`vkctask.expect.check_log`, what
@@ -33,13 +36,28 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 CHILD_RUN = r"""
-import json, resource, sys, time
+import json, os, resource, sys, time
 from vkctask.sim import run_spec
 from vkctask.spec import load_spec
 
-def rss_mb():
-    with open("/proc/self/statm") as f:
+def rss_mb(pid="self"):
+    with open(f"/proc/{pid}/statm") as f:
         return int(f.read().split()[1]) * resource.getpagesize() / 2**20
+
+def children_mb():  # the writer process's RSS (vkc run logs in a writer process)
+    total = 0.0
+    for task in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{task}/children") as f:
+                pids = f.read().split()
+        except OSError:
+            continue
+        for pid in pids:
+            try:
+                total += rss_mb(pid)
+            except OSError:
+                pass
+    return total
 
 marks = {}
 def progress(done, total):
@@ -47,6 +65,7 @@ def progress(done, total):
         marks["first"] = rss_mb()
     if done == total:
         marks["last"] = rss_mb()
+        marks["writer_last"] = children_mb()
         marks["t_loop_end"] = time.perf_counter()
 spec = load_spec(sys.argv[1])
 result = run_spec(spec, log_path=sys.argv[2], duration=float(sys.argv[3]), progress=progress)
@@ -55,7 +74,10 @@ print(json.dumps({
     "first": marks["first"], "last": marks["last"], "after": rss_mb(),
     "peak": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     "expect_s": t_end - marks["t_loop_end"], "claims": len(result.expectations),
-    "ok": result.ok,
+    "ok": result.ok, "log_process": result.summary.log_process,
+    "writer_last": marks["writer_last"],
+    # the writer has ended (the log is closed): its peak
+    "writer_peak": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
 }))
 """
 
@@ -110,12 +132,15 @@ def main() -> None:
         f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; RSS in MiB"
     )
     print(
-        f"{'sim s':>7} {'first tick':>10} {'last tick':>10} {'run peak':>9} {'expect s':>9} "
+        f"{'sim s':>7} {'first tick':>10} {'last tick':>10} {'run peak':>9} {'writer last':>11} "
+        f"{'writer peak':>11} {'both peaks':>10} {'expect s':>9} "
         f"{'check peak':>10} {'check s':>8} {'log MiB':>8} {'wall s':>7}"
     )
     for d, r in rows:
+        both = r["peak"] + r["writer_peak"]
         print(
-            f"{d:7g} {r['first']:10.0f} {r['last']:10.0f} {r['peak']:9.0f} {r['expect_s']:9.2f} "
+            f"{d:7g} {r['first']:10.0f} {r['last']:10.0f} {r['peak']:9.0f} "
+            f"{r['writer_last']:11.0f} {r['writer_peak']:11.0f} {both:10.0f} {r['expect_s']:9.2f} "
             f"{r['check_peak']:10.0f} {r['check_s']:8.2f} {r['log_mb']:8.1f} {r['wall']:7.0f}"
         )
     if len(rows) > 1:
@@ -123,12 +148,16 @@ def main() -> None:
         per = 100.0 / (d1 - d0)
         print(
             f"growth per 100 s simulated ({d0:g} → {d1:g} s): run peak "
-            f"{(b['peak'] - a['peak']) * per:+.1f} MiB, loop (last - first tick) "
+            f"{(b['peak'] - a['peak']) * per:+.1f} MiB, writer peak "
+            f"{(b['writer_peak'] - a['writer_peak']) * per:+.1f} MiB, loop (last - first tick) "
             f"{((b['last'] - b['first']) - (a['last'] - a['first'])) * per:+.1f} MiB, "
             f"check peak {(b['check_peak'] - a['check_peak']) * per:+.1f} MiB; "
             f"log file {(b['log_mb'] - a['log_mb']) * per:+.1f} MiB"
         )
-    print("goal: peak RSS of a 600 s run ≤ 300 MB, flat in run length apart from the log file")
+    print(
+        "goal: peak RSS of a 600 s run ≤ 300 MB (the run's and its writer process's peaks "
+        "together), flat in run length apart from the log file"
+    )
 
 
 if __name__ == "__main__":

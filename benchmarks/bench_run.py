@@ -131,7 +131,7 @@ print(json.dumps({
     "sim": s.sim_duration, "ticks": s.ticks,
     "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     "cpu": sum(resource.getrusage(resource.RUSAGE_SELF)[:2]),
-    "log_process": s.log_process,
+    "log_process": s.log_process, "log_close": s.log_close_time,
     # the writer process (ended and waited for when the log closed)
     "writer_cpu": sum(resource.getrusage(resource.RUSAGE_CHILDREN)[:2]),
     "writer_maxrss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
@@ -282,6 +282,11 @@ def main() -> None:
     )
     print(f"  control (steps + integration)       {ctrl:7.2f} s   {sim / ctrl:6.1f}× real time")
     print(f"  logging (blocks, reports, MCAP)     {logt:7.2f} s   {logt / ctrl:6.2f} of control")
+    close = med(runs, "log_close")
+    rest = (logt - close) / ctrl
+    print(
+        f"    closing the log after the last tick {close:6.2f} s   (the rest {rest:.2f} of control)"
+    )
     print(f"  expect: evaluation after the run    {med(runs, 'evaluation'):7.2f} s")
     print(f"  output and exit                     {med(runs, 'exit'):7.2f} s")
     print(f"  peak RSS                            {med(runs, 'maxrss_mb'):7.0f} MB")

@@ -79,6 +79,7 @@ def _both(tmp_path: Path, spec_file: str, overrides: list[str], duration: float)
         path = tmp_path / f"{'writer' if offloaded else 'in_process'}.mcap"
         result = run_spec(spec, log_path=path, duration=duration, log_process=offloaded)
         assert result.summary.log_process is offloaded
+        assert 0.0 <= result.summary.log_close_time <= result.summary.logging_time
         assert not LogReader(path).truncated
         out.append((_content(path), _untimed(result)))
     return out

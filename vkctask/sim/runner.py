@@ -97,6 +97,9 @@ class RunSummary:
     first_degraded: str | None = None
     #: Whether a writer process wrote the log (:func:`use_log_process`).
     log_process: bool = False
+    #: Of ``logging_time``: closing the log after the last tick (the last block written; with
+    #: a writer process, waiting for it to write what it was handed and finalize the file).
+    log_close_time: float = 0.0
 
     @property
     def wall_time(self) -> float:
@@ -300,7 +303,8 @@ def run_spec(
     logged = runlog.close()
     if stopped:
         raise RunInterrupted(path, k)
-    logging_t += time.perf_counter() - t_close
+    closing = time.perf_counter() - t_close
+    logging_t += closing
     metrics = logged.stats.metrics()
     tt = tick_times if n else np.zeros(1)
     metrics.update(
@@ -325,6 +329,7 @@ def run_spec(
         startup_time=startup,
         control_time=control,
         logging_time=logging_t,
+        log_close_time=closing,
         tick_times=tick_times,
         engine=engine.name,
         engine_time=engine_t,
