@@ -303,6 +303,10 @@ class LogProcess(_Commands):
         _grow_pipe(cmd_w)
         env = dict(os.environ)
         env.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices; the caller has the core
+        # glibc: a block's arrays (~0.5 MB) always mmapped, so freed ones go back to the system
+        # (by default the threshold rises to the largest freed size, and they stay in the heap:
+        # ~10 MiB more at the end of a 600 s pr2_fig5 run, bench_memory)
+        env.setdefault("MALLOC_MMAP_THRESHOLD_", str(128 * 1024))
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-c", _CHILD, str(cmd_r), str(reply_w)],

@@ -32,7 +32,7 @@ from vkctask.log.scene import RunScene, build_run_scene
 from vkctask.sim.blocks import BLOCK_SECONDS, BlockRecorder, KeptBlock
 from vkctask.sim.engines import PhysicsSample
 from vkctask.sim.scenario import wrench_period, wrench_scenario
-from vkctask.sim.summary import RunStats
+from vkctask.sim.summary import ConstraintSummary, RunStats
 from vkctask.spec.models import Spec
 from vkctask.types import FloatArray
 
@@ -173,11 +173,14 @@ def _phase_event(name: str, method: str, t: float) -> dict[str, object]:
 
 @dataclass
 class RunLogResult:
-    """What the writer of a run's log gives back at the end: the run's statistics (reports and
-    metric series folded in block by block) and the scene's warnings.
+    """What the writer of a run's log gives back at the end: the run's flat metrics and
+    constraint summaries (:meth:`RunStats.metrics`, from the reports and metric series folded
+    in block by block; computed by the writer, so that its series, one float per tick each,
+    are not copied back) and the scene's warnings.
     """
 
-    stats: RunStats
+    metrics: dict[str, float]
+    constraints: list[ConstraintSummary]
     warnings: list[str]
 
 
@@ -261,8 +264,11 @@ class RunWriter:
             raise LogError(f"unknown run log command {cmd[0]!r}")
 
     def result(self) -> RunLogResult:
-        """The run's statistics and the scene's warnings (after the last block)."""
-        return RunLogResult(self.stats, list(self.scene.warnings))
+        """The run's metrics, constraint summaries and the scene's warnings (after the last
+        block).
+        """
+        stats = self.stats
+        return RunLogResult(stats.metrics(), list(stats.cons.values()), list(self.scene.warnings))
 
 
 def _run_writer_setup(spec: Spec, duration: float, physics: bool, log: LogWriter) -> RunWriter:

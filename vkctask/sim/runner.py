@@ -305,7 +305,7 @@ def run_spec(
         raise RunInterrupted(path, k)
     closing = time.perf_counter() - t_close
     logging_t += closing
-    metrics = logged.stats.metrics()
+    metrics = dict(logged.metrics)
     tt = tick_times if n else np.zeros(1)
     metrics.update(
         {
@@ -324,7 +324,7 @@ def run_spec(
         first_fallback=first_fallback,
         degraded=degraded,
         first_degraded=first_degraded,
-        constraints=list(logged.stats.cons.values()),
+        constraints=logged.constraints,
         metrics=metrics,
         startup_time=startup,
         control_time=control,
