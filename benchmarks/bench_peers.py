@@ -19,7 +19,12 @@ sees the same configurations), one tick of each variant in turn:
   ``PostureTask``, ``ConfigurationLimit`` and ``VelocityLimit``; ``Configuration.update(q)``
   (forward kinematics and Jacobians) is part of its tick, as ``forward`` is of ours.
 
-The three run in turn on each tick, in an order rotated tick by tick (the first after another
+``--against REV`` adds a fourth variant, ``Controller.step(report=False)`` of the vkctask
+package as it was at git revision ``REV`` (``git archive`` into a temporary directory, imported
+as ``vkctask_rev``), on its own recorded states, and prints this tree's tick over it: what a
+change bought, measured in the same run.
+
+The variants run in turn on each tick, in an order rotated tick by tick (the first after another
 variant pays for the caches it left). Prints medians and p90 in µs, the ratios in the issue's
 goals (tick ≤ 0.7 × pink, moonshot 0.4 ×; ≤ 150 µs median) and the Python-level calls per
 vkctask tick (cProfile, one pass after the timing). The machine is shared: the load average
@@ -33,6 +38,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -46,10 +52,47 @@ from vkctask.spec import load_spec  # noqa: E402
 
 #: The order the variants run in, per tick (rotated: see ``main``).
 ROTATIONS = ((0, 1, 2), (1, 2, 0), (2, 0, 1))
+#: The same with the ``--against`` variant (3).
+ROTATIONS4 = ((0, 1, 2, 3), (1, 2, 3, 0), (2, 3, 0, 1), (3, 0, 1, 2))
 
 
-def record_states(c: Controller, spec, ticks: int) -> list[tuple[State, np.ndarray, float]]:
-    scen = wrench_scenario(spec, c.dt, ticks * c.dt)
+def package_at(rev: str) -> Any:
+    """The ``vkctask`` package as it was at git revision ``rev``, imported as ``vkctask_rev``
+    (``git archive`` into a temporary directory, its own imports renamed): a module with its
+    ``controller``, ``spec`` and ``sim.scenario`` loaded.
+    """
+    import importlib
+    import re
+    import subprocess
+    import tarfile
+    import tempfile
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_peers_"))
+    tar = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", rev, "vkctask"], check=True, capture_output=True
+    ).stdout
+    (tmp / "rev.tar").write_bytes(tar)
+    with tarfile.open(tmp / "rev.tar") as t:
+        t.extractall(tmp, filter="data")
+    (tmp / "vkctask").rename(tmp / "vkctask_rev")
+    name = re.compile(r"\bvkctask(?=[. ]|$)", re.M)
+    for f in (tmp / "vkctask_rev").rglob("*.py"):
+        text = f.read_text()
+        lines = [
+            name.sub("vkctask_rev", ln) if ("import" in ln or '"vkctask.' in ln) else ln
+            for ln in text.splitlines(keepends=True)
+        ]
+        f.write_text("".join(lines))
+    sys.path.insert(0, str(tmp))
+    for mod in ("controller", "spec", "sim.scenario"):
+        importlib.import_module(f"vkctask_rev.{mod}")
+    return importlib.import_module("vkctask_rev")
+
+
+def record_states(
+    c: Controller, spec, ticks: int, scenario=wrench_scenario
+) -> list[tuple[State, np.ndarray, float]]:
+    scen = scenario(spec, c.dt, ticks * c.dt)
     state, out = c.initial_state(), []
     for k in range(ticks):
         w = scen.at_tick(k)
@@ -139,6 +182,7 @@ def main() -> None:
     ap.add_argument("--spec", default=str(ROOT / "specs" / "pr2_fig5.yaml"))
     ap.add_argument("--ticks", type=int, default=2000)
     ap.add_argument("--repeat", type=int, default=2, help="passes over the recorded ticks")
+    ap.add_argument("--against", metavar="REV", help="also the tick of vkctask at this commit")
     args = ap.parse_args()
     try:
         import pink  # noqa: F401
@@ -153,26 +197,45 @@ def main() -> None:
     peer = PinkTick(spec, ours)
     pink_q = [peer.to_pink(s.q) for s, _, _ in states]
 
+    old, old_states = None, states
+    names: tuple[str, ...] = ("vkctask", "floor (hand QP + DAQP)", "pink solve_ik")
+    rotations: tuple[tuple[int, ...], ...] = ROTATIONS
+    if args.against:
+        rev = package_at(args.against)
+        old_spec = rev.spec.load_spec(args.spec)
+        old = rev.controller.Controller.from_spec(old_spec)
+        old_states = record_states(
+            rev.controller.Controller.from_spec(old_spec),
+            old_spec,
+            args.ticks,
+            rev.sim.scenario.wrench_scenario,
+        )
+        names += (f"vkctask at {args.against}",)
+        rotations = ROTATIONS4
     clock = time.perf_counter_ns
-    names = ("vkctask", "floor (hand QP + DAQP)", "pink solve_ik")
     times: dict[str, list[float]] = {n: [] for n in names}
     for _ in range(30):  # warm-up: caches, DAQP workspaces
-        for s, w, t in states[:5]:
+        for (s, w, t), (so, wo, to) in zip(states[:5], old_states[:5], strict=True):
             ours.step(s, w, t, report=False)
             floor.step(s, w, t, report=False)
+            if old is not None:
+                old.step(so, wo, to, report=False)
         peer(pink_q[0])
     for _ in range(args.repeat):
         for k, ((s, w, t), qp) in enumerate(zip(states, pink_q, strict=True)):
-            # The order of the three rotates tick by tick: whichever runs first after another
-            # variant pays for the caches that one left, so no variant is always first.
-            for i in ROTATIONS[k % 3]:
+            # The order rotates tick by tick: whichever runs first after another variant
+            # pays for the caches that one left, so no variant is always first.
+            for i in rotations[k % len(rotations)]:
                 t0 = clock()
                 if i == 0:
                     cmd = ours.step(s, w, t, report=False)
                 elif i == 1:
                     floor.step(s, w, t, report=False)
-                else:
+                elif i == 2:
                     peer(qp)
+                else:
+                    so, wo, to = old_states[k]
+                    old.step(so, wo, to, report=False)
                 times[names[i]].append(clock() - t0)
             assert not cmd.fallback, cmd.reason
     med = {n: float(np.median(v)) / 1e3 for n, v in times.items()}
@@ -190,6 +253,9 @@ def main() -> None:
     print(f"vkctask / floor  = {med[names[0]] / med[names[1]]:5.2f}")
     print(f"pink / floor     = {med[names[2]] / med[names[1]]:5.2f}")
     print(f"vkctask median   = {med[names[0]]:5.0f} µs (goal ≤ 150 µs on an idle machine)")
+    if old is not None:
+        print(f"vkctask / vkctask at {args.against} = {med[names[0]] / med[names[3]]:5.3f}")
+        print(f"vkctask at {args.against} / pink = {med[names[3]] / med[names[2]]:5.2f}")
     calls = calls_per_tick(ours, states)
     print(f"vkctask calls    = {calls:5.0f} per tick (cProfile, Python level)")
 
