@@ -34,6 +34,11 @@ if "VKCTASK_CACHE_DIR" not in os.environ:
     os.environ["VKCTASK_CACHE_DIR"] = _cache
     atexit.register(shutil.rmtree, _cache, True)
 
+#: CI exercises the compiled kernels: one that cannot be built fails the run instead of
+#: quietly taking the numpy path (``vkctask/native``).
+if os.environ.get("CI") and "VKCTASK_NATIVE" not in os.environ:
+    os.environ["VKCTASK_NATIVE"] = "require"
+
 settings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
 settings.register_profile("dev", deadline=None, print_blob=True)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")

@@ -23,6 +23,8 @@ LAYERS: list[tuple[str, ...]] = [
         "vkctask.urdf",
         "vkctask.wrench_csv",
         "vkctask.metrics",
+        "vkctask.cache",
+        "vkctask.native",
     ),
     ("vkctask.schema", "vkctask.layout"),
     ("vkctask.model",),

@@ -30,9 +30,10 @@ from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
 
+from vkctask.cache import ENV_DIR as ENV_DIR  # re-exported: the tests set it by this name
+from vkctask.cache import cache_root
 from vkctask.compiler.qp import QPTemplate
 
-ENV_DIR = "VKCTASK_CACHE_DIR"
 ENV_VERIFY = "VKCTASK_VERIFY"
 _ALWAYS: list[bool] = []  # verify_always() nesting
 
@@ -49,12 +50,7 @@ def verify_always() -> Iterator[None]:
 
 def cache_dir() -> Path:
     """The folder that records verified fingerprints (see the module doc)."""
-    env = os.environ.get(ENV_DIR)
-    if env:
-        return Path(env) / "verified"
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg) if xdg else Path.home() / ".cache"
-    return base / "vkctask" / "verified"
+    return cache_root() / "verified"
 
 
 @cache
