@@ -134,3 +134,32 @@ def test_setup_failure_is_raised_at_start(tmp_path: Path) -> None:
 
 def _broken_setup(log: LogWriter) -> None:
     raise ZeroDivisionError("setup")
+
+
+def _atexit_marker(marker: str, log: LogWriter) -> None:
+    """A setup whose process would write ``marker`` at its interpreter's teardown."""
+    import atexit
+
+    atexit.register(Path(marker).write_text, "teardown ran")
+
+
+def test_the_writer_ends_without_its_interpreters_teardown(tmp_path: Path) -> None:
+    """After the file is finalized and the reply sent, the writer process ends at once
+    (``os._exit``): its interpreter's teardown, which a caller's ``close()`` would wait for,
+    never runs, so an ``atexit`` handler of the writer does not either. The exit status says
+    whether the writer failed.
+    """
+    import functools
+
+    marker = tmp_path / "marker"
+    log = LogProcess(tmp_path / "ok.mcap", setup=functools.partial(_atexit_marker, str(marker)))
+    log.write("/joint_states", 0.0, {"name": [], "position": [], "velocity": []})
+    log.close()
+    assert log._proc.returncode == 0
+    assert not marker.exists()
+    assert LogReader(tmp_path / "ok.mcap").topics() == {"/joint_states": 1}
+    failing = LogProcess(tmp_path / "bad.mcap")
+    failing.write("/nope", 0.0, {})
+    with pytest.raises(LogError, match="unknown log topic"):
+        failing.close()
+    assert failing._proc.returncode == 1

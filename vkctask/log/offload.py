@@ -24,6 +24,9 @@ commands and still finalizes the file.
 The child is a fresh interpreter started with ``python -c`` (not multiprocessing's spawn,
 which would re-run an unguarded script's top level), given the caller's ``sys.path`` first.
 
+Once the file is finalized and the reply sent, the child ends with ``os._exit``: nothing of
+its interpreter's teardown is left for the caller's :meth:`LogProcess.close` to wait for.
+
 Crash safety: the child ignores Ctrl-C and runs in its own process group (the caller decides
 when to close). If the caller dies
 (even by SIGKILL), the child reads the end of the pipe, applies what it received and finalizes
@@ -136,22 +139,21 @@ def _child_main(rfd: int, wfd: int) -> None:
     sys_path, preload = pickle.loads(rconn.recv_bytes())
     sys.path[:] = [p for p in sys_path if p not in sys.path] + sys.path
     # A thread empties the pipe as commands arrive, so the caller's send never waits for the
-    # block being written (a pipe holds only what its buffer does).
-    inbox: queue.Queue[tuple[Any, ...]] = queue.Queue()
+    # block being written (a pipe holds only what its buffer does). It keeps the raw bytes: the
+    # main loop unpickles them, so the pipe is emptied even while the main thread holds the
+    # import lock or the GIL (the preload and the setup build, which the first blocks of a run
+    # meet: unpickled here, a block waited for its module's import with the pipe full, and the
+    # caller's send with it, 0.1-0.24 s measured).
+    inbox: queue.Queue[bytes | None] = queue.Queue()
 
     def receive() -> None:
         while True:
             try:
-                cmd = rconn.recv()
+                data = rconn.recv_bytes()
             except (EOFError, OSError):  # the caller is gone: write what came, finalize
-                inbox.put(("close",))
+                inbox.put(None)
                 return
-            except BaseException:  # a command that does not unpickle here
-                inbox.put(("error", traceback.format_exc()))
-                continue
-            inbox.put(cmd)
-            if cmd[0] == "close":
-                return
+            inbox.put(data)
 
     threading.Thread(target=receive, name="vkctask-log-inbox", daemon=True).start()
     # The imports the writer will need, while the caller builds what it needs itself.
@@ -168,7 +170,15 @@ def _child_main(rfd: int, wfd: int) -> None:
             wconn.send(message)
 
     while True:
-        cmd = inbox.get()
+        data = inbox.get()
+        cmd: tuple[Any, ...]
+        if data is None:
+            cmd = ("close",)
+        else:
+            try:
+                cmd = pickle.loads(data)
+            except BaseException:  # a command that does not unpickle here
+                cmd = ("error", traceback.format_exc())
         op = cmd[0]
         if op == "open":
             _, path, metadata, attachments, options, setup = cmd
@@ -198,6 +208,13 @@ def _child_main(rfd: int, wfd: int) -> None:
         closed = pickle.dumps(("closed", error or traceback.format_exc(), None))
     with contextlib.suppress(OSError):  # the caller may be gone
         wconn.send_bytes(closed)
+    # Done: the file is finalized and closed, the reply sent. End here, without the
+    # interpreter's teardown (the modules' and the controller's cleanup: ~0.2 s of a run's
+    # close measured, on top of the last block), which the caller's close() would wait for.
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(0 if error is None else 1)
 
 
 class _Commands:
