@@ -14,13 +14,15 @@ import json
 from pathlib import Path
 
 import pytest
-from mcap.reader import SeekingReader
+from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.writer import CompressionType, IndexType, Writer
 
 import vkctask.log.reader as reader_module
 from vkctask.errors import LogError
+from vkctask.expect.series import TOPIC_SERIES
 from vkctask.log import LogReader, LogWriter
 from vkctask.log import chunks as chunk_reader
+from vkctask.log.writer import chunk_lane
 from vkctask.sim import run_spec
 from vkctask.spec import load_spec
 
@@ -177,9 +179,14 @@ def test_a_run_log_is_read_chunk_by_chunk_without_mcaps_reader(
     assert fast(run_log, ["/constraints", "/metrics"]) == want
 
 
+def _channel_id(path: Path, topic: str) -> int:
+    return next(c.id for c in LogReader(path)._contents.channels.values() if c.topic == topic)
+
+
 def test_a_broken_chunk_is_a_log_error(run_log: Path, tmp_path: Path) -> None:
     data = bytearray(run_log.read_bytes())
-    ref = LogReader(run_log)._contents.chunks[1]
+    cid = _channel_id(run_log, "/constraints")
+    ref = [c for c in LogReader(run_log)._contents.chunks if cid in c.index_offsets][1]
     mid = ref.offset + ref.length // 2
     data[mid : mid + 64] = bytes(64)  # zeros inside the compressed records
     broken = tmp_path / "broken.mcap"
@@ -201,6 +208,49 @@ def test_a_message_index_pointing_outside_its_chunk_is_a_log_error(
     topic = LogReader(run_log)._contents.channels[cid].topic
     with pytest.raises(LogError, match=r"index\.mcap: cannot read messages"):
         fast(broken, [topic])
+
+
+def test_the_series_topics_never_open_a_chunk_of_the_view_lane(
+    run_log: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A vkctask log keeps /tf, the scene and /command in chunks of their own (lane 1 of
+    ``McapFile``): reading the claims' topics decompresses none of them, and reading /tf
+    decompresses none of the others, with the same messages as mcap's reader.
+    """
+    reader = LogReader(run_log)
+    topic_of = {c.id: c.topic for c in reader._contents.channels.values()}
+    lanes = [{topic_of[cid] for cid in c.index_offsets} for c in reader._contents.chunks]
+    view = {t for t in topic_of.values() if chunk_lane(t) == 1}
+    assert {"/tf", "/command", "/scene/wrench", "/scene/robot"} <= view
+    assert not view & set(TOPIC_SERIES)
+    assert all(topics <= view or not topics & view for topics in lanes)  # lane-pure
+    assert sum(bool(topics & view) for topics in lanes) > 1
+    opened: list[int] = []
+    records = chunk_reader._records
+
+    def counted(f: object, c: chunk_reader.ChunkRef) -> tuple[bytes, bytes]:
+        opened.append(c.offset)
+        return records(f, c)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(chunk_reader, "_records", counted)
+    series = ["/constraints", "/metrics", "/solver", "/vkc", "/joint_states", "/wrench"]
+    assert fast(run_log, series) == reference(run_log, series)
+    by_offset = {c.offset: t for c, t in zip(reader._contents.chunks, lanes, strict=True)}
+    assert opened and not any(by_offset[o] & view for o in opened)
+    opened.clear()
+    assert fast(run_log, ["/tf"]) == reference(run_log, ["/tf"])
+    assert opened and all(by_offset[o] <= view for o in opened)
+    every = sorted(set(topic_of.values()))
+    assert fast(run_log, every) == reference(run_log, every)
+    # a streaming reader (Foxglove opening a file it cannot seek) meets every channel first
+    with open(run_log, "rb") as f:
+        streamed = sorted(
+            (c.topic, m.log_time, m.data)
+            for _, c, m in NonSeekingReader(f, validate_crcs=True).iter_messages()
+        )
+    assert streamed == sorted(
+        (t, ns, d) for t, items in fast(run_log, every).items() for ns, d in items
+    )
 
 
 def test_a_writer_of_vkctask_with_the_lz4_and_no_compression(tmp_path: Path) -> None:

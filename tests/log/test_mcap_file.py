@@ -22,15 +22,16 @@ _MCAP_COMPRESSION = {
 }
 
 
-def _write(writer: McapFile | Writer, n: int) -> None:
+def _write(writer: McapFile | Writer, n: int, lanes: tuple[int, int, int] = (0, 0, 0)) -> None:
     """The same calls on either writer: two schemas, three channels, interleaved messages
     (one channel's times out of order within a chunk), metadata and attachments between them.
+    ``lanes``: the McapFile lane of each channel (schema ``a`` is used in two of them).
     """
     writer.start(profile="", library="test")
     s1 = writer.register_schema(name="a", encoding="jsonschema", data=b'{"type":"object"}')
     s2 = writer.register_schema(name="b", encoding="jsonschema", data=b"{}")
-    c1 = writer.register_channel(topic="/one", message_encoding="json", schema_id=s1)
-    c2 = writer.register_channel(topic="/two", message_encoding="json", schema_id=s2)
+    c1 = _channel(writer, "/one", s1, lanes[0])
+    c2 = _channel(writer, "/two", s2, lanes[1])
     writer.add_metadata("meta", {"k": "v", "n": str(n)})
     writer.add_attachment(
         create_time=1, log_time=0, name="x.txt", media_type="text/plain", data=b"x"
@@ -41,13 +42,21 @@ def _write(writer: McapFile | Writer, n: int) -> None:
         _add(writer, c1, t, b'{"k":%d}' % k, k + 1)
         _add(writer, c2, t + 7 if k % 5 else t - 7, b'{"v":"%s"}' % (b"z" * (k % 13)), k + 1)
         if k == n // 2:
-            c3 = writer.register_channel(topic="/three", message_encoding="json", schema_id=s1)
+            c3 = _channel(writer, "/three", s1, lanes[2])
             writer.add_metadata("half", {"at": str(k)})
         if c3 and k % 3 == 0:
             _add(writer, c3, t + 1, b"{}", k)
         if k % 40 == 39:
             writer.flush()  # a block boundary
     writer.finish()
+
+
+def _channel(writer: McapFile | Writer, topic: str, schema: int, lane: int) -> int:
+    if isinstance(writer, McapFile):
+        return writer.register_channel(
+            topic=topic, message_encoding="json", schema_id=schema, lane=lane
+        )
+    return writer.register_channel(topic=topic, message_encoding="json", schema_id=schema)
 
 
 def _add(writer: McapFile | Writer, ch: int, t: int, data: bytes, seq: int) -> None:
@@ -57,9 +66,11 @@ def _add(writer: McapFile | Writer, ch: int, t: int, data: bytes, seq: int) -> N
         writer.add_message(channel_id=ch, log_time=t, data=data, publish_time=t, sequence=seq)
 
 
-def _files(compression: str, n: int, chunk_size: int) -> tuple[bytes, bytes]:
+def _files(
+    compression: str, n: int, chunk_size: int, lanes: tuple[int, int, int] = (0, 0, 0)
+) -> tuple[bytes, bytes]:
     ours, theirs = io.BytesIO(), io.BytesIO()
-    _write(McapFile(ours, chunk_size=chunk_size, compression=compression), n)
+    _write(McapFile(ours, chunk_size=chunk_size, compression=compression), n, lanes)
     _write(Writer(theirs, chunk_size=chunk_size, compression=_MCAP_COMPRESSION[compression]), n)
     return ours.getvalue(), theirs.getvalue()
 
@@ -167,3 +178,30 @@ def test_add_messages_writes_what_add_message_does(chunk_size: int) -> None:
         w.finish()
         files.append(out.getvalue())
     assert _content(files[0]) == _content(files[1])
+
+
+@pytest.mark.parametrize("lanes", [(0, 1, 1), (1, 0, 2), (2, 2, 0)])
+@pytest.mark.parametrize("chunk_size", [512, 1 << 20])
+def test_lanes_read_back_as_mcaps_own_writer_and_keep_their_chunks_apart(
+    lanes: tuple[int, int, int], chunk_size: int
+) -> None:
+    """Channels in lanes: the same content for every reader of mcap (seeking in log-time and
+    file order, streaming with CRCs, which needs every schema and channel record before its
+    first message); each chunk holds the messages of one lane only.
+    """
+    ours, theirs = _files("zstd", 200, chunk_size, lanes)
+    assert _content(ours) == _content(theirs)
+    records = list(StreamReader(io.BytesIO(ours), emit_chunks=True, validate_crcs=True).records)
+    lane_of = {1: lanes[0], 2: lanes[1], 3: lanes[2]}
+    chunks = []
+    channels: set[int] = set()
+    for r in records:
+        if isinstance(r, Chunk):
+            chunks.append((r, set()))
+        elif isinstance(r, MessageIndex) and r.records:
+            chunks[-1][1].add(r.channel_id)
+            channels.add(r.channel_id)
+    assert channels == {1, 2, 3}
+    assert all(len({lane_of[c] for c in ids}) == 1 for _, ids in chunks)
+    if chunk_size == 512:
+        assert len(chunks) > 2 * len(set(lanes))

@@ -13,6 +13,18 @@ chunk, which :class:`~vkctask.log.LogReader` skips.
 
 The rare records (header, schemas, channels, metadata, attachments, the summary) are written
 with ``mcap.records`` themselves.
+
+**Lanes.** A channel may be given a lane (``register_channel(..., lane=k)``): each lane fills
+a chunk of its own, so a reader that wants only some topics skips the chunks of the others
+unopened (:mod:`vkctask.log.chunks` reads a chunk only if its index names a wanted channel).
+The chunks still close together: once the records of all lanes exceed ``chunk_size`` per lane
+in use, every lane's chunk is written, lane by lane, in one ``write``. So a lane's chunk is
+``chunk_size`` on average (smaller chunks would compress worse), the chunks of one such window
+span the same ticks, and a reader that reads every topic holds one window at a time. A
+channel's schema and channel records go into its lane's chunk (a schema used in two lanes is
+written in both: MCAP allows repeated identical records), so a streaming reader meets them
+before the channel's first message. With one lane (the default) the file is the one this
+writer always wrote.
 """
 
 from __future__ import annotations
@@ -68,6 +80,23 @@ def _compressor(name: str) -> Any:
     return None
 
 
+class _Lane:
+    """One lane's chunk in progress: its records, their size, each channel's (time, offset)
+    entries, its time range and message count, and the schemas whose records it has had.
+    """
+
+    __slots__ = ("end", "index", "messages", "parts", "schemas", "size", "start")
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = []
+        self.size = 0
+        self.index: dict[int, list[int]] = {}
+        self.start = 0
+        self.end = 0
+        self.messages = 0
+        self.schemas: set[int] = set()
+
+
 class McapFile:
     """Writes an MCAP file to ``stream`` (anything with ``write`` and ``tell``).
 
@@ -94,13 +123,10 @@ class McapFile:
         self._chunks = 0
         self._start_time = 0
         self._end_time = 0
-        # the chunk in progress: its records, their total size, per channel (time, offset)s
-        self._parts: list[bytes] = []
+        # the chunks in progress, one per lane (lane 0 first); the size of all their records
+        self._lanes: list[_Lane] = [_Lane()]
+        self._lane_of: dict[int, _Lane] = {}  # channel id → its lane's chunk in progress
         self._size = 0
-        self._index: dict[int, list[int]] = {}
-        self._chunk_start = 0
-        self._chunk_end = 0
-        self._chunk_messages = 0
 
     def _record(self, record: Any) -> bytes:
         builder = RecordBuilder()
@@ -116,12 +142,21 @@ class McapFile:
         """The magic and the Header record."""
         self._emit(MAGIC + self._record(Header(profile, library)))
 
-    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
-        """A new schema's id (its record goes into the chunk in progress)."""
+    def _lane(self, lane: int) -> _Lane:
+        if lane < 0:
+            raise ValueError(f"a lane is a number >= 0, got {lane}")
+        while len(self._lanes) <= lane:
+            self._lanes.append(_Lane())
+        return self._lanes[lane]
+
+    def register_schema(self, name: str, encoding: str, data: bytes, lane: int = 0) -> int:
+        """A new schema's id (its record goes into the chunk in progress of ``lane``)."""
         schema_id = len(self._schemas) + 1
         schema = Schema(id=schema_id, data=data, encoding=encoding, name=name)
         self._schemas[schema_id] = schema
-        self._append(self._record(schema))
+        target = self._lane(lane)
+        self._append(target, self._record(schema))
+        target.schemas.add(schema_id)
         return schema_id
 
     def register_channel(
@@ -130,8 +165,11 @@ class McapFile:
         message_encoding: str,
         schema_id: int,
         metadata: dict[str, str] | None = None,
+        lane: int = 0,
     ) -> int:
-        """A new channel's id (its record goes into the chunk in progress)."""
+        """A new channel's id (its record goes into the chunk in progress of ``lane``, where
+        its messages go; after its schema's record if that lane has not had it yet).
+        """
         channel_id = len(self._channels) + 1
         channel = Channel(
             id=channel_id,
@@ -141,63 +179,84 @@ class McapFile:
             metadata=dict(metadata or {}),
         )
         self._channels[channel_id] = channel
-        self._append(self._record(channel))
+        target = self._lane(lane)
+        schema = self._schemas.get(schema_id)
+        if schema is not None and schema_id not in target.schemas:
+            self._append(target, self._record(schema))
+            target.schemas.add(schema_id)
+        self._append(target, self._record(channel))
+        self._lane_of[channel_id] = target
         return channel_id
 
-    def _append(self, record: bytes) -> None:
-        self._parts.append(record)
+    def _append(self, lane: _Lane, record: bytes) -> None:
+        lane.parts.append(record)
+        lane.size += len(record)
         self._size += len(record)
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, sequence: int) -> None:
-        """One message (log time = publish time) into the chunk in progress."""
-        if self._chunk_messages == 0:
-            self._chunk_start = self._chunk_end = log_time
-        elif log_time < self._chunk_start:
-            self._chunk_start = log_time
-        elif log_time > self._chunk_end:
-            self._chunk_end = log_time
-        entries = self._index.get(channel_id)
+        """One message (log time = publish time) into the chunk in progress of its channel's
+        lane (lane 0 for a channel this writer did not register).
+        """
+        lane = self._lane_of.get(channel_id, self._lanes[0])
+        if lane.messages == 0:
+            lane.start = lane.end = log_time
+        elif log_time < lane.start:
+            lane.start = log_time
+        elif log_time > lane.end:
+            lane.end = log_time
+        entries = lane.index.get(channel_id)
         if entries is None:
-            entries = self._index[channel_id] = []
-        entries += (log_time, self._size)
+            entries = lane.index[channel_id] = []
+        entries += (log_time, lane.size)
         n = len(data)
-        self._parts += (
+        lane.parts += (
             _MESSAGE.pack(
                 Opcode.MESSAGE, _MESSAGE_FIXED + n, channel_id, sequence, log_time, log_time
             ),
             data,
         )
+        lane.size += 1 + 8 + _MESSAGE_FIXED + n
         self._size += 1 + 8 + _MESSAGE_FIXED + n
-        self._chunk_messages += 1
-        if self._size > self._chunk_size:
+        lane.messages += 1
+        if self._size > self._chunk_size * len(self._lanes):
             self.flush()
 
     def add_messages(self, log_time: int, messages: list[tuple[int, bytes, int]]) -> None:
         """Several messages of one log time, ``(channel id, data, sequence)`` each: the same
-        records as :meth:`add_message` one by one, with the chunk closed at most once, after
+        records as :meth:`add_message` one by one, with the chunks closed at most once, after
         them (a chunk may then exceed ``chunk_size`` by these messages).
         """
         if not messages:
             return
-        if self._chunk_messages == 0:
-            self._chunk_start = self._chunk_end = log_time
-        elif log_time < self._chunk_start:
-            self._chunk_start = log_time
-        elif log_time > self._chunk_end:
-            self._chunk_end = log_time
-        index, parts, size, pack = self._index, self._parts, self._size, _MESSAGE.pack
-        op, fixed = Opcode.MESSAGE, _MESSAGE_FIXED
+        lanes = self._lanes
+        before = [lane.messages for lane in lanes]
+        lane_of, first = self._lane_of, lanes[0]
+        pack, op, fixed = _MESSAGE.pack, Opcode.MESSAGE, _MESSAGE_FIXED
         for channel_id, data, sequence in messages:
+            lane = lane_of.get(channel_id, first)
+            index = lane.index
             entries = index.get(channel_id)
             if entries is None:
                 entries = index[channel_id] = []
+            size = lane.size
             entries += (log_time, size)
             n = len(data)
-            parts += (pack(op, fixed + n, channel_id, sequence, log_time, log_time), data)
-            size += 1 + 8 + fixed + n
-        self._size = size
-        self._chunk_messages += len(messages)
-        if size > self._chunk_size:
+            lane.parts += (pack(op, fixed + n, channel_id, sequence, log_time, log_time), data)
+            lane.size = size + 9 + fixed + n
+            lane.messages += 1
+        total = 0
+        for lane, had in zip(lanes, before, strict=True):
+            total += lane.size
+            if lane.messages == had:
+                continue
+            if had == 0:
+                lane.start = lane.end = log_time
+            elif log_time < lane.start:
+                lane.start = log_time
+            elif log_time > lane.end:
+                lane.end = log_time
+        self._size = total
+        if total > self._chunk_size * len(lanes):
             self.flush()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
@@ -238,29 +297,39 @@ class McapFile:
 
     # -- chunks ---------------------------------------------------------------------------
     def flush(self) -> None:
-        """Close the chunk in progress (if it holds a message) and write it with its message
-        indexes in one ``write``.
+        """Close the chunks in progress (those holding a message) and write them, each with
+        its message indexes, lane by lane, in one ``write``.
         """
-        if self._chunk_messages == 0:
-            return
-        data = b"".join(self._parts)
+        offset = self._stream.tell()
+        pieces: list[bytes] = []
+        for lane in self._lanes:
+            if lane.messages:
+                offset = self._chunk(lane, offset, pieces)
+        if pieces:
+            self._emit(b"".join(pieces))
+        self._size = sum(lane.size for lane in self._lanes)
+
+    def _chunk(self, lane: _Lane, offset: int, pieces: list[bytes]) -> int:
+        """Lane's chunk and message indexes appended to ``pieces`` (to be written at
+        ``offset``); the lane starts a new chunk. Returns the offset after them.
+        """
+        data = b"".join(lane.parts)
         crc = zlib.crc32(data)
         packed = data if self._compress is None else self._compress(data)
         comp = self._compression.encode()
         head = _CHUNK_HEAD.pack(
             Opcode.CHUNK,
             8 + 8 + 8 + 4 + 4 + len(comp) + 8 + len(packed),
-            self._chunk_start,
-            self._chunk_end,
+            lane.start,
+            lane.end,
             len(data),
             crc,
         )
         chunk = b"".join((head, _U32.pack(len(comp)), comp, _U64.pack(len(packed)), packed))
-        offset = self._stream.tell()
-        pieces = [chunk]
+        pieces.append(chunk)
         index_offsets: dict[int, int] = {}
         at = offset + len(chunk)
-        for channel_id, entries in self._index.items():
+        for channel_id, entries in lane.index.items():
             body = struct.pack(f"<{len(entries)}Q", *entries)
             record = _INDEX_HEAD.pack(
                 Opcode.MESSAGE_INDEX, 2 + 4 + len(body), channel_id, len(body)
@@ -269,11 +338,10 @@ class McapFile:
             pieces += (record, body)
             at += len(record) + len(body)
             self._counts[channel_id] += len(entries) // 2
-        self._emit(b"".join(pieces))
         self._chunk_indexes.append(
             ChunkIndex(
-                message_start_time=self._chunk_start,
-                message_end_time=self._chunk_end,
+                message_start_time=lane.start,
+                message_end_time=lane.end,
                 chunk_start_offset=offset,
                 chunk_length=len(chunk),
                 message_index_offsets=index_offsets,
@@ -284,13 +352,14 @@ class McapFile:
             )
         )
         if self._messages == 0:
-            self._start_time, self._end_time = self._chunk_start, self._chunk_end
+            self._start_time, self._end_time = lane.start, lane.end
         else:
-            self._start_time = min(self._start_time, self._chunk_start)
-            self._end_time = max(self._end_time, self._chunk_end)
-        self._messages += self._chunk_messages
+            self._start_time = min(self._start_time, lane.start)
+            self._end_time = max(self._end_time, lane.end)
+        self._messages += lane.messages
         self._chunks += 1
-        self._parts, self._size, self._index, self._chunk_messages = [], 0, {}, 0
+        lane.parts, lane.size, lane.index, lane.messages = [], 0, {}, 0
+        return at
 
     def finish(self) -> None:
         """The last chunk, DataEnd, the summary section, the footer and the closing magic.

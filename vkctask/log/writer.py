@@ -19,9 +19,25 @@ from vkctask.log.mcap_file import McapFile
 from vkctask.log.schemas import TOPICS, TopicSpec, topic_spec
 from vkctask.log.transforms import quaternion_from_rotation
 
-#: Uncompressed size at which a chunk is compressed and written out. A process killed with
-#: SIGKILL loses at most the messages of the chunk being filled (about 30 ticks of a PR2 run).
+#: Uncompressed size at which a chunk is compressed and written out (per chunk lane in use, see
+#: :func:`chunk_lane`). A process killed with SIGKILL loses at most the messages of the chunks
+#: being filled (about 35 ticks of a PR2 run in two lanes; ``vkc run`` also writes them out at
+#: every block).
 DEFAULT_CHUNK_SIZE = 256 * 1024
+
+#: The topics that fill chunks of their own (lane 1 of :class:`~vkctask.log.mcap_file.McapFile`,
+#: see there): the 3-D view (``/tf``, ``/scene/*``, ``/robot_description``) and ``/command``,
+#: about 60 % of a pr2_fig5 log's bytes, none of them read as a series
+#: (``vkctask.expect.series.TOPIC_SERIES``). A pass over the series (the ``expect:`` claims,
+#: ``vkc check``, the figures' series) then skips their chunks unopened; Foxglove reads either.
+LANE_TOPICS = frozenset({"/tf", "/robot_description", "/command"})
+LANE_PREFIXES = ("/scene/",)
+
+
+def chunk_lane(topic: str) -> int:
+    """The chunk lane of ``topic``: 1 for :data:`LANE_TOPICS` and ``/scene/*``, else 0."""
+    return 1 if topic in LANE_TOPICS or topic.startswith(LANE_PREFIXES) else 0
+
 
 #: Name of the Metadata record holding ``LogWriter(metadata=...)``.
 METADATA_NAME = "vkctask"
@@ -104,9 +120,11 @@ class LogWriter:
     :meth:`write` adds messages; :meth:`close` writes the last chunk, the summary (schemas,
     channels, statistics, chunk/attachment/metadata indexes) and the footer. As a context
     manager the log is closed on normal exit and on any exception, ``KeyboardInterrupt``
-    included. Chunks are at most ``chunk_size`` bytes before compression and are written as
+    included. Chunks are about ``chunk_size`` bytes before compression and are written as
     soon as they are full, so a killed process leaves a file :class:`~vkctask.log.LogReader`
-    recovers up to the last complete chunk.
+    recovers up to the last complete chunk. The topics of :func:`chunk_lane` 1 (``/tf``, the
+    scene, ``/command``) fill chunks of their own beside the others' (closed at the same
+    moments), so reading the series topics never decompresses them.
 
     Times are simulated time in seconds ≥ 0, stored as log time = publish time in ns.
     Messages are dicts (numpy arrays and scalars allowed) encoded as compact JSON; a NaN or
@@ -235,14 +253,18 @@ class LogWriter:
                 f"unknown log topic {topic!r}; known topics: {', '.join(self._topics)} "
                 "(add one with LogWriter.register)"
             )
+        lane = chunk_lane(topic)
         schema_id = self._schema_ids.get(spec.schema_name)
         if schema_id is None:
             schema_id = writer.register_schema(
-                name=spec.schema_name, encoding=SchemaEncoding.JSONSchema, data=spec.schema_bytes
+                name=spec.schema_name,
+                encoding=SchemaEncoding.JSONSchema,
+                data=spec.schema_bytes,
+                lane=lane,
             )
             self._schema_ids[spec.schema_name] = schema_id
         channel_id = writer.register_channel(
-            topic=topic, message_encoding=MessageEncoding.JSON, schema_id=schema_id
+            topic=topic, message_encoding=MessageEncoding.JSON, schema_id=schema_id, lane=lane
         )
         self._channels[topic] = channel_id
         self._sequence[channel_id] = 0
