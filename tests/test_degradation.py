@@ -70,8 +70,9 @@ def test_unsaturated_small_errors_are_untouched() -> None:
     assert cmd.ok and cl.last_scale == 1.0
     assert c.last_context is not None
     dt, eps, _ = cl.errors(c.last_context)
-    # −k e exactly, as printed
-    np.testing.assert_array_equal(cl.block.b, -cl.gain * np.concatenate([dt, eps]))
+    # −k e, as printed (unscaled: last_scale is exactly 1), to rounding: the native fill
+    # (vkctask/native/rows.c) composes g_e1e2 from the torso-frame tool poses itself
+    np.testing.assert_allclose(cl.block.b, -cl.gain * np.concatenate([dt, eps]), atol=1e-15)
 
 
 def test_stop_gives_the_safe_command_relax_a_degraded_one() -> None:

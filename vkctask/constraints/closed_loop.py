@@ -8,6 +8,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from vkctask.constraints import rows_native
 from vkctask.constraints.base import (
     BoundConstraint,
     Constraint,
@@ -93,6 +94,9 @@ class ClosedLoop(Constraint):
         support = np.concatenate([a.index for a in robot.arms])
         super().__init__(name, 6, robot.nu, support, gain=gain, slack_weight=slack_weight)
         self.robot = robot
+        #: R*ᵀ and t* of :attr:`ref` (written in place: a bound native fill reads them)
+        self._ref_rt: FloatArray = np.zeros((3, 3))
+        self._ref_t: FloatArray = np.zeros(3)
         self.ref = ref  # (4, 4) g*_{e1,e2}
         n1 = robot.arms[0].index.size
         #: (−1 on arm 1's columns, +1 on arm 2's): both arms' Jacobians side by side, signed,
@@ -103,8 +107,16 @@ class ClosedLoop(Constraint):
         vmax = SATURATION_FRACTION * np.asarray(robot.model.velocity_limit, float)[support]
         self._inv_vmax = np.where(np.isfinite(vmax) & (vmax > 0), 1.0 / vmax, 0.0)
         self._limited = bool(self._inv_vmax.any())
-        #: The factor (≤ 1) the last tick's feedback was scaled by.
-        self.last_scale = 1.0
+        self._last_scale = 1.0
+        #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
+        self._kernel: rows_native.ClosedLoopKernel | None = None
+        self._scale_box: FloatArray | None = None  # where the last native fill put its scale
+
+    @property
+    def last_scale(self) -> float:
+        """The factor (≤ 1) the last tick's feedback was scaled by."""
+        box = self._scale_box
+        return self._last_scale if box is None else float(box[0])
 
     @property
     def ref(self) -> FloatArray:
@@ -114,8 +126,15 @@ class ClosedLoop(Constraint):
     @ref.setter
     def ref(self, value: FloatArray) -> None:
         self._ref = np.asarray(value, dtype=float)
-        self._ref_rt = np.ascontiguousarray(self._ref[:3, :3].T)
-        self._ref_t = self._ref[:3, 3].copy()
+        self._ref_rt[...] = self._ref[:3, :3].T
+        self._ref_t[...] = self._ref[:3, 3]
+
+    def bind(self, block: RowBlock) -> None:
+        """Bind ``block`` and the native fill to it (:class:`~vkctask.constraints.rows_native.
+        ClosedLoopKernel`; ``None`` when the numpy fill must run).
+        """
+        super().bind(block)
+        self._kernel = rows_native.bind(rows_native.ClosedLoopKernel, self, block)
 
     def errors(self, ctx: TickContext) -> tuple[FloatArray, FloatArray, float]:
         """``(Δt, ε, η)`` of Eqs. (2)–(3) at this tick (:func:`closed_loop_error`, the same
@@ -131,7 +150,23 @@ class ClosedLoop(Constraint):
         return g12[:3, 3] - self._ref_t, x, y, z, w
 
     def fill(self, ctx: TickContext, out: RowBlock) -> None:
-        """Rows ``[ṗ; ε̇]`` over (q̇1, q̇2) and the right side ``−k [Δt; ε]``.
+        """Rows ``[ṗ; ε̇]`` over (q̇1, q̇2) and the right side ``−k [Δt; ε]``: the native
+        kernel's (``rows_closed_loop``, the same equations in one call) when it is bound, else
+        :meth:`fill_numpy`.
+        """
+        k = (
+            self._kernel
+            if out is self.block
+            else rows_native.bind(rows_native.ClosedLoopKernel, self, out)
+        )
+        if k is not None and not k(ctx, self.gain, self.saturate):
+            self._scale_box = k.scale
+            return
+        self.fill_numpy(ctx, out)
+
+    def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
+        """Rows ``[ṗ; ε̇]`` over (q̇1, q̇2) and the right side ``−k [Δt; ε]`` (numpy: the
+        reference and the fallback of the native fill).
 
         With ``Jt_k = J_v,k − S(t_k) J_ω,k`` the translation rows of the class docstring
         collapse to ``R1ᵀ (J_v − S(t2) J_ω)`` over ``(−J_1, J_2)`` side by side (arm 1's
@@ -155,7 +190,7 @@ class ClosedLoop(Constraint):
         b[3:] = (ex, ey, ez)
         # the feedback −k [Δt; ε], scaled (saturation is linear in it: computed on [Δt; ε])
         scale = self._saturation(a, b, abs(self.gain)) if self.saturate else 1.0
-        self.last_scale = scale
+        self._last_scale, self._scale_box = scale, None
         b *= -self.gain * scale
 
     def _saturation(self, a: FloatArray, err: FloatArray, gain: float = 1.0) -> float:
