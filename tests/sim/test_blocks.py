@@ -177,7 +177,8 @@ WHERE = ["in_process", "writer_process"]
 def test_sigkill_loses_at_most_the_block_in_progress(tmp_path: Path, where: str) -> None:
     """At 200 Hz a block is 200 ticks; killed after tick 250, ticks 0–199 are on disk. Written
     in process, the file is left unfinished (the reader recovers it); a writer process
-    finalizes it when the run's end of the pipe closes, with every block handed over.
+    finalizes it when the run's end of the pipe closes, with every part of a block handed
+    over: ticks 0–249 (the part of 1.0–1.25 s went over as tick 250 started the next).
     """
     out = tmp_path / "killed.mcap"
     code = _KILL_AT.format(action="os.kill(os.getpid(), signal.SIGKILL)")
@@ -195,6 +196,8 @@ def test_sigkill_loses_at_most_the_block_in_progress(tmp_path: Path, where: str)
         assert not log.truncated
     times = [t for t, _ in log.messages("/joint_states")]
     assert 200 <= len(times) <= 251
+    if where == "writer_process":
+        assert len(times) == 250 and times[-1] == pytest.approx(1.245)
     assert times == sorted(times) and times[199] == pytest.approx(0.995)
     assert len(log.messages("/tf")) == len(times)
 

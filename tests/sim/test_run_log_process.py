@@ -23,7 +23,7 @@ SPECS = Path(__file__).resolve().parents[2] / "specs"
 INFEASIBLE = "controller.stages[1].constraints[0]={type: coordination, gain: 1.0}"
 
 CASES = {
-    # the scene, the VKC, two blocks and a part
+    # the scene, the VKC, two blocks and a part (each handed to the writer in parts)
     "pr2_fig5": ("pr2_fig5.yaml", [], 2.2),
     # a phase switch mid-block: its event, the second controller, phase metrics
     "switch": ("pr2_fig4_switch.yaml", ["phases[0].start=0.7"], 1.5),
@@ -57,7 +57,15 @@ def _content(path: Path) -> dict[str, Any]:
         attachments = [(a.name, a.media_type, a.data) for a in reader.iter_attachments()]
         f.seek(0)
         metadata = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
-    return {"topics": topics, "attachments": attachments, "metadata": metadata}
+        f.seek(0)
+        summary = reader.get_summary()
+        assert summary is not None
+        # the chunks: which ticks each holds (a block's, closed at its end), in file order
+        chunks = [
+            (c.message_start_time, c.message_end_time)
+            for c in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        ]
+    return {"topics": topics, "attachments": attachments, "metadata": metadata, "chunks": chunks}
 
 
 def _untimed(result: RunResult) -> dict[str, Any]:
@@ -95,6 +103,7 @@ def test_the_writer_process_writes_the_in_process_log(tmp_path: Path, case: str)
     for topic, messages in a["topics"].items():
         assert b["topics"][topic] == messages, topic
     assert b["metadata"] == a["metadata"] and b["attachments"] == a["attachments"]
+    assert b["chunks"] == a["chunks"]  # handed over in parts, written in the same chunks
     assert sb == sa
     if case == "switch":
         assert any(k.startswith("phase.") for k in sa["metrics"])

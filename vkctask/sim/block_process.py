@@ -29,7 +29,7 @@ from vkctask.errors import LogError, ScenarioError
 from vkctask.log import LogWriter
 from vkctask.log.offload import LogProcess, LogThread
 from vkctask.log.scene import RunScene, build_run_scene
-from vkctask.sim.blocks import BLOCK_SECONDS, BlockRecorder, KeptBlock
+from vkctask.sim.blocks import BLOCK_SECONDS, PART_SECONDS, BlockRecorder, KeptBlock
 from vkctask.sim.engines import PhysicsSample
 from vkctask.sim.scenario import wrench_period, wrench_scenario
 from vkctask.sim.summary import ConstraintSummary, RunStats
@@ -285,9 +285,11 @@ class RunLog:
     loop goes (what ``vkc run`` did before). Offloaded (:meth:`start`, then :meth:`open`): a
     :class:`~vkctask.log.offload.LogProcess` started before the run builds its controllers
     (its interpreter imports the writer's modules meanwhile) builds its own from the spec and
-    writes the same file; the run keeps only the rows and hands over one block per simulated
-    second (:class:`BlockRecorder` with a sink). A SIGKILL of the run loses at most the block
-    in progress (the writer finalizes the file on the pipe's end); Ctrl-C loses nothing; an
+    writes the same file; the run keeps only the rows and hands them over in parts of
+    :data:`~vkctask.sim.blocks.PART_SECONDS` of a block (at most one simulated second;
+    :class:`BlockRecorder` with a sink), which the writer writes as they come, so that the
+    run's end waits for the last part only. A SIGKILL of the run loses at most the part in
+    progress (the writer finalizes the file on the pipe's end); Ctrl-C loses nothing; an
     error in the writer is raised as :class:`~vkctask.errors.LogError` at the next block.
     """
 
@@ -365,7 +367,11 @@ class RunLog:
         assert self._proc is not None
         proc = self._proc
         return BlockRecorder(
-            controller, None, physics=self._physics, sink=lambda b: proc.submit(("block", b))
+            controller,
+            None,
+            physics=self._physics,
+            sink=lambda b: proc.submit(("block", b)),
+            part_seconds=PART_SECONDS,
         )
 
     def tick(

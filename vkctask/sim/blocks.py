@@ -15,7 +15,10 @@ closed-loop error, the twists, every link's pose (:func:`vkctask.model.batch.lin
 and its quaternion; then the messages of every tick are encoded (orjson, with each topic's
 constant parts encoded once) and written in time order, and the MCAP chunk is closed
 (:meth:`LogWriter.flush`). So a process killed with SIGKILL loses at most the block in
-progress; Ctrl-C flushes it first and loses nothing.
+progress; Ctrl-C flushes it first and loses nothing. A recorder that hands its blocks to a
+writer in another process (a ``sink``) may hand them over in parts (``part_seconds``): the
+writer writes each part's messages as it comes and closes the chunk with the block's last
+part, so the file is the same and the end of a run waits for one part, not a block.
 
 The messages are exactly those of the per-tick topics (``docs/log.md``): the same JSON
 Schemas, ``/tf`` as ``foxglove.FrameTransforms``. Extra per-block writers (e.g. scene
@@ -73,6 +76,11 @@ from vkctask.types import FloatArray
 #: A block holds at most this much simulated time [s].
 BLOCK_SECONDS = 1.0
 
+#: A recorder with a sink hands a block over in parts of this much simulated time [s]
+#: (``vkc run``'s writer process: it writes each part's messages as it comes, so that at the
+#: end of a run it has only the last part left to write, not a whole block).
+PART_SECONDS = 0.25
+
 _OPT = orjson.OPT_SERIALIZE_NUMPY
 
 
@@ -111,12 +119,15 @@ class KeptBlock:
     :meth:`BlockRecorder.write` writes; picklable, for a writer in another process):
     every tick's base row (B, base width), the solved ticks' full rows (S, width) or ``None``,
     each tick's command, and the solved rows' layout (``None`` before the first solved tick).
+    ``ends_block``: whether the block ends with these ticks (else they are a part of it, and
+    its MCAP chunk stays open for the next part).
     """
 
     base: FloatArray
     solved: FloatArray | None
     commands: list[LoggedCommand]
     layout: tuple[list[tuple[str, int]], list[tuple[Any, ...]]] | None
+    ends_block: bool = True
 
 
 @dataclass(frozen=True)
@@ -175,15 +186,24 @@ class BlockRecorder:
         prefix: str = "",
         physics: bool = False,
         sink: Callable[[KeptBlock], None] | None = None,
+        part_seconds: float | None = None,
     ) -> None:
         """``stats`` and ``prefix``: a later phase of a run (:mod:`vkctask.sim.runner`) folds its
         ticks into the run's statistics, its constraints summarised as ``<prefix><name>``.
         ``sink``: :meth:`flush` hands each block (:meth:`take`) to it instead of writing it
         (``log`` may then be ``None``; :class:`vkctask.sim.block_process.OffloadedRecorder`).
+        ``part_seconds`` (with a sink): the block is handed over in parts, one each time a tick
+        starts a new ``part_seconds`` of the block (:data:`PART_SECONDS`); the writer writes
+        each part's messages when it comes and closes the chunk with the block's last part, so
+        the file is the same as with whole blocks.
         """
         self.c = controller
         self.log = log
         self.sink = sink
+        self._part = float(part_seconds) if sink is not None and part_seconds else None
+        self._open = False  # a block in progress (some of its ticks may be handed over)
+        self._parted = False  # a part of the block in progress has been handed over
+        self._tp = 0.0  # the start of the part in progress
         self._layout_data: tuple[list[tuple[str, int]], list[tuple[Any, ...]]] | None = None
         self.stats = RunStats() if stats is None else stats
         self.prefix = prefix
@@ -291,10 +311,16 @@ class BlockRecorder:
         """Keep this tick's row (flushing the block first if ``t`` starts a new one);
         ``physics`` is what a physics engine measured (required when built with ``physics``).
         """
-        if self._rows and t >= self._t0 + self.block_seconds - 1e-9:
+        if self._open and t >= self._t0 + self.block_seconds - 1e-9:
             self.flush()
-        if not self._rows:
-            self._t0 = t
+        if not self._open:
+            self._t0 = self._tp = t
+            self._open = True
+        elif self._part is not None and self._rows and t >= self._tp + self._part - 1e-9:
+            part = self.take(ends_block=False)
+            assert part is not None and self.sink is not None
+            self.sink(part)
+            self._tp, self._parted = t, True
         chi = state.chi if self.has_vkc else None
         parts: list[Any] = [np.array([t]), state.q]
         if chi is not None:
@@ -526,10 +552,17 @@ class BlockRecorder:
         else:
             self.write(block)
 
-    def take(self) -> KeptBlock | None:
-        """The kept ticks as plain arrays (``None`` if none), keeping none."""
-        if not self._rows:
-            return None
+    def take(self, ends_block: bool = True) -> KeptBlock | None:
+        """The kept ticks as plain arrays (``None`` if none), keeping none; ``ends_block``:
+        the block ends with them (else they are a part of it, see ``part_seconds``).
+        """
+        parted = self._parted
+        if ends_block:
+            self._open = self._parted = False
+        if not self._rows:  # the block's end alone, if some of it was handed over
+            if not (ends_block and parted):
+                return None
+            return KeptBlock(np.zeros((0, self._base.width)), None, [], self._layout_data)
         rows, cmds = self._rows, self._cmds
         self._rows, self._cmds = [], []
         solved = [i for i, cmd in enumerate(cmds) if not cmd.fallback]
@@ -540,14 +573,21 @@ class BlockRecorder:
                 LoggedCommand(c.fallback, c.degraded, c.reason, c.stages, c.tick_time) for c in cmds
             ],
             layout=self._layout_data,
+            ends_block=ends_block,
         )
 
     def write(self, kept: KeptBlock) -> None:
         """Compute and write a block's messages (:meth:`take` of this recorder or of one of
-        the same controller in another process), then close the MCAP chunk.
+        the same controller in another process), then close the MCAP chunk (unless the
+        ticks are a part of a block that goes on: ``kept.ends_block``). The hooks are called
+        with the ticks written.
         """
         log = self.log
         assert log is not None, "a recorder without a log hands its blocks to its sink"
+        if not kept.commands:  # the end of a block whose ticks came in parts before
+            if kept.ends_block:
+                log.flush()
+            return
         if self._solved_layout is None and kept.layout is not None:
             self._set_layout(*kept.layout)
         b = self._base.slices
@@ -629,7 +669,8 @@ class BlockRecorder:
         if derived is not None:
             for hook in self.hooks:
                 hook(log, Block(times[solved], derived["links"]))
-        log.flush()
+        if kept.ends_block:
+            log.flush()
 
     def _chi_vectors(self, raw: FloatArray) -> FloatArray:
         """The logged χ of a block's kept χ rows (B, scalars + 9 per ball): the scalars, then a
