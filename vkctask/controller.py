@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from vkctask.compiler.build import build
+from vkctask.compiler.build import ToolPoses, build
 from vkctask.compiler.stage import Stage, StageResult
 from vkctask.constraints.base import ConstraintReport, DualArm, Grasp, TickContext
 from vkctask.model import RobotModel, VirtualChain, VkcState, midpoint_frame
@@ -121,9 +121,15 @@ class Controller:
 
     # -- construction --------------------------------------------------------------------
     @classmethod
-    def from_spec(cls, spec: Spec) -> Controller:
-        """Build everything a spec describes (robot model, VKC, constraints, compiled QPs)."""
-        b = build(spec)
+    def from_spec(
+        cls, spec: Spec, *, engine: str = "pinocchio", tools: ToolPoses | None = None
+    ) -> Controller:
+        """Build everything a spec describes (robot model, VKC, constraints, compiled QPs).
+
+        ``engine`` and ``tools``: as :func:`vkctask.compiler.build.build`'s (a log writer's
+        controller, built without pinocchio, with the run's tool poses at the start).
+        """
+        b = build(spec, engine=engine, tools=tools)
         return cls(
             b.robot,
             b.stages,

@@ -164,3 +164,70 @@ def test_a_run_that_fails_before_its_log_writes_no_file(tmp_path: Path) -> None:
     with pytest.raises(VkcError, match="shorter than one control tick"):
         run_spec(spec, log_path=tmp_path / "none.mcap", duration=1e-4, log_process=True)
     assert not (tmp_path / "none.mcap").exists()
+
+
+_WRITER_IMPORTS = """
+import pickle, sys
+from vkctask.log import LogWriter
+setup = pickle.loads(sys.stdin.buffer.read())
+log = LogWriter(sys.argv[1])
+log.open()
+writer = setup(log)
+log.close()
+print(any(m.split(".")[0] == "pinocchio" for m in sys.modules), writer.controllers[0].model.engine)
+"""
+
+
+def test_the_run_writer_builds_its_controllers_without_pinocchio(tmp_path: Path) -> None:
+    """``vkc run``'s writer builds each phase's controller on the numpy kinematics engine from
+    the run's tool poses at the start (the only kinematics a build evaluates), so it never
+    imports pinocchio (~48 MB of its memory) and holds the run's numbers: the grasp, the VKC's
+    placement, the initial state, every constraint's targets (the logs above are equal too).
+    """
+    import functools
+    import pickle
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    from vkctask.controller import Controller
+    from vkctask.log import LogWriter
+    from vkctask.sim.block_process import RunWriter, _run_writer_setup, run_tool_poses
+
+    spec = load_spec(SPECS / "pr2_fig4_switch.yaml")
+    run = [Controller.from_spec(spec)]
+    run += [Controller.from_spec(ps) for _, _, ps in spec.phase_specs()[1:]]
+    tools = run_tool_poses(run)
+    setup = functools.partial(_run_writer_setup, spec, 1.0, False, tools)
+    proc = subprocess.run(
+        [sys.executable, "-c", _WRITER_IMPORTS, str(tmp_path / "w.mcap")],
+        input=pickle.dumps(setup),
+        capture_output=True,
+        check=True,
+    )
+    assert proc.stdout.split() == [b"False", b"numpy"], proc.stderr.decode()
+    log = LogWriter(tmp_path / "here.mcap")
+    log.open()
+    writer = RunWriter(log, spec, 1.0, False, tools=tools)
+    log.close()
+    assert len(writer.controllers) == len(run) == 2
+    for mine, theirs in zip(writer.controllers, run, strict=True):
+        assert mine.model.engine == "numpy" and theirs.model.engine == "pinocchio"
+        for a, b in zip(
+            [*mine.grasp.offsets, mine.grasp.relative, mine.robot.g_e1v, mine.initial_state().q],
+            [
+                *theirs.grasp.offsets,
+                theirs.grasp.relative,
+                theirs.robot.g_e1v,
+                theirs.initial_state().q,
+            ],
+            strict=True,
+        ):
+            assert np.array_equal(a, b)
+        if theirs.chain is not None:
+            assert mine.chain is not None
+            assert np.array_equal(
+                mine.chain.pose(mine.chain.zero_state()),
+                theirs.chain.pose(theirs.chain.zero_state()),
+            )

@@ -9,6 +9,7 @@ controller from it, so this module never imports the controller (data flows one 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,12 +65,18 @@ def uncontrolled_joints(spec: Spec, tree: UrdfTree) -> dict[str, float]:
     return held
 
 
-def build_model(spec: Spec, tree: UrdfTree | None = None) -> RobotModel:
+#: The two tool frames' poses in the torso frame at the start, ``(g_t1, g_t2)``: the only
+#: kinematics a build evaluates (the VKC's anchor, ``g_e1v``, the grasp).
+ToolPoses = tuple[FloatArray, FloatArray]
+
+
+def build_model(spec: Spec, tree: UrdfTree | None = None, engine: str = "pinocchio") -> RobotModel:
     """The robot model a spec describes: its URDF, the planar base, locked joints, limits.
 
     ``q`` holds the controlled joints only: the planar base's, the common chain's and the
     arms'; the others are held (:func:`uncontrolled_joints`, :attr:`RobotModel.held`).
     ``tree`` is the spec's parsed URDF (default: :meth:`Spec.urdf_tree`, parsed once per spec).
+    ``engine``: :class:`RobotModel`'s kinematics engine (``"numpy"`` imports no pinocchio).
     """
     tree = spec.urdf_tree() if tree is None else tree
     held = uncontrolled_joints(spec, tree)
@@ -83,6 +90,7 @@ def build_model(spec: Spec, tree: UrdfTree | None = None) -> RobotModel:
         locked=dict(spec.robot.locked),
         velocity_limits=limits,
         held=held,
+        engine=engine,
     )
 
 
@@ -104,22 +112,38 @@ def _virtual_joints(spec: Spec) -> list[VirtualJoint]:
     return out
 
 
+def start_tool_poses(
+    model: RobotModel, q0: FloatArray, tips: Sequence[str], torso: str
+) -> ToolPoses:
+    """:data:`ToolPoses` of ``model`` at ``q0``: each tip's pose in the ``torso`` frame."""
+    kin0 = model.forward(q0)
+    return kin0.relative_pose(tips[0], torso), kin0.relative_pose(tips[1], torso)
+
+
 def build_robot(
-    spec: Spec, model: RobotModel | None = None
+    spec: Spec, model: RobotModel | None = None, tools: ToolPoses | None = None
 ) -> tuple[DualArm, FloatArray, VkcState | None]:
-    """The :class:`DualArm` of a spec, its initial ``q`` and the VKC's initial state."""
+    """The :class:`DualArm` of a spec, its initial ``q`` and the VKC's initial state.
+
+    ``tools``: the tool frames' poses at the start, as another build of the same spec
+    computed them (:func:`start_tool_poses`; default: computed here, by ``model``'s engine).
+    """
     model = build_model(spec) if model is None else model
     torso = spec.robot.torso
     q0 = initial_q(spec, model)
-    kin0 = model.forward(q0)
+    kin0 = model.forward(q0) if tools is None else None
     base_joints = tuple(model.path_joints(model.root, torso))
     arms = []
     for a in spec.robot.arms:
         joints = tuple(model.path_joints(torso, a.tip))
         handle = model.jacobian_handle(a.tip, list(joints), torso)
         arms.append(Arm(a.name, a.tip, joints, model.indices(list(joints)), handle))
-    g_t1 = kin0.relative_pose(arms[0].tip, torso)
-    g_t2 = kin0.relative_pose(arms[1].tip, torso)
+    if kin0 is not None:
+        g_t1 = kin0.relative_pose(arms[0].tip, torso)
+        g_t2 = kin0.relative_pose(arms[1].tip, torso)
+    else:
+        assert tools is not None
+        g_t1, g_t2 = tools
     chain: VirtualChain | None = None
     chi0: VkcState | None = None
     nv = 0
@@ -158,15 +182,19 @@ def build_robot(
     return robot, q0, chi0
 
 
-def initial_grasp(robot: DualArm, q0: FloatArray, chi0: VkcState | None) -> Grasp:
+def initial_grasp(
+    robot: DualArm, q0: FloatArray, chi0: VkcState | None, tools: ToolPoses | None = None
+) -> Grasp:
     """The grasp at the start (``q0``, ``χ0``): each tool frame on F_v and tool 2 in tool 1.
 
     F_v is the VKC's end-effector at ``χ0``, or the tools' midpoint frame without a VKC (as
-    :func:`build_robot` places it).
+    :func:`build_robot` places it). ``tools``: as :func:`build_robot`'s.
     """
-    kin0 = robot.model.forward(q0)
-    g_t1 = kin0.relative_pose(robot.arms[0].tip, robot.torso)
-    g_t2 = kin0.relative_pose(robot.arms[1].tip, robot.torso)
+    g_t1, g_t2 = (
+        start_tool_poses(robot.model, q0, [a.tip for a in robot.arms], robot.torso)
+        if tools is None
+        else tools
+    )
     if robot.chain is not None and chi0 is not None:
         g_tv0 = robot.chain.pose(chi0)
     else:
@@ -256,15 +284,22 @@ class Built:
     grasp: Grasp
 
 
-def build(spec: Spec) -> Built:
-    """Everything for one run of a spec, built once (see :class:`vkctask.controller.Controller`)."""
+def build(spec: Spec, *, engine: str = "pinocchio", tools: ToolPoses | None = None) -> Built:
+    """Everything for one run of a spec, built once (see :class:`vkctask.controller.Controller`).
+
+    ``engine``: the robot model's kinematics engine. ``tools``: the tool frames' poses at the
+    start as another build of the spec computed them (:func:`start_tool_poses`), the only
+    kinematics a build evaluates: given them, a build with ``engine="numpy"`` has every
+    number of the one with pinocchio, without importing pinocchio (a run's log writer,
+    :mod:`vkctask.sim.block_process`, which never evaluates kinematics per tick).
+    """
     tree = spec.urdf_tree()
     try:
-        robot, q0, chi0 = build_robot(spec, build_model(spec, tree))
+        robot, q0, chi0 = build_robot(spec, build_model(spec, tree, engine), tools)
     except ModelError as err:
         raise CompileError(str(err)) from err
     urdf_root = tree.root  # the base link, below a planar base
-    grasp = initial_grasp(robot, q0, chi0)
+    grasp = initial_grasp(robot, q0, chi0, tools)
     lay = layout(spec.controller.method)
     master = spec.controller.master
     plan = stage_blocks(lay, robot, master)

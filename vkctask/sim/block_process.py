@@ -6,7 +6,9 @@ The writer process builds its own controller from the same spec (``Controller.fr
 deterministic: the same robot model, constraints and grasp), so the log it writes is the log
 :class:`~vkctask.sim.blocks.BlockRecorder` writes in process, byte for byte
 (``tests/sim/test_block_process.py``). Its start-up (imports, the build) runs in the child,
-while the caller goes on.
+while the caller goes on. ``vkc run``'s writer (:class:`RunLog`) builds its controllers on the
+numpy kinematics engine from the run's tool poses at the start (:func:`log_controller`): the
+same numbers, without pinocchio.
 
 For a loop that must never stall (``vkc serve``): per tick :meth:`OffloadedRecorder.tick`
 costs what :meth:`BlockRecorder.tick` does (the row), and :meth:`OffloadedRecorder.flush`
@@ -23,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from vkctask.compiler.build import ToolPoses, start_tool_poses
 from vkctask.controller import Command, Controller, State
 from vkctask.conventions import VKC_FRAME
 from vkctask.errors import LogError, ScenarioError
@@ -189,10 +192,12 @@ class RunWriter:
     scene (static topics, warnings), the phase events and each phase's :class:`BlockRecorder`
     folding into one :class:`RunStats`.
 
-    ``RunWriter(log, spec, duration, physics, controllers=None, wrenches=None)``: one
-    controller per phase of ``spec`` (built from the spec when not given: the writer
-    process's own, the same as the run's), the scenario's wrench samples (sampled from the
-    spec for ``duration`` when not given) for the scene's arrow scale. Commands
+    ``RunWriter(log, spec, duration, physics, controllers=None, wrenches=None, tools=None)``:
+    one controller per phase of ``spec`` (built from the spec when not given: the writer
+    process's own, the same as the run's: with ``tools``, each phase's tool poses at the start
+    as the run's controllers computed them, :func:`run_tool_poses`, built as a log writer's,
+    :func:`log_controller`), the scenario's wrench samples (sampled from the spec for
+    ``duration`` when not given) for the scene's arrow scale. Commands
     (:meth:`__call__`, the :class:`~vkctask.log.offload.LogProcess` handler): ``("block",
     KeptBlock)`` writes a block, ``("phase", i, t)`` starts phase ``i`` at ``t``.
     """
@@ -205,12 +210,16 @@ class RunWriter:
         physics: bool,
         controllers: list[Controller] | None = None,
         wrenches: FloatArray | None = None,
+        tools: list[ToolPoses] | None = None,
     ) -> None:
         self.log = log
         self.phases = spec.phase_specs()
         if controllers is None:
-            controllers = [Controller.from_spec(spec)]
-            controllers += [Controller.from_spec(ps) for _, _, ps in self.phases[1:]]
+            specs = [spec] + [ps for _, _, ps in self.phases[1:]]
+            if tools is None:
+                controllers = [Controller.from_spec(s) for s in specs]
+            else:
+                controllers = [log_controller(s, g) for s, g in zip(specs, tools, strict=True)]
         self.controllers = controllers
         c = controllers[0]
         if wrenches is None:
@@ -271,9 +280,38 @@ class RunWriter:
         return RunLogResult(stats.metrics(), list(stats.cons.values()), list(self.scene.warnings))
 
 
-def _run_writer_setup(spec: Spec, duration: float, physics: bool, log: LogWriter) -> RunWriter:
+def run_tool_poses(controllers: list[Controller]) -> list[ToolPoses]:
+    """Each controller's tool poses at its start (:func:`~vkctask.compiler.build.start_tool_poses`
+    of its model at its initial ``q``): what a log writer's build needs of the run's
+    kinematics (:func:`log_controller`).
+    """
+    out = []
+    for c in controllers:
+        r = c.robot
+        out.append(start_tool_poses(c.model, c.initial_state().q, [a.tip for a in r.arms], r.torso))
+    return out
+
+
+def log_controller(spec: Spec, tools: ToolPoses) -> Controller:
+    """The controller a run's log writer builds from ``spec``: the run's, but on the numpy
+    kinematics engine, given the run's tool poses at the start (``tools``), so that every
+    number it holds is the run's controller's (the grasp, the VKC's anchor, the constraints'
+    targets) without importing pinocchio: the writer evaluates no kinematics per tick (its
+    link poses are :func:`~vkctask.model.batch.link_poses_batch`'s), and pinocchio's import
+    alone is ~48 MB of its resident memory (measured).
+    """
+    return Controller.from_spec(spec, engine="numpy", tools=tools)
+
+
+def _run_writer_setup(
+    spec: Spec,
+    duration: float,
+    physics: bool,
+    tools: list[ToolPoses] | None,
+    log: LogWriter,
+) -> RunWriter:
     """In the writer process: the run's writer, with its own controllers (a :data:`Setup`)."""
-    return RunWriter(log, spec, duration, physics)
+    return RunWriter(log, spec, duration, physics, tools=tools)
 
 
 class RunLog:
@@ -322,7 +360,9 @@ class RunLog:
         assert self._proc is not None, "RunLog.start() first (or RunLog.in_process)"
         self._physics = physics
         self._controllers = controllers
-        setup = functools.partial(_run_writer_setup, spec, duration, physics)
+        setup = functools.partial(
+            _run_writer_setup, spec, duration, physics, run_tool_poses(controllers)
+        )
         self._proc.open(path, metadata, attachments, setup=setup, wait=False)
         self.rec = self._recorder(controllers[0])
 
