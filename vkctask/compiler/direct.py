@@ -25,22 +25,35 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from vkctask.compiler import native_qp
+from vkctask.compiler.native_qp import NOT_FINITE, SETUP_FAILED
 from vkctask.compiler.qp import DAQP_STATUS, CompiledQP, QPResult, QPTemplate
 from vkctask.errors import CompileError
 from vkctask.types import FloatArray
 
+if TYPE_CHECKING:
+    from vkctask.compiler.native_qp import NativeSolver
+
 #: DAQP's "no bound" value.
 _INF = 1e30
+#: Options never seen (the native settings are made at the first solve).
+_UNSET = object()
 
 
 class DirectQP:
     """A stage's QP as DAQP's dense arrays, filled in place (see the module doc)."""
 
-    def __init__(self, template: QPTemplate, reference: CompiledQP | None = None) -> None:
+    def __init__(
+        self,
+        template: QPTemplate,
+        reference: CompiledQP | None = None,
+        *,
+        native: bool | None = None,
+    ) -> None:
         self.template = template
         self.name = template.name
         self.groups = list(template.groups)
@@ -91,6 +104,15 @@ class DirectQP:
         self.H = np.diag(h)
         self._eps_prox = 0.0 if np.all(h > 0.0) else 1e-6
         self._model: Any = None
+        # The native solve (vkctask/native/qp.c), unless it is unavailable or ``native`` is
+        # False; it drives DAQP's workspace with daqp.Model's calls, so both paths agree bit
+        # for bit (compiler/native_qp.py).
+        self._native: NativeSolver | None = None
+        if native is not False:
+            self._native = native_qp.solver_for(self)
+            if native and self._native is None:
+                raise RuntimeError(f"stage {self.name!r}: the native DAQP solve is unavailable")
+        self._configured: object = _UNSET  # the options the native settings were made from
 
     # ------------------------------------------------------------------------------------------
     def view(self, what: str) -> FloatArray:
@@ -109,8 +131,68 @@ class DirectQP:
         buf = self._buf
         return math.isfinite(buf.dot(buf)) or bool(np.isfinite(buf).all())
 
+    @property
+    def native(self) -> bool:
+        """Whether :meth:`solve_fast` runs the native kernel (else ``daqp.Model``).
+
+        Settable: ``False`` switches to ``daqp.Model``, ``True`` to the kernel (a
+        ``RuntimeError`` when it is unavailable); either way the next solve starts cold.
+        """
+        return self._native is not None
+
+    @native.setter
+    def native(self, on: bool) -> None:
+        self.reset()
+        self._native = native_qp.solver_for(self) if on else None
+        self._configured = _UNSET
+        if on and self._native is None:
+            raise RuntimeError(f"stage {self.name!r}: the native DAQP solve is unavailable")
+
     def solve_fast(self, options: dict[str, object] | None = None) -> QPResult:
-        """One tick: equality rows' lower bounds, then the persistent DAQP model."""
+        """One tick: equality rows' lower bounds, then the persistent DAQP model.
+
+        Natively (one call, :class:`~vkctask.compiler.native_qp.NativeSolver`) or through
+        ``daqp.Model`` (:meth:`_solve_model`): the same DAQP calls, the same result.
+        """
+        nat = self._native
+        if nat is None:
+            return self._solve_model(options)
+        t0 = time.perf_counter()
+        if options is not self._configured:
+            settings: dict[str, object] = {"eps_prox": self._eps_prox}
+            settings.update(options or {})
+            nat.configure(settings)
+            self._configured = options
+        flag = nat.tick()
+        out = nat.out
+        if flag < 0:
+            what = out[2]
+            if what == NOT_FINITE:
+                return self._failed("non-finite input", t0)
+            if what == SETUP_FAILED:
+                return self._failed(f"DAQP setup failed ({flag})", t0)
+            return self._failed(_status(flag), t0, int(out[1]))
+        x = nat.x.copy()
+        return QPResult(
+            True,
+            _status(flag),
+            x[: self.n],
+            {k: x[sl] for k, sl in self._slacks},
+            int(out[1]),
+            time.perf_counter() - t0,
+            float(out[0]),
+        )
+
+    def reset(self) -> None:
+        """Drop the solver's warm start: the next :meth:`solve_fast` sets DAQP up cold."""
+        self._model = None
+        if self._native is not None:
+            self._native.reset()
+
+    def _solve_model(self, options: dict[str, object] | None = None) -> QPResult:
+        """:meth:`solve_fast` through the Python ``daqp.Model`` (the reference of the native
+        kernel, and the path when it is unavailable).
+        """
         t0 = time.perf_counter()
         buf = self._buf
         if not math.isfinite(buf.dot(buf)) and not np.isfinite(buf).all():
@@ -186,7 +268,7 @@ class DirectQP:
         finally:
             for k, v in saved.items():
                 self._views[k][:] = v
-            self._model = None
+            self.reset()
 
     def _failed(self, status: str, t0: float, iterations: int = 0) -> QPResult:
         return QPResult(
