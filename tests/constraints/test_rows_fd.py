@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from tests.constraints.conftest import H, controller, q_fd, random_state, twist_fd
 from vkctask.constraints import obstacle as obstacle_mod
+from vkctask.constraints import rows_native
 from vkctask.constraints.admittance import Admittance
 from vkctask.constraints.closed_loop import SATURATION_FRACTION, ClosedLoop, closed_loop_error
 from vkctask.constraints.coordination import Coordination
@@ -26,6 +27,20 @@ from vkctask.model.lie import adjoint
 
 SPECS = ["pr2_fig5", "twoarm_vkc"]
 seeds = st.integers(0, 2**32 - 1)
+
+
+@pytest.fixture(scope="module", autouse=True, params=["native", "numpy"])
+def fill_path(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
+    """Every test here on both fills of each kind: the native kernels (``rows.c``, what
+    ``evaluate`` runs when they are available) and the numpy fills (``rows_native.numpy_path``).
+    """
+    if request.param == "numpy":
+        with rows_native.numpy_path():
+            yield request.param
+        return
+    if rows_native.library() is None:
+        pytest.skip("the rows kernel is not available here (CI requires it)")
+    yield request.param
 
 
 def find(c: Controller, cls: type) -> list:
@@ -271,7 +286,12 @@ def test_stage_writes_each_kinds_block_where_its_support_columns_are(name: str, 
             rhs = b_full - a_full[:, stage.known] @ u[stage.known]
             if k.sense == "le" and k.slack_weight is None:
                 rhs = np.maximum(rhs, 0.0)
-            np.testing.assert_array_equal(stage.qp.view(f"{k.name}.A"), a_full[:, stage.columns])
+            # to rounding: the stage's fill and ``evaluate`` may be the two paths (native, numpy)
+            rows = a_full[:, stage.columns]
+            scale = max(1.0, float(np.abs(rows).max(initial=0.0)))
+            np.testing.assert_allclose(
+                stage.qp.view(f"{k.name}.A"), rows, rtol=0, atol=1e-12 * scale
+            )
             np.testing.assert_allclose(stage.qp.view(f"{k.name}.b"), rhs, rtol=0, atol=1e-12)
 
 

@@ -3,12 +3,13 @@ the reference: per kind and per stage, to 1e-12, over drawn ticks of the shipped
 
 A kind's native fill is bound when the stage binds its block (``Constraint.bind``); its
 numpy fill (``fill_numpy``) stays the reference and the fallback. The stage test builds the
-same spec twice, with ``VKCTASK_NATIVE=0`` and with the kernels required, and compares every
+same spec twice, within ``rows_native.numpy_path()`` and with the kernels, and compares every
 array the solver reads after ``Stage.load``.
 """
 
 from __future__ import annotations
 
+from functools import cache
 from types import SimpleNamespace
 
 import numpy as np
@@ -17,7 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.constraints.conftest import SPECS as SPEC_DIR
-from tests.constraints.conftest import controller, grasp_state, random_state
+from tests.constraints.conftest import grasp_state, random_state
 from vkctask import native
 from vkctask.constraints import rows_native
 from vkctask.constraints.base import Constraint, RowBlock
@@ -35,6 +36,14 @@ pytestmark = pytest.mark.skipif(
     native.mode() == "off" or rows_native.library() is None,
     reason="the rows kernel is not available here (CI requires it: VKCTASK_NATIVE=require)",
 )
+
+
+@cache
+def controller(name: str, *overrides: str) -> Controller:
+    """A spec's controller built here with the kernels (conftest's cache may hold one built
+    under ``VKCTASK_NATIVE=0`` by the FD tests' numpy pass)."""
+    assert native.mode() != "off"
+    return Controller.from_spec(load_spec(SPEC_DIR / f"{name}.yaml", overrides=list(overrides)))
 
 
 def find(c: Controller, cls: type) -> list:
@@ -148,18 +157,14 @@ def test_without_the_kernel_every_fill_is_numpys(monkeypatch: pytest.MonkeyPatch
 
 @pytest.fixture(scope="module")
 def twin_controllers() -> dict[str, tuple[Controller, Controller]]:
-    """Each spec built twice: numpy fills only, and native fills where a kind has one."""
+    """Each spec built twice: numpy fills only (``rows_native.numpy_path``; the tick context
+    is the same in both), and native fills where a kind has one."""
     out = {}
-    mp = pytest.MonkeyPatch()
-    try:
-        for name in SPECS:
-            mp.setenv("VKCTASK_NATIVE", "0")
+    for name in SPECS:
+        with rows_native.numpy_path():
             slow = Controller.from_spec(load_spec(SPEC_DIR / f"{name}.yaml"))
-            mp.undo()
-            fast = Controller.from_spec(load_spec(SPEC_DIR / f"{name}.yaml"))
-            out[name] = (slow, fast)
-    finally:
-        mp.undo()
+        fast = Controller.from_spec(load_spec(SPEC_DIR / f"{name}.yaml"))
+        out[name] = (slow, fast)
     return out
 
 
@@ -183,3 +188,105 @@ def test_every_stage_loads_the_same_arrays_natively(
         n_native += sum(getattr(k, "_kernel", None) is not None for k in s_fast.constraints)
         assert_close(s_fast.qp._buf, s_slow.qp._buf, f"stage {s_fast.name}")  # type: ignore[union-attr]
     assert n_native >= 1
+
+
+HEIGHT = "controller.stages[1].constraints[2].target="
+SINE = HEIGHT + "{type: sine, offset: -0.05, amplitude: 0.04, frequency: 0.5, phase: 0.3}"
+RAMP = HEIGHT + "{type: ramp, start: 0.0, end: -0.1, t_start: 2.0, t_end: 12.0}"
+PIECEWISE = HEIGHT + (
+    "{type: piecewise_linear, points: [[1.0, 0.0], [4.0, -0.1], [9.0, -0.05], [15.0, -0.08]]}"
+)
+#: (spec, overrides): every kind with a native fill, every target kind, both coordination forms
+CASES = [
+    ("pr2_fig5",),
+    ("twoarm_vkc",),
+    ("pr2_fig4_vkc",),  # coordination with a gain (pose errors on the right side)
+    ("pr2_link_distance",),
+    ("pr2_refine",),
+    ("pr2_fig5", SINE),
+    ("pr2_fig5", RAMP),
+    ("pr2_fig5", PIECEWISE),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: "+".join(x.split("=")[0][-30:] for x in c))
+@given(seed=seeds, t=st.floats(0.0, 20.0))
+@settings(max_examples=12, deadline=None)
+def test_every_native_fill_equals_its_numpy_fill(
+    case: tuple[str, ...], seed: int, t: float
+) -> None:
+    """Per kind: every constraint with a bound native fill, at a drawn tick and time (the
+    targets' value and rate at ``t``), against its numpy fill."""
+    c = controller(*case)
+    ctx = c.context(drawn_state(c, seed), WRENCH, t)
+    kinds = set()
+    for stage in c.stages:
+        for k in stage.constraints:
+            if getattr(k, "_kernel", None) is None:
+                continue
+            got, ref = both_paths(k, ctx)
+            assert_close(got.A, ref.A, f"{k.name}: A")
+            assert_close(got.b, ref.b, f"{k.name}: b")
+            kinds.add(k.kind)
+    assert kinds >= {"admittance", "coordination", "closed_loop"}
+
+
+def test_pr2_fig5_fills_every_row_and_bound_natively() -> None:
+    """The benchmark spec: every constraint of both stages and both stages' per-tick bounds
+    (joint limits) take the native path."""
+    c = controller("pr2_fig5")
+    for stage in c.stages:
+        for k in stage.constraints:
+            assert getattr(k, "_kernel", None) is not None, k.name
+        # stage 1's joints (base, VKC) have no position limits: its bounds are all static
+        assert (stage._bounds_kernel is not None) == bool(stage._dynamic), stage.name
+    assert c.stages[1]._bounds_kernel is not None
+    assert {k.kind for s in c.stages for k in s.constraints} == {
+        "admittance",
+        "obstacle",
+        "velocity_limits",
+        "coordination",
+        "closed_loop",
+        "height",
+    }
+
+
+def test_joint_limits_write_the_bound_and_the_stage_bounds_natively(
+    twin_controllers: dict[str, tuple[Controller, Controller]],
+) -> None:
+    """The joint limits' kernel writes the bound's own ``lo``, ``hi`` (the reports read them)
+    as :meth:`JointLimits.update` does, and the stage's bounds as ``Stage.load`` combines them."""
+    slow, fast = twin_controllers["pr2_fig5"]
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        state = random_state(slow, rng)
+        u = np.zeros(slow.robot.nu)
+        for s_slow, s_fast in zip(slow.stages, fast.stages, strict=True):
+            s_slow.load(slow.context(state, WRENCH, 0.0), u)
+            s_fast.load(fast.context(state, WRENCH, 0.0), u)
+            for a, b in zip(s_slow._dynamic, s_fast._dynamic, strict=True):
+                np.testing.assert_array_equal(a.lo, b.lo)
+                np.testing.assert_array_equal(a.hi, b.hi)
+            np.testing.assert_array_equal(s_fast._lower, s_slow._lower)
+            np.testing.assert_array_equal(s_fast._upper, s_slow._upper)
+
+
+def test_non_finite_inputs_fall_back_the_same_way(
+    twin_controllers: dict[str, tuple[Controller, Controller]],
+) -> None:
+    """A NaN reaching the rows (here through χ, which the step does not check) gives the safe
+    command, the same reason and the same diagnosis on both paths."""
+    for name in SPECS:
+        slow, fast = twin_controllers[name]
+        out = []
+        for c in (slow, fast):
+            s = c.initial_state()
+            assert s.chi is not None
+            s.chi.positions[:] = np.nan
+            out.append(c.step(s, WRENCH, 0.0))
+        a, b = out
+        assert a.fallback and b.fallback, name
+        assert a.reason == b.reason and "non-finite" in (a.reason or ""), (a.reason, b.reason)
+        assert [n for n, _ in a.diagnosis] == [n for n, _ in b.diagnosis]
+        np.testing.assert_allclose([v for _, v in a.diagnosis], [v for _, v in b.diagnosis])
+        assert not b.qdot.any()

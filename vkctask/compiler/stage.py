@@ -175,6 +175,14 @@ class Stage:
         self._upper = qp.view("upper")
         np.minimum(lo, 0.0, out=self._lower)  # u = 0 always within the bounds
         np.maximum(hi, 0.0, out=self._upper)
+        # One per-tick bound that can write the stage's bounds itself (joint limits' native
+        # kernel): it does the combination below in one call.
+        self._bounds_kernel: Callable[[TickContext, BoundConstraint], int] | None = None
+        bind_stage = (
+            getattr(self._dynamic[0], "bind_stage", None) if len(self._dynamic) == 1 else None
+        )
+        if bind_stage is not None:
+            self._bounds_kernel = bind_stage(cols, (lo, hi), (self._lower, self._upper))
         # Linear costs: each objective's columns of the solver's f, written when no two
         # objectives share a column (the sum is then the value itself), else summed.
         self._linear = qp.view("linear_cost")
@@ -225,7 +233,10 @@ class Stage:
             target = achieved if c.sense == "eq" else np.maximum(blk.b, achieved)
             a[:, pos] = blk.A[:, sel]
             b[:] = target - blk.A[:, known_sel] @ u[known_cols] if known_cols.size else target
-        if self._dynamic:
+        bk = self._bounds_kernel
+        if bk is not None and not bk(ctx, self._dynamic[0]):
+            pass  # the one per-tick bound wrote lo, hi and the stage's bounds
+        elif self._dynamic:
             lower, upper, cols = self._lower, self._upper, self._cols
             lo, hi = self._static_lo, self._static_hi
             for bc in self._dynamic:

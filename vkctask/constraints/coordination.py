@@ -9,6 +9,7 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 from pydantic import Field
 
+from vkctask.constraints import rows_native
 from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
 from vkctask.constraints.kind import BuildEnv, Issue, Kind, Placement
 from vkctask.model.lie import inv_se3, log_se3
@@ -64,6 +65,8 @@ class Coordination(Constraint):
         self._cols = (slice(0, n1), slice(n1, n1 + n2))
         self._vkc = slice(n1 + n2, support.size)
         self._views: tuple[FloatArray, FloatArray] | None = None
+        #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
+        self._kernel: rows_native.CoordinationKernel | None = None
 
     def pose_errors(self, ctx: TickContext) -> FloatArray:
         """The two spatial error twists (12,) between the tool frames and their VKC targets."""
@@ -89,9 +92,24 @@ class Coordination(Constraint):
             nv = self.support.size - n1 - n2
             vkc = as_strided(a[:, self._vkc], shape=(2, 6, nv), strides=(6 * s0, s0, s1))
             self._views = (arms, vkc)
+        self._kernel = rows_native.bind(rows_native.CoordinationKernel, self, block)
 
     def fill(self, ctx: TickContext, out: RowBlock) -> None:
-        """Rows ``[J_i, −J^t_tv]`` per arm over (q̇_i, χ̇); right side ``k`` times the errors."""
+        """Rows ``[J_i, −J^t_tv]`` per arm over (q̇_i, χ̇), right side ``k`` times the errors:
+        the native kernel's (``rows_coordination``) when it is bound, else :meth:`fill_numpy`.
+        """
+        k = (
+            self._kernel
+            if out is self.block
+            else rows_native.bind(rows_native.CoordinationKernel, self, out)
+        )
+        if k is None or k(ctx, self):
+            self.fill_numpy(ctx, out)
+
+    def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
+        """Rows ``[J_i, −J^t_tv]`` per arm over (q̇_i, χ̇); right side ``k`` times the errors
+        (numpy: the reference and the fallback of the native fill).
+        """
         assert ctx.j_tv is not None
         both = ctx.arms.both
         views = self._views if out is self.block else None

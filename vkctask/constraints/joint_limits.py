@@ -7,6 +7,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, field_validator
 
+from vkctask.constraints import rows_native
 from vkctask.constraints.base import (
     BoundConstraint,
     Constraint,
@@ -76,6 +77,19 @@ class JointLimits(BoundConstraint):
         self._limits = np.stack([self._lower_f, self._upper_f]) if self._same else None
         self._margins = np.array([[self.margin], [-self.margin]])
         self._both = np.zeros((2, self._lo_idx.size))
+
+    def bind_stage(
+        self,
+        columns: IntArray,
+        static: tuple[FloatArray, FloatArray],
+        out: tuple[FloatArray, FloatArray],
+    ) -> rows_native.JointLimitsKernel | None:
+        """For a stage over ``columns`` whose only per-tick bound this is: the native kernel
+        (``rows_joint_limits``) that writes :attr:`lo`, :attr:`hi` and the stage's bounds
+        ``out`` (combined with its ``static`` ones, clamped around 0) in one call, or ``None``
+        (the stage combines :meth:`update`'s bounds itself).
+        """
+        return rows_native.bind_bounds(self, columns, static, out)
 
     def update(self, ctx: TickContext) -> None:
         """Write this tick's bounds ``lo``, ``hi`` from ``q`` (no allocation)."""

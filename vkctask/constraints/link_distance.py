@@ -27,6 +27,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from vkctask.constraints import rows_native
 from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
 from vkctask.constraints.kind import BuildEnv, Kind
 from vkctask.model.lie import skew
@@ -117,10 +118,20 @@ class LinkDistance(Constraint):
         super().__init__(
             name, 1, robot.nu, index, gain=gain, margin=margin, slack_weight=slack_weight
         )
+        self.robot = robot
         self.distance = float(distance)
         at = {j: k for k, j in enumerate(support)}
         #: Block columns of each link's path joints.
         self._cols = tuple(np.array([at[j] for j in js], dtype=np.int64) for js in self.joints)
+        #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
+        self._kernel: rows_native.LinkDistanceKernel | None = None
+
+    def bind(self, block: RowBlock) -> None:
+        """Bind ``block`` and the native fill to it (:class:`~vkctask.constraints.rows_native.
+        LinkDistanceKernel`; ``None`` when the numpy fill must run).
+        """
+        super().bind(block)
+        self._kernel = rows_native.bind(rows_native.LinkDistanceKernel, self, block)
 
     def witness(self, ctx: TickContext) -> tuple[FloatArray, FloatArray, float]:
         """The closest points ``p_a``, ``p_b`` (world) and the clearance ``γ`` (m)."""
@@ -136,7 +147,21 @@ class LinkDistance(Constraint):
         return pa, pb, gamma
 
     def fill(self, ctx: TickContext, out: RowBlock) -> None:
-        """One row ``−nᵀ (Jp_a − Jp_b)`` and its right side ``k (γ − d − m)``."""
+        """One row ``−nᵀ (Jp_a − Jp_b)`` and its right side ``k (γ − d − m)``: the native
+        kernel's (``rows_link_distance``) when it is bound, else :meth:`fill_numpy`.
+        """
+        k = (
+            self._kernel
+            if out is self.block
+            else rows_native.bind(rows_native.LinkDistanceKernel, self, out)
+        )
+        if k is None or k(ctx, self):
+            self.fill_numpy(ctx, out)
+
+    def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
+        """One row ``−nᵀ (Jp_a − Jp_b)`` and its right side ``k (γ − d − m)`` (numpy: the
+        reference and the fallback of the native fill).
+        """
         pa, pb, gamma = self.witness(ctx)
         diff = pa - pb
         norm = float(np.linalg.norm(diff))

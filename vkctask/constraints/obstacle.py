@@ -9,6 +9,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field
 
+from vkctask.constraints import rows_native
 from vkctask.constraints.base import (
     BoundConstraint,
     Constraint,
@@ -113,6 +114,15 @@ class ObstacleAvoidance(Constraint):
             )
         ]
         self._keep = np.where(self._planar[:, None] & (np.arange(3) == 2), 0.0, 1.0)
+        #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
+        self._kernel: rows_native.ObstacleKernel | None = None
+
+    def bind(self, block: RowBlock) -> None:
+        """Bind ``block`` and the native fill to it (:class:`~vkctask.constraints.rows_native.
+        ObstacleKernel`; ``None`` when the numpy fill must run).
+        """
+        super().bind(block)
+        self._kernel = rows_native.bind(rows_native.ObstacleKernel, self, block)
 
     def _diffs(self, ctx: TickContext) -> FloatArray:
         """``P (t_wf − t_wo)`` per obstacle, (m, 3)."""
@@ -123,8 +133,21 @@ class ObstacleAvoidance(Constraint):
         return diff
 
     def fill(self, ctx: TickContext, out: RowBlock) -> None:
+        """One row per obstacle, ``−∂γ_o/∂q`` and ``k(γ_o − γ_d)``: the native kernel's
+        (``rows_obstacle``, the same rows in one call) when it is bound, else :meth:`fill_numpy`.
+        """
+        k = (
+            self._kernel
+            if out is self.block
+            else rows_native.bind(rows_native.ObstacleKernel, self, out)
+        )
+        if k is None or k(ctx, self):
+            self.fill_numpy(ctx, out)
+
+    def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
         """One row per obstacle: ``−∂γ_o/∂q`` and ``k(γ_o − γ_d)``, the rows ``−2 P(t − t_o)``
-        times ``Jt`` in one matrix product.
+        times ``Jt`` in one matrix product (numpy: the reference and the fallback of the
+        native fill).
         """
         if len(self._few) > FEW:
             jt = ctx.jacobian(self.frame, "point", self.joints, None)  # (3, n)

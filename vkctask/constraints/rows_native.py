@@ -18,22 +18,44 @@ native and numpy equal to 1e-12 per tick.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
+import weakref
+from collections.abc import Callable, Iterator
 from ctypes import c_double, c_int64, c_void_p
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vkctask import native
-from vkctask.types import FloatArray
+from vkctask.constraints.targets import Constant, PiecewiseLinear, Ramp, Sine
+from vkctask.types import FloatArray, IntArray
 
 if TYPE_CHECKING:
+    from vkctask.constraints.admittance import Admittance
     from vkctask.constraints.base import RowBlock
     from vkctask.constraints.closed_loop import ClosedLoop
+    from vkctask.constraints.coordination import Coordination
+    from vkctask.constraints.height import Height
+    from vkctask.constraints.joint_limits import JointLimits
+    from vkctask.constraints.link_distance import LinkDistance
+    from vkctask.constraints.obstacle import ObstacleAvoidance
+    from vkctask.constraints.velocity_limits import BaseTwistLimits
 
 _F8 = np.dtype(np.float64)
+_char = ctypes.c_char
+_addressof = ctypes.addressof
 _DECLARED: set[int] = set()
-_SIGNATURES = (("rows_closed_loop", [c_void_p, c_void_p, c_void_p, c_void_p, c_double, c_int64]),)
+_SIGNATURES = (
+    ("rows_closed_loop", [c_void_p, c_void_p, c_void_p, c_void_p, c_double, c_int64]),
+    ("rows_obstacle", [c_void_p, c_void_p, c_void_p, c_double]),
+    ("rows_height", [c_void_p, c_void_p, c_void_p, c_double, c_double]),
+    ("rows_coordination", [c_void_p, c_void_p, c_void_p, c_double, c_void_p]),
+    ("rows_admittance", [c_void_p, c_void_p, c_void_p, c_void_p, c_void_p]),
+    ("rows_base_twist", [c_void_p, c_double, c_double]),
+    ("rows_joint_limits", [c_void_p, c_void_p, c_double, c_double]),
+    ("rows_link_distance", [c_void_p, c_void_p, c_void_p, c_void_p, c_void_p, c_double]),
+)
 
 
 class _ClosedLoopRec(ctypes.Structure):
@@ -51,12 +73,138 @@ class _ClosedLoopRec(ctypes.Structure):
     ]
 
 
+class _ObstacleRec(ctypes.Structure):
+    _fields_ = [
+        ("A", c_void_p),
+        ("lda", c_int64),
+        ("b", c_void_p),
+        ("m", c_int64),
+        ("n", c_int64),
+        ("center", c_void_p),
+        ("planar", c_void_p),
+        ("gamma_d", c_void_p),
+        ("src", c_void_p),
+        ("ldj", c_int64),
+    ]
+
+
+class _TargetRec(ctypes.Structure):
+    _fields_ = [
+        ("kind", c_int64),
+        ("p", c_double * 5),
+        ("count", c_int64),
+        ("times", c_void_p),
+        ("values", c_void_p),
+        ("slopes", c_void_p),
+    ]
+
+
+class _HeightRec(ctypes.Structure):
+    _fields_ = [
+        ("A", c_void_p),
+        ("b", c_void_p),
+        ("n", c_int64),
+        ("axis", c_int64),
+        ("sign", c_double),
+        ("margin", c_double),
+        ("target", _TargetRec),
+        ("src", c_void_p),
+        ("ldj", c_int64),
+    ]
+
+
+class _CoordinationRec(ctypes.Structure):
+    _fields_ = [
+        ("A", c_void_p),
+        ("lda", c_int64),
+        ("b", c_void_p),
+        ("n1", c_int64),
+        ("n2", c_int64),
+        ("nv", c_int64),
+    ]
+
+
+class _BaseTwistRec(ctypes.Structure):
+    _fields_ = [("A", c_void_p), ("lda", c_int64), ("b", c_void_p)]
+
+
+class _JointLimitsRec(ctypes.Structure):
+    _fields_ = [
+        ("n", c_int64),
+        ("qidx", c_void_p),
+        ("pos", c_void_p),
+        ("qmin", c_void_p),
+        ("qmax", c_void_p),
+        ("lo", c_void_p),
+        ("hi", c_void_p),
+        ("m", c_int64),
+        ("static_lo", c_void_p),
+        ("static_hi", c_void_p),
+        ("lower", c_void_p),
+        ("upper", c_void_p),
+    ]
+
+
+class _LinkDistanceRec(ctypes.Structure):
+    _fields_ = [
+        ("A", c_void_p),
+        ("b", c_void_p),
+        ("s", c_int64),
+        ("na", c_int64),
+        ("nb", c_int64),
+        ("cols_a", c_void_p),
+        ("cols_b", c_void_p),
+        ("seg", c_void_p),
+        ("ra", c_double),
+        ("rb", c_double),
+        ("distance", c_double),
+        ("margin", c_double),
+        ("src_a", c_void_p),
+        ("src_b", c_void_p),
+        ("lda_j", c_int64),
+        ("ldb_j", c_int64),
+    ]
+
+
+class _AdmittanceRec(ctypes.Structure):
+    _fields_ = [
+        ("A", c_void_p),
+        ("lda", c_int64),
+        ("b", c_void_p),
+        ("n", c_int64),
+        ("damping", c_void_p),
+    ]
+
+
+def _nothing() -> None:
+    return None
+
+
+#: ``[False]`` within :func:`numpy_path`: no kernel is bound (the kinds keep numpy's fill).
+ENABLED = [True]
+
+
+@contextlib.contextmanager
+def numpy_path() -> Iterator[None]:
+    """Within it, no native fill is bound (:func:`bind` and :func:`bind_bounds` give
+    ``None``): constraints bound meanwhile, and every ``evaluate``, take the numpy fills. The
+    tests build one controller of each kind this way, whatever ``VKCTASK_NATIVE`` says about
+    the other kernels.
+    """
+    before = ENABLED[0]
+    ENABLED[0] = False
+    try:
+        yield
+    finally:
+        ENABLED[0] = before
+
+
 def library() -> Any:
     """The loaded ``rows`` kernel with its functions' signatures declared, or ``None`` (the
     numpy path; :func:`vkctask.native.status` says why). Raises
     :class:`~vkctask.native.NativeError` under ``VKCTASK_NATIVE=require`` when unavailable.
     """
-    if native.mode() == "off":
+    if native.mode() == "off" or not ENABLED[0]:
         return None
     lib = native.load("rows")
     if lib is not None and id(lib) not in _DECLARED:
@@ -70,7 +218,9 @@ def library() -> Any:
 
 class Slot:
     """One input array of a kernel: its address, remembered while the tick context hands out
-    the same array object (held here, so its memory cannot be reused meanwhile).
+    the same array object. The array is referred to weakly (a kernel never keeps a tick's
+    arrays, or a buffer they view, alive: the tick context may reuse a buffer nobody holds),
+    so a new array at the old address is a new object and is looked at afresh.
 
     Calling it with an array gives the address of a C-contiguous float64 array of ``shape``
     holding the same numbers (the array itself, or a contiguous copy), or 0 when the array
@@ -81,21 +231,28 @@ class Slot:
 
     def __init__(self, shape: tuple[int, ...]) -> None:
         self.shape = shape
-        self.src: object = None
+        self.src: Callable[[], object] = _nothing
         self.keep: FloatArray | None = None
         self.addr = 0
 
     def __call__(self, a: FloatArray) -> int:
         """The address of ``a``'s numbers as the kernel reads them (0: not of ``shape``)."""
-        if a is self.src:
+        if self.src() is a:
             return self.addr
         c = a
-        if c.dtype != _F8 or not c.flags.c_contiguous:
+        if c.dtype != _F8 or c.shape != self.shape:
             c = np.ascontiguousarray(c, dtype=_F8)
-        if c.shape != self.shape:
-            return 0
-        self.src, self.keep, self.addr = a, c, int(c.ctypes.data)
-        return self.addr
+            if c.shape != self.shape:
+                return 0
+        try:
+            # a writable C-contiguous buffer's address (~1 µs; ndarray.ctypes.data is ~4 µs)
+            addr = _addressof(_char.from_buffer(c))  # type: ignore[arg-type]
+        except (TypeError, ValueError, BufferError):  # read-only or not contiguous: a copy
+            c = np.array(c, dtype=_F8, order="C")
+            addr = _addressof(_char.from_buffer(c))  # type: ignore[arg-type]
+        # a copy is kept (it is the kernel's own); the array itself only weakly
+        self.src, self.keep, self.addr = weakref.ref(a), (c if c is not a else None), addr
+        return addr
 
 
 def _rows_view(a: FloatArray, rows: int, cols: int) -> tuple[int, int]:
@@ -123,6 +280,54 @@ def _vec(a: FloatArray, n: int) -> int:
 def _const(values: Any) -> FloatArray:
     """A C-contiguous float64 copy of ``values`` (kept alive by the binding)."""
     return np.ascontiguousarray(np.asarray(values, dtype=_F8))
+
+
+class JacobianSource:
+    """Where a kernel reads a frame's spatial Jacobian ``J`` over ``joints`` (in ``ref``, default
+    the root) every tick, chosen once: a matrix of the tick context whose columns ``src``
+    (rows ``ld`` apart) are ``J``'s.
+
+    * in the root frame, on a path without mimic joints: the model's joint screws
+      ``kin.screws`` themselves (``J``'s columns are the path bodies' screws, exactly the
+      numbers :meth:`Kinematics.jacobian <vkctask.model.Kinematics.jacobian>` copies out);
+    * an arm's ``J^t_te`` in the torso frame: both arms' Jacobians side by side
+      (:attr:`TickContext.arms <vkctask.constraints.base.TickContext.arms>`);
+    * otherwise :meth:`TickContext.jacobian` by name, all its columns.
+    """
+
+    __slots__ = ("frame", "joints", "ld", "ref", "shape", "src", "way")
+
+    def __init__(self, robot: Any, frame: str, joints: tuple[str, ...], ref: str | None) -> None:
+        model = robot.model
+        self.frame, self.joints, self.ref = frame, joints, ref
+        n = len(joints)
+        h = model.jacobian_handle(frame, list(joints), ref)
+        fast = robot.fast_keys.get((frame, "spatial", joints, ref))
+        if h.direct and h.ref_id == model._root_id and h.inst.size == n:
+            self.way, nb = "screws", int(model._nb)
+            self.src = np.ascontiguousarray(h.inst, dtype=np.int64)
+            self.shape, self.ld = (6, nb), nb
+        elif fast is not None and fast[0] == "spatial" and robot.arm_inst is not None:
+            n1, n2 = robot.arm_sizes
+            self.way = "arms"
+            self.src = np.arange(n, dtype=np.int64) + (n1 if fast[1] == 1 else 0)
+            self.shape, self.ld = (6, n1 + n2), n1 + n2
+        else:
+            self.way = "by name"
+            self.src = np.arange(n, dtype=np.int64)
+            self.shape, self.ld = (6, n), n
+
+    def matrix(self, ctx: Any) -> FloatArray:
+        """This tick's matrix (see the class docstring)."""
+        if self.way == "screws":
+            screws: FloatArray = ctx.kin.screws
+            return screws
+        if self.way == "arms":
+            both: FloatArray | None = ctx.arms.both
+            if both is not None:
+                return both
+        out: FloatArray = ctx.jacobian(self.frame, "spatial", self.joints, self.ref)
+        return out
 
 
 class ClosedLoopKernel:
@@ -171,6 +376,356 @@ class ClosedLoopKernel:
         return int(self._fn(self.addr, p1, p2, jac, gain, saturate))
 
 
+class ObstacleKernel:
+    """Eq. (10) (``rows_obstacle``): :meth:`ObstacleAvoidance.fill
+    <vkctask.constraints.obstacle.ObstacleAvoidance.fill>` in one call.
+    """
+
+    __slots__ = ("_fn", "_jac", "_js", "_keep", "_pose", "addr", "rec")
+
+    def __init__(self, lib: Any, c: ObstacleAvoidance, out: RowBlock) -> None:
+        m, n = c.rows, int(c.support.size)
+        a_addr, lda = _rows_view(out.A, m, n)
+        b_addr = _vec(out.b, m)
+        if not a_addr or not b_addr:
+            raise ValueError("block layout")
+        center = _const(c._center)
+        planar = _const(c._planar.astype(np.float64))
+        gamma_d = _const(c._gamma_d)
+        js = JacobianSource(c.robot, c.frame, c.joints, None)
+        self._keep = (center, planar, gamma_d, out, js)
+        rec = _ObstacleRec(
+            a_addr,
+            lda,
+            b_addr,
+            m,
+            n,
+            native.address(center),
+            native.address(planar),
+            native.address(gamma_d),
+            native.address(js.src, np.int64),
+            js.ld,
+        )
+        self._js = js
+        self.rec = rec
+        self.addr = ctypes.addressof(rec)
+        self._fn = lib.rows_obstacle
+        self._pose, self._jac = Slot((4, 4)), Slot(js.shape)
+
+    def __call__(self, ctx: Any, c: ObstacleAvoidance) -> int:
+        """Fill the bound rows for this tick: 0 done, else the numpy fill must run."""
+        pose = self._pose(ctx.relative_pose(c.frame))
+        jac = self._jac(self._js.matrix(ctx))
+        if not (pose and jac):
+            return 1
+        return int(self._fn(self.addr, pose, jac, c.gain))
+
+
+def _target(rec: _TargetRec, target: object, keep: list[object]) -> bool:
+    """Write ``target`` (a :mod:`~vkctask.constraints.targets` kind) into ``rec``; ``False``
+    for a target the kernel does not know (then the numpy fill runs).
+    """
+    if type(target) is Constant:
+        rec.kind, rec.p[0] = 0, target.level
+    elif type(target) is Sine:
+        rec.kind = 1
+        rec.p[0], rec.p[1], rec.p[2], rec.p[3] = (
+            target.offset,
+            target.amplitude,
+            target.omega,
+            target.phase,
+        )
+    elif type(target) is Ramp:
+        rec.kind = 2
+        rec.p[0], rec.p[1], rec.p[2], rec.p[3], rec.p[4] = (
+            target.start,
+            target.end,
+            target.t_start,
+            target.t_end,
+            target.slope,
+        )
+    elif type(target) is PiecewiseLinear:
+        times, values = _const(target.times), _const(target.values)
+        slopes = _const(target.slopes) if target.slopes else np.zeros(1)
+        keep += [times, values, slopes]
+        rec.kind, rec.count = 3, len(target.times)
+        rec.times, rec.values = native.address(times), native.address(values)
+        rec.slopes = native.address(slopes)
+    else:
+        return False
+    return True
+
+
+class HeightKernel:
+    """Eq. (11) (``rows_height``): :meth:`Height.fill <vkctask.constraints.height.Height.fill>`
+    in one call, the target ``γ_d(t)`` and its rate included.
+    """
+
+    __slots__ = ("_fn", "_jac", "_js", "_keep", "_pose", "addr", "rec", "target")
+
+    def __init__(self, lib: Any, c: Height, out: RowBlock) -> None:
+        n = int(c.support.size)
+        a_addr, _ = _rows_view(out.A, 1, n)
+        b_addr = _vec(out.b, 1)
+        if not a_addr or not b_addr:
+            raise ValueError("block layout")
+        js = JacobianSource(c.robot, c.frame, c.joints, c.reference)
+        keep: list[object] = [out, js]
+        rec = _HeightRec(a_addr, b_addr, n, c.axis, c.sign, c.margin)
+        rec.src, rec.ldj = native.address(js.src, np.int64), js.ld
+        self._js = js
+        if not _target(rec.target, c.target, keep):
+            raise ValueError("target kind")
+        self.target = c.target
+        self._keep = keep
+        self.rec = rec
+        self.addr = ctypes.addressof(rec)
+        self._fn = lib.rows_height
+        self._pose, self._jac = Slot((4, 4)), Slot(js.shape)
+
+    def __call__(self, ctx: Any, c: Height) -> int:
+        """Fill the bound row for this tick: 0 done, else the numpy fill must run."""
+        if c.target is not self.target:
+            return 1  # a new target object: the numpy fill (rebind to go native again)
+        pose = self._pose(ctx.relative_pose(c.frame, c.reference))
+        jac = self._jac(self._js.matrix(ctx))
+        if not (pose and jac):
+            return 1
+        return int(self._fn(self.addr, pose, jac, c.gain, ctx.t))
+
+
+class CoordinationKernel:
+    """Eq. (8) (``rows_coordination``): :meth:`Coordination.fill
+    <vkctask.constraints.coordination.Coordination.fill>` in one call (with a gain, the pose
+    errors are numpy's :meth:`~vkctask.constraints.coordination.Coordination.pose_errors`).
+    """
+
+    __slots__ = ("_err", "_fn", "_jac", "_jtv", "_keep", "addr", "rec")
+
+    def __init__(self, lib: Any, c: Coordination, out: RowBlock) -> None:
+        n1, n2 = (a.index.size for a in c.robot.arms)
+        nv = int(c.support.size) - n1 - n2
+        a_addr, lda = _rows_view(out.A, 12, int(c.support.size))
+        b_addr = _vec(out.b, 12)
+        if not a_addr or not b_addr:
+            raise ValueError("block layout")
+        self._keep = out
+        rec = _CoordinationRec(a_addr, lda, b_addr, n1, n2, nv)
+        self.rec = rec
+        self.addr = ctypes.addressof(rec)
+        self._fn = lib.rows_coordination
+        self._jac, self._jtv, self._err = Slot((6, n1 + n2)), Slot((6, nv)), Slot((12,))
+
+    def __call__(self, ctx: Any, c: Coordination) -> int:
+        """Fill the bound rows for this tick: 0 done, else the numpy fill must run."""
+        both = ctx.arms.both
+        if both is None or ctx.j_tv is None:
+            return 1
+        jac, jtv = self._jac(both), self._jtv(ctx.j_tv)
+        if not (jac and jtv):
+            return 1
+        gain = c.gain
+        err = self._err(c.pose_errors(ctx)) if gain > 0 else None
+        return int(self._fn(self.addr, jac, jtv, gain, err))
+
+
+class AdmittanceKernel:
+    """Eq. (7) (``rows_admittance``): :meth:`Admittance.fill
+    <vkctask.constraints.admittance.Admittance.fill>` through the VKC in one call, Eq. (4)'s
+    commanded twist included.
+    """
+
+    __slots__ = ("_ext", "_fn", "_g_bt", "_g_tv", "_keep", "_wrench", "addr", "rec")
+
+    def __init__(self, lib: Any, c: Admittance, out: RowBlock) -> None:
+        n = int(c.support.size)
+        a_addr, lda = _rows_view(out.A, 6, n)
+        b_addr = _vec(out.b, 6)
+        if not a_addr or not b_addr or c.through != "vkc":
+            raise ValueError("block layout")
+        damping = _const(c.damping)
+        if damping.shape != (6,):
+            raise ValueError("damping")
+        self._keep = (damping, out)
+        rec = _AdmittanceRec(a_addr, lda, b_addr, n, native.address(damping))
+        self.rec = rec
+        self.addr = ctypes.addressof(rec)
+        self._fn = lib.rows_admittance
+        self._ext, self._g_bt, self._g_tv = Slot((6, n)), Slot((4, 4)), Slot((4, 4))
+        self._wrench = Slot((6,))
+
+    def __call__(self, ctx: Any) -> int:
+        """Fill the bound rows for this tick: 0 done, else the numpy fill must run."""
+        if ctx.g_tv is None:
+            return 1
+        ext = self._ext(ctx.extended)
+        g_bt, g_tv = self._g_bt(ctx.torso_pose()), self._g_tv(ctx.g_tv)
+        w = self._wrench(ctx.wrench)
+        if not (ext and g_bt and g_tv and w):
+            return 1
+        return int(self._fn(self.addr, ext, g_bt, g_tv, w))
+
+
+class LinkDistanceKernel:
+    """The clearance of two capsules (``rows_link_distance``): :meth:`LinkDistance.fill
+    <vkctask.constraints.link_distance.LinkDistance.fill>` in one call, the closest points of
+    the two segments included.
+    """
+
+    __slots__ = ("_fn", "_jac", "_js", "_keep", "_pose", "addr", "rec")
+
+    def __init__(self, lib: Any, c: LinkDistance, out: RowBlock) -> None:
+        width = int(c.support.size)
+        a_addr, _ = _rows_view(out.A, 1, width)
+        b_addr = _vec(out.b, 1)
+        if not a_addr or not b_addr:
+            raise ValueError("block layout")
+        cols_a = np.ascontiguousarray(c._cols[0], dtype=np.int64)
+        cols_b = np.ascontiguousarray(c._cols[1], dtype=np.int64)
+        seg = _const([x for pair in c.segments for end in pair for x in end])
+        if seg.shape != (12,):
+            raise ValueError("segments")
+        js = (
+            JacobianSource(c.robot, c.links[0], c.joints[0], None),
+            JacobianSource(c.robot, c.links[1], c.joints[1], None),
+        )
+        self._js = js
+        self._keep = (cols_a, cols_b, seg, out, js)
+        self.rec = _LinkDistanceRec(
+            a_addr,
+            b_addr,
+            width,
+            int(cols_a.size),
+            int(cols_b.size),
+            native.address(cols_a, np.int64),
+            native.address(cols_b, np.int64),
+            native.address(seg),
+            c.radii[0],
+            c.radii[1],
+            c.distance,
+            c.margin,
+            native.address(js[0].src, np.int64),
+            native.address(js[1].src, np.int64),
+            js[0].ld,
+            js[1].ld,
+        )
+        self.addr = ctypes.addressof(self.rec)
+        self._fn = lib.rows_link_distance
+        self._pose = (Slot((4, 4)), Slot((4, 4)))
+        # the same matrix for both links (the screws): one slot each still, cheap on a hit
+        self._jac = (Slot(js[0].shape), Slot(js[1].shape))
+
+    def __call__(self, ctx: Any, c: LinkDistance) -> int:
+        """Fill the bound row for this tick: 0 done, else the numpy fill must run."""
+        la, lb = c.links
+        pa = self._pose[0](ctx.relative_pose(la))
+        pb = self._pose[1](ctx.relative_pose(lb))
+        jac_a = self._jac[0](self._js[0].matrix(ctx))
+        jac_b = self._jac[1](self._js[1].matrix(ctx))
+        if not (pa and pb and jac_a and jac_b):
+            return 1
+        return int(self._fn(self.addr, pa, pb, jac_a, jac_b, c.gain))
+
+
+class BaseTwistKernel:
+    """The planar base's twist limits (``rows_base_twist``): :meth:`BaseTwistLimits.fill
+    <vkctask.constraints.velocity_limits.BaseTwistLimits.fill>` in one call.
+    """
+
+    __slots__ = ("_fn", "_keep", "addr", "rec")
+
+    def __init__(self, lib: Any, c: BaseTwistLimits, out: RowBlock) -> None:
+        a_addr, lda = _rows_view(out.A, 4, 2)
+        b_addr = _vec(out.b, 4)
+        if not a_addr or not b_addr:
+            raise ValueError("block layout")
+        self._keep = out
+        self.rec = _BaseTwistRec(a_addr, lda, b_addr)
+        self.addr = ctypes.addressof(self.rec)
+        self._fn = lib.rows_base_twist
+
+    def __call__(self, ctx: Any, c: BaseTwistLimits) -> int:
+        """Fill the bound rows for this tick (always 0: done)."""
+        return int(self._fn(self.addr, ctx.q[c._theta], c.linear))
+
+
+class JointLimitsKernel:
+    """Joint position limits as a stage's bounds (``rows_joint_limits``): :meth:`JointLimits.
+    update <vkctask.constraints.joint_limits.JointLimits.update>` and the stage's combination
+    with its static bounds (``Stage.load``) in one call, for a stage whose only per-tick bound
+    this is.
+    """
+
+    __slots__ = ("_fn", "_keep", "_q", "addr", "rec")
+
+    def __init__(
+        self,
+        lib: Any,
+        c: JointLimits,
+        columns: IntArray,
+        static: tuple[FloatArray, FloatArray],
+        out: tuple[FloatArray, FloatArray],
+    ) -> None:
+        if c._limits is None:
+            raise ValueError("different joints with lower and upper limits")
+        m = int(columns.size)
+        where = {int(col): k for k, col in enumerate(columns.tolist())}
+        qidx = np.ascontiguousarray(c._lo_idx, dtype=np.int64)
+        if any(int(j) not in where for j in qidx):
+            raise ValueError("a limited joint outside the stage")
+        pos = np.array([where[int(j)] for j in qidx], dtype=np.int64)
+        qmin, qmax = _const(c._lower_f), _const(c._upper_f)
+        lo, hi = c.lo, c.hi
+        s_lo, s_hi = _const(static[0]), _const(static[1])
+        lower, upper = out
+        addrs = [_vec(lo, lo.size), _vec(hi, hi.size), _vec(lower, m), _vec(upper, m)]
+        if not all(addrs) or s_lo.shape != (m,) or s_hi.shape != (m,):
+            raise ValueError("bounds layout")
+        self._keep = (qidx, pos, qmin, qmax, lo, hi, s_lo, s_hi, lower, upper)
+        self.rec = _JointLimitsRec(
+            int(qidx.size),
+            native.address(qidx, np.int64),
+            native.address(pos, np.int64),
+            native.address(qmin),
+            native.address(qmax),
+            addrs[0],
+            addrs[1],
+            m,
+            native.address(s_lo),
+            native.address(s_hi),
+            addrs[2],
+            addrs[3],
+        )
+        self.addr = ctypes.addressof(self.rec)
+        self._fn = lib.rows_joint_limits
+        self._q = Slot((c._nq,))
+
+    def __call__(self, ctx: Any, c: JointLimits) -> int:
+        """Write the bound's ``lo``, ``hi`` and the stage's bounds: 0 done, else numpy's."""
+        q = self._q(ctx.q)
+        if not q:
+            return 1
+        return int(self._fn(self.addr, q, c.gain, c.margin))
+
+
+def bind_bounds(
+    c: JointLimits,
+    columns: IntArray,
+    static: tuple[FloatArray, FloatArray],
+    out: tuple[FloatArray, FloatArray],
+) -> JointLimitsKernel | None:
+    """:class:`JointLimitsKernel` for a stage over ``columns`` with static bounds ``static``
+    writing the solver's ``out`` bounds, or ``None`` (the numpy path; see :func:`bind`).
+    """
+    lib = library()
+    if lib is None:
+        return None
+    try:
+        return JointLimitsKernel(lib, c, columns, static, out)
+    except ValueError:
+        return None
+
+
 def bind(kernel: type[Any], c: Any, out: RowBlock) -> Any:
     """``kernel`` bound to constraint ``c``'s block ``out``, or ``None`` when the numpy fill
     must run (no kernel: see :func:`vkctask.native.status`; a layout or case it does not
@@ -185,4 +740,19 @@ def bind(kernel: type[Any], c: Any, out: RowBlock) -> Any:
         return None
 
 
-__all__ = ["ClosedLoopKernel", "Slot", "bind", "library"]
+__all__ = [
+    "AdmittanceKernel",
+    "BaseTwistKernel",
+    "ClosedLoopKernel",
+    "CoordinationKernel",
+    "HeightKernel",
+    "JacobianSource",
+    "JointLimitsKernel",
+    "LinkDistanceKernel",
+    "ObstacleKernel",
+    "Slot",
+    "bind",
+    "bind_bounds",
+    "library",
+    "numpy_path",
+]

@@ -10,6 +10,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, field_validator
 
+from vkctask.constraints import rows_native
 from vkctask.constraints.base import (
     BoundConstraint,
     Constraint,
@@ -99,9 +100,32 @@ class BaseTwistLimits(Constraint):
         self.index = index
         self._theta = int(index[2])
         self.linear = float(linear)
+        #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
+        self._kernel: rows_native.BaseTwistKernel | None = None
+
+    def bind(self, block: RowBlock) -> None:
+        """Bind ``block`` and the native fill to it (:class:`~vkctask.constraints.rows_native.
+        BaseTwistKernel`; ``None`` when the numpy fill must run).
+        """
+        super().bind(block)
+        self._kernel = rows_native.bind(rows_native.BaseTwistKernel, self, block)
 
     def fill(self, ctx: TickContext, out: RowBlock) -> None:
-        """Rows ``±R(θ)ᵀ`` over (ẋ, ẏ), right side the limit."""
+        """Rows ``±R(θ)ᵀ`` over (ẋ, ẏ), right side the limit: the native kernel's
+        (``rows_base_twist``) when it is bound, else :meth:`fill_numpy`.
+        """
+        k = (
+            self._kernel
+            if out is self.block
+            else rows_native.bind(rows_native.BaseTwistKernel, self, out)
+        )
+        if k is None or k(ctx, self):
+            self.fill_numpy(ctx, out)
+
+    def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
+        """Rows ``±R(θ)ᵀ`` over (ẋ, ẏ), right side the limit (numpy: the reference and the
+        fallback of the native fill).
+        """
         th = float(ctx.q[self._theta])
         c, s = math.cos(th), math.sin(th)
         a = out.A  # [R(θ)ᵀ; −R(θ)ᵀ]

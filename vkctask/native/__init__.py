@@ -79,6 +79,8 @@ class KernelStatus:
 
 
 _LOADED: dict[Path, tuple[ctypes.CDLL | None, KernelStatus]] = {}
+#: The reason recorded for a kernel asked for under ``VKCTASK_NATIVE=0``.
+_OFF = f"{ENV_MODE}=0"
 
 
 def mode() -> str:
@@ -105,14 +107,14 @@ def load_source(source: Path) -> ctypes.CDLL | None:
     source = source.resolve()
     how = mode()
     key = source
-    if key in _LOADED and how != "off":
+    if key in _LOADED and how != "off" and _LOADED[key][1].reason != _OFF:
         lib, st = _LOADED[key]
         if lib is None and how == "require":
             raise NativeError(f"native kernel {st.name} is required but unavailable: {st.reason}")
         return lib
     name = source.stem
-    if how == "off":
-        _LOADED[key] = (None, KernelStatus(name, None, f"{ENV_MODE}=0"))
+    if how == "off":  # remembered for status(), not for later loads under another mode
+        _LOADED[key] = (None, KernelStatus(name, None, _OFF))
         return None
     try:
         lib, path = _compile_and_open(source)

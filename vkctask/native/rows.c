@@ -184,3 +184,399 @@ int rows_closed_loop(const rows_closed_loop_t *p, const double *pose1, const dou
         b[i] *= f;
     return 0;
 }
+
+/* ---------------------------------------------------------------------------------------------
+ * Eq. (10): obstacle avoidance (obstacle.py: ObstacleAvoidance.fill).
+ */
+typedef struct {
+    double *A; /* (m, n), rows lda apart */
+    int64_t lda;
+    double *b; /* (m,) */
+    int64_t m, n;
+    const double *center;  /* (m, 3) */
+    const double *planar;  /* (m,) 1: a vertical cylinder (no vertical part), 0: a point */
+    const double *gamma_d; /* (m,) (r + d + margin)^2 */
+    const int64_t *src;    /* (n,) the Jacobian's columns in the matrix passed per tick */
+    int64_t ldj;           /* that matrix's row stride */
+} rows_obstacle_t;
+
+/* Eq. (10) of the paper (sense corrected for avoidance, docs/math.md): per obstacle the row
+ * -dgamma_o/dq = (r, t x r)^T J with r = -2 P (t - t_o), and the right side k (gamma_o - gamma_d),
+ * gamma_o = |P (t - t_o)|^2. pose: the frame in the root frame (4x4); jac: a matrix whose
+ * columns src (rows ldj apart) are the frame's spatial Jacobian over the support (6, n), root
+ * frame (the model's screws of the path joints, or the Jacobian itself). */
+int rows_obstacle(const rows_obstacle_t *p, const double *pose, const double *jac, double gain)
+{
+    const int64_t n = p->n, lda = p->lda;
+    const double tx = pose[3], ty = pose[7], tz = pose[11];
+    for (int64_t o = 0; o < p->m; ++o) {
+        const double *c = p->center + 3 * o;
+        const double dx = tx - c[0], dy = ty - c[1], dz = p->planar[o] != 0.0 ? 0.0 : tz - c[2];
+        const double rx = -2.0 * dx, ry = -2.0 * dy, rz = -2.0 * dz;
+        const double w[6] = {rx, ry, rz, ty * rz - tz * ry, tz * rx - tx * rz, tx * ry - ty * rx};
+        double *row = p->A + o * lda;
+        for (int64_t j = 0; j < n; ++j) {
+            const double *col = jac + p->src[j];
+            double v = 0.0;
+            for (int k = 0; k < 6; ++k)
+                v += w[k] * col[k * p->ldj];
+            row[j] = v;
+        }
+        p->b[o] = gain * (dx * dx + dy * dy + dz * dz - p->gamma_d[o]);
+    }
+    return 0;
+}
+
+/* ---------------------------------------------------------------------------------------------
+ * Run-time targets gamma_d(t) (targets.py), for Eq. (11)'s right side.
+ */
+enum { TARGET_CONSTANT = 0, TARGET_SINE = 1, TARGET_RAMP = 2, TARGET_PIECEWISE = 3 };
+
+typedef struct {
+    int64_t kind;
+    double p[5]; /* constant: level; sine: offset, amplitude, omega, phase;
+                    ramp: start, end, t_start, t_end, slope */
+    int64_t count;         /* piecewise: number of points */
+    const double *times;   /* (count,) strictly increasing */
+    const double *values;  /* (count,) */
+    const double *slopes;  /* (count - 1,) */
+} rows_target_t;
+
+/* bisect_right(times, t) - 1 */
+static int64_t segment(const rows_target_t *g, double t)
+{
+    int64_t lo = 0, hi = g->count;
+    while (lo < hi) {
+        int64_t mid = (lo + hi) / 2;
+        if (t < g->times[mid])
+            hi = mid;
+        else
+            lo = mid + 1;
+    }
+    return lo - 1;
+}
+
+/* gamma_d(t) and its rate, the same operations as targets.py's Constant, Sine, Ramp and
+ * PiecewiseLinear (Sec. IV-D.2 of the paper). */
+static void target_eval(const rows_target_t *g, double t, double *value, double *rate)
+{
+    const double *p = g->p;
+    switch (g->kind) {
+    case TARGET_SINE:
+        *value = p[0] + p[1] * sin(p[2] * t + p[3]);
+        *rate = p[1] * p[2] * cos(p[2] * t + p[3]);
+        return;
+    case TARGET_RAMP:
+        if (t <= p[2])
+            *value = p[0];
+        else if (t >= p[3])
+            *value = p[1];
+        else
+            *value = p[0] + (p[1] - p[0]) * (t - p[2]) / (p[3] - p[2]);
+        *rate = (p[2] <= t && t < p[3]) ? p[4] : 0.0;
+        return;
+    case TARGET_PIECEWISE: {
+        const double *ts = g->times, *vs = g->values;
+        const int64_t last = g->count - 1;
+        const int64_t i = segment(g, t);
+        const int valid = 0 <= i && i < last;
+        if (t <= ts[0])
+            *value = vs[0];
+        else if (t >= ts[last])
+            *value = vs[last];
+        else
+            *value = vs[i] + (vs[i + 1] - vs[i]) * (t - ts[i]) / (ts[i + 1] - ts[i]);
+        *rate = valid ? g->slopes[i] : 0.0;
+        return;
+    }
+    default:
+        *value = p[0];
+        *rate = 0.0;
+    }
+}
+
+/* ---------------------------------------------------------------------------------------------
+ * Eq. (11): a frame's height along an axis of a reference frame (height.py: Height.fill).
+ */
+typedef struct {
+    double *A; /* (1, n) */
+    double *b; /* (1,) */
+    int64_t n;
+    int64_t axis;  /* 0, 1, 2 */
+    double sign;   /* +1 for <=, -1 for >= */
+    double margin;
+    rows_target_t target;
+    const int64_t *src; /* (n,) the Jacobian's columns in the matrix passed per tick */
+    int64_t ldj;        /* that matrix's row stride */
+} rows_height_t;
+
+/* Eq. (11) of the paper with the point Jacobian (docs/math.md): the row +-(e_a, t x e_a)^T J and
+ * the right side -k (+-(gamma_h - gamma_d) + m) +- dgamma_d/dt, gamma_h = t_a. pose: the frame in
+ * the reference frame (4x4); jac: a matrix whose columns src (rows ldj apart) are its spatial
+ * Jacobian in the reference frame (6, n) (both arms' J^t_te side by side, or the Jacobian). */
+int rows_height(const rows_height_t *p, const double *pose, const double *jac, double gain,
+                double t)
+{
+    const int64_t n = p->n, a = p->axis, ib = (a + 1) % 3, ic = (a + 2) % 3;
+    const double s = p->sign, tv[3] = {pose[3], pose[7], pose[11]};
+    double w[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    w[a] = s;
+    w[3 + ib] = s * tv[ic];
+    w[3 + ic] = -s * tv[ib];
+    for (int64_t j = 0; j < n; ++j) {
+        const double *col = jac + p->src[j];
+        double v = 0.0;
+        for (int k = 0; k < 6; ++k)
+            v += w[k] * col[k * p->ldj];
+        p->A[j] = v;
+    }
+    double gd, rate;
+    target_eval(&p->target, t, &gd, &rate);
+    p->b[0] = -gain * (s * (tv[a] - gd) + p->margin) + s * rate;
+    return 0;
+}
+
+/* ---------------------------------------------------------------------------------------------
+ * Eq. (8): coordination of both arms with the VKC (coordination.py: Coordination.fill).
+ */
+typedef struct {
+    double *A; /* (12, n1 + n2 + nv), rows lda apart */
+    int64_t lda;
+    double *b; /* (12,) */
+    int64_t n1, n2, nv;
+} rows_coordination_t;
+
+/* Eq. (8) of the paper: rows [J_i, -J^t_tv] per arm over (q_i, chi) (arm 1's rows 0-5 over its
+ * columns, arm 2's rows 6-11 over its own; the other arm's columns stay zero). jac: both arms'
+ * J^t_te side by side (6, n1 + n2); jtv: J^t_tv (6, nv). Right side: gain times err (12,), the
+ * pose-error twists (docs/math.md's departure), or 0 when err is NULL (the paper's form). */
+int rows_coordination(const rows_coordination_t *p, const double *jac, const double *jtv,
+                      double gain, const double *err)
+{
+    for (int i = 0; i < 12; ++i)
+        p->b[i] = err ? gain * err[i] : 0.0;
+    const int64_t n1 = p->n1, n2 = p->n2, nv = p->nv, na = n1 + n2, lda = p->lda;
+    for (int i = 0; i < 6; ++i) {
+        double *r1 = p->A + i * lda, *r2 = p->A + (6 + i) * lda;
+        const double *jr = jac + i * na, *vr = jtv + i * nv;
+        for (int64_t c = 0; c < n1; ++c)
+            r1[c] = jr[c];
+        for (int64_t c = 0; c < n2; ++c)
+            r2[n1 + c] = jr[n1 + c];
+        for (int64_t c = 0; c < nv; ++c) {
+            r1[na + c] = -vr[c];
+            r2[na + c] = -vr[c];
+        }
+    }
+    return 0;
+}
+
+/* ---------------------------------------------------------------------------------------------
+ * Eq. (7): whole-body admittance through the VKC (admittance.py: Admittance.fill).
+ */
+typedef struct {
+    double *A; /* (6, n), rows lda apart */
+    int64_t lda;
+    double *b; /* (6,) */
+    int64_t n; /* n_s + nv */
+    const double *damping; /* (6,) diagonal of D */
+} rows_admittance_t;
+
+/* Eq. (7) of the paper: the rows C = [J_bt, Ad_{g_bt} J^t_tv] (ext, 6 x n) and the right side
+ * Eq. (4)'s V = Ad_{g_bv} D^-1 h_v = (R v + t x R w, R w) with (v, w) = D^-1 h_v and
+ * g_bv = g_bt g_tv (the same floats as admittance.py: admittance_twist). */
+int rows_admittance(const rows_admittance_t *p, const double *ext, const double *g_bt,
+                    const double *g_tv, const double *wrench)
+{
+    const int64_t n = p->n, lda = p->lda;
+    for (int i = 0; i < 6; ++i)
+        for (int64_t c = 0; c < n; ++c)
+            p->A[i * lda + c] = ext[i * n + c];
+    double g[12]; /* the top 3x4 of g_bv = g_bt g_tv */
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 4; ++j)
+            g[i * 4 + j] = g_bt[i * 4] * g_tv[j] + g_bt[i * 4 + 1] * g_tv[4 + j]
+                           + g_bt[i * 4 + 2] * g_tv[8 + j] + g_bt[i * 4 + 3] * g_tv[12 + j];
+    double x[6];
+    for (int i = 0; i < 6; ++i)
+        x[i] = wrench[i] / p->damping[i];
+    const double r00 = g[0], r01 = g[1], r02 = g[2], tx = g[3];
+    const double r10 = g[4], r11 = g[5], r12 = g[6], ty = g[7];
+    const double r20 = g[8], r21 = g[9], r22 = g[10], tz = g[11];
+    const double w0 = r00 * x[3] + r01 * x[4] + r02 * x[5];
+    const double w1 = r10 * x[3] + r11 * x[4] + r12 * x[5];
+    const double w2 = r20 * x[3] + r21 * x[4] + r22 * x[5];
+    double *b = p->b;
+    b[0] = r00 * x[0] + r01 * x[1] + r02 * x[2] + (ty * w2 - tz * w1);
+    b[1] = r10 * x[0] + r11 * x[1] + r12 * x[2] + (tz * w0 - tx * w2);
+    b[2] = r20 * x[0] + r21 * x[1] + r22 * x[2] + (tx * w1 - ty * w0);
+    b[3] = w0, b[4] = w1, b[5] = w2;
+    return 0;
+}
+
+/* ---------------------------------------------------------------------------------------------
+ * The planar base's base-frame twist limits (velocity_limits.py: BaseTwistLimits.fill).
+ */
+typedef struct {
+    double *A; /* (4, 2), rows lda apart */
+    int64_t lda;
+    double *b; /* (4,) */
+} rows_base_twist_t;
+
+/* |R(theta)^T (xdot, ydot)|_inf <= v as 4 rows [R^T; -R^T] over (xdot, ydot), right side v (the
+ * PR2 base controller's limits; not an equation of the paper). */
+int rows_base_twist(const rows_base_twist_t *p, double theta, double linear)
+{
+    const double c = cos(theta), s = sin(theta);
+    double *A = p->A;
+    const int64_t l = p->lda;
+    A[0] = c, A[1] = s, A[l] = -s, A[l + 1] = c;
+    A[2 * l] = -c, A[2 * l + 1] = -s, A[3 * l] = s, A[3 * l + 1] = -c;
+    for (int i = 0; i < 4; ++i)
+        p->b[i] = linear;
+    return 0;
+}
+
+/* ---------------------------------------------------------------------------------------------
+ * Joint position limits as a stage's bounds (joint_limits.py: JointLimits.update, and the
+ * stage's combination of its bounds, compiler/stage.py: Stage.load).
+ */
+typedef struct {
+    int64_t n;           /* limited joints (both limits) among the stage's columns */
+    const int64_t *qidx; /* (n,) their entries of q (and of lo, hi) */
+    const int64_t *pos;  /* (n,) their positions among the stage's columns */
+    const double *qmin;  /* (n,) */
+    const double *qmax;  /* (n,) */
+    double *lo, *hi;     /* (nu,) the bound constraint's own lo, hi (its reports read them) */
+    int64_t m;           /* the stage's columns */
+    const double *static_lo, *static_hi; /* (m,) the static bounds, combined at build */
+    double *lower, *upper;               /* (m,) the solver's bounds */
+} rows_joint_limits_t;
+
+/* numpy's maximum / minimum: a NaN in either argument is the result */
+static double nan_max(double a, double b) { return a != a ? a : b != b ? b : a > b ? a : b; }
+static double nan_min(double a, double b) { return a != a ? a : b != b ? b : a < b ? a : b; }
+
+/* The row form of Sec. IV-D with gamma = q, per limited joint:
+ * -k((q - q_min) - m) <= qdot <= -k((q - q_max) + m), written into the bound's lo, hi; then the
+ * stage's bounds: max/min with the static ones, clamped so that u = 0 stays feasible. */
+int rows_joint_limits(const rows_joint_limits_t *p, const double *q, double gain, double margin)
+{
+    const double k = -gain;
+    for (int64_t i = 0; i < p->m; ++i)
+        p->lower[i] = p->static_lo[i], p->upper[i] = p->static_hi[i];
+    for (int64_t i = 0; i < p->n; ++i) {
+        const int64_t j = p->qidx[i], at = p->pos[i];
+        const double lo = ((q[j] - p->qmin[i]) - margin) * k;
+        const double hi = ((q[j] - p->qmax[i]) - -margin) * k;
+        p->lo[j] = lo, p->hi[j] = hi;
+        p->lower[at] = nan_max(p->lower[at], lo);
+        p->upper[at] = nan_min(p->upper[at], hi);
+    }
+    for (int64_t i = 0; i < p->m; ++i) {
+        p->lower[i] = nan_min(p->lower[i], 0.0);
+        p->upper[i] = nan_max(p->upper[i], 0.0);
+    }
+    return 0;
+}
+
+/* ---------------------------------------------------------------------------------------------
+ * The clearance of two link capsules (link_distance.py: LinkDistance.fill).
+ */
+typedef struct {
+    double *A; /* (1, s) */
+    double *b; /* (1,) */
+    int64_t s;                 /* the block's columns */
+    int64_t na, nb;            /* each link's path joints */
+    const int64_t *cols_a;     /* (na,) their block columns */
+    const int64_t *cols_b;     /* (nb,) */
+    const double *seg;         /* (12,) start_a, end_a, start_b, end_b in the links' frames */
+    double ra, rb;             /* radii */
+    double distance, margin;
+    const int64_t *src_a;      /* (na,) link a's Jacobian columns in its matrix passed per tick */
+    const int64_t *src_b;      /* (nb,) */
+    int64_t lda_j, ldb_j;      /* those matrices' row strides */
+} rows_link_distance_t;
+
+static double clamp01(double x) { return x < 0.0 ? 0.0 : (x > 1.0 ? 1.0 : x); }
+static double dot3(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+/* The closest points' parameters (s, t) of the segments p0 + s (p1 - p0), q0 + t (q1 - q0):
+ * Ericson, Real-Time Collision Detection, 5.1.9, the same branches as
+ * link_distance.py: closest_points. */
+static void closest_points(const double *p0, const double *p1, const double *q0,
+                           const double *q1, double *s_out, double *t_out)
+{
+    double d1[3], d2[3], r[3];
+    for (int i = 0; i < 3; ++i)
+        d1[i] = p1[i] - p0[i], d2[i] = q1[i] - q0[i], r[i] = p0[i] - q0[i];
+    const double a = dot3(d1, d1), e = dot3(d2, d2), f = dot3(d2, r), eps = 1e-12;
+    double s, t;
+    if (a <= eps && e <= eps) {
+        s = 0.0, t = 0.0;
+    } else if (a <= eps) {
+        s = 0.0, t = clamp01(f / e);
+    } else {
+        const double c = dot3(d1, r);
+        if (e <= eps) {
+            s = clamp01(-c / a), t = 0.0;
+        } else {
+            const double b = dot3(d1, d2), denom = a * e - b * b;
+            s = denom > eps ? clamp01((b * f - c * e) / denom) : 0.0;
+            t = (b * s + f) / e;
+            if (t < 0.0)
+                t = 0.0, s = clamp01(-c / a);
+            else if (t > 1.0)
+                t = 1.0, s = clamp01((b - c) / a);
+        }
+    }
+    *s_out = s, *t_out = t;
+}
+
+/* The velocity-damper row of Eq. (10)'s form on the clearance itself (docs/math.md):
+ * -n^T (Jp_a - Jp_b) u + nu <= k (gamma - d - m), gamma = |p_a - p_b| - r_a - r_b, n the unit
+ * vector p_a - p_b, Jp_x = J_v - S(p_x) J_w the velocity of link x's material point at its
+ * closest point. pose_a, pose_b: the links in the root frame (4x4); jac_a, jac_b: matrices whose
+ * columns src_a, src_b are the links' spatial Jacobians over their path joints (6, na), (6, nb),
+ * root frame (the model's screws of the joints, or the Jacobians themselves). */
+int rows_link_distance(const rows_link_distance_t *p, const double *pose_a, const double *pose_b,
+                       const double *jac_a, const double *jac_b, double gain)
+{
+    double ends[4][3];
+    const double *poses[2] = {pose_a, pose_b};
+    for (int k = 0; k < 4; ++k) {
+        const double *g = poses[k / 2], *x = p->seg + 3 * k;
+        for (int i = 0; i < 3; ++i)
+            ends[k][i] = (g[4 * i] * x[0] + g[4 * i + 1] * x[1] + g[4 * i + 2] * x[2]) + g[4 * i + 3];
+    }
+    double s, t;
+    closest_points(ends[0], ends[1], ends[2], ends[3], &s, &t);
+    double pa[3], pb[3], diff[3], n[3];
+    for (int i = 0; i < 3; ++i) {
+        pa[i] = ends[0][i] + s * (ends[1][i] - ends[0][i]);
+        pb[i] = ends[2][i] + t * (ends[3][i] - ends[2][i]);
+        diff[i] = pa[i] - pb[i];
+    }
+    const double norm = sqrt(dot3(diff, diff));
+    for (int i = 0; i < 3; ++i)
+        n[i] = norm > 1e-12 ? diff[i] / norm : 0.0;
+    const double gamma = norm - p->ra - p->rb;
+    for (int64_t j = 0; j < p->s; ++j)
+        p->A[j] = 0.0;
+    for (int k = 0; k < 2; ++k) {
+        const double sign = k == 0 ? 1.0 : -1.0, *x = k == 0 ? pa : pb;
+        const double *jac = k == 0 ? jac_a : jac_b;
+        const int64_t m = k == 0 ? p->na : p->nb, ld = k == 0 ? p->lda_j : p->ldb_j;
+        const int64_t *cols = k == 0 ? p->cols_a : p->cols_b, *src = k == 0 ? p->src_a : p->src_b;
+        for (int64_t j = 0; j < m; ++j) {
+            const double *col = jac + src[j];
+            const double w0 = col[3 * ld], w1 = col[4 * ld], w2 = col[5 * ld];
+            const double v0 = col[0] - (x[1] * w2 - x[2] * w1);
+            const double v1 = col[ld] - (x[2] * w0 - x[0] * w2);
+            const double v2 = col[2 * ld] - (x[0] * w1 - x[1] * w0);
+            p->A[cols[j]] -= sign * (n[0] * v0 + n[1] * v1 + n[2] * v2);
+        }
+    }
+    p->b[0] = gain * (gamma - p->distance - p->margin);
+    return 0;
+}
