@@ -125,3 +125,41 @@ def test_vkc_does_not_scan_for_pydantic_plugins_unless_told_otherwise(tmp_path: 
     scanned = "__import__('pydantic.plugin._loader').plugin._loader._plugins is not None"
     assert _vkc_in_process(args, env, scanned) == "False"
     assert _vkc_in_process(args, {**env, "PYDANTIC_DISABLE_PLUGINS": ""}, scanned) == "True"
+
+
+def test_a_warm_vkc_run_reads_its_spec_back_and_builds_no_spec_validator(tmp_path: Path) -> None:
+    """The second ``vkc run`` of a spec reads it from the cache of validated specs: by its
+    first tick no spec model has built its pydantic validator (``defer_build``), the spec was
+    not validated and its URDF not parsed (no lxml); the first run did all three.
+    """
+    env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache")}
+    code = (
+        "import sys\n"
+        "import vkctask.controller as c\n"
+        "step, seen = c.Controller.step, []\n"
+        "def first(self, *a, **k):\n"
+        "    from vkctask.spec.models import Spec, StageSpec\n"
+        "    seen.extend([Spec.__pydantic_complete__, StageSpec.__pydantic_complete__,\n"
+        "                 'lxml.etree' in sys.modules])\n"
+        "    c.Controller.step = step\n"
+        "    return step(self, *a, **k)\n"
+        "c.Controller.step = first\n"
+        f"sys.argv = ['vkc', 'run', {str(SPEC)!r}, '-q', '-d', '0.02', '-o', "
+        f"{str(tmp_path / 'r.mcap')!r}]\n"
+        "from vkctask.launch import main\n"
+        "try:\n"
+        "    main()\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "print('at the first tick:', seen)\n"
+    )
+    seen = []
+    for _ in range(2):  # the spec's first run, then a warm one
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+        )
+        seen.append(out.stdout.strip().splitlines()[-1])
+    # the first run validated (Spec's validator built; the nested models' are built inline
+    # in it) and parsed the URDF
+    assert seen[0] == "at the first tick: [True, False, True]"
+    assert seen[1] == "at the first tick: [False, False, False]"

@@ -11,6 +11,7 @@ import typer
 
 from vkctask.errors import SpecError, SpecIssue
 from vkctask.spec import Spec, load_spec
+from vkctask.spec.cache import load_spec_cached
 
 #: ``--set PATH=VALUE`` (repeatable): override a spec value, parsed as YAML and validated.
 SetOption = Annotated[
@@ -40,7 +41,11 @@ SpecArgument = Annotated[
 
 
 def load_spec_from_cli(
-    path: Path | str, sets: Sequence[str] | None, *, duration: float | None = None
+    path: Path | str,
+    sets: Sequence[str] | None,
+    *,
+    duration: float | None = None,
+    cached: bool = True,
 ) -> Spec:
     """Load ``path`` with the ``--set`` overrides; raises :class:`SpecError` (printed by main).
 
@@ -49,10 +54,15 @@ def load_spec_from_cli(
     spec keeps the strict validation of its own file (every ``expect:`` window and phase
     inside its run) and a shorter run reports what it did not reach, as
     ``pytest --vkc-duration`` does.
+
+    ``cached``: a spec loaded before with the same inputs is read back from the cache of
+    validated specs (:mod:`vkctask.spec.cache`; the same spec, the same errors); ``vkc
+    validate`` passes ``False`` and validates every time.
     """
     overrides: list[str] = list(sets or ())
     try:
-        spec = load_spec(path, overrides=overrides)
+        load = load_spec_cached if cached else load_spec
+        spec = load(path, overrides)
     except SpecError as err:
         if duration is None:
             raise

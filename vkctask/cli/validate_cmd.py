@@ -52,7 +52,7 @@ def validate(
 
     An invalid one prints one line per problem (exit 1): FILE:LINE:COL: KEY.PATH: MESSAGE
     """
-    loaded = load_spec_from_cli(spec, sets)
+    loaded = load_spec_from_cli(spec, sets, cached=False)
     if resolved:
         typer.echo(
             yaml.safe_dump(

@@ -22,10 +22,20 @@ class _Model(BaseModel):
     (``frozen_instance``). Values derived from other sections (constraint names, the master
     arm, the VKC parent, the log path) are filled in while the spec is validated, by field
     validators that return new models (:mod:`vkctask.spec.models.root`).
+
+    ``defer_build``: pydantic builds a model's validator and serializer at its first use
+    (a validation, a dump, its JSON Schema), not when the class is defined. A spec read back
+    from the cache of validated specs (:mod:`vkctask.spec.cache`) is never validated, so a
+    ``vkc run`` of a cached spec builds none of the ~50 models' validators (~30 ms).
     """
 
     model_config = ConfigDict(
-        extra="forbid", strict=True, allow_inf_nan=False, validate_default=False, frozen=True
+        extra="forbid",
+        strict=True,
+        allow_inf_nan=False,
+        validate_default=False,
+        frozen=True,
+        defer_build=True,
     )
 
 

@@ -122,6 +122,8 @@ def _default(field: Any) -> str:
 
 
 def _table(model: type[BaseModel]) -> str:
+    if not model.__pydantic_fields_complete__:  # a forward reference (SumWrench's parts):
+        model.model_rebuild()  # resolved when the model is built, deferred (schema/base.py)
     doc = " ".join((model.__doc__ or "").split("\n\n")[0].split())
     rows = [f"### {model.__name__}", "", doc, "", "| key | type | default | rule | meaning |"]
     rows.append("| --- | --- | --- | --- | --- |")

@@ -199,6 +199,3 @@ class Spec(_Model):
     def log_path(self) -> Path:
         """The log file (relative paths are relative to the current directory)."""
         return Path(self.output.log or default_log(self.name))
-
-
-Spec.model_rebuild()

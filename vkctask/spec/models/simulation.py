@@ -153,6 +153,3 @@ class SimulationSpec(_Model):
     mujoco: MujocoSpec = Field(
         default_factory=MujocoSpec, description="Options of the mujoco engine."
     )
-
-
-SumWrench.model_rebuild()
