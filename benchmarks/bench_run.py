@@ -22,9 +22,12 @@ those points; it imports nothing of vkctask ahead of the command. Measured in th
 * end to end (launch to exit, measured by this script), the process's CPU time and its peak
   RSS.
 
-The repeats share a fresh verification cache (``vkctask/compiler/verified.py``) warmed by one
-short run first, whose start-up is printed as the cold start (a spec's first run: the stages'
-cvxpy problems built and verified); the repeats are what every later run of the spec costs.
+The repeats share a fresh vkctask cache (``VKCTASK_CACHE_DIR``) warmed by one short run first,
+whose start-up is printed as the cold start (a spec's first run on a machine: the stages'
+cvxpy problems built and verified, ``vkctask/compiler/verified.py``; the native kernels
+compiled, ``vkctask/native``; the spec validated and recorded, ``vkctask/spec/cache.py``), so
+no compile and no verification is ever inside a measured repeat; the repeats are what every
+later run of the spec costs.
 vkctask's bytecode is compiled first (``compileall``), as any install leaves it: pip compiles
 it, and an editable install writes it at the first import unless ``PYTHONDONTWRITEBYTECODE``
 is set (it is on the shared development machine, where otherwise every process would compile
@@ -234,7 +237,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run.mcap"
         cache = Path(tmp) / "cache"  # a fresh verification cache (vkctask/compiler/verified.py)
-        # The first run of a spec builds and verifies its stages' cvxpy problems: cold start.
+        # The first run of a spec builds and verifies its stages' cvxpy problems, compiles the
+        # native kernels and records the validated spec, all in this cache: the cold start.
         cold = run_child(args.spec, out, 0.05, [], cache, args.quiet)
         # interleaved: logged (writer process), logged in process, no logging, import floor
         for _ in range(args.repeat):
@@ -276,7 +280,7 @@ def main() -> None:
     ratio = first_thread / ft
     print(f"    CPU time of its main thread       {first_thread:7.2f} s   {ratio:6.2f}× the floor")
     print(
-        f"  cold start (the spec's first run, stages verified with cvxpy): start-up "
+        f"  cold start (the spec's first run: stages verified, kernels compiled): start-up "
         f"{cold['startup']:.2f} s, first tick {cold['first_tick_latency']:.2f} s after launch "
         f"({cold['first_tick_cpu']:.2f} s CPU)"
     )

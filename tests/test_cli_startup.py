@@ -130,7 +130,8 @@ def test_vkc_does_not_scan_for_pydantic_plugins_unless_told_otherwise(tmp_path: 
 def test_a_warm_vkc_run_reads_its_spec_back_and_builds_no_spec_validator(tmp_path: Path) -> None:
     """The second ``vkc run`` of a spec reads it from the cache of validated specs: by its
     first tick no spec model has built its pydantic validator (``defer_build``), the spec was
-    not validated and its URDF not parsed (no lxml); the first run did all three.
+    not validated, its YAML not composed (no PyYAML) and its URDF not parsed (no lxml); the
+    first run did all of it.
     """
     env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache")}
     code = (
@@ -140,7 +141,7 @@ def test_a_warm_vkc_run_reads_its_spec_back_and_builds_no_spec_validator(tmp_pat
         "def first(self, *a, **k):\n"
         "    from vkctask.spec.models import Spec, StageSpec\n"
         "    seen.extend([Spec.__pydantic_complete__, StageSpec.__pydantic_complete__,\n"
-        "                 'lxml.etree' in sys.modules])\n"
+        "                 'lxml.etree' in sys.modules, 'yaml' in sys.modules])\n"
         "    c.Controller.step = step\n"
         "    return step(self, *a, **k)\n"
         "c.Controller.step = first\n"
@@ -161,5 +162,5 @@ def test_a_warm_vkc_run_reads_its_spec_back_and_builds_no_spec_validator(tmp_pat
         seen.append(out.stdout.strip().splitlines()[-1])
     # the first run validated (Spec's validator built; the nested models' are built inline
     # in it) and parsed the URDF
-    assert seen[0] == "at the first tick: [True, False, True]"
-    assert seen[1] == "at the first tick: [False, False, False]"
+    assert seen[0] == "at the first tick: [True, False, True, True]"
+    assert seen[1] == "at the first tick: [False, False, False, False]"

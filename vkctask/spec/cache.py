@@ -12,9 +12,10 @@ unpickle: no YAML, no pydantic validation, no URDF parse; its resolved YAML and 
 it).
 
 The key covers every input: the spec file's bytes and resolved path, the working directory,
-the overrides, whether the URDF is checked, the versions of Python, pydantic, pydantic-core,
-PyYAML and numpy, vkctask's version and the size and modification time of every module of the
-``vkctask`` package, and the registered constraint kinds (with their modules' files when they
+the overrides, whether the URDF is checked, the versions of Python, pydantic, pydantic-core
+and numpy, PyYAML's module file (size and time: PyYAML is not imported for a cached spec),
+vkctask's version and the size and modification time of every module of the ``vkctask``
+package, and the registered constraint kinds (with their modules' files when they
 come from outside vkctask). An entry also records each file the load read beside the spec
 (the URDF, CSV wrench files: :func:`inputs`) with the SHA-256 of its bytes, checked on every
 read: an edited URDF validates again. A spec that fails to load is never recorded, so a bad
@@ -87,21 +88,22 @@ def _file_digest(path: Path) -> str | None:
 @cache
 def _code_stamp() -> bytes:
     """The versions and the vkctask sources a validation depends on (once per process)."""
+    import importlib.util
+
     import numpy
     import pydantic
     import pydantic_core
-    import yaml
 
     h = hashlib.sha256(_FORMAT)
-    for part in (
-        sys.version,
-        pydantic.VERSION,
-        pydantic_core.__version__,
-        yaml.__version__,
-        numpy.__version__,
-        __version__,
-    ):
+    for part in (sys.version, pydantic.VERSION, pydantic_core.__version__, numpy.__version__):
         h.update(part.encode() + b"\0")
+    h.update(__version__.encode() + b"\0")
+    # PyYAML by its module file, without importing it (a cached spec never needs it)
+    found = importlib.util.find_spec("yaml")
+    origin = found.origin if found is not None else None
+    if origin:
+        st = os.stat(origin)
+        h.update(f"yaml={origin}:{st.st_size}:{st.st_mtime_ns};".encode())
     package = Path(__file__).resolve().parents[1]
     for folder, dirs, files in os.walk(package):
         dirs[:] = sorted(d for d in dirs if d != "__pycache__")

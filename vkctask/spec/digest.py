@@ -6,8 +6,6 @@ import hashlib
 import json
 import weakref
 
-import yaml
-
 from vkctask.spec.models import Spec
 
 #: Digests known for a spec object without dumping it (:func:`remember`): ``id(spec)`` →
@@ -46,5 +44,7 @@ def resolved_yaml(spec: Spec) -> bytes:
     known = _known(spec)
     if known is not None:
         return known[0]
+    import yaml  # not imported by a run whose spec comes from the cache with its digests
+
     out: bytes = yaml.safe_dump(spec.model_dump(mode="json"), sort_keys=False).encode()
     return out

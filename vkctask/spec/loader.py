@@ -14,7 +14,6 @@ from vkctask.spec.checks import check
 from vkctask.spec.messages import issues_from_validation
 from vkctask.spec.models import Spec
 from vkctask.spec.overrides import apply_overrides
-from vkctask.spec.source import compose
 
 
 def parse_spec_text(
@@ -31,6 +30,8 @@ def parse_spec_text(
     problems and pydantic's complete list; and, when the structure is valid, the cross-section
     rules and the URDF cross-checks (skipped when ``check_urdf`` is false).
     """
+    from vkctask.spec.yaml_text import compose  # PyYAML: not for a spec read back from cache
+
     data, smap, issues = compose(text, file)
     if issues:
         raise SpecError(issues)

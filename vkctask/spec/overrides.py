@@ -12,7 +12,7 @@ import re
 from typing import Any
 
 from vkctask.errors import SpecIssue
-from vkctask.spec.source import Path, SourceMap, format_path, parse_value
+from vkctask.spec.source import Path, SourceMap, format_path
 
 
 class Override(str):
@@ -79,6 +79,8 @@ def apply_overrides(data: Any, smap: SourceMap, overrides: list[str]) -> list[Sp
                 )
             )
             continue
+        from vkctask.spec.yaml_text import parse_value  # PyYAML only when there is a value
+
         value, value_issues = parse_value(raw_value, label)
         if value_issues:
             issues.extend(SpecIssue(label, format_path(path), i.message) for i in value_issues)

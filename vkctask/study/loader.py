@@ -22,7 +22,8 @@ from vkctask.errors import SpecError, SpecIssue
 from vkctask.schema.base import did_you_mean
 from vkctask.spec.messages import issues_from_validation
 from vkctask.spec.overrides import parse_path
-from vkctask.spec.source import SourceMap, compose, parse_value
+from vkctask.spec.source import SourceMap
+from vkctask.spec.yaml_text import compose, parse_value
 from vkctask.study.labels import value_label
 from vkctask.study.models import (
     RESERVED_COLUMNS,
