@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vkctask.compiler import verified
+from vkctask.compiler import native_load, verified
 from vkctask.compiler.direct import DirectQP
 from vkctask.compiler.qp import CompiledQP, QPResult, QPTemplate, RowGroup
 from vkctask.constraints.base import (
@@ -202,9 +202,62 @@ class Stage:
                 self._lin_assign = False
             seen |= here
             self._lin.append((obj, _as_slice(pos) or pos, pick))
+        # The glue after the fills (copies into the solver, decided columns, clamps, and the
+        # bounds unless a bound kernel writes them) as one native call, laid out now; None:
+        # the numpy path (_glue_numpy) runs.
+        self._glue = native_load.glue_for(self)
 
     def load(self, ctx: TickContext, u: FloatArray) -> None:
-        """Evaluate every term at ``ctx`` and write the QP's parameters (no modelling)."""
+        """Evaluate every term at ``ctx`` and write the QP's parameters (no modelling).
+
+        The fills write their rows; what follows them (copies into the solver's arrays,
+        columns decided earlier moved to the right side, clamps, the bounds) is one native
+        call (:class:`~vkctask.compiler.native_load.LoadGlue`) or, without the kernel,
+        :meth:`_glue_numpy` (the reference).
+        """
+        glue = self._glue
+        if glue is None or not (u is glue.u or glue.bind_u(u)):
+            self._glue_numpy(ctx, u)
+            return
+        for step in self._plan:
+            step.fill(ctx, step.blk)  # in place: the solver's rows, or the constraint's own
+        bounds = getattr(self, "_bounds_kernel", None)  # a bound that writes the stage's own
+        if bounds is None:
+            for bc in self._dynamic:
+                bc.update(ctx)
+            glue.run()  # the rows' glue and the bounds
+        else:
+            glue.run()  # the rows' glue (laid out without the bounds)
+            if bounds(ctx, self._dynamic[0]):  # declined this tick: numpy's combination
+                self._bounds_numpy(ctx)
+        self._linear_costs(ctx)
+
+    def _bounds_numpy(self, ctx: TickContext) -> None:
+        """The stage's bounds from the dynamic bound constraints, in numpy."""
+        lower, upper, cols = self._lower, self._upper, self._cols
+        lo, hi = self._static_lo, self._static_hi
+        for bc in self._dynamic:
+            bc.update(ctx)
+            lo = np.maximum(lo, bc.lo[cols], out=lower)
+            hi = np.minimum(hi, bc.hi[cols], out=upper)
+        np.minimum(lower, 0.0, out=lower)  # u = 0 always within the bounds
+        np.maximum(upper, 0.0, out=upper)
+
+    def _linear_costs(self, ctx: TickContext) -> None:
+        """Each objective's linear cost into its columns of the solver's ``f``."""
+        if self._lin:
+            f = self._linear
+            if self._lin_assign:
+                for obj, dest, _ in self._lin:
+                    f[dest] = obj.linear(ctx)
+            else:
+                f[:] = 0.0
+                for obj, dest, pick in self._lin:
+                    lin = obj.linear(ctx)
+                    f[dest] += lin if pick is None else lin[pick]
+
+    def _glue_numpy(self, ctx: TickContext, u: FloatArray) -> None:
+        """:meth:`load` in numpy: the native glue's reference and fallback."""
         for step in self._plan:
             step.fill(ctx, step.blk)  # in place: the solver's rows, or the constraint's own
             b = step.b

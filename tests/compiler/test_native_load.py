@@ -1,0 +1,136 @@
+"""The stage's load glue in native code (vkctask/native/qp_load.c) against its numpy path.
+
+After the fills, the kernel copies rows into the solver, moves the columns stage 1 decided to
+the right side (Algorithm 1), clamps hard inequalities and combines the bounds; the numpy
+path (``Stage._glue_numpy``) is the reference. Every stage's solver arrays must agree after
+``Stage.load`` (to 1e-12; copies, clamps and bounds exactly, signs of zeros included) at
+drawn states of pr2_fig5 and twoarm_vkc, and a NaN anywhere a fill writes must still reach
+the solver's arrays, where the solve's finiteness check catches it.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tests.constraints.conftest import SPECS, grasp_state
+from vkctask import native
+from vkctask.compiler import native_load
+from vkctask.controller import Controller
+from vkctask.spec import load_spec
+
+NAMES = ["pr2_fig5", "twoarm_vkc", "pr2_fig4_master_slave"]
+
+
+def _build(name: str) -> Controller:
+    return Controller.from_spec(load_spec(SPECS / f"{name}.yaml"))
+
+
+@cache
+def _native_controller(name: str) -> Controller:
+    return _build(name)
+
+
+@cache
+def _numpy_controller(name: str) -> Controller:
+    c = _build(name)
+    for stage in c.stages:
+        stage._glue = None
+    return c
+
+
+def _load_both(name: str, state, wrench) -> tuple[Controller, Controller]:  # type: ignore[no-untyped-def]
+    nat, ref = _native_controller(name), _numpy_controller(name)
+    for c in (nat, ref):
+        ctx = c.context(state, wrench, 0.0)
+        u = c._u
+        u[:] = 0.0
+        for stage in c.stages:
+            stage.load(ctx, u)
+            res = stage.qp.solve_fast(stage.options)
+            if res.ok:
+                u[stage._cols] = res.u
+    return nat, ref
+
+
+@pytest.mark.parametrize("name", NAMES)
+@given(seed=st.integers(0, 2**32 - 1))
+@settings(max_examples=8, deadline=None)
+def test_every_stage_loads_the_same_arrays(name: str, seed: int) -> None:
+    nat, ref = _native_controller(name), _numpy_controller(name)
+    assert all(s._glue is not None for s in nat.stages)
+    rng = np.random.default_rng(seed)
+    for _ in range(3):
+        state = grasp_state(nat, rng)
+        wrench = rng.uniform(-5, 5, 6)
+        _load_both(name, state, wrench)
+        np.testing.assert_allclose(nat._u, ref._u, rtol=0, atol=1e-12)
+        for a, b in zip(nat.stages, ref.stages, strict=True):
+            np.testing.assert_allclose(a.qp._buf, b.qp._buf, rtol=0, atol=1e-12)
+            # the bounds and the copied rows exactly, zeros' signs included
+            for view in ("lower", "upper"):
+                x, y = a.qp.view(view), b.qp.view(view)
+                assert np.array_equal(x, y) and np.array_equal(np.signbit(x), np.signbit(y))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_commands_are_the_same(name: str) -> None:
+    nat, ref = _native_controller(name), _numpy_controller(name)
+    state = nat.initial_state()
+    w = np.array([0.5, 1.0, -1.0, 0.3, 0.2, -0.1])
+    for k in range(30):
+        a = nat.step(state, w, k * nat.dt, report=False)
+        b = ref.step(state, w, k * nat.dt, report=False)
+        assert not a.fallback and not b.fallback
+        np.testing.assert_allclose(a.qdot, b.qdot, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.chi_dot, b.chi_dot, rtol=0, atol=1e-12)
+        state = nat.integrate(state, a)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_a_non_finite_fill_reaches_the_solver_and_is_caught(bad: float) -> None:
+    """Each glued block's rows and right side, and each dynamic bound: a non-finite entry
+    written by a fill ends in the solver's arrays, so the solve reports it."""
+    c = _build("pr2_fig5")
+    state = c.initial_state()
+    ctx = c.context(state, np.zeros(6), 0.0)
+    checked = 0
+    for stage in c.stages:
+        glue = stage._glue
+        assert glue is not None and glue.bind_u(c._u)
+        for step in stage._plan:
+            if step.b is None:
+                continue
+            for arr in (step.blk.b, step.blk.A):
+                stage.load(ctx, c._u)
+                assert stage.qp.inputs_finite()
+                arr.flat[-1] = bad
+                glue.run()
+                assert not stage.qp.inputs_finite()
+                assert stage.qp.solve_fast().status == "non-finite input"
+                checked += 1
+        for bc in stage._dynamic if glue.bounds else []:
+            for arr in (bc.lo, bc.hi):
+                stage.load(ctx, c._u)
+                col = stage.columns[np.isfinite(arr[stage.columns])][0]
+                arr[col] = np.nan
+                glue.run()
+                assert stage.qp.solve_fast().status == "non-finite input"
+                checked += 1
+        stage.load(ctx, c._u)
+    assert checked >= 4  # the coordination rows and the base-twist clamp, at least
+
+
+def test_native_off_takes_the_numpy_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(native.ENV_MODE, "0")
+    native_load.forget()
+    try:
+        c = Controller.from_spec(load_spec(SPECS / "pr2_fig5.yaml"))
+        assert all(s._glue is None for s in c.stages)
+        assert not c.step(c.initial_state(), np.zeros(6), 0.0).fallback
+    finally:
+        native_load.forget()
