@@ -3,6 +3,8 @@ one convergence scenario per constraint kind."""
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -13,6 +15,7 @@ from vkctask.constraints.closed_loop import ClosedLoop
 from vkctask.constraints.coordination import Coordination
 from vkctask.constraints.velocity_limits import VelocityLimits
 from vkctask.controller import Command, Controller, State
+from vkctask.model import native_kin
 from vkctask.model.lie import exp_se3
 from vkctask.spec import load_spec
 
@@ -37,15 +40,22 @@ def report(cmd, name):
     return next(r for r in cmd.constraints if r.name == name)
 
 
+@pytest.mark.parametrize("kin", ["native", "numpy"])
 @pytest.mark.parametrize("name", ["pr2_fig5", "pr2_fig4_master_slave", "pr2_naive", "twoarm_vkc"])
-def test_fast_path_equals_reference_path_on_recorded_ticks(name: str) -> None:
+def test_fast_path_equals_reference_path_on_recorded_ticks(name: str, kin: str) -> None:
+    """The fast path, its tick context native (vkctask/native/kin.c) or numpy, against the
+    cvxpy reference path on the numpy context."""
     fast = controller(name)
     ref = controller(name, "controller.solver.path=reference")
     state = fast.initial_state()
     w = np.array([0.5, 1.0, -1.0, 0.3, 0.2, -0.1])
     for k in range(25):
-        a = fast.step(state, w, k * fast.dt)
-        b = ref.step(state, w, k * fast.dt)
+        with contextlib.nullcontext() if kin == "native" else native_kin.numpy_path():
+            a = fast.step(state, w, k * fast.dt)
+            assert fast.last_context is not None
+            assert (fast.last_context._nat is not None) == (kin == "native")
+        with native_kin.numpy_path():
+            b = ref.step(state, w, k * fast.dt)
         assert not a.fallback and not b.fallback
         np.testing.assert_allclose(a.qdot, b.qdot, atol=1e-9)
         np.testing.assert_allclose(a.chi_dot, b.chi_dot, atol=1e-9)

@@ -184,8 +184,16 @@ class Controller:
         return State(q, self.chain.set_pose(midpoint_frame(g_t1, g_t2)))
 
     # -- one tick ------------------------------------------------------------------------
-    def context(self, state: State, wrench: FloatArray, t: float) -> TickContext:
-        """Kinematics for this tick, computed once (also used by the runner's metrics)."""
+    def context(
+        self, state: State, wrench: FloatArray, t: float, *, native: bool = True
+    ) -> TickContext:
+        """Kinematics for this tick, computed once (also used by the runner's metrics).
+
+        Pinocchio's forward pass, then (when the kernel is available, see
+        :meth:`DualArm.native_kin`) one native call for the torso and tool poses, the arm,
+        base, VKC and extended Jacobians and every registered chain's Eq. (9); ``native=False``
+        takes the numpy path (the reference the tests hold the native one to).
+        """
         kin = self.model.forward(state.q)
         w = (
             wrench
@@ -193,8 +201,14 @@ class Controller:
             else np.asarray(wrench, float)
         )
         ctx = TickContext(self.robot, t, state.q, kin, state.chi, w)
-        if self.chain is not None and state.chi is not None:
-            ctx.g_tv, ctx.j_tv = self.chain.pose_and_jacobian(state.chi)
+        chi = state.chi
+        nk = self.robot.native_kin() if native else None
+        if nk is not None and (self.chain is None or chi is not None):
+            n = ctx._nat = nk.tick(chi)
+            if n.gtv is not None and n.jtv is not None:
+                ctx.g_tv, ctx.j_tv = n.gtv[...], n.jtv[...]
+        elif self.chain is not None and chi is not None:
+            ctx.g_tv, ctx.j_tv = self.chain.pose_and_jacobian(chi)
         return ctx
 
     def step(self, state: State, wrench: FloatArray, t: float, *, report: bool = True) -> Command:

@@ -2,18 +2,36 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from functools import cache
 from pathlib import Path
 
 import numpy as np
+import pytest
 
+from vkctask import native
 from vkctask.controller import Controller, State
+from vkctask.model import native_kin
 from vkctask.model.lie import exp_so3, unskew
 from vkctask.spec import load_spec
 
 SPECS = Path(__file__).resolve().parents[2] / "specs"
 H = 1e-6
+
+
+@pytest.fixture(scope="module", params=["native", "numpy"])
+def kin_path(request: pytest.FixtureRequest) -> Iterator[str]:
+    """Run a module's tests on both paths of the tick context: the native kernel
+    (``vkctask/native/kin.c``) and the numpy reference (module scope, so hypothesis' tests
+    may use it; ``pytestmark = pytest.mark.usefixtures("kin_path")``).
+    """
+    if request.param == "native":
+        if native.load("kin") is None:  # never under CI (VKCTASK_NATIVE=require)
+            pytest.skip(f"no compiled kin kernel: {[s.format() for s in native.status()]}")
+        yield "native"
+        return
+    with native_kin.numpy_path():
+        yield "numpy"
 
 
 @cache

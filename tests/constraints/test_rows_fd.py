@@ -25,6 +25,8 @@ from vkctask.controller import Controller, State
 from vkctask.model.chain import manipulability_and_gradient, serial_jacobian_derivative
 from vkctask.model.lie import adjoint
 
+#: every test here runs on the native tick and on the numpy path
+pytestmark = pytest.mark.usefixtures("kin_path")
 SPECS = ["pr2_fig5", "twoarm_vkc"]
 seeds = st.integers(0, 2**32 - 1)
 

@@ -14,6 +14,8 @@ from tests.constraints.conftest import controller, random_state
 from vkctask.model.chain import manipulability_and_gradient
 from vkctask.model.lie import adjoint
 
+#: every test here runs on the native tick and on the numpy path
+pytestmark = pytest.mark.usefixtures("kin_path")
 SPECS = ["pr2_fig5", "twoarm_vkc"]
 TOL = 1e-12
 

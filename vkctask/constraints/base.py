@@ -24,9 +24,11 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
 
-from vkctask.model import JacobianHandle
+from vkctask import native
+from vkctask.model import JacobianHandle, native_kin
 from vkctask.model.chain import block_later, serial_fold
 from vkctask.model.lie import skew3
+from vkctask.model.native_kin import KinBuffers, NativeKin
 from vkctask.types import FloatArray, IntArray
 
 if TYPE_CHECKING:
@@ -111,6 +113,8 @@ class DualArm:
     #: The chains whose Eq. (9) the built objectives read (:meth:`request_manipulability`):
     #: a tick folds them all at once (:meth:`TickContext.manipulability`).
     manip_plan: ManipPlan = field(init=False)
+    #: ``(manip_plan, kernel)``: the native tick (:meth:`native_kin`) bound for that plan
+    _native: tuple[ManipPlan, NativeKin | None] | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         m = self.model
@@ -135,6 +139,8 @@ class DualArm:
             keys[(a.tip, "spatial", a.joints, self.torso)] = ("spatial", k)
             keys[(a.tip, "point", a.joints, self.torso)] = ("point", k)
         self.fast_keys = keys
+        #: a robot built under ``VKCTASK_NATIVE=0`` keeps the numpy path (as the kinds' fills)
+        self._native_off = native.mode() == "off"
         self._manip_keys: list[ManipKey] = []
         self._single: dict[ManipKey, ManipPlan] = {}
         self.manip_plan = self._plan_of([])
@@ -151,6 +157,39 @@ class DualArm:
         if chain not in self._manip_keys:
             self._manip_keys.append(chain)
             self.manip_plan = self._plan_of(self._manip_keys)
+
+    def native_kin(self) -> NativeKin | None:
+        """The tick's kinematic quantities as one native call (:mod:`vkctask.model.native_kin`)
+        bound to this robot and :attr:`manip_plan` (rebound if an objective registered a
+        chain since), or ``None`` when the numpy path runs: no compiled kernel, no pinocchio
+        engine, a robot built under ``VKCTASK_NATIVE=0``, an arm with mimic joints, a base
+        Jacobian that is not its joints' screws, or inside
+        :func:`vkctask.model.native_kin.numpy_path`.
+        """
+        if not native_kin.ENABLED[0] or self._native_off:
+            return None
+        cached = self._native
+        plan = self.manip_plan
+        if cached is not None and cached[0] is plan:
+            return cached[1]
+        nk: NativeKin | None = None
+        inst, h = self.arm_inst, self.base_handle
+        if inst is not None and h.direct and not plan.mimic:
+            cols = np.arange(inst.start, inst.stop) if isinstance(inst, slice) else np.asarray(inst)
+            nk = NativeKin.bind(
+                self.model._pin,
+                torso=self.torso_id,
+                tips=self.tip_ids,
+                arm_cols=cols,
+                n1=self.arm_sizes[0],
+                base_cols=np.asarray(h.inst),
+                chain=self.chain,
+                parts=plan.parts,
+                sizes=plan.sizes,
+                later=plan.later,
+            )
+        self._native = (plan, nk)
+        return nk
 
     def plan_for(self, chain: ManipKey) -> ManipPlan:
         """The fold of ``chain`` alone (one no objective registered), built once."""
@@ -290,6 +329,8 @@ class TickContext:
     _extended: FloatArray | None = None
     _manip: dict[ManipKey, tuple[float, FloatArray]] | None = None
     _tools: FloatArray | None = None
+    #: the native tick's output (:meth:`DualArm.native_kin`), or ``None``: the numpy path
+    _nat: KinBuffers | None = None
 
     # -- the per-tick quantities ---------------------------------------------------------
     @property
@@ -301,6 +342,14 @@ class TickContext:
         return a
 
     def _arm_kinematics(self) -> ArmKinematics:
+        n = self._nat
+        if n is not None:
+            # fresh views of the native buffer (kin.c): held views keep it from reuse
+            both = n.both[...]
+            n1 = self.robot.arm_sizes[0]
+            return ArmKinematics(
+                n.gbt[...], (n.pose1[...], n.pose2[...]), (both[:, :n1], both[:, n1:]), both
+            )
         r, kin = self.robot, self.kin
         g_bt, adinv, (g1, g2) = kin.frames_in(r.torso_id, r.tip_ids)
         inst = r.arm_inst
@@ -319,7 +368,8 @@ class TickContext:
         """``J_bt``: the torso's spatial Jacobian over the base joints, root frame (6 × n_s)."""
         b = self._base
         if b is None:
-            b = self._base = self.kin.jacobian(self.robot.base_handle)
+            n = self._nat
+            b = self._base = self.kin.jacobian(self.robot.base_handle) if n is None else n.base[...]
         return b
 
     @property
@@ -328,6 +378,8 @@ class TickContext:
         (q̇_s, χ̇), i.e. the spatial Jacobian of the extended chain root → F_v.
         """
         c = self._extended
+        if c is None and self._nat is not None and self._nat.ext is not None:
+            c = self._extended = self._nat.ext[...]
         if c is None:
             assert self.j_tv is not None
             jb = self.base_jacobian
@@ -342,8 +394,12 @@ class TickContext:
         """``g_{e1,e2}``: tool frame 2 in tool frame 1 (what Eqs. (2)–(3) hold), once per tick."""
         g = self._tools
         if g is None:
-            ids = self.robot.tip_ids
-            g = self._tools = self.kin.relative_pose(ids[1], ids[0])
+            n = self._nat
+            if n is not None:
+                g = self._tools = n.tools[...]
+            else:
+                ids = self.robot.tip_ids
+                g = self._tools = self.kin.relative_pose(ids[1], ids[0])
         return g
 
     # -- by name (memoised) ---------------------------------------------------------------
@@ -429,7 +485,15 @@ class TickContext:
         """
         m = self._manip
         if m is None:
-            m = self._manip = self._fold(self.robot.manip_plan)
+            n = self._nat
+            if n is None:
+                m = self._manip = self._fold(self.robot.manip_plan)
+            else:
+                # the registered chains' fold, computed by kin.c in the same call
+                gam, grad = n.gam.tolist(), n.grad
+                m = self._manip = {
+                    key: (gam[g], grad[cols]) for key, g, cols in self.robot.manip_plan.entries
+                }
         out = m.get(chain)
         if out is None:
             m.update(self._fold(self.robot.plan_for(chain)))
