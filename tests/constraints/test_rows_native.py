@@ -185,6 +185,11 @@ def test_every_stage_loads_the_same_arrays_natively(
     for s_slow, s_fast in zip(slow.stages, fast.stages, strict=True):
         s_slow.load(ctx_slow, u)
         s_fast.load(ctx_fast, u)
+        for s in (s_slow, s_fast):
+            # the equality rows' lower bounds are the solve's to write (blo = bup), not load's:
+            # without this the comparison depends on whether a build verified (solved) first
+            for lo, up in s.qp._eq_views:  # type: ignore[union-attr]
+                lo[...] = up
         n_native += sum(getattr(k, "_kernel", None) is not None for k in s_fast.constraints)
         assert_close(s_fast.qp._buf, s_slow.qp._buf, f"stage {s_fast.name}")  # type: ignore[union-attr]
     assert n_native >= 1
