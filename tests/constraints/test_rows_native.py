@@ -191,7 +191,11 @@ def test_every_stage_loads_the_same_arrays_natively(
             for lo, up in s.qp._eq_views:  # type: ignore[union-attr]
                 lo[...] = up
         n_native += sum(getattr(k, "_kernel", None) is not None for k in s_fast.constraints)
-        assert_close(s_fast.qp._buf, s_slow.qp._buf, f"stage {s_fast.name}")  # type: ignore[union-attr]
+        # what a load writes (an equality row's lower bound is copied from b by the solve)
+        views = ["lower", "upper", "linear_cost"]
+        views += [f"{g.name}.{x}" for g in s_fast.template.groups for x in ("A", "b")]
+        for v in views:
+            assert_close(s_fast.qp.view(v), s_slow.qp.view(v), f"stage {s_fast.name}: {v}")
     assert n_native >= 1
 
 
