@@ -225,3 +225,33 @@ def test_ctrl_c_loses_nothing(tmp_path: Path, where: str) -> None:
     assert not log.truncated
     for topic in ("/joint_states", "/constraints", "/metrics", "/tf"):
         assert len(log.messages(topic)) == 251, topic
+
+
+@pytest.mark.parametrize("spec_file", ["pr2_fig5.yaml", "twoarm_vkc.yaml"])
+def test_the_per_tick_plan_keeps_the_numbers_of_the_full_read(spec_file: str) -> None:
+    """After the first solved tick a row is read through the plan made once (static bounds'
+    ranges copied once, the solver's right sides read in place and copied with the row): the
+    same numbers as the full read of the same tick, and a kept row never changes afterwards.
+    """
+    from vkctask.sim.engines import make_engine
+
+    spec = load_spec(SPECS / spec_file)
+    c = Controller.from_spec(spec)
+    engine = make_engine(spec, c)
+    scenario = wrench_scenario(spec, c.dt, 0.3)
+    rec = BlockRecorder(c, None, sink=lambda block: None)
+    state = engine.initial_state()
+    kept = []
+    for k in range(40):
+        t = k * c.dt
+        wrench = engine.sense(scenario.at_tick(k))
+        cmd = c.step(state, wrench, t, report=False)
+        rec.tick(t, state, wrench, cmd, engine.sample())
+        assert not cmd.fallback
+        row = rec._rows[-1]
+        if k > 0:
+            full = np.concatenate([row[: rec._base.width], *rec._solved_parts()])
+            assert np.array_equal(row, full)
+        kept.append((row, row.copy()))
+        state = engine.advance(state, cmd, scenario.at_tick(k))
+    assert all(np.array_equal(row, copy) for row, copy in kept)

@@ -6,9 +6,9 @@ The writer process builds its own controller from the same spec (``Controller.fr
 deterministic: the same robot model, constraints and grasp), so the log it writes is the log
 :class:`~vkctask.sim.blocks.BlockRecorder` writes in process, byte for byte
 (``tests/sim/test_block_process.py``). Its start-up (imports, the build) runs in the child,
-while the caller goes on. ``vkc run``'s writer (:class:`RunLog`) builds its controllers on the
-numpy kinematics engine from the run's tool poses at the start (:func:`log_controller`): the
-same numbers, without pinocchio.
+while the caller goes on. The writer builds its controllers on the numpy kinematics engine
+from the caller's tool poses at the start (:func:`log_controller`): the same numbers, without
+pinocchio.
 
 For a loop that must never stall (``vkc serve``): per tick :meth:`OffloadedRecorder.tick`
 costs what :meth:`BlockRecorder.tick` does (the row), and :meth:`OffloadedRecorder.flush`
@@ -70,10 +70,13 @@ def _writer_setup(
     scene: SceneFactory | None,
     block_seconds: float,
     physics: bool,
+    tools: ToolPoses,
     log: LogWriter,
 ) -> Callable[[Any], None]:
-    """In the writer: the controller, the scene's static topics and the block writer."""
-    controller = Controller.from_spec(spec)
+    """In the writer: the controller (:func:`log_controller`, from the caller's tool poses at
+    the start), the scene's static topics and the block writer.
+    """
+    controller = log_controller(spec, tools)
     run_scene = scene(spec, controller) if scene is not None else None
     if run_scene is not None:
         run_scene.register(log)
@@ -120,7 +123,8 @@ class OffloadedRecorder:
         thread: bool = False,
         **options: Any,
     ) -> None:
-        setup = functools.partial(_writer_setup, spec, scene, block_seconds, physics)
+        tools = run_tool_poses([controller])[0]
+        setup = functools.partial(_writer_setup, spec, scene, block_seconds, physics, tools)
         kind = LogThread if thread else LogProcess
         self.log: LogProcess | LogThread = kind(path, metadata, attachments, setup=setup, **options)
         self.path = Path(path)

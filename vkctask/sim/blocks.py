@@ -224,6 +224,7 @@ class BlockRecorder:
                 nchi = s0.to_vector().size
                 self._chi_scalars, self._chi_balls = s0.positions.size, len(s0.rotations)
         self._chi_zeros = np.zeros(self._chi_scalars + 9 * self._chi_balls)
+        self._t = np.zeros(1)
         self.physics = physics
         self._base = _Layout(
             [
@@ -322,7 +323,8 @@ class BlockRecorder:
             self.sink(part)
             self._tp, self._parted = t, True
         chi = state.chi if self.has_vkc else None
-        parts: list[Any] = [np.array([t]), state.q]
+        self._t[0] = t
+        parts: list[Any] = [self._t, state.q]  # copied into the row below (concatenate)
         if chi is not None:
             parts += (chi.positions, chi.rotations.ravel())
         else:
@@ -344,7 +346,8 @@ class BlockRecorder:
         stage its columns, then per constraint (itself, whether its report is per block,
         whether it logs slack, the rows as loaded (A, b views of the solver's arrays) for
         the active flag, zeros for a tick without its slack) and per bound (itself, whether
-        its report is per block, the stage's columns).
+        its report is per block, its range over the stage's columns if it never changes:
+        a static bound's, :attr:`BoundConstraint.static`, copied once).
         """
         plan = []
         for stage in self.c.stages:
@@ -360,7 +363,11 @@ class BlockRecorder:
                         np.zeros(con.rows),
                     )
                 )
-            bounds = [(bc, bool(bc.block_report)) for bc in stage.bounds]
+            cols = stage.columns
+            bounds = [
+                (bc, bool(bc.block_report), (bc.lo[cols], bc.hi[cols]) if bc.static else None)
+                for bc in stage.bounds
+            ]
             plan.append((stage.columns, cons, bounds))
         self._plan = plan
 
@@ -388,12 +395,12 @@ class BlockRecorder:
                     append(con.report_slack(zeros if nu is None else nu))
                 if rows is not None:
                     a, b = rows
-                    append(a @ uc + (zeros if nu is None else nu))
-                    append(b.copy())
-            for bc, block in bounds:
+                    append(a @ uc if nu is None else a @ uc + nu)
+                    append(b)  # a view: tick() copies the row before the next solve
+            for bc, block, fixed in bounds:
                 if not block:
                     values += bc.task_value(ctx, u, cols)[:2]
-                values += (bc.lo[cols], bc.hi[cols])
+                values += fixed if fixed is not None else (bc.lo[cols], bc.hi[cols])
         g_tv = (
             ctx.g_tv if ctx.g_tv is not None else inv_se3(ctx.torso_pose()) @ ctx.vkc_world_pose()
         )
