@@ -57,6 +57,17 @@ def generated(n: int) -> Controller:
     return Controller.from_spec(load_spec(path))
 
 
+def _conditioning(jac: np.ndarray, sizes: list[int]) -> float:
+    """The largest condition number of J Jᵀ (or Jᵀ J) over the chains of ``sizes``, finite."""
+    worst, o = 1.0, 0
+    for s in sizes:
+        sv = np.linalg.svd(jac[:, : o + s], compute_uv=False)
+        o += s
+        if sv[-1] > 1e-8 * sv[0]:
+            worst = max(worst, float(sv[0] / sv[-1]) ** 2)
+    return worst
+
+
 def _scale(x: np.ndarray) -> float:
     return max(1.0, float(np.abs(x).max(initial=0.0)))
 
@@ -151,8 +162,13 @@ def test_kin_fold_equals_serial_fold(seed: int, sizes: list[int]) -> None:
     out = native_kin.fold(jac, sizes, later)
     assert out is not None
     g_nat, d_nat = out
-    np.testing.assert_allclose(g_nat, g_ref, rtol=TOL, atol=TOL)
-    np.testing.assert_allclose(d_nat, d_ref, rtol=0, atol=TOL * _scale(d_ref))
+    # Both paths round differently (the Cholesky order differs), and that difference grows with
+    # the conditioning of J Jᵀ: a repeated column gives κ ~ 1e6 and a gradient equal to ~4e-12
+    # of its size (seed=1, sizes=[7]). The tolerance is therefore TOL or 64 ε κ, whichever is
+    # larger, and never above 1e-8: a wrong term would still be off by O(1).
+    tol = min(1e-8, max(TOL, 64 * np.finfo(float).eps * _conditioning(jac, sizes)))
+    np.testing.assert_allclose(g_nat, g_ref, rtol=tol, atol=tol)
+    np.testing.assert_allclose(d_nat, d_ref, rtol=0, atol=tol * _scale(d_ref))
     for g, gr in zip(g_nat, g_ref, strict=True):
         assert (g == 0.0) == (gr == 0.0)
 
