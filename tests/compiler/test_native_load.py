@@ -32,6 +32,8 @@ def _build(name: str) -> Controller:
 
 @cache
 def _native_controller(name: str) -> Controller:
+    if native.load("qp_load") is None:  # VKCTASK_NATIVE=0 or no compiler (never under CI)
+        pytest.skip(f"no compiled qp_load kernel: {[s.format() for s in native.status()]}")
     return _build(name)
 
 
@@ -95,7 +97,7 @@ def test_the_commands_are_the_same(name: str) -> None:
 def test_a_non_finite_fill_reaches_the_solver_and_is_caught(bad: float) -> None:
     """Each glued block's rows and right side, and each dynamic bound: a non-finite entry
     written by a fill ends in the solver's arrays, so the solve reports it."""
-    c = _build("pr2_fig5")
+    c = _native_controller("pr2_fig5")
     state = c.initial_state()
     ctx = c.context(state, np.zeros(6), 0.0)
     checked = 0

@@ -46,9 +46,17 @@ def _same(a, b) -> None:  # type: ignore[no-untyped-def]
         assert abs(a.objective - b.objective) <= TOL * max(1.0, abs(b.objective))
 
 
+def _need_kernel() -> None:
+    """The tests of the kernel itself skip when it cannot run (VKCTASK_NATIVE=0, no compiler,
+    another daqp); never under CI, which requires it (tests/conftest.py)."""
+    if native_qp.kernel() is None:
+        pytest.skip(f"no native DAQP solve: {native_qp.status()}")
+
+
 @given(seed=st.integers(0, 2**32 - 1), infeasible=st.booleans())
 @settings(max_examples=40, deadline=None)
 def test_native_solve_equals_daqp_model_tick_by_tick(seed: int, infeasible: bool) -> None:
+    _need_kernel()
     nat, ref = _pair()
     rng = np.random.default_rng(seed)
     for k in range(6):  # warm starts, and (when drawn) a failed tick and the cold restart
@@ -67,6 +75,7 @@ def test_native_solve_equals_daqp_model_tick_by_tick(seed: int, infeasible: bool
 def test_the_stages_options_reach_daqp() -> None:
     """The stage's solver options are DAQP's settings on both paths (here an iteration limit
     that a cold solve of this problem exceeds)."""
+    _need_kernel()
     nat, ref = _pair()
     fill(nat, np.random.default_rng(5))
     ref._buf[:] = nat._buf
@@ -91,6 +100,7 @@ def _python_controller(name: str) -> Controller:
 @given(seed=st.integers(0, 2**32 - 1))
 @settings(max_examples=10, deadline=None)
 def test_controller_ticks_equal_on_both_paths(name: str, seed: int) -> None:
+    _need_kernel()
     nat, ref = controller(name), _python_controller(name)
     assert all(s.qp.native for s in nat.stages)
     assert not any(s.qp.native for s in ref.stages)

@@ -94,12 +94,16 @@ def test_closed_loop_rows_are_the_derivative_of_the_error(name: str, seed: int) 
     np.testing.assert_allclose(cl_b, s * feedback, atol=1e-12)
     support = np.concatenate([a1.index, a2.index])
     a = cl_A[:, support]
-    qstar = a.T @ np.linalg.solve(a @ a.T, cl_b)
+    gram = a @ a.T
+    qstar = a.T @ np.linalg.solve(gram, cl_b)
     share = SATURATION_FRACTION * c.model.velocity_limit[support]
     need = float(np.max(np.abs(qstar) / share))
-    assert need <= 1.0 + 1e-9
+    # This check's own solve is accurate to ~ε κ(a aᵀ): near a singular pose (twoarm_vkc,
+    # seed 8400: κ = 1.6e11) it is off by ~4e-7 on either path, so its tolerance follows κ.
+    tol = min(1e-3, max(1e-9, 64 * np.finfo(float).eps * np.linalg.cond(gram)))
+    assert need <= 1.0 + tol
     if s < 1.0:  # saturated: exactly at the share on the binding joint, not below it
-        assert need == pytest.approx(1.0, rel=1e-9)
+        assert need == pytest.approx(1.0, rel=tol)
     cl.saturate = False  # without saturation, the paper's right side exactly
     try:
         np.testing.assert_allclose(cl.evaluate(ctx_at(c, state))[1], feedback, atol=1e-12)

@@ -290,24 +290,8 @@ class Stage:
         if bk is not None and not bk(ctx, self._dynamic[0]):
             pass  # the one per-tick bound wrote lo, hi and the stage's bounds
         elif self._dynamic:
-            lower, upper, cols = self._lower, self._upper, self._cols
-            lo, hi = self._static_lo, self._static_hi
-            for bc in self._dynamic:
-                bc.update(ctx)
-                lo = np.maximum(lo, bc.lo[cols], out=lower)
-                hi = np.minimum(hi, bc.hi[cols], out=upper)
-            np.minimum(lower, 0.0, out=lower)  # u = 0 always within the bounds
-            np.maximum(upper, 0.0, out=upper)
-        if self._lin:
-            f = self._linear
-            if self._lin_assign:
-                for obj, dest, _ in self._lin:
-                    f[dest] = obj.linear(ctx)
-            else:
-                f[:] = 0.0
-                for obj, dest, pick in self._lin:
-                    lin = obj.linear(ctx)
-                    f[dest] += lin if pick is None else lin[pick]
+            self._bounds_numpy(ctx)
+        self._linear_costs(ctx)
 
     def run(self, ctx: TickContext, u: FloatArray) -> StageResult:
         """Load, solve, and write the solution into ``u[columns]`` (left as is on failure)."""
