@@ -63,7 +63,10 @@ def test_ctrl_c_stops_the_sweep_keeps_finished_runs_and_a_rerun_continues(tmp_pa
         "sweep",
         str(TWOARM),
         "--grid",
-        "simulation.duration=[1.0, 1.1, 1.2, 1.3, 1.4, 1.5]",
+        # long enough that runs are still under way 0.3 s after the first one finished: with
+        # the native tick a 1.5 s run ends in well under a second, and the whole sweep could end
+        # before the Ctrl-C (exit by SIGINT's default action, -2, after the handler is gone)
+        "simulation.duration=[1.0, 4.0, 4.5, 5.0, 5.5, 6.0]",
         "-j",
         "2",
         "-q",
