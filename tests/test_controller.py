@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.constraints.conftest import SPECS, controller, grasp_state, random_state
+from vkctask import native
 from vkctask.constraints.closed_loop import ClosedLoop
 from vkctask.constraints.coordination import Coordination
 from vkctask.constraints.velocity_limits import VelocityLimits
 from vkctask.controller import Command, Controller, State
-from vkctask.model import native_kin
 from vkctask.model.lie import exp_se3
 from vkctask.spec import load_spec
 
@@ -45,16 +45,18 @@ def report(cmd, name):
 def test_fast_path_equals_reference_path_on_recorded_ticks(name: str, kin: str) -> None:
     """The fast path, its tick context native (vkctask/native/kin.c) or numpy, against the
     cvxpy reference path on the numpy context."""
+    if kin == "native" and native.load("kin") is None:  # never under CI (it requires kin)
+        pytest.skip(f"no compiled kin kernel: {[s.format() for s in native.status()]}")
     fast = controller(name)
     ref = controller(name, "controller.solver.path=reference")
     state = fast.initial_state()
     w = np.array([0.5, 1.0, -1.0, 0.3, 0.2, -0.1])
     for k in range(25):
-        with contextlib.nullcontext() if kin == "native" else native_kin.numpy_path():
+        with contextlib.nullcontext() if kin == "native" else native.numpy_path("kin"):
             a = fast.step(state, w, k * fast.dt)
             assert fast.last_context is not None
             assert (fast.last_context._nat is not None) == (kin == "native")
-        with native_kin.numpy_path():
+        with native.numpy_path("kin"):
             b = ref.step(state, w, k * fast.dt)
         assert not a.fallback and not b.fallback
         np.testing.assert_allclose(a.qdot, b.qdot, atol=1e-9)

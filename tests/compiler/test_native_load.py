@@ -17,7 +17,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.constraints.conftest import SPECS, grasp_state
+from tests.constraints.conftest import SPECS, grasp_state, numpy_controller
 from vkctask import native
 from vkctask.compiler import native_load
 from vkctask.controller import Controller
@@ -37,16 +37,8 @@ def _native_controller(name: str) -> Controller:
     return _build(name)
 
 
-@cache
-def _numpy_controller(name: str) -> Controller:
-    c = _build(name)
-    for stage in c.stages:
-        stage._glue = None
-    return c
-
-
 def _load_both(name: str, state, wrench) -> tuple[Controller, Controller]:  # type: ignore[no-untyped-def]
-    nat, ref = _native_controller(name), _numpy_controller(name)
+    nat, ref = _native_controller(name), numpy_controller(name, "qp_load")
     for c in (nat, ref):
         ctx = c.context(state, wrench, 0.0)
         u = c._u
@@ -63,7 +55,7 @@ def _load_both(name: str, state, wrench) -> tuple[Controller, Controller]:  # ty
 @given(seed=st.integers(0, 2**32 - 1))
 @settings(max_examples=8, deadline=None)
 def test_every_stage_loads_the_same_arrays(name: str, seed: int) -> None:
-    nat, ref = _native_controller(name), _numpy_controller(name)
+    nat, ref = _native_controller(name), numpy_controller(name, "qp_load")
     assert all(s._glue is not None for s in nat.stages)
     rng = np.random.default_rng(seed)
     for _ in range(3):
@@ -81,7 +73,7 @@ def test_every_stage_loads_the_same_arrays(name: str, seed: int) -> None:
 
 @pytest.mark.parametrize("name", NAMES)
 def test_the_commands_are_the_same(name: str) -> None:
-    nat, ref = _native_controller(name), _numpy_controller(name)
+    nat, ref = _native_controller(name), numpy_controller(name, "qp_load")
     state = nat.initial_state()
     w = np.array([0.5, 1.0, -1.0, 0.3, 0.2, -0.1])
     for k in range(30):
@@ -125,6 +117,15 @@ def test_a_non_finite_fill_reaches_the_solver_and_is_caught(bad: float) -> None:
                 checked += 1
         stage.load(ctx, c._u)
     assert checked >= 4  # the coordination rows and the base-twist clamp, at least
+
+
+def test_the_numpy_twin_has_no_glue() -> None:
+    """``native.numpy_path("qp_load")`` at build leaves every stage on ``Stage._glue_numpy``
+    (the twin the tests above compare with), and only that kernel."""
+    ref = numpy_controller("pr2_fig5", "qp_load")
+    assert all(s._glue is None for s in ref.stages)
+    if native.load("qp") is not None:
+        assert all(s.qp.native for s in ref.stages)
 
 
 def test_native_off_takes_the_numpy_path(monkeypatch: pytest.MonkeyPatch) -> None:

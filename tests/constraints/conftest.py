@@ -11,7 +11,6 @@ import pytest
 
 from vkctask import native
 from vkctask.controller import Controller, State
-from vkctask.model import native_kin
 from vkctask.model.lie import exp_so3, unskew
 from vkctask.spec import load_spec
 
@@ -30,13 +29,24 @@ def kin_path(request: pytest.FixtureRequest) -> Iterator[str]:
             pytest.skip(f"no compiled kin kernel: {[s.format() for s in native.status()]}")
         yield "native"
         return
-    with native_kin.numpy_path():
+    with native.numpy_path("kin"):
         yield "numpy"
 
 
 @cache
 def controller(name: str, *overrides: str) -> Controller:
     return Controller.from_spec(load_spec(SPECS / f"{name}.yaml", overrides=list(overrides)))
+
+
+@cache
+def numpy_controller(name: str, *kernels: str) -> Controller:
+    """``name``'s controller built with ``kernels`` held on the numpy path
+    (:func:`vkctask.native.numpy_path`; every kernel when none is named): the reference twin
+    of :func:`controller`'s. Kernels bound at build (rows, qp_load, qp) stay numpy for good;
+    ``kin``'s tick context is chosen per tick, so hold it around the ticks too.
+    """
+    with native.numpy_path(*kernels):
+        return Controller.from_spec(load_spec(SPECS / f"{name}.yaml"))
 
 
 def random_state(c: Controller, rng: np.random.Generator) -> State:

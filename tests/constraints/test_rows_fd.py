@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.constraints.conftest import H, controller, q_fd, random_state, twist_fd
+from vkctask import native
 from vkctask.constraints import obstacle as obstacle_mod
 from vkctask.constraints import rows_native
 from vkctask.constraints.admittance import Admittance
@@ -34,10 +35,10 @@ seeds = st.integers(0, 2**32 - 1)
 @pytest.fixture(scope="module", autouse=True, params=["native", "numpy"])
 def fill_path(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
     """Every test here on both fills of each kind: the native kernels (``rows.c``, what
-    ``evaluate`` runs when they are available) and the numpy fills (``rows_native.numpy_path``).
+    ``evaluate`` runs when they are available) and the numpy fills (``native.numpy_path("rows")``).
     """
     if request.param == "numpy":
-        with rows_native.numpy_path():
+        with native.numpy_path("rows"):
             yield request.param
         return
     if rows_native.library() is None:

@@ -3,7 +3,7 @@ the reference: per kind and per stage, to 1e-12, over drawn ticks of the shipped
 
 A kind's native fill is bound when the stage binds its block (``Constraint.bind``); its
 numpy fill (``fill_numpy``) stays the reference and the fallback. The stage test builds the
-same spec twice, within ``rows_native.numpy_path()`` and with the kernels, and compares every
+same spec twice, within ``native.numpy_path("rows")`` and with the kernels, and compares every
 array the solver reads after ``Stage.load``.
 """
 
@@ -157,11 +157,11 @@ def test_without_the_kernel_every_fill_is_numpys(monkeypatch: pytest.MonkeyPatch
 
 @pytest.fixture(scope="module")
 def twin_controllers() -> dict[str, tuple[Controller, Controller]]:
-    """Each spec built twice: numpy fills only (``rows_native.numpy_path``; the tick context
+    """Each spec built twice: numpy fills only (``native.numpy_path("rows")``; the tick context
     is the same in both), and native fills where a kind has one."""
     out = {}
     for name in SPECS:
-        with rows_native.numpy_path():
+        with native.numpy_path("rows"):
             slow = Controller.from_spec(load_spec(SPEC_DIR / f"{name}.yaml"))
         fast = Controller.from_spec(load_spec(SPEC_DIR / f"{name}.yaml"))
         out[name] = (slow, fast)

@@ -199,7 +199,7 @@ def test_a_nan_vkc_state_falls_back_alike() -> None:
     chi.rotations[0, 1, 2] = np.nan
     cmd = c.step(State(state.q, chi), np.zeros(6), 0.0, report=False)
     assert c.last_context is not None and c.last_context._nat is not None
-    with native_kin.numpy_path():
+    with native.numpy_path("kin"):
         ref = c.step(State(state.q, chi), np.zeros(6), 0.0, report=False)
         assert c.last_context is not None and c.last_context._nat is None
     for x in (cmd, ref):

@@ -169,3 +169,31 @@ def test_vkc_version_native_says_what_runs(tmp_path: Path, monkeypatch: pytest.M
     lines = result.output.splitlines()
     assert lines[1].startswith("native kernel dotk: compiled (") and "native" in lines[1]
     assert lines[2].startswith("native kernel nope: numpy path (nope.c did not compile")
+
+
+def test_numpy_path_holds_the_kernels_it_names_and_nests(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The one switch the bindings ask (``native.enabled``): a ``numpy_path`` block holds the
+    kernels it names (every kernel without names), blocks nest, and ``VKCTASK_NATIVE=0``
+    turns every kernel off with its own reason."""
+    assert native.enabled("rows") and native.enabled("kin") and not native.held("rows")
+    with native.numpy_path("rows"):
+        assert not native.enabled("rows") and native.held("rows")
+        assert native.enabled("kin")
+        with native.numpy_path():
+            assert not native.enabled("kin") and not native.enabled("qp")
+            with native.numpy_path("rows"):
+                assert not native.enabled("rows")
+            assert not native.enabled("rows")
+        assert native.enabled("kin") and not native.enabled("rows")
+        assert "numpy_path" in str(native.off_reason("rows"))
+    assert native.enabled("rows") and native.off_reason("rows") is None
+    monkeypatch.setenv(native.ENV_MODE, "0")
+    assert not native.enabled("kin") and native.off_reason("kin") == f"{native.ENV_MODE}=0"
+    assert not native.held("kin")
+
+
+def test_a_numpy_path_block_is_left_as_it_was_after_an_error() -> None:
+    with pytest.raises(RuntimeError), native.numpy_path("qp"):
+        assert not native.enabled("qp")
+        raise RuntimeError("boom")
+    assert native.enabled("qp") and not native.held("qp")

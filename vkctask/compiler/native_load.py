@@ -37,7 +37,7 @@ def kernel() -> ctypes.CDLL | None:
     cannot be loaded.
     """
     global _lib, _tried
-    if native.mode() == "off":
+    if not native.enabled("qp_load"):  # VKCTASK_NATIVE=0 or within native.numpy_path
         return None
     if not _tried:
         _tried = True

@@ -102,6 +102,8 @@ def kernel() -> ctypes.CDLL | None:
     Raises :class:`NativeError` under ``VKCTASK_NATIVE=require`` when the kernel is unusable.
     """
     global _kernel, _reason
+    if not native.enabled("qp"):  # VKCTASK_NATIVE=0 or within native.numpy_path
+        return None
     if _reason is None:
         _kernel, _reason = _open()
     if _kernel is None and native.mode() == "require":
@@ -116,7 +118,7 @@ def status() -> str:
         lib = kernel()
     if lib is not None:
         return f"qp: compiled, driving DAQP {DAQP_VERSION}'s C API"
-    return f"qp: daqp.Model from Python ({_reason})"
+    return f"qp: daqp.Model from Python ({native.off_reason('qp') or _reason})"
 
 
 def forget() -> None:
@@ -126,8 +128,6 @@ def forget() -> None:
 
 
 def _open() -> tuple[ctypes.CDLL | None, str]:
-    if native.mode() == "off":
-        return None, f"{native.ENV_MODE}=0"
     version = installed_daqp_version()
     if version != DAQP_VERSION:
         return None, f"daqp {version} installed; the kernel reads DAQP {DAQP_VERSION}'s structs"

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 import numpy as np
 
 from vkctask import native
-from vkctask.model import JacobianHandle, native_kin
+from vkctask.model import JacobianHandle
 from vkctask.model.chain import block_later, serial_fold
 from vkctask.model.lie import skew3
 from vkctask.model.native_kin import KinBuffers, NativeKin
@@ -163,10 +163,10 @@ class DualArm:
         bound to this robot and :attr:`manip_plan` (rebound if an objective registered a
         chain since), or ``None`` when the numpy path runs: no compiled kernel, no pinocchio
         engine, a robot built under ``VKCTASK_NATIVE=0``, an arm with mimic joints, a base
-        Jacobian that is not its joints' screws, or inside
-        :func:`vkctask.model.native_kin.numpy_path`.
+        Jacobian that is not its joints' screws, or within
+        :func:`vkctask.native.numpy_path` of ``kin`` (asked every tick).
         """
-        if not native_kin.ENABLED[0] or self._native_off:
+        if self._native_off or native.held("kin"):
             return None
         cached = self._native
         plan = self.manip_plan

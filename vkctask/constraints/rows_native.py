@@ -18,10 +18,9 @@ native and numpy equal to 1e-12 per tick.
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import weakref
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from ctypes import c_double, c_int64, c_void_p
 from typing import TYPE_CHECKING, Any
 
@@ -180,31 +179,12 @@ def _nothing() -> None:
     return None
 
 
-#: ``[False]`` within :func:`numpy_path`: no kernel is bound (the kinds keep numpy's fill).
-ENABLED = [True]
-
-
-@contextlib.contextmanager
-def numpy_path() -> Iterator[None]:
-    """Within it, no native fill is bound (:func:`bind` and :func:`bind_bounds` give
-    ``None``): constraints bound meanwhile, and every ``evaluate``, take the numpy fills. The
-    tests build one controller of each kind this way, whatever ``VKCTASK_NATIVE`` says about
-    the other kernels.
-    """
-    before = ENABLED[0]
-    ENABLED[0] = False
-    try:
-        yield
-    finally:
-        ENABLED[0] = before
-
-
 def library() -> Any:
     """The loaded ``rows`` kernel with its functions' signatures declared, or ``None`` (the
     numpy path; :func:`vkctask.native.status` says why). Raises
     :class:`~vkctask.native.NativeError` under ``VKCTASK_NATIVE=require`` when unavailable.
     """
-    if native.mode() == "off" or not ENABLED[0]:
+    if not native.enabled("rows"):  # VKCTASK_NATIVE=0 or within native.numpy_path("rows")
         return None
     lib = native.load("rows")
     if lib is not None and id(lib) not in _DECLARED:
@@ -754,5 +734,4 @@ __all__ = [
     "bind",
     "bind_bounds",
     "library",
-    "numpy_path",
 ]

@@ -24,10 +24,9 @@ that owns it (:meth:`NativeKin.buffers` counts references), so a context kept ac
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -42,23 +41,6 @@ if TYPE_CHECKING:
 
 _I64P = ctypes.POINTER(ctypes.c_int64)
 _F64P = ctypes.POINTER(ctypes.c_double)
-
-#: Whether ticks may take the native path (``[False]`` inside :func:`numpy_path`).
-ENABLED = [True]
-
-
-@contextlib.contextmanager
-def numpy_path() -> Iterator[None]:
-    """Within it, every tick context is computed on the numpy path (the reference), also by
-    controllers whose native kernel is bound: the tests run one controller on both paths.
-    """
-    before = ENABLED[0]
-    ENABLED[0] = False
-    try:
-        yield
-    finally:
-        ENABLED[0] = before
-
 
 #: The fold's parts, as kin.c numbers them.
 PART_CODES = {"arms": 0, "vkc": 1, "extended": 2}
@@ -291,8 +273,8 @@ class NativeKin:
         ``VKCTASK_NATIVE=require`` that raises :class:`~vkctask.native.NativeError`), or
         pinocchio's storage not laid out as kin.c reads it.
         """
-        if engine is None or native.mode() == "off":
-            return None  # (never load() under off: that would forget a loaded kernel)
+        if engine is None or not native.enabled("kin"):
+            return None
         lib = native.load("kin")
         if lib is None:
             return None

@@ -18,6 +18,10 @@ the path that runs when the kernel is unavailable. ``VKCTASK_NATIVE`` chooses:
 - ``require``: a kernel that cannot be loaded raises :class:`NativeError` (the test suite sets
   it under ``CI=true``, so CI always exercises the compiled path).
 
+Within :func:`numpy_path` (the tests' switch) the kernels it names take the numpy path whatever
+``VKCTASK_NATIVE`` says. Every binding asks :func:`enabled` before it loads or binds its kernel,
+so this is the one switch of all of them.
+
 The compiler is ``$CC`` (a command line; first word the program), else ``cc``. Flags: ``-O2
 -std=c11 -fPIC -shared -ffp-contract=off`` and never ``-ffast-math``: the compiled arithmetic is
 IEEE in source order, so a spec gives the same log bytes run to run. See ``docs/native.md``.
@@ -35,6 +39,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -91,6 +96,57 @@ def mode() -> str:
     if raw in ("require", "required"):
         return "require"
     return "auto"
+
+
+#: Kernels held on the numpy path by open :func:`numpy_path` blocks: name -> how many
+#: (``ALL``: every kernel).
+_HELD: dict[str, int] = {}
+ALL = "*"
+
+
+@contextlib.contextmanager
+def numpy_path(*names: str) -> Iterator[None]:
+    """Within it the kernels ``names`` (every kernel when none is named) take the numpy path,
+    whatever ``VKCTASK_NATIVE`` says: :func:`enabled` is false for them, so nothing binds
+    them (rows, qp_load, qp: constraints and stages built meanwhile keep numpy's path), and
+    ``kin``, which is asked per tick, computes every tick context in it on the numpy path.
+    The tests run one controller, or build one twin, on both paths this way. Blocks nest.
+    """
+    keys = names or (ALL,)
+    for k in keys:
+        _HELD[k] = _HELD.get(k, 0) + 1
+    try:
+        yield
+    finally:
+        for k in keys:
+            _HELD[k] -= 1
+            if not _HELD[k]:
+                del _HELD[k]
+
+
+def held(name: str) -> bool:
+    """Whether an open :func:`numpy_path` holds kernel ``name`` on the numpy path (cheap: a
+    tick may ask).
+    """
+    return bool(_HELD) and (name in _HELD or ALL in _HELD)
+
+
+def off_reason(name: str) -> str | None:
+    """Why kernel ``name`` must not run now (``VKCTASK_NATIVE=0`` or a :func:`numpy_path`),
+    or ``None`` when it may (it may still be unavailable: :func:`load` says).
+    """
+    if held(name):
+        return "held on the numpy path (vkctask.native.numpy_path)"
+    if mode() == "off":
+        return _OFF
+    return None
+
+
+def enabled(name: str) -> bool:
+    """Whether kernel ``name`` may run now: ``VKCTASK_NATIVE`` is not 0 and no
+    :func:`numpy_path` holds it. Every binding asks this before it loads or binds its kernel.
+    """
+    return off_reason(name) is None
 
 
 def load(name: str) -> ctypes.CDLL | None:
