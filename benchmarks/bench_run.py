@@ -67,7 +67,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 CHILD = r"""
-import json, resource, sys, time
+import atexit, json, resource, sys, time
 t_enter = time.time()
 import importlib.abc, importlib.machinery
 
@@ -119,26 +119,26 @@ class Hook(importlib.abc.MetaPathFinder):
 
 sys.meta_path.insert(0, Hook())
 sys.argv = ["vkc", "run", *sys.argv[1:]]
-code = 0
+
+def report():  # at exit: the vkc entry point ends the process itself (vkctask.launch.finish)
+    t_exit = time.time()
+    s = out["run"].summary
+    print(json.dumps({
+        "enter": t_enter, "marks": marks, "exit": t_exit,
+        "startup": s.startup_time, "control": s.control_time + s.engine_time,
+        "logging": s.logging_time, "wall_in_run": s.wall_time,
+        "sim": s.sim_duration, "ticks": s.ticks,
+        "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "cpu": sum(resource.getrusage(resource.RUSAGE_SELF)[:2]),
+        "log_process": s.log_process, "log_close": s.log_close_time,
+        # the writer process (ended and waited for when the log closed)
+        "writer_cpu": sum(resource.getrusage(resource.RUSAGE_CHILDREN)[:2]),
+        "writer_maxrss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
+    }), flush=True)
+
+atexit.register(report)
 from vkctask.launch import main
-try:
-    main()
-except SystemExit as exc:
-    code = exc.code or 0
-t_exit = time.time()
-s = out["run"].summary
-print(json.dumps({
-    "code": code, "enter": t_enter, "marks": marks, "exit": t_exit,
-    "startup": s.startup_time, "control": s.control_time + s.engine_time,
-    "logging": s.logging_time, "wall_in_run": s.wall_time,
-    "sim": s.sim_duration, "ticks": s.ticks,
-    "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-    "cpu": sum(resource.getrusage(resource.RUSAGE_SELF)[:2]),
-    "log_process": s.log_process, "log_close": s.log_close_time,
-    # the writer process (ended and waited for when the log closed)
-    "writer_cpu": sum(resource.getrusage(resource.RUSAGE_CHILDREN)[:2]),
-    "writer_maxrss_mb": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
-}))
+main()  # the real entry point, as the vkc script runs it: its exit is measured too
 """
 
 #: What every run imports: the import floor a first tick cannot beat.
@@ -189,8 +189,6 @@ def run_child(
     if proc.returncode != 0:
         raise SystemExit(f"vkc run failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
     data = json.loads(proc.stdout.strip().splitlines()[-1])
-    if data["code"] != 0:
-        raise SystemExit(f"vkc run exited {data['code']}:\n{proc.stdout}\n{proc.stderr}")
     m = data.pop("marks")
     run_time = m["run.out"][0] - m["run.in"][0]
     return {

@@ -17,6 +17,8 @@ from vkctask.metrics import (
     coefficient_of_variation,
     dual_arm_manipulability,
     manipulability,
+    median,
+    percentile,
     rotation_angle,
     twist_difference_norm,
     twist_norm,
@@ -229,3 +231,46 @@ def test_coefficient_of_variation() -> None:
     assert coefficient_of_variation([1.0, 3.0, np.nan]) == pytest.approx(0.5)
     assert math.isnan(coefficient_of_variation([]))
     assert math.isnan(coefficient_of_variation([1.0, -1.0]))
+
+
+def _same(a: float, b: float) -> bool:
+    return (math.isnan(a) and math.isnan(b)) or (
+        a == b and math.copysign(1, a) == math.copysign(1, b)
+    )
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    arrays(
+        float,
+        st.integers(1, 60),
+        elements=st.floats(allow_nan=False, allow_infinity=False, width=64)
+        | st.sampled_from([0.0, -0.0, 1.0, 1e-300, 1e300]),
+    ),
+    st.floats(0.0, 100.0),
+)
+def test_percentile_and_median_are_numpys_bit_for_bit(values: np.ndarray, q: float) -> None:
+    """vkctask's percentile and median (no numpy.ma import) give numpy's numbers exactly."""
+    assert _same(percentile(values, q), float(np.percentile(values, q)))
+    for fixed in (0.0, 50.0, 99.0, 100.0):
+        assert _same(percentile(values, fixed), float(np.percentile(values, fixed)))
+    assert _same(median(values), float(np.median(values)))
+    assert _same(median(values.tolist()), float(np.median(values)))
+
+
+def test_percentile_and_median_of_nan_inf_and_bad_input() -> None:
+    with_nan = np.array([1.0, np.nan, 3.0])
+    assert math.isnan(percentile(with_nan, 50)) and math.isnan(median(with_nan))
+    for values in ([1.0, np.inf], [-np.inf, np.inf], [np.inf, np.inf, 2.0], [-np.inf, 0.0]):
+        for q in (0.0, 25.0, 50.0, 75.0, 99.0, 100.0):
+            with np.errstate(invalid="ignore"):
+                assert _same(percentile(values, q), float(np.percentile(values, q))), (values, q)
+        with np.errstate(invalid="ignore"):
+            assert _same(median(values), float(np.median(values))), values
+    assert percentile([4.0, 1.0, 2.0, 3.0], 50) == 2.5 and median([4.0, 1.0, 2.0, 3.0]) == 2.5
+    with pytest.raises(VkcError):
+        percentile([], 50)
+    with pytest.raises(VkcError):
+        median([])
+    with pytest.raises(VkcError):
+        percentile([1.0], 101)

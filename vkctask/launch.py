@@ -15,13 +15,25 @@ installs its own handler *before* the CLI and its dependencies are imported, wit
 
 A SIGINT that the parent process ignores (a background job of a non-interactive shell) stays
 ignored, as it would without vkctask.
+
+The end of the process: a command that has finished everything it opened (``vkc run`` once
+its log is finalized and its writer process ended) says so (:meth:`Finish.allow`, on
+:data:`FINISH`), and :func:`main` then ends the process at once after its output is out
+(:func:`finish`): the ``atexit`` handlers run and stdout and stderr are flushed, as at any
+exit, but the interpreter's teardown (every module's and object's cleanup: 40-60 ms after a
+run, measured by ``benchmarks/bench_run.py``) is skipped, as the writer process already does
+(:mod:`vkctask.log.offload`). The exit status and the output are the same either way
+(``tests/test_cli_exit.py``). Any other command, or a process that still has a non-daemon
+thread running, ends as Python ends it.
 """
 
 from __future__ import annotations
 
+import atexit
 import os
 import signal
 import sys
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from types import FrameType
@@ -110,11 +122,75 @@ SINGLE_THREADED_BLAS = {"OPENBLAS_NUM_THREADS": "1"}
 NO_PYDANTIC_PLUGINS = {"PYDANTIC_DISABLE_PLUGINS": "__all__"}
 
 
-def main() -> None:
-    """``vkc``: install the Ctrl-C handler, then import and run the CLI."""
+class Finish:
+    """Whether the command that ran may end the process at once (one per process:
+    :data:`FINISH`).
+    """
+
+    def __init__(self) -> None:
+        self.allowed = False
+
+    def allow(self) -> None:
+        """The command has closed everything it opened (files finalized, child processes
+        ended): nothing is left for the interpreter's teardown but memory.
+        """
+        self.allowed = True
+
+
+#: The process's end, allowed by a command that finished cleanly (see the module doc).
+FINISH = Finish()
+
+
+def exit_status(code: object) -> int:
+    """The process's exit status for ``SystemExit(code)``, as Python computes it: ``None`` 0, an
+    integer itself, anything else 1 (after printing it on stderr, as Python does).
+    """
+    if code is None:
+        return 0
+    if isinstance(code, int):
+        return code
+    with suppress(Exception):
+        print(code, file=sys.stderr)
+    return 1
+
+
+def finish(code: object) -> None:
+    """End the process with ``SystemExit(code)``'s status: at once (:func:`os._exit`, after the
+    ``atexit`` handlers and a flush of stdout and stderr) if the command allowed it
+    (:data:`FINISH`) and no other non-daemon thread runs; else by raising ``SystemExit(code)``,
+    Python's own exit.
+    """
+    others = [t for t in threading.enumerate() if t is not threading.main_thread()]
+    if not FINISH.allowed or any(not t.daemon for t in others):
+        raise SystemExit(code)
+    status = exit_status(code)
+    atexit._run_exitfuncs()  # what Python runs at exit (they print their own errors)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # e.g. a closed pipe: Python's exit status for a failed flush
+            status = 120
+    os._exit(status)
+
+
+def run() -> None:
+    """``vkc`` up to the end of its command: install the Ctrl-C handler, then import and run
+    the CLI (which ends with ``SystemExit``, as a typer application does). For callers that go
+    on after the command (tests, benchmarks); the ``vkc`` command is :func:`main`.
+    """
     INTERRUPT.install()
     for key, value in {**SINGLE_THREADED_BLAS, **NO_PYDANTIC_PLUGINS}.items():
         os.environ.setdefault(key, value)
     from vkctask.cli import main as cli_main
 
     cli_main()
+
+
+def main() -> None:
+    """``vkc``: :func:`run`, then :func:`finish` (at once, if the command allowed it)."""
+    try:
+        run()
+    except SystemExit as exc:
+        finish(exc.code)
+    else:
+        finish(None)

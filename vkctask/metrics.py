@@ -172,6 +172,51 @@ def coefficient_of_variation(values: Sequence[float] | np.ndarray) -> float:
     return float(x.std()) / abs(mean)
 
 
+def percentile(values: Sequence[float] | np.ndarray, q: float) -> float:
+    """The ``q``-th percentile (0 ≤ q ≤ 100) of the non-empty ``values``: the same number as
+    ``np.percentile(values, q)`` (its default ``linear`` method, NaN if a value is NaN), bit
+    for bit (``tests/test_metrics.py``), without what numpy's own imports on its first call:
+    ``numpy.ma`` (~10 ms of a fresh process, which a run would pay after its last tick for its
+    tick-time statistics).
+    """
+    x = np.asarray(values, dtype=float).ravel()
+    n = x.size
+    if n == 0:
+        raise VkcError("percentile of no values")
+    if not 0.0 <= q <= 100.0:
+        raise VkcError(f"percentile {q!r} outside [0, 100]")
+    if np.isnan(x).any():
+        return math.nan
+    virtual = (n - 1) * (q / 100)  # numpy's linear method: (n - 1) · q
+    if virtual >= n - 1:  # numpy: both neighbours the last value, "below" at index -1
+        below, above, gamma = n - 1, n - 1, virtual + 1
+    else:
+        below = math.floor(virtual)
+        above, gamma = below + 1, virtual - below
+    # numpy's partition (the same positions: equal values, such as 0.0 and -0.0, land where
+    # numpy's land)
+    s = np.partition(x, sorted({0, n - 1, below, above}))
+    a, b = float(s[below]), float(s[above])
+    diff = b - a  # numpy's _lerp: from the nearer end
+    return a + diff * gamma if gamma < 0.5 else b - diff * (1 - gamma)
+
+
+def median(values: Sequence[float] | np.ndarray) -> float:
+    """``np.median(values)`` of the non-empty ``values`` (the mean of the middle two of an even
+    count; NaN if a value is NaN), bit for bit, without importing ``numpy.ma``
+    (:func:`percentile`).
+    """
+    x = np.asarray(values, dtype=float).ravel()
+    n = x.size
+    if n == 0:
+        raise VkcError("median of no values")
+    if np.isnan(x).any():
+        return math.nan
+    h = n // 2  # numpy's partition, then the mean of the middle one or two
+    s = np.partition(x, sorted({max(h - 1, 0), h, n - 1}))
+    return float(np.mean(s[h : h + 1] if n % 2 else s[h - 1 : h + 1]))
+
+
 # -- the same metrics over a block of ticks (the runner's block logger) ------------------------
 
 

@@ -54,6 +54,8 @@ def print_summary(console: Console, result: RunResult, full: float | None = None
     from rich.markup import escape
     from rich.table import Table
 
+    from vkctask.metrics import median, percentile
+
     s = result.summary
     title = f"{s.name}: {s.method}, {s.ticks} ticks, {_span(result, full)} simulated"
     table = Table(title=title)
@@ -74,7 +76,7 @@ def print_summary(console: Console, result: RunResult, full: float | None = None
         f"{_fmt(m.get('closed_loop.rotation_error.max', 0.0))} rad",
         f"dual-arm manipulability (12): mean {_fmt(m.get('dual_arm_manipulability.mean', 0.0))}, "
         f"CV {_fmt(m.get('dual_arm_manipulability.cv', 0.0))}",
-        f"tick time: median {np.median(tt):.0f} µs, p99 {np.percentile(tt, 99):.0f} µs; "
+        f"tick time: median {median(tt):.0f} µs, p99 {percentile(tt, 99):.0f} µs; "
         f"wall {s.wall_time:.2f} s = start-up {s.startup_time:.2f} + control "
         f"{s.control_time:.2f} + {s.engine} engine {s.engine_time:.2f} + logging "
         f"{s.logging_time:.2f} "
@@ -160,7 +162,7 @@ def run(
 
     2 usage error · 3 solver failure under --strict · 130 interrupted (log finalized)
     """
-    from vkctask.launch import INTERRUPT
+    from vkctask.launch import FINISH, INTERRUPT
     from vkctask.sim.runner import RunInterrupted, run_spec  # cvxpy only when running
 
     loaded = load_spec_from_cli(spec, sets, duration=duration)
@@ -191,6 +193,7 @@ def run(
                 stop=stop,
             )
     except RunInterrupted as err:
+        FINISH.allow()  # the log is finalized, the writer process ended
         if bar is not None:
             bar.stop()  # before printing (stopping twice is harmless)
         typer.echo(f"interrupted after {err.ticks} ticks; log written to {err.log_path}", err=True)
@@ -198,6 +201,9 @@ def run(
     finally:
         if bar is not None:
             bar.stop()
+    # The log is finalized and its writer process ended: once its output is out, the process
+    # may end without the interpreter's teardown (vkctask.launch.finish).
+    FINISH.allow()
     if INTERRUPT.requested():  # pressed while the log was being finalized: the run is complete
         typer.echo(f"interrupted; the run was complete, log written to {result.log_path}", err=True)
         sys.exit(EXIT_INTERRUPTED)

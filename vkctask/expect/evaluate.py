@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 
 from vkctask.expect.series import LogSeries, Series
-from vkctask.metrics import coefficient_of_variation
+from vkctask.metrics import coefficient_of_variation, percentile
 from vkctask.spec.models import ExpectSpec
 from vkctask.spec.series import MetricName, parse_metric, unknown_metric_message
 
@@ -130,10 +130,11 @@ def aggregate(name: MetricName, values: np.ndarray) -> float:
         return float(values[-1])
     if a == "cv":
         return coefficient_of_variation(values)
+    # np.percentile's numbers, bit for bit, without its import of numpy.ma (~10 ms)
     if a == "median":
-        return float(np.percentile(values, 50.0))
+        return percentile(values, 50.0)
     assert name.percentile is not None, a
-    return float(np.percentile(values, name.percentile))
+    return percentile(values, name.percentile)
 
 
 def _worst(name: MetricName, e: ExpectSpec, value: float, v: np.ndarray) -> int:

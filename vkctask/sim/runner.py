@@ -27,6 +27,7 @@ import numpy as np
 from vkctask import __version__
 from vkctask.controller import Controller
 from vkctask.errors import LogError, ScenarioError, SolverError, VkcError
+from vkctask.metrics import median, percentile
 from vkctask.sim.block_process import RunLog
 from vkctask.sim.engines import make_engine
 from vkctask.sim.scenario import WrenchScenario, wrench_scenario
@@ -311,8 +312,8 @@ def run_spec(
         {
             "ticks": float(n),
             "fallbacks": float(fallbacks),
-            "tick_time.median": float(np.median(tt)),
-            "tick_time.p99": float(np.percentile(tt, 99)),
+            "tick_time.median": median(tt),  # np.median's, without importing numpy.ma
+            "tick_time.p99": percentile(tt, 99),
         }
     )
     summary = RunSummary(
