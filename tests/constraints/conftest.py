@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from vkctask import native
+from vkctask.constraints.base import TickContext
 from vkctask.controller import Controller, State
-from vkctask.model.lie import exp_so3, unskew
+from vkctask.model.lie import exp_se3, exp_so3, unskew
 from vkctask.spec import load_spec
 
 SPECS = Path(__file__).resolve().parents[2] / "specs"
@@ -119,3 +120,19 @@ def _project(c: Controller, rng: np.random.Generator, spread: float) -> State | 
         for k in range(chi.rotations.shape[0]):
             chi.rotations[k] = exp_so3(rng.uniform(-0.2, 0.2, 3))
     return State(q, chi)
+
+
+def coordination_targets(
+    ctx: TickContext, angle: float, rng: np.random.Generator
+) -> tuple[list[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """Per arm a target ``g*_i`` whose error from tool frame i rotates by ``angle`` (about a
+    drawn axis, with a small drawn translation), and the coordination offsets
+    ``g_{v,e_i}(0) = g_tv⁻¹ g*_i`` that ask for it (Eq. (8) with a gain)."""
+    assert ctx.g_tv is not None
+    stars = []
+    for k in range(2):
+        axis = rng.standard_normal(3)
+        xi = np.concatenate([0.1 * rng.standard_normal(3), angle * axis / np.linalg.norm(axis)])
+        stars.append(exp_se3(xi) @ ctx.arm_pose(k))
+    inv = np.linalg.inv(ctx.g_tv)
+    return stars, (inv @ stars[0], inv @ stars[1])

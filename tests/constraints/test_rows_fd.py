@@ -12,7 +12,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.constraints.conftest import H, controller, q_fd, random_state, twist_fd
+from tests.constraints.conftest import (
+    H,
+    controller,
+    coordination_targets,
+    q_fd,
+    random_state,
+    twist_fd,
+)
 from vkctask import native
 from vkctask.constraints import obstacle as obstacle_mod
 from vkctask.constraints import rows_native
@@ -24,11 +31,22 @@ from vkctask.constraints.objectives import Manipulability
 from vkctask.constraints.obstacle import Obstacle, ObstacleAvoidance
 from vkctask.controller import Controller, State
 from vkctask.model.chain import manipulability_and_gradient, serial_jacobian_derivative
-from vkctask.model.lie import adjoint
+from vkctask.model.lie import adjoint, exp_se3
 
 #: every test here runs on the native tick and on the numpy path
 pytestmark = pytest.mark.usefixtures("kin_path")
 SPECS = ["pr2_fig5", "twoarm_vkc"]
+#: twoarm with each tool frame on its finger, whose joint mimics the wrist: arms with a mimic
+#: joint (the tick context has no side-by-side arm Jacobian then; the kernels join the two)
+MIMIC = ("robot.arms[0].tip=right_finger", "robot.arms[1].tip=left_finger")
+#: the kinds over both arms, also on arms with a mimic joint
+ARM_CASES = [("pr2_fig5",), ("twoarm_vkc",), ("twoarm_vkc", *MIMIC)]
+
+
+def case_id(case: tuple[str, ...]) -> str:
+    return case[0] + ("+mimic" if len(case) > 1 else "")
+
+
 seeds = st.integers(0, 2**32 - 1)
 
 
@@ -64,11 +82,11 @@ def chi_fd(c: Controller, state: State, k: int, f):
     return (np.asarray(f(plus)) - np.asarray(f(minus))) / (2 * H)
 
 
-@pytest.mark.parametrize("name", SPECS)
+@pytest.mark.parametrize("case", ARM_CASES, ids=case_id)
 @given(seed=seeds)
 @settings(max_examples=15, deadline=None)
-def test_closed_loop_rows_are_the_derivative_of_the_error(name: str, seed: int) -> None:
-    c = controller(name)
+def test_closed_loop_rows_are_the_derivative_of_the_error(case: tuple[str, ...], seed: int) -> None:
+    c = controller(*case)
     state = random_state(c, np.random.default_rng(seed))
     (cl,) = find(c, ClosedLoop)
     ctx = ctx_at(c, state)
@@ -149,12 +167,12 @@ def test_admittance_rows_are_the_twist_of_the_virtual_end_effector(name: str, se
     np.testing.assert_allclose(adm_b, adjoint(g_bv(state)) @ (w / adm.damping), atol=1e-12)
 
 
-@pytest.mark.parametrize("name", SPECS)
+@pytest.mark.parametrize("case", ARM_CASES, ids=case_id)
 @given(seed=seeds)
 @settings(max_examples=10, deadline=None)
-def test_coordination_rows_match_arm_and_vkc_twists(name: str, seed: int) -> None:
+def test_coordination_rows_match_arm_and_vkc_twists(case: tuple[str, ...], seed: int) -> None:
     """Eq. (8): arm columns are J^t_te_i (twist of the tool in F_t), VKC columns −J^t_tv."""
-    c = controller(name)
+    c = controller(*case)
     state = random_state(c, np.random.default_rng(seed))
     (co,) = find(c, Coordination)
     co_A, _ = co.evaluate(ctx_at(c, state))
@@ -178,6 +196,70 @@ def test_coordination_rows_match_arm_and_vkc_twists(name: str, seed: int) -> Non
                 return c.chain.pose(c.chain.integrate(state.chi, e, h))  # type: ignore[union-attr,arg-type]
 
             np.testing.assert_allclose(co_A[rows, col], -twist_fd(vpath), atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["pr2_fig4_master_slave", "pr2_naive"])
+@given(seed=seeds)
+@settings(max_examples=10, deadline=None)
+def test_admittance_rows_through_the_arms_are_each_tools_twist(name: str, seed: int) -> None:
+    """Eqs. (6) (master-slave: the master arm) and (5) (naive: both arms): per arm, the rows
+    ``B_k`` over (q̇s, q̇_k) are the spatial velocity of tool frame k in the root frame, zero
+    on the other columns, and the right side is Eq. (4)'s twist of F_v, which rides on tool
+    frame 1 without a VKC (``g_bv = g_{b,e1} g_{e1,v}``)."""
+    c = controller(name)
+    state = random_state(c, np.random.default_rng(seed))
+    (adm,) = find(c, Admittance)
+    adm_A, adm_b = adm.evaluate(ctx_at(c, state))
+    r = c.robot
+    assert c.chain is None and len(adm._arms) == (2 if name == "pr2_naive" else 1)
+    for k, arm in enumerate(adm._arms):
+        rows = slice(6 * k, 6 * k + 6)
+        cols = np.concatenate([r.base_index, arm.index])
+        for j in cols:
+
+            def path(h: float, j: int = int(j), tip: str = arm.tip) -> np.ndarray:
+                q = state.q.copy()
+                q[j] += h
+                return c.model.forward(q).pose(tip)
+
+            np.testing.assert_allclose(adm_A[rows, j], twist_fd(path), atol=1e-6)
+        others = np.setdiff1d(np.arange(r.nu), cols)
+        assert not adm_A[rows][:, others].any()
+    g_bv = c.model.forward(state.q).pose(r.arms[0].tip) @ r.g_e1v
+    w = np.array([1.0, -2.0, 0.5, 0.3, -0.2, 0.1])
+    v = adjoint(g_bv) @ (w / adm.damping)
+    np.testing.assert_allclose(adm_b, np.tile(v, len(adm._arms)), atol=1e-12)
+
+
+#: rotation angles of the coordination error drawn below: the log's series near 0, its
+#: general branch, and its symmetric-part branch within 1e-4 of π
+ANGLES = [0.0, 1e-9, 1e-5, 0.7, 2.5, np.pi - 1e-3, np.pi - 1e-5, np.pi]
+
+
+@pytest.mark.parametrize("angle", ANGLES)
+@given(seed=seeds)
+@settings(max_examples=5, deadline=None)
+def test_coordination_right_side_carries_each_tool_to_its_target(angle: float, seed: int) -> None:
+    """With a gain ``k > 0`` Eq. (8)'s right side is ``k ξ_i`` per arm (docs/math.md's
+    departure), ``ξ_i`` the error twist with ``exp(ξ̂_i) g_{t,e_i} = g*_i = g_tv g_{v,e_i}(0)``:
+    checked through the exponential (not the log the fill takes), for target offsets whose
+    error rotates the tool by ``angle``."""
+    c = controller("pr2_fig4_vkc")
+    (co,) = find(c, Coordination)
+    assert co.gain > 0
+    rng = np.random.default_rng(seed)
+    state = random_state(c, rng)
+    ctx = ctx_at(c, state)
+    held = co.offsets
+    stars, co.offsets = coordination_targets(ctx, angle, rng)
+    try:
+        _, b = co.evaluate(ctx)
+    finally:
+        co.offsets = held
+    for k in range(2):
+        err = b[6 * k : 6 * k + 6] / co.gain
+        assert np.linalg.norm(err[3:]) <= np.pi + 1e-12
+        np.testing.assert_allclose(exp_se3(err) @ ctx.arm_pose(k), stars[k], atol=1e-9)
 
 
 def test_coordination_gain_reduces_the_pose_error() -> None:

@@ -18,16 +18,21 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.constraints.conftest import SPECS as SPEC_DIR
-from tests.constraints.conftest import grasp_state, random_state
+from tests.constraints.conftest import coordination_targets, grasp_state, random_state
 from vkctask import native
 from vkctask.constraints import rows_native
-from vkctask.constraints.base import Constraint, RowBlock
+from vkctask.constraints.base import Constraint, NativeRows, RowBlock
 from vkctask.constraints.closed_loop import ClosedLoop
+from vkctask.constraints.coordination import Coordination
 from vkctask.controller import Controller, State
 from vkctask.model.lie import exp_se3
 from vkctask.spec import load_spec
 
 SPECS = ["pr2_fig5", "twoarm_vkc"]
+#: the stage comparison also on the methods without a VKC (admittance through the arms)
+STAGE_SPECS = [*SPECS, "pr2_fig4_master_slave", "pr2_naive"]
+#: twoarm's tool frames on its fingers, whose joints mimic the wrists: arms with mimic joints
+MIMIC = ("robot.arms[0].tip=right_finger", "robot.arms[1].tip=left_finger")
 TOL = 1e-12
 seeds = st.integers(0, 2**32 - 1)
 WRENCH = np.array([1.0, -2.0, 0.5, 0.3, -0.2, 0.1])
@@ -60,8 +65,9 @@ def both_paths(c: Constraint, ctx: object) -> tuple[RowBlock, RowBlock]:
     """The constraint's bound block as its native fill leaves it, and a fresh block filled
     by its numpy fill, at the same tick.
     """
-    assert getattr(c, "_kernel", None) is not None, f"{c.name}: no native fill bound"
-    c.fill(ctx, c.block)  # type: ignore[arg-type]
+    kernel = getattr(c, "_kernel", None)
+    assert kernel is not None, f"{c.name}: no native fill bound"
+    assert kernel(ctx, c) == 0, f"{c.name}: the kernel left this tick to the numpy fill"
     got = RowBlock(c.block.A.copy(), c.block.b.copy())
     ref = RowBlock.zeros(c.rows, c.support.size)
     c.fill_numpy(ctx, ref)  # type: ignore[attr-defined,arg-type]
@@ -133,7 +139,11 @@ def test_closed_loop_singular_gram_takes_the_numpy_least_squares() -> None:
     block = RowBlock.zeros(6, cl.support.size)
     kernel = rows_native.bind(rows_native.ClosedLoopKernel, cl, block)
     assert kernel is not None
-    assert kernel(fake, cl.gain, True) == 1
+    held, cl.saturate = cl.saturate, True
+    try:
+        assert kernel(fake, cl) == 1
+    finally:
+        cl.saturate = held
 
 
 def test_a_block_laid_out_otherwise_takes_the_numpy_fill() -> None:
@@ -160,7 +170,7 @@ def twin_controllers() -> dict[str, tuple[Controller, Controller]]:
     """Each spec built twice: numpy fills only (``native.numpy_path("rows")``; the tick context
     is the same in both), and native fills where a kind has one."""
     out = {}
-    for name in SPECS:
+    for name in STAGE_SPECS:
         with native.numpy_path("rows"):
             slow = Controller.from_spec(load_spec(SPEC_DIR / f"{name}.yaml"))
         fast = Controller.from_spec(load_spec(SPEC_DIR / f"{name}.yaml"))
@@ -168,7 +178,7 @@ def twin_controllers() -> dict[str, tuple[Controller, Controller]]:
     return out
 
 
-@pytest.mark.parametrize("name", SPECS)
+@pytest.mark.parametrize("name", STAGE_SPECS)
 @given(seed=seeds, t=st.floats(0.0, 20.0))
 @settings(max_examples=15, deadline=None)
 def test_every_stage_loads_the_same_arrays_natively(
@@ -210,6 +220,9 @@ CASES = [
     ("pr2_fig5",),
     ("twoarm_vkc",),
     ("pr2_fig4_vkc",),  # coordination with a gain (pose errors on the right side)
+    ("pr2_fig4_master_slave",),  # admittance through the master arm, Eq. (6)
+    ("pr2_naive",),  # admittance through both arms, Eq. (5)
+    ("twoarm_vkc", *MIMIC),  # arms with mimic joints
     ("pr2_link_distance",),
     ("pr2_refine",),
     ("pr2_fig5", SINE),
@@ -228,16 +241,18 @@ def test_every_native_fill_equals_its_numpy_fill(
     targets' value and rate at ``t``), against its numpy fill."""
     c = controller(*case)
     ctx = c.context(drawn_state(c, seed), WRENCH, t)
+    if case[1:] == MIMIC:
+        assert ctx.arms.both is None  # the kernels join the two arms' Jacobians themselves
     kinds = set()
     for stage in c.stages:
         for k in stage.constraints:
-            if getattr(k, "_kernel", None) is None:
+            if not isinstance(k, NativeRows):
                 continue
-            got, ref = both_paths(k, ctx)
+            got, ref = both_paths(k, ctx)  # every kind with rows in rows.c has its kernel bound
             assert_close(got.A, ref.A, f"{k.name}: A")
             assert_close(got.b, ref.b, f"{k.name}: b")
             kinds.add(k.kind)
-    assert kinds >= {"admittance", "coordination", "closed_loop"}
+    assert "admittance" in kinds and ("closed_loop" in kinds or case == ("pr2_naive",))
 
 
 def test_pr2_fig5_fills_every_row_and_bound_natively() -> None:
@@ -299,3 +314,31 @@ def test_non_finite_inputs_fall_back_the_same_way(
         assert [n for n, _ in a.diagnosis] == [n for n, _ in b.diagnosis]
         np.testing.assert_allclose([v for _, v in a.diagnosis], [v for _, v in b.diagnosis])
         assert not b.qdot.any()
+
+
+#: the coordination error's rotation angles: the log's series near 0, its general branch and
+#: its symmetric-part branch within 1e-4 of π (π itself is left out: there the axis' sign is
+#: a rounding of zero, and either is right; tests/constraints/test_rows_fd.py covers it)
+ANGLES = [0.0, 1e-9, 1e-5, 0.7, 2.5, np.pi - 1e-3, np.pi - 1e-5]
+
+
+@pytest.mark.parametrize("angle", ANGLES)
+@given(seed=seeds)
+@settings(max_examples=5, deadline=None)
+def test_coordination_pose_errors_native_equal_numpy(angle: float, seed: int) -> None:
+    """Eq. (8) with a gain: the pose-error twists of the right side (``rows_coordination_
+    errors``, the log of SE(3) in C) against :meth:`Coordination.pose_errors`, for target
+    offsets whose error rotates each tool by ``angle``."""
+    c = controller("pr2_fig4_vkc")
+    (co,) = find(c, Coordination)
+    assert co.gain > 0
+    rng = np.random.default_rng(seed)
+    ctx = c.context(drawn_state(c, seed), WRENCH, 0.0)
+    held = co.offsets
+    _, co.offsets = coordination_targets(ctx, angle, rng)
+    try:
+        got, ref = both_paths(co, ctx)
+    finally:
+        co.offsets = held
+    assert_close(got.A, ref.A, "A")
+    assert_close(got.b, ref.b, "b")

@@ -9,7 +9,14 @@ import numpy as np
 from pydantic import Field
 
 from vkctask.constraints import rows_native
-from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
+from vkctask.constraints.base import (
+    BoundConstraint,
+    Constraint,
+    DualArm,
+    NativeRows,
+    RowBlock,
+    TickContext,
+)
 from vkctask.constraints.kind import BuildEnv, Issue, Kind, Placement
 from vkctask.schema.base import Pos6
 from vkctask.schema.constraint import ConstraintBase
@@ -52,7 +59,7 @@ def admittance_twist(g_bv: FloatArray, damping: FloatArray, wrench: FloatArray) 
     )
 
 
-class Admittance(Constraint):
+class Admittance(NativeRows):
     """The admittance law as equality rows with slack.
 
     * ``through="vkc"`` — Eq. (7): ``C [q̇s; χ̇] = Ad_{g_bv} D⁻¹ h_v`` with the base-VKC Jacobian
@@ -63,6 +70,7 @@ class Admittance(Constraint):
       general, which is the paper's point).
     """
 
+    kernel = rows_native.AdmittanceKernel
     kind = "admittance"
     unit = "m/s, rad/s"
     sense = "eq"
@@ -100,28 +108,6 @@ class Admittance(Constraint):
         self._arm_cols = [
             slice(int(o), int(o) + a.index.size) for o, a in zip(offsets, arms, strict=False)
         ]
-        #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
-        self._kernel: rows_native.AdmittanceKernel | None = None
-
-    def bind(self, block: RowBlock) -> None:
-        """Bind ``block`` and the native fill to it (:class:`~vkctask.constraints.rows_native.
-        AdmittanceKernel`, through the VKC; ``None`` when the numpy fill must run).
-        """
-        super().bind(block)
-        self._kernel = rows_native.bind(rows_native.AdmittanceKernel, self, block)
-
-    def fill(self, ctx: TickContext, out: RowBlock) -> None:
-        """Rows ``C`` (or ``B_i``) over (base, χ or arms) and the commanded twist of F_v: the
-        native kernel's (``rows_admittance``, through the VKC) when it is bound, else
-        :meth:`fill_numpy`.
-        """
-        k = (
-            self._kernel
-            if out is self.block
-            else rows_native.bind(rows_native.AdmittanceKernel, self, out)
-        )
-        if k is None or k(ctx):
-            self.fill_numpy(ctx, out)
 
     def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
         """Rows ``C`` (or ``B_i``) over (base, χ or arms) and the commanded twist of F_v

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Literal
 import numpy as np
 
 from vkctask import native
+from vkctask.constraints import rows_native
 from vkctask.model import JacobianHandle
 from vkctask.model.chain import block_later, serial_fold
 from vkctask.model.lie import skew3
@@ -696,6 +697,40 @@ class Constraint(ABC):
         if self.report_sense == "ge":
             return float(max(0.0, (-diff).max(initial=0.0)))
         return float(np.abs(diff).max(initial=0.0))
+
+
+class NativeRows(Constraint):
+    """A kind whose rows also exist in native code (``vkctask/native/rows.c``, bound through
+    :mod:`vkctask.constraints.rows_native`): :attr:`kernel` names its binding, and the kind
+    writes :meth:`fill_numpy`, the reference and the fallback.
+
+    :meth:`bind` binds the kernel to the block once; :meth:`fill` runs it (one C call) and
+    falls back to :meth:`fill_numpy` when there is no kernel (``VKCTASK_NATIVE=0``, no
+    compiler, :func:`vkctask.native.numpy_path`), the case or the block's layout is one it
+    does not cover, or the kernel returns non-zero for this tick. A block other than the
+    bound one (``evaluate``'s, a test's) gets a kernel bound on the spot.
+    """
+
+    #: the binding of this kind's C fill (a :class:`~vkctask.constraints.rows_native.
+    #: RowsKernel` subclass)
+    kernel: ClassVar[type[rows_native.RowsKernel]]
+    #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
+    _kernel: rows_native.RowsKernel | None = None
+
+    def bind(self, block: RowBlock) -> None:
+        """Use ``block`` and bind the native fill to it (``None`` when numpy's must run)."""
+        super().bind(block)
+        self._kernel = rows_native.bind(self.kernel, self, block)
+
+    def fill(self, ctx: TickContext, out: RowBlock) -> None:
+        """This tick's rows: the native kernel's when it is bound, else :meth:`fill_numpy`."""
+        k = self._kernel if out is self.block else rows_native.bind(self.kernel, self, out)
+        if k is None or k(ctx, self):
+            self.fill_numpy(ctx, out)
+
+    @abstractmethod
+    def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
+        """:meth:`fill` in numpy (the reference and the fallback of the native fill)."""
 
 
 class BoundConstraint(ABC):

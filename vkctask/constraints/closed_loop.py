@@ -13,6 +13,7 @@ from vkctask.constraints.base import (
     BoundConstraint,
     Constraint,
     DualArm,
+    NativeRows,
     RowBlock,
     TickBlock,
     TickContext,
@@ -57,7 +58,7 @@ def closed_loop_error(
     return dt, quat[:3], float(quat[3])
 
 
-class ClosedLoop(Constraint):
+class ClosedLoop(NativeRows):
     """Eqs. (2)–(3): hold the relative pose of the two tool frames at its start value.
 
     Position-level equality rows with gain k over (q̇1, q̇2), with both tool poses in the torso
@@ -77,6 +78,7 @@ class ClosedLoop(Constraint):
     (:attr:`Grasp.relative <vkctask.constraints.base.Grasp>`).
     """
 
+    kernel = rows_native.ClosedLoopKernel
     kind = "closed_loop"
     unit = "m, rad"
     sense = "eq"
@@ -108,8 +110,6 @@ class ClosedLoop(Constraint):
         self._inv_vmax = np.where(np.isfinite(vmax) & (vmax > 0), 1.0 / vmax, 0.0)
         self._limited = bool(self._inv_vmax.any())
         self._last_scale = 1.0
-        #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
-        self._kernel: rows_native.ClosedLoopKernel | None = None
         self._scale_box: FloatArray | None = None  # where the last native fill put its scale
 
     @property
@@ -129,13 +129,6 @@ class ClosedLoop(Constraint):
         self._ref_rt[...] = self._ref[:3, :3].T
         self._ref_t[...] = self._ref[:3, 3]
 
-    def bind(self, block: RowBlock) -> None:
-        """Bind ``block`` and the native fill to it (:class:`~vkctask.constraints.rows_native.
-        ClosedLoopKernel`; ``None`` when the numpy fill must run).
-        """
-        super().bind(block)
-        self._kernel = rows_native.bind(rows_native.ClosedLoopKernel, self, block)
-
     def errors(self, ctx: TickContext) -> tuple[FloatArray, FloatArray, float]:
         """``(Δt, ε, η)`` of Eqs. (2)–(3) at this tick (:func:`closed_loop_error`, the same
         numbers from the tick's relative pose ``g_{e1,e2}``; the tests hold the two equal).
@@ -148,21 +141,6 @@ class ClosedLoop(Constraint):
         g12 = ctx.tools_relative()  # = R1ᵀ(t2 − t1), R1ᵀ R2
         x, y, z, w = quaternion_from_rotation(*self._ref_rt.dot(g12[:3, :3]).ravel().tolist())
         return g12[:3, 3] - self._ref_t, x, y, z, w
-
-    def fill(self, ctx: TickContext, out: RowBlock) -> None:
-        """Rows ``[ṗ; ε̇]`` over (q̇1, q̇2) and the right side ``−k [Δt; ε]``: the native
-        kernel's (``rows_closed_loop``, the same equations in one call) when it is bound, else
-        :meth:`fill_numpy`.
-        """
-        k = (
-            self._kernel
-            if out is self.block
-            else rows_native.bind(rows_native.ClosedLoopKernel, self, out)
-        )
-        if k is not None and not k(ctx, self.gain, self.saturate):
-            self._scale_box = k.scale
-            return
-        self.fill_numpy(ctx, out)
 
     def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
         """Rows ``[ṗ; ε̇]`` over (q̇1, q̇2) and the right side ``−k [Δt; ε]`` (numpy: the

@@ -10,7 +10,14 @@ from numpy.lib.stride_tricks import as_strided
 from pydantic import Field
 
 from vkctask.constraints import rows_native
-from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
+from vkctask.constraints.base import (
+    BoundConstraint,
+    Constraint,
+    DualArm,
+    NativeRows,
+    RowBlock,
+    TickContext,
+)
 from vkctask.constraints.kind import BuildEnv, Issue, Kind, Placement
 from vkctask.model.lie import inv_se3, log_se3
 from vkctask.schema.constraint import ConstraintBase
@@ -28,7 +35,7 @@ class CoordinationConstraint(ConstraintBase):
     )
 
 
-class Coordination(Constraint):
+class Coordination(NativeRows):
     """Eq. (8): ``J_i q̇_i = J^t_tv χ̇`` for both arms (12 equality rows, usually with slack).
 
     In the torso frame the two tool frames and F_v are one rigid body (fixed grasps), so their
@@ -42,6 +49,7 @@ class Coordination(Constraint):
     (:attr:`Grasp.offsets <vkctask.constraints.base.Grasp>`).
     """
 
+    kernel = rows_native.CoordinationKernel
     kind = "coordination"
     unit = "m/s, rad/s"
     sense = "eq"
@@ -65,8 +73,6 @@ class Coordination(Constraint):
         self._cols = (slice(0, n1), slice(n1, n1 + n2))
         self._vkc = slice(n1 + n2, support.size)
         self._views: tuple[FloatArray, FloatArray] | None = None
-        #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
-        self._kernel: rows_native.CoordinationKernel | None = None
 
     def pose_errors(self, ctx: TickContext) -> FloatArray:
         """The two spatial error twists (12,) between the tool frames and their VKC targets."""
@@ -92,19 +98,6 @@ class Coordination(Constraint):
             nv = self.support.size - n1 - n2
             vkc = as_strided(a[:, self._vkc], shape=(2, 6, nv), strides=(6 * s0, s0, s1))
             self._views = (arms, vkc)
-        self._kernel = rows_native.bind(rows_native.CoordinationKernel, self, block)
-
-    def fill(self, ctx: TickContext, out: RowBlock) -> None:
-        """Rows ``[J_i, −J^t_tv]`` per arm over (q̇_i, χ̇), right side ``k`` times the errors:
-        the native kernel's (``rows_coordination``) when it is bound, else :meth:`fill_numpy`.
-        """
-        k = (
-            self._kernel
-            if out is self.block
-            else rows_native.bind(rows_native.CoordinationKernel, self, out)
-        )
-        if k is None or k(ctx, self):
-            self.fill_numpy(ctx, out)
 
     def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
         """Rows ``[J_i, −J^t_tv]`` per arm over (q̇_i, χ̇); right side ``k`` times the errors

@@ -9,7 +9,14 @@ import numpy as np
 from pydantic import Field
 
 from vkctask.constraints import rows_native
-from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
+from vkctask.constraints.base import (
+    BoundConstraint,
+    Constraint,
+    DualArm,
+    NativeRows,
+    RowBlock,
+    TickContext,
+)
 from vkctask.constraints.kind import BuildEnv, Kind
 from vkctask.constraints.targets import Target, target_of
 from vkctask.schema.constraint import InequalityBase
@@ -40,7 +47,7 @@ class HeightConstraint(InequalityBase):
     )
 
 
-class Height(Constraint):
+class Height(NativeRows):
     """Eq. (11): a frame's origin coordinate along an axis of a reference frame, ``≤`` or ``≥``
     a target ``γ_d(t)``.
 
@@ -54,6 +61,7 @@ class Height(Constraint):
     once from the spec's model), so a tick does arithmetic only.
     """
 
+    kernel = rows_native.HeightKernel
     kind = "height"
     unit = "m"
     sense = "le"
@@ -90,33 +98,10 @@ class Height(Constraint):
         self.sign = 1.0 if sense == "<=" else -1.0
         self.report_sense = "le" if sense == "<=" else "ge"
         self.target = target
-        #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
-        self._kernel: rows_native.HeightKernel | None = None
-
-    def bind(self, block: RowBlock) -> None:
-        """Bind ``block`` and the native fill to it (:class:`~vkctask.constraints.rows_native.
-        HeightKernel`; ``None`` when the numpy fill must run, e.g. a target kind it does not
-        know).
-        """
-        super().bind(block)
-        self._kernel = rows_native.bind(rows_native.HeightKernel, self, block)
 
     def height(self, ctx: TickContext) -> float:
         """``γ_h = e_aᵀ t_{ref,frame}`` at this tick (m)."""
         return float(ctx.relative_pose(self.frame, self.reference)[self.axis, 3])
-
-    def fill(self, ctx: TickContext, out: RowBlock) -> None:
-        """One row ``±e_aᵀ Jt`` and its right side with the target's feed-forward: the native
-        kernel's (``rows_height``, the target evaluated in C too) when it is bound, else
-        :meth:`fill_numpy`.
-        """
-        k = (
-            self._kernel
-            if out is self.block
-            else rows_native.bind(rows_native.HeightKernel, self, out)
-        )
-        if k is None or k(ctx, self):
-            self.fill_numpy(ctx, out)
 
     def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
         """One row ``±e_aᵀ Jt`` and its right side with the target's feed-forward (numpy: the

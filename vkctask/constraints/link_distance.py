@@ -28,7 +28,14 @@ import numpy as np
 from pydantic import Field
 
 from vkctask.constraints import rows_native
-from vkctask.constraints.base import BoundConstraint, Constraint, DualArm, RowBlock, TickContext
+from vkctask.constraints.base import (
+    BoundConstraint,
+    Constraint,
+    DualArm,
+    NativeRows,
+    RowBlock,
+    TickContext,
+)
 from vkctask.constraints.kind import BuildEnv, Kind
 from vkctask.model.lie import skew
 from vkctask.schema.base import Vec3, _Model
@@ -84,9 +91,10 @@ def closest_points(
     return s, t
 
 
-class LinkDistance(Constraint):
+class LinkDistance(NativeRows):
     """The clearance row of two capsules (see the module docstring), ``γ ≥ d + m``."""
 
+    kernel = rows_native.LinkDistanceKernel
     kind = "link_distance"
     unit = "m"
     sense = "le"
@@ -123,15 +131,6 @@ class LinkDistance(Constraint):
         at = {j: k for k, j in enumerate(support)}
         #: Block columns of each link's path joints.
         self._cols = tuple(np.array([at[j] for j in js], dtype=np.int64) for js in self.joints)
-        #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
-        self._kernel: rows_native.LinkDistanceKernel | None = None
-
-    def bind(self, block: RowBlock) -> None:
-        """Bind ``block`` and the native fill to it (:class:`~vkctask.constraints.rows_native.
-        LinkDistanceKernel`; ``None`` when the numpy fill must run).
-        """
-        super().bind(block)
-        self._kernel = rows_native.bind(rows_native.LinkDistanceKernel, self, block)
 
     def witness(self, ctx: TickContext) -> tuple[FloatArray, FloatArray, float]:
         """The closest points ``p_a``, ``p_b`` (world) and the clearance ``γ`` (m)."""
@@ -145,18 +144,6 @@ class LinkDistance(Constraint):
         pa, pb = p0 + s * (p1 - p0), q0 + t * (q1 - q0)
         gamma = float(np.linalg.norm(pa - pb)) - self.radii[0] - self.radii[1]
         return pa, pb, gamma
-
-    def fill(self, ctx: TickContext, out: RowBlock) -> None:
-        """One row ``−nᵀ (Jp_a − Jp_b)`` and its right side ``k (γ − d − m)``: the native
-        kernel's (``rows_link_distance``) when it is bound, else :meth:`fill_numpy`.
-        """
-        k = (
-            self._kernel
-            if out is self.block
-            else rows_native.bind(rows_native.LinkDistanceKernel, self, out)
-        )
-        if k is None or k(ctx, self):
-            self.fill_numpy(ctx, out)
 
     def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
         """One row ``−nᵀ (Jp_a − Jp_b)`` and its right side ``k (γ − d − m)`` (numpy: the

@@ -14,6 +14,7 @@ from vkctask.constraints.base import (
     BoundConstraint,
     Constraint,
     DualArm,
+    NativeRows,
     RowBlock,
     TickBlock,
     TickContext,
@@ -54,7 +55,7 @@ class Obstacle:
     vertical_cylinder: bool = False
 
 
-class ObstacleAvoidance(Constraint):
+class ObstacleAvoidance(NativeRows):
     """Eq. (10), with the sense of the print corrected for avoidance (docs/math.md).
 
     For each obstacle, ``γ_o = ‖P (t_wf − t_wo)‖²`` (``P`` = identity for a point, the
@@ -66,6 +67,7 @@ class ObstacleAvoidance(Constraint):
     with ``Jt_wf`` the point Jacobian of the frame's origin in the world frame.
     """
 
+    kernel = rows_native.ObstacleKernel
     kind = "obstacle"
     unit = "m"
     sense = "le"
@@ -114,15 +116,6 @@ class ObstacleAvoidance(Constraint):
             )
         ]
         self._keep = np.where(self._planar[:, None] & (np.arange(3) == 2), 0.0, 1.0)
-        #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
-        self._kernel: rows_native.ObstacleKernel | None = None
-
-    def bind(self, block: RowBlock) -> None:
-        """Bind ``block`` and the native fill to it (:class:`~vkctask.constraints.rows_native.
-        ObstacleKernel`; ``None`` when the numpy fill must run).
-        """
-        super().bind(block)
-        self._kernel = rows_native.bind(rows_native.ObstacleKernel, self, block)
 
     def _diffs(self, ctx: TickContext) -> FloatArray:
         """``P (t_wf − t_wo)`` per obstacle, (m, 3)."""
@@ -131,18 +124,6 @@ class ObstacleAvoidance(Constraint):
         if self._planar_rows.size:
             diff[self._planar_rows, 2] = 0.0
         return diff
-
-    def fill(self, ctx: TickContext, out: RowBlock) -> None:
-        """One row per obstacle, ``−∂γ_o/∂q`` and ``k(γ_o − γ_d)``: the native kernel's
-        (``rows_obstacle``, the same rows in one call) when it is bound, else :meth:`fill_numpy`.
-        """
-        k = (
-            self._kernel
-            if out is self.block
-            else rows_native.bind(rows_native.ObstacleKernel, self, out)
-        )
-        if k is None or k(ctx, self):
-            self.fill_numpy(ctx, out)
 
     def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
         """One row per obstacle: ``−∂γ_o/∂q`` and ``k(γ_o − γ_d)``, the rows ``−2 P(t − t_o)``

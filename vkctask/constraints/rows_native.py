@@ -2,7 +2,8 @@
 
 A kind's numpy ``fill`` is a dozen small numpy calls of 1–10 µs each (cold caches, as in a
 run); its C twin does the same arithmetic in one call. Each binding here lays a kind's
-record out once, when the stage binds the constraint's block (:meth:`Constraint.bind`): where
+record out once, when the stage binds the constraint's block (:meth:`NativeRows.bind
+<vkctask.constraints.base.NativeRows.bind>`, which also runs it per tick): where
 the rows go (a view of DAQP's ``A``, rows ``lda`` apart, and ``b``) and the run's constants
 (the arrays are kept alive by the binding). A tick passes only the addresses of the tick
 context's arrays it reads (remembered while the context hands out the same array) and the
@@ -10,10 +11,12 @@ scalars that a user or a test may change between ticks (gains, the saturation sw
 
 Every kind keeps its numpy fill as the reference and the fallback: a binding is ``None`` when
 the kernel is unavailable (``VKCTASK_NATIVE=0``, no compiler: :func:`vkctask.native.status`
-says why) or the case is one the kernel does not cover (e.g. arms with mimic joints, a target
-of a kind it does not know), and a kernel that returns 1 (the closed loop's singular Gram
-matrix) makes the numpy fill redo the tick. ``tests/constraints/test_rows_native.py`` holds
-native and numpy equal to 1e-12 per tick.
+says why; within :func:`vkctask.native.numpy_path`) or the case is one the kernel does not
+cover (a block laid out otherwise, a target of a kind it does not know), and a kernel that
+returns 1 (the closed loop's singular Gram matrix, an input of another shape) makes the numpy
+fill redo the tick. Every kind of every shipped spec is covered, master-slave's and naive's
+admittance through the arms, coordination's pose errors and arms with mimic joints included.
+``tests/constraints/test_rows_native.py`` holds native and numpy equal to 1e-12 per tick.
 """
 
 from __future__ import annotations
@@ -54,6 +57,8 @@ _SIGNATURES = (
     ("rows_base_twist", [c_void_p, c_double, c_double]),
     ("rows_joint_limits", [c_void_p, c_void_p, c_double, c_double]),
     ("rows_link_distance", [c_void_p, c_void_p, c_void_p, c_void_p, c_void_p, c_double]),
+    ("rows_admittance_arms", [c_void_p] * 6),
+    ("rows_coordination_errors", [c_void_p] * 6),
 )
 
 
@@ -172,6 +177,20 @@ class _AdmittanceRec(ctypes.Structure):
         ("b", c_void_p),
         ("n", c_int64),
         ("damping", c_void_p),
+    ]
+
+
+class _AdmittanceArmsRec(ctypes.Structure):
+    _fields_ = [
+        ("A", c_void_p),
+        ("lda", c_int64),
+        ("b", c_void_p),
+        ("m", c_int64),
+        ("damping", c_void_p),
+        ("n", c_int64 * 2),
+        ("src", c_void_p * 2),
+        ("ld", c_int64 * 2),
+        ("dst", c_void_p * 2),
     ]
 
 
@@ -310,22 +329,109 @@ class JacobianSource:
         return out
 
 
-class ClosedLoopKernel:
+def _block(out: RowBlock, rows: int, cols: int) -> tuple[int, int, int]:
+    """``(A's address, its row stride, b's address)`` of a kind's block of ``rows`` rows over
+    ``cols`` columns (:func:`_rows_view`, :func:`_vec`); raises ``ValueError`` (the numpy
+    fill runs) when it is not laid out as the kernels write it.
+    """
+    a_addr, lda = _rows_view(out.A, rows, cols)
+    b_addr = _vec(out.b, rows)
+    if not a_addr or not b_addr:
+        raise ValueError("block layout")
+    return a_addr, lda, b_addr
+
+
+class RowsKernel:
+    """A kind's fill in ``rows.c``, bound once to a record (:meth:`bind`'s table of kinds is
+    the subclasses below): a subclass's ``__init__(lib, c, out)`` checks the case and the
+    block's layout (``ValueError``: the numpy fill runs), lays out its record and calls
+    :meth:`_bind`; calling the kernel with the tick context and the constraint fills the
+    bound rows for this tick and returns 0, or non-zero when the numpy fill must redo them
+    (an input not laid out as the kernel reads it, a case it leaves to numpy).
+    """
+
+    __slots__ = ("_fn", "_keep", "addr", "rec")
+
+    #: the C function (its arguments: :data:`_SIGNATURES`)
+    symbol = ""
+
+    def __init__(self, lib: Any, c: Any, out: Any) -> None:
+        """Lay out the record of constraint ``c``'s block ``out`` (``ValueError``: a case or a
+        layout the kernel does not cover).
+        """
+        raise NotImplementedError
+
+    def _bind(self, lib: Any, rec: ctypes.Structure, *keep: object, symbol: str = "") -> None:
+        """Remember the record (its address is what the C function, :attr:`symbol` unless
+        named, takes first), the function, and the arrays the record points into (kept alive
+        with the binding).
+        """
+        self.rec = rec
+        self.addr = ctypes.addressof(rec)
+        self._fn = getattr(lib, symbol or self.symbol)
+        self._keep = keep
+
+    def __call__(self, ctx: Any, c: Any) -> int:
+        """Fill the bound rows for this tick: 0 done, else the numpy fill must run."""
+        raise NotImplementedError
+
+
+class FrameInput:
+    """A frame's pose in ``ref`` (default the root) and its spatial Jacobian over ``joints``
+    (read where :class:`JacobianSource` says): this tick's two input addresses of a kernel.
+    """
+
+    __slots__ = ("_jac", "_pose", "frame", "js", "ref")
+
+    def __init__(self, robot: Any, frame: str, joints: tuple[str, ...], ref: str | None) -> None:
+        self.frame, self.ref = frame, ref
+        self.js = JacobianSource(robot, frame, joints, ref)
+        self._pose, self._jac = Slot((4, 4)), Slot(self.js.shape)
+
+    def __call__(self, ctx: Any) -> tuple[int, int]:
+        """``(pose, Jacobian matrix)`` addresses for this tick (0: the numpy path)."""
+        return self._pose(ctx.relative_pose(self.frame, self.ref)), self._jac(self.js.matrix(ctx))
+
+
+class _BothArms:
+    """Both arms' ``J^t_te`` side by side, (6, n1 + n2), as the closed loop and coordination
+    kernels read them: the tick context's own (``ctx.arms.both``) or, for arms with mimic
+    joints (which have none), the two Jacobians copied into a buffer of the binding's.
+    """
+
+    __slots__ = ("_join", "n1", "slot")
+
+    def __init__(self, n1: int, n: int) -> None:
+        self.n1 = n1
+        self.slot = Slot((6, n))
+        self._join = np.zeros((6, n))
+
+    def __call__(self, arms: Any) -> int:
+        both = arms.both
+        if both is None:
+            j1, j2 = arms.jacobian
+            join, n1 = self._join, self.n1
+            if j1.shape != (6, n1) or j2.shape != (6, join.shape[1] - n1):
+                return 0
+            join[:, :n1] = j1
+            join[:, n1:] = j2
+            both = join
+        return self.slot(both)
+
+
+class ClosedLoopKernel(RowsKernel):
     """Eqs. (2)–(3) (``rows_closed_loop``): :meth:`ClosedLoop.fill
     <vkctask.constraints.closed_loop.ClosedLoop.fill>` in one call, the saturation's 6×6
     Cholesky solve included.
     """
 
-    __slots__ = ("_fn", "_jac", "_keep", "_pose1", "_pose2", "addr", "rec", "scale")
+    __slots__ = ("_jac", "_pose1", "_pose2", "scale")
+    symbol = "rows_closed_loop"
 
     def __init__(self, lib: Any, c: ClosedLoop, out: RowBlock) -> None:
         n = int(c.support.size)
-        a_addr, lda = _rows_view(out.A, 6, n)
-        b_addr = _vec(out.b, 6)
-        if not a_addr or not b_addr:
-            raise ValueError("block layout")
+        a_addr, lda, b_addr = _block(out, 6, n)
         self.scale = np.ones(1)
-        self._keep = (c._sign, c._inv_vmax, c._ref_rt, c._ref_t, self.scale, out)
         rec = _ClosedLoopRec(
             a_addr,
             lda,
@@ -338,42 +444,37 @@ class ClosedLoopKernel:
             native.address(self.scale),
             int(c._limited),
         )
-        self.rec = rec
-        self.addr = ctypes.addressof(rec)
-        self._fn = lib.rows_closed_loop
+        self._bind(lib, rec, c._sign, c._inv_vmax, c._ref_rt, c._ref_t, out)
         self._pose1, self._pose2 = Slot((4, 4)), Slot((4, 4))
-        self._jac = Slot((6, n))
+        self._jac = _BothArms(int(c.robot.arms[0].index.size), n)
 
-    def __call__(self, ctx: Any, gain: float, saturate: bool) -> int:
-        """Fill the bound rows for this tick: 0 done, else the numpy fill must run."""
+    def __call__(self, ctx: Any, c: ClosedLoop) -> int:
+        """Reads both tool poses and both arms' Jacobians; 1 also for a singular Gram matrix."""
         arms = ctx.arms
-        both = arms.both
-        if both is None:
-            return 1
-        p1, p2, jac = self._pose1(arms.pose[0]), self._pose2(arms.pose[1]), self._jac(both)
+        p1, p2, jac = self._pose1(arms.pose[0]), self._pose2(arms.pose[1]), self._jac(arms)
         if not (p1 and p2 and jac):
             return 1
-        return int(self._fn(self.addr, p1, p2, jac, gain, saturate))
+        rc = int(self._fn(self.addr, p1, p2, jac, c.gain, c.saturate))
+        if not rc:
+            c._scale_box = self.scale
+        return rc
 
 
-class ObstacleKernel:
+class ObstacleKernel(RowsKernel):
     """Eq. (10) (``rows_obstacle``): :meth:`ObstacleAvoidance.fill
     <vkctask.constraints.obstacle.ObstacleAvoidance.fill>` in one call.
     """
 
-    __slots__ = ("_fn", "_jac", "_js", "_keep", "_pose", "addr", "rec")
+    __slots__ = ("_frame",)
+    symbol = "rows_obstacle"
 
     def __init__(self, lib: Any, c: ObstacleAvoidance, out: RowBlock) -> None:
         m, n = c.rows, int(c.support.size)
-        a_addr, lda = _rows_view(out.A, m, n)
-        b_addr = _vec(out.b, m)
-        if not a_addr or not b_addr:
-            raise ValueError("block layout")
+        a_addr, lda, b_addr = _block(out, m, n)
         center = _const(c._center)
         planar = _const(c._planar.astype(np.float64))
         gamma_d = _const(c._gamma_d)
-        js = JacobianSource(c.robot, c.frame, c.joints, None)
-        self._keep = (center, planar, gamma_d, out, js)
+        self._frame = f = FrameInput(c.robot, c.frame, c.joints, None)
         rec = _ObstacleRec(
             a_addr,
             lda,
@@ -383,19 +484,14 @@ class ObstacleKernel:
             native.address(center),
             native.address(planar),
             native.address(gamma_d),
-            native.address(js.src, np.int64),
-            js.ld,
+            native.address(f.js.src, np.int64),
+            f.js.ld,
         )
-        self._js = js
-        self.rec = rec
-        self.addr = ctypes.addressof(rec)
-        self._fn = lib.rows_obstacle
-        self._pose, self._jac = Slot((4, 4)), Slot(js.shape)
+        self._bind(lib, rec, center, planar, gamma_d, out)
 
     def __call__(self, ctx: Any, c: ObstacleAvoidance) -> int:
-        """Fill the bound rows for this tick: 0 done, else the numpy fill must run."""
-        pose = self._pose(ctx.relative_pose(c.frame))
-        jac = self._jac(self._js.matrix(ctx))
+        """Reads the frame's pose and Jacobian; the gain is read every tick."""
+        pose, jac = self._frame(ctx)
         if not (pose and jac):
             return 1
         return int(self._fn(self.addr, pose, jac, c.gain))
@@ -436,142 +532,172 @@ def _target(rec: _TargetRec, target: object, keep: list[object]) -> bool:
     return True
 
 
-class HeightKernel:
+class HeightKernel(RowsKernel):
     """Eq. (11) (``rows_height``): :meth:`Height.fill <vkctask.constraints.height.Height.fill>`
     in one call, the target ``γ_d(t)`` and its rate included.
     """
 
-    __slots__ = ("_fn", "_jac", "_js", "_keep", "_pose", "addr", "rec", "target")
+    __slots__ = ("_frame", "target")
+    symbol = "rows_height"
 
     def __init__(self, lib: Any, c: Height, out: RowBlock) -> None:
         n = int(c.support.size)
-        a_addr, _ = _rows_view(out.A, 1, n)
-        b_addr = _vec(out.b, 1)
-        if not a_addr or not b_addr:
-            raise ValueError("block layout")
-        js = JacobianSource(c.robot, c.frame, c.joints, c.reference)
-        keep: list[object] = [out, js]
+        a_addr, _, b_addr = _block(out, 1, n)
+        self._frame = f = FrameInput(c.robot, c.frame, c.joints, c.reference)
+        keep: list[object] = [out]
         rec = _HeightRec(a_addr, b_addr, n, c.axis, c.sign, c.margin)
-        rec.src, rec.ldj = native.address(js.src, np.int64), js.ld
-        self._js = js
+        rec.src, rec.ldj = native.address(f.js.src, np.int64), f.js.ld
         if not _target(rec.target, c.target, keep):
             raise ValueError("target kind")
         self.target = c.target
-        self._keep = keep
-        self.rec = rec
-        self.addr = ctypes.addressof(rec)
-        self._fn = lib.rows_height
-        self._pose, self._jac = Slot((4, 4)), Slot(js.shape)
+        self._bind(lib, rec, *keep)
 
     def __call__(self, ctx: Any, c: Height) -> int:
-        """Fill the bound row for this tick: 0 done, else the numpy fill must run."""
+        """Reads the frame's pose in the reference frame and its Jacobian, and ``t``."""
         if c.target is not self.target:
             return 1  # a new target object: the numpy fill (rebind to go native again)
-        pose = self._pose(ctx.relative_pose(c.frame, c.reference))
-        jac = self._jac(self._js.matrix(ctx))
+        pose, jac = self._frame(ctx)
         if not (pose and jac):
             return 1
         return int(self._fn(self.addr, pose, jac, c.gain, ctx.t))
 
 
-class CoordinationKernel:
+class CoordinationKernel(RowsKernel):
     """Eq. (8) (``rows_coordination``): :meth:`Coordination.fill
-    <vkctask.constraints.coordination.Coordination.fill>` in one call (with a gain, the pose
-    errors are numpy's :meth:`~vkctask.constraints.coordination.Coordination.pose_errors`).
+    <vkctask.constraints.coordination.Coordination.fill>` in one call; with a gain, the pose
+    errors of its right side (:meth:`~vkctask.constraints.coordination.Coordination.
+    pose_errors`) in one more (``rows_coordination_errors``).
     """
 
-    __slots__ = ("_err", "_fn", "_jac", "_jtv", "_keep", "addr", "rec")
+    __slots__ = ("_err", "_err_addr", "_errors", "_gtv", "_jac", "_jtv", "_off", "_pose")
+    symbol = "rows_coordination"
 
     def __init__(self, lib: Any, c: Coordination, out: RowBlock) -> None:
         n1, n2 = (a.index.size for a in c.robot.arms)
         nv = int(c.support.size) - n1 - n2
-        a_addr, lda = _rows_view(out.A, 12, int(c.support.size))
-        b_addr = _vec(out.b, 12)
-        if not a_addr or not b_addr:
-            raise ValueError("block layout")
-        self._keep = out
-        rec = _CoordinationRec(a_addr, lda, b_addr, n1, n2, nv)
-        self.rec = rec
-        self.addr = ctypes.addressof(rec)
-        self._fn = lib.rows_coordination
-        self._jac, self._jtv, self._err = Slot((6, n1 + n2)), Slot((6, nv)), Slot((12,))
+        a_addr, lda, b_addr = _block(out, 12, int(c.support.size))
+        self._err = np.zeros(12)
+        self._err_addr = native.address(self._err)
+        self._bind(lib, _CoordinationRec(a_addr, lda, b_addr, n1, n2, nv), out)
+        self._errors = lib.rows_coordination_errors
+        self._jac, self._jtv = _BothArms(n1, n1 + n2), Slot((6, nv))
+        self._pose, self._off = (Slot((4, 4)), Slot((4, 4))), (Slot((4, 4)), Slot((4, 4)))
+        self._gtv = Slot((4, 4))
 
     def __call__(self, ctx: Any, c: Coordination) -> int:
-        """Fill the bound rows for this tick: 0 done, else the numpy fill must run."""
-        both = ctx.arms.both
-        if both is None or ctx.j_tv is None:
+        """Reads both arms' Jacobians and ``J^t_tv``; with a gain also the poses and offsets."""
+        arms, j_tv = ctx.arms, ctx.j_tv
+        if j_tv is None:
             return 1
-        jac, jtv = self._jac(both), self._jtv(ctx.j_tv)
+        jac, jtv = self._jac(arms), self._jtv(j_tv)
         if not (jac and jtv):
             return 1
         gain = c.gain
-        err = self._err(c.pose_errors(ctx)) if gain > 0 else None
-        return int(self._fn(self.addr, jac, jtv, gain, err))
+        if gain > 0:
+            pose, off = self._pose, self._off
+            p1, p2 = pose[0](arms.pose[0]), pose[1](arms.pose[1])
+            o1, o2 = off[0](c.offsets[0]), off[1](c.offsets[1])
+            gtv = self._gtv(ctx.g_tv)
+            if not (p1 and p2 and o1 and o2 and gtv):
+                return 1
+            self._errors(o1, o2, p1, p2, gtv, self._err_addr)
+            return int(self._fn(self.addr, jac, jtv, gain, self._err_addr))
+        return int(self._fn(self.addr, jac, jtv, gain, None))
 
 
-class AdmittanceKernel:
-    """Eq. (7) (``rows_admittance``): :meth:`Admittance.fill
-    <vkctask.constraints.admittance.Admittance.fill>` through the VKC in one call, Eq. (4)'s
-    commanded twist included.
+class AdmittanceKernel(RowsKernel):
+    """:meth:`Admittance.fill <vkctask.constraints.admittance.Admittance.fill>` in one call,
+    Eq. (4)'s commanded twist included: Eq. (7) through the VKC (``rows_admittance``), Eq. (6)
+    through the master arm or Eq. (5) through both (``rows_admittance_arms``).
     """
 
-    __slots__ = ("_ext", "_fn", "_g_bt", "_g_tv", "_keep", "_wrench", "addr", "rec")
+    __slots__ = ("_e1v", "_ext", "_g_a", "_g_b", "_jac", "_js", "_tip", "_wrench")
 
     def __init__(self, lib: Any, c: Admittance, out: RowBlock) -> None:
-        n = int(c.support.size)
-        a_addr, lda = _rows_view(out.A, 6, n)
-        b_addr = _vec(out.b, 6)
-        if not a_addr or not b_addr or c.through != "vkc":
-            raise ValueError("block layout")
         damping = _const(c.damping)
         if damping.shape != (6,):
             raise ValueError("damping")
-        self._keep = (damping, out)
-        rec = _AdmittanceRec(a_addr, lda, b_addr, n, native.address(damping))
-        self.rec = rec
-        self.addr = ctypes.addressof(rec)
-        self._fn = lib.rows_admittance
-        self._ext, self._g_bt, self._g_tv = Slot((6, n)), Slot((4, 4)), Slot((4, 4))
-        self._wrench = Slot((6,))
+        width = int(c.support.size)
+        self._g_a, self._g_b, self._wrench = Slot((4, 4)), Slot((4, 4)), Slot((6,))
+        if c.through == "vkc":
+            a_addr, lda, b_addr = _block(out, 6, width)
+            rec = _AdmittanceRec(a_addr, lda, b_addr, width, native.address(damping))
+            self._ext = Slot((6, width))
+            self._js: tuple[JacobianSource, ...] = ()
+            self._bind(lib, rec, damping, out, symbol="rows_admittance")
+            return
+        arms = c._arms
+        a_addr, lda, b_addr = _block(out, 6 * len(arms), width)
+        r = c.robot
+        nb = int(r.base_index.size)
+        self._js = tuple(JacobianSource(r, a.tip, r.base_joints + a.joints, c._root) for a in arms)
+        self._jac = tuple(Slot(js.shape) for js in self._js)
+        dst = [
+            np.ascontiguousarray(
+                np.r_[np.arange(nb), np.arange(c._arm_cols[k].start, c._arm_cols[k].stop)],
+                dtype=np.int64,
+            )
+            for k in range(len(arms))
+        ]
+        if any(d.size != js.src.size for d, js in zip(dst, self._js, strict=True)):
+            raise ValueError("Jacobian columns")
+        arec = _AdmittanceArmsRec(a_addr, lda, b_addr, len(arms), native.address(damping))
+        for k, (d, js) in enumerate(zip(dst, self._js, strict=True)):
+            arec.n[k], arec.ld[k] = d.size, js.ld
+            arec.src[k] = native.address(js.src, np.int64)
+            arec.dst[k] = native.address(d, np.int64)
+        # no VKC: F_v rides on the first arm's tool frame (TickContext.vkc_world_pose)
+        e1v = _const(r.g_e1v) if r.g_e1v is not None else np.eye(4)
+        self._e1v, self._tip = native.address(e1v), r.arms[0].tip
+        self._bind(lib, arec, damping, out, dst, self._js, e1v, symbol="rows_admittance_arms")
 
-    def __call__(self, ctx: Any) -> int:
-        """Fill the bound rows for this tick: 0 done, else the numpy fill must run."""
-        if ctx.g_tv is None:
-            return 1
-        ext = self._ext(ctx.extended)
-        g_bt, g_tv = self._g_bt(ctx.torso_pose()), self._g_tv(ctx.g_tv)
+    def __call__(self, ctx: Any, c: Admittance) -> int:
+        """Reads the wrench, ``g_bv``'s two factors and ``C`` or each arm's Jacobian."""
         w = self._wrench(ctx.wrench)
-        if not (ext and g_bt and g_tv and w):
+        g_tv = ctx.g_tv
+        if not self._js:  # through the VKC: C and g_bv = g_bt g_tv
+            if g_tv is None:
+                return 1
+            ext = self._ext(ctx.extended)
+            g_bt, gtv = self._g_a(ctx.torso_pose()), self._g_b(g_tv)
+            if not (ext and g_bt and gtv and w):
+                return 1
+            return int(self._fn(self.addr, ext, g_bt, gtv, w))
+        if g_tv is not None:
+            g_a, g_b = self._g_a(ctx.torso_pose()), self._g_b(g_tv)
+        else:
+            g_a, g_b = self._g_a(ctx.relative_pose(self._tip)), self._e1v
+        js, slots = self._js, self._jac
+        j1 = slots[0](js[0].matrix(ctx))
+        j2 = slots[1](js[1].matrix(ctx)) if len(js) > 1 else j1
+        if not (g_a and g_b and w and j1 and j2):
             return 1
-        return int(self._fn(self.addr, ext, g_bt, g_tv, w))
+        return int(self._fn(self.addr, g_a, g_b, w, j1, j2))
 
 
-class LinkDistanceKernel:
+class LinkDistanceKernel(RowsKernel):
     """The clearance of two capsules (``rows_link_distance``): :meth:`LinkDistance.fill
     <vkctask.constraints.link_distance.LinkDistance.fill>` in one call, the closest points of
     the two segments included.
     """
 
-    __slots__ = ("_fn", "_jac", "_js", "_keep", "_pose", "addr", "rec")
+    __slots__ = ("_frames",)
+    symbol = "rows_link_distance"
 
     def __init__(self, lib: Any, c: LinkDistance, out: RowBlock) -> None:
         width = int(c.support.size)
-        a_addr, _ = _rows_view(out.A, 1, width)
-        b_addr = _vec(out.b, 1)
-        if not a_addr or not b_addr:
-            raise ValueError("block layout")
+        a_addr, _, b_addr = _block(out, 1, width)
         cols_a = np.ascontiguousarray(c._cols[0], dtype=np.int64)
         cols_b = np.ascontiguousarray(c._cols[1], dtype=np.int64)
         seg = _const([x for pair in c.segments for end in pair for x in end])
         if seg.shape != (12,):
             raise ValueError("segments")
-        js = (
-            JacobianSource(c.robot, c.links[0], c.joints[0], None),
-            JacobianSource(c.robot, c.links[1], c.joints[1], None),
+        # the same matrix for both links (the screws): one slot each still, cheap on a hit
+        fa, fb = self._frames = (
+            FrameInput(c.robot, c.links[0], c.joints[0], None),
+            FrameInput(c.robot, c.links[1], c.joints[1], None),
         )
-        self._js = js
-        self._keep = (cols_a, cols_b, seg, out, js)
-        self.rec = _LinkDistanceRec(
+        rec = _LinkDistanceRec(
             a_addr,
             b_addr,
             width,
@@ -584,59 +710,48 @@ class LinkDistanceKernel:
             c.radii[1],
             c.distance,
             c.margin,
-            native.address(js[0].src, np.int64),
-            native.address(js[1].src, np.int64),
-            js[0].ld,
-            js[1].ld,
+            native.address(fa.js.src, np.int64),
+            native.address(fb.js.src, np.int64),
+            fa.js.ld,
+            fb.js.ld,
         )
-        self.addr = ctypes.addressof(self.rec)
-        self._fn = lib.rows_link_distance
-        self._pose = (Slot((4, 4)), Slot((4, 4)))
-        # the same matrix for both links (the screws): one slot each still, cheap on a hit
-        self._jac = (Slot(js[0].shape), Slot(js[1].shape))
+        self._bind(lib, rec, cols_a, cols_b, seg, out)
 
     def __call__(self, ctx: Any, c: LinkDistance) -> int:
-        """Fill the bound row for this tick: 0 done, else the numpy fill must run."""
-        la, lb = c.links
-        pa = self._pose[0](ctx.relative_pose(la))
-        pb = self._pose[1](ctx.relative_pose(lb))
-        jac_a = self._jac[0](self._js[0].matrix(ctx))
-        jac_b = self._jac[1](self._js[1].matrix(ctx))
+        """Reads both links' poses and Jacobians; the gain is read every tick."""
+        fa, fb = self._frames
+        (pa, jac_a), (pb, jac_b) = fa(ctx), fb(ctx)
         if not (pa and pb and jac_a and jac_b):
             return 1
         return int(self._fn(self.addr, pa, pb, jac_a, jac_b, c.gain))
 
 
-class BaseTwistKernel:
+class BaseTwistKernel(RowsKernel):
     """The planar base's twist limits (``rows_base_twist``): :meth:`BaseTwistLimits.fill
     <vkctask.constraints.velocity_limits.BaseTwistLimits.fill>` in one call.
     """
 
-    __slots__ = ("_fn", "_keep", "addr", "rec")
+    __slots__ = ()
+    symbol = "rows_base_twist"
 
     def __init__(self, lib: Any, c: BaseTwistLimits, out: RowBlock) -> None:
-        a_addr, lda = _rows_view(out.A, 4, 2)
-        b_addr = _vec(out.b, 4)
-        if not a_addr or not b_addr:
-            raise ValueError("block layout")
-        self._keep = out
-        self.rec = _BaseTwistRec(a_addr, lda, b_addr)
-        self.addr = ctypes.addressof(self.rec)
-        self._fn = lib.rows_base_twist
+        a_addr, lda, b_addr = _block(out, 4, 2)
+        self._bind(lib, _BaseTwistRec(a_addr, lda, b_addr), out)
 
     def __call__(self, ctx: Any, c: BaseTwistLimits) -> int:
-        """Fill the bound rows for this tick (always 0: done)."""
+        """Reads the base's heading and the limit (always 0: done)."""
         return int(self._fn(self.addr, ctx.q[c._theta], c.linear))
 
 
-class JointLimitsKernel:
+class JointLimitsKernel(RowsKernel):
     """Joint position limits as a stage's bounds (``rows_joint_limits``): :meth:`JointLimits.
     update <vkctask.constraints.joint_limits.JointLimits.update>` and the stage's combination
     with its static bounds (``Stage.load``) in one call, for a stage whose only per-tick bound
     this is.
     """
 
-    __slots__ = ("_fn", "_keep", "_q", "addr", "rec")
+    __slots__ = ("_q",)
+    symbol = "rows_joint_limits"
 
     def __init__(
         self,
@@ -661,8 +776,7 @@ class JointLimitsKernel:
         addrs = [_vec(lo, lo.size), _vec(hi, hi.size), _vec(lower, m), _vec(upper, m)]
         if not all(addrs) or s_lo.shape != (m,) or s_hi.shape != (m,):
             raise ValueError("bounds layout")
-        self._keep = (qidx, pos, qmin, qmax, lo, hi, s_lo, s_hi, lower, upper)
-        self.rec = _JointLimitsRec(
+        rec = _JointLimitsRec(
             int(qidx.size),
             native.address(qidx, np.int64),
             native.address(pos, np.int64),
@@ -676,8 +790,7 @@ class JointLimitsKernel:
             addrs[2],
             addrs[3],
         )
-        self.addr = ctypes.addressof(self.rec)
-        self._fn = lib.rows_joint_limits
+        self._bind(lib, rec, qidx, pos, qmin, qmax, lo, hi, s_lo, s_hi, lower, upper)
         self._q = Slot((c._nq,))
 
     def __call__(self, ctx: Any, c: JointLimits) -> int:
@@ -706,7 +819,7 @@ def bind_bounds(
         return None
 
 
-def bind(kernel: type[Any], c: Any, out: RowBlock) -> Any:
+def bind(kernel: type[RowsKernel], c: Any, out: RowBlock) -> RowsKernel | None:
     """``kernel`` bound to constraint ``c``'s block ``out``, or ``None`` when the numpy fill
     must run (no kernel: see :func:`vkctask.native.status`; a layout or case it does not
     cover).
@@ -725,11 +838,13 @@ __all__ = [
     "BaseTwistKernel",
     "ClosedLoopKernel",
     "CoordinationKernel",
+    "FrameInput",
     "HeightKernel",
     "JacobianSource",
     "JointLimitsKernel",
     "LinkDistanceKernel",
     "ObstacleKernel",
+    "RowsKernel",
     "Slot",
     "bind",
     "bind_bounds",

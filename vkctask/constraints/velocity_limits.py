@@ -15,6 +15,7 @@ from vkctask.constraints.base import (
     BoundConstraint,
     Constraint,
     DualArm,
+    NativeRows,
     RowBlock,
     TickBlock,
     TickContext,
@@ -82,11 +83,12 @@ class VelocityLimits(BoundConstraint):
         return ratio.max(axis=1, initial=0.0)[:, None], np.ones((nb, 1))
 
 
-class BaseTwistLimits(Constraint):
+class BaseTwistLimits(NativeRows):
     """Limits of the planar base's twist in the base frame (the PR2's base controller limits):
     ``|R(θ)ᵀ (ẋ, ẏ)|_∞ ≤ v`` (4 rows; the θ rate is a bound of :class:`VelocityLimits`).
     """
 
+    kernel = rows_native.BaseTwistKernel
     kind = "velocity_limits"
     unit = "m/s"
     sense = "le"
@@ -100,27 +102,6 @@ class BaseTwistLimits(Constraint):
         self.index = index
         self._theta = int(index[2])
         self.linear = float(linear)
-        #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
-        self._kernel: rows_native.BaseTwistKernel | None = None
-
-    def bind(self, block: RowBlock) -> None:
-        """Bind ``block`` and the native fill to it (:class:`~vkctask.constraints.rows_native.
-        BaseTwistKernel`; ``None`` when the numpy fill must run).
-        """
-        super().bind(block)
-        self._kernel = rows_native.bind(rows_native.BaseTwistKernel, self, block)
-
-    def fill(self, ctx: TickContext, out: RowBlock) -> None:
-        """Rows ``±R(θ)ᵀ`` over (ẋ, ẏ), right side the limit: the native kernel's
-        (``rows_base_twist``) when it is bound, else :meth:`fill_numpy`.
-        """
-        k = (
-            self._kernel
-            if out is self.block
-            else rows_native.bind(rows_native.BaseTwistKernel, self, out)
-        )
-        if k is None or k(ctx, self):
-            self.fill_numpy(ctx, out)
 
     def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
         """Rows ``±R(θ)ᵀ`` over (ẋ, ẏ), right side the limit (numpy: the reference and the

@@ -371,8 +371,105 @@ int rows_coordination(const rows_coordination_t *p, const double *jac, const dou
     return 0;
 }
 
+static const double PI = 3.14159265358979323846; /* numpy.pi */
+
+/* log of a rotation (row-major r[9]): the rotation vector w, |w| in [0, pi], with the branches
+ * and operations of vkctask.model.lie.log_so3 (near 0 a series, near pi the symmetric part). */
+static void log_so3(const double *r, double *w)
+{
+    double c = 0.5 * ((r[0] + r[4] + r[8]) - 1.0);
+    c = c < -1.0 ? -1.0 : (c > 1.0 ? 1.0 : c);
+    const double s[3] = {0.5 * (r[7] - r[5]), 0.5 * (r[2] - r[6]), 0.5 * (r[3] - r[1])};
+    const double sn = sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2]);
+    const double th = atan2(sn, c);
+    if (th < 1e-8) {
+        const double f = 1.0 + th * th / 6.0;
+        w[0] = s[0] * f, w[1] = s[1] * f, w[2] = s[2] * f;
+        return;
+    }
+    if (PI - th > 1e-4) {
+        const double f = th / sn;
+        w[0] = s[0] * f, w[1] = s[1] * f, w[2] = s[2] * f;
+        return;
+    }
+    /* near pi: R + R^T = 2 cos(th) I + 2 (1 - cos th) k k^T */
+    double bm[9];
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j)
+            bm[i * 3 + j] = 0.5 * (r[i * 3 + j] + r[j * 3 + i]) - (i == j ? c : 0.0);
+    int at = 0; /* the first largest diagonal entry (numpy's argmax) */
+    for (int i = 1; i < 3; ++i)
+        if (bm[i * 4] > bm[at * 4])
+            at = i;
+    const double piv = bm[at * 4] > 1e-300 ? bm[at * 4] : 1e-300;
+    const double d = sqrt(piv);
+    double ax[3] = {bm[at] / d, bm[3 + at] / d, bm[6 + at] / d};
+    const double an = sqrt(ax[0] * ax[0] + ax[1] * ax[1] + ax[2] * ax[2]);
+    ax[0] /= an, ax[1] /= an, ax[2] /= an;
+    if (ax[0] * s[0] + ax[1] * s[1] + ax[2] * s[2] < 0.0)
+        ax[0] = -ax[0], ax[1] = -ax[1], ax[2] = -ax[2];
+    w[0] = ax[0] * th, w[1] = ax[1] * th, w[2] = ax[2] * th;
+}
+
+/* log of a pose (rotation row-major r[9], translation t[3]): the twist (v, w) with
+ * exp(xi^) = g, as vkctask.model.lie.log_se3 (V^-1 = I - 1/2 S(w) + c S(w)^2, a series when
+ * |w|^2 < 1e-6). */
+static void log_se3(const double *r, const double *t, double *xi)
+{
+    double w[3];
+    log_so3(r, w);
+    const double th2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+    double coef;
+    if (th2 < 1e-6) {
+        coef = 1.0 / 12.0 + th2 / 720.0;
+    } else {
+        const double th = sqrt(th2);
+        coef = (1.0 - th * sin(th) / (2.0 * (1.0 - cos(th)))) / th2;
+    }
+    const double k[9] = {0.0, -w[2], w[1], w[2], 0.0, -w[0], -w[1], w[0], 0.0};
+    double vinv[9];
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) {
+            const double kk = k[i * 3] * k[j] + k[i * 3 + 1] * k[3 + j] + k[i * 3 + 2] * k[6 + j];
+            vinv[i * 3 + j] = ((i == j ? 1.0 : 0.0) - 0.5 * k[i * 3 + j]) + coef * kk;
+        }
+    for (int i = 0; i < 3; ++i)
+        xi[i] = vinv[i * 3] * t[0] + vinv[i * 3 + 1] * t[1] + vinv[i * 3 + 2] * t[2];
+    xi[3] = w[0], xi[4] = w[1], xi[5] = w[2];
+}
+
+/* The right side of Eq. (8) with a gain (docs/math.md's departure, coordination.py:
+ * Coordination.pose_errors): per arm k the error twist log(g*_k g_{t,e_k}^-1), g*_k = g_tv
+ * off_k, into err (12,). off1, off2: the VKC-to-tool offsets g_{v,e_k}(0); pose1, pose2: g_{t,e_k};
+ * all 4x4. */
+int rows_coordination_errors(const double *off1, const double *off2, const double *pose1,
+                             const double *pose2, const double *g_tv, double *err)
+{
+    for (int k = 0; k < 2; ++k) {
+        const double *off = k == 0 ? off1 : off2, *g = k == 0 ? pose1 : pose2;
+        double gs[12]; /* the top 3x4 of g* = g_tv off */
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 4; ++j)
+                gs[i * 4 + j] = g_tv[i * 4] * off[j] + g_tv[i * 4 + 1] * off[4 + j]
+                                + g_tv[i * 4 + 2] * off[8 + j] + g_tv[i * 4 + 3] * off[12 + j];
+        /* g* g^-1 = (R* R^T, t* - R* R^T t) */
+        double r[9], t[3], mt[3];
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j)
+                r[i * 3 + j] = gs[i * 4] * g[j * 4] + gs[i * 4 + 1] * g[j * 4 + 1]
+                               + gs[i * 4 + 2] * g[j * 4 + 2];
+        for (int i = 0; i < 3; ++i) /* -R^T t */
+            mt[i] = -(g[i] * g[3] + g[4 + i] * g[7] + g[8 + i] * g[11]);
+        for (int i = 0; i < 3; ++i)
+            t[i] = gs[i * 4] * mt[0] + gs[i * 4 + 1] * mt[1] + gs[i * 4 + 2] * mt[2] + gs[i * 4 + 3];
+        log_se3(r, t, err + 6 * k);
+    }
+    return 0;
+}
+
 /* ---------------------------------------------------------------------------------------------
- * Eq. (7): whole-body admittance through the VKC (admittance.py: Admittance.fill).
+ * Eq. (7): whole-body admittance through the VKC, and Eqs. (6)/(5) through the arms
+ * (admittance.py: Admittance.fill).
  */
 typedef struct {
     double *A; /* (6, n), rows lda apart */
@@ -382,9 +479,33 @@ typedef struct {
     const double *damping; /* (6,) diagonal of D */
 } rows_admittance_t;
 
+/* Eq. (4) of the paper: V = Ad_{g_bv} D^-1 h_v = (R v + t x R w, R w) with (v, w) = D^-1 h_v and
+ * g_bv = g_a g_b (the same floats as admittance.py: admittance_twist) into b (6,). */
+static void admittance_twist(const double *g_a, const double *g_b, const double *damping,
+                             const double *wrench, double *b)
+{
+    double g[12]; /* the top 3x4 of g_bv = g_a g_b */
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 4; ++j)
+            g[i * 4 + j] = g_a[i * 4] * g_b[j] + g_a[i * 4 + 1] * g_b[4 + j]
+                           + g_a[i * 4 + 2] * g_b[8 + j] + g_a[i * 4 + 3] * g_b[12 + j];
+    double x[6];
+    for (int i = 0; i < 6; ++i)
+        x[i] = wrench[i] / damping[i];
+    const double r00 = g[0], r01 = g[1], r02 = g[2], tx = g[3];
+    const double r10 = g[4], r11 = g[5], r12 = g[6], ty = g[7];
+    const double r20 = g[8], r21 = g[9], r22 = g[10], tz = g[11];
+    const double w0 = r00 * x[3] + r01 * x[4] + r02 * x[5];
+    const double w1 = r10 * x[3] + r11 * x[4] + r12 * x[5];
+    const double w2 = r20 * x[3] + r21 * x[4] + r22 * x[5];
+    b[0] = r00 * x[0] + r01 * x[1] + r02 * x[2] + (ty * w2 - tz * w1);
+    b[1] = r10 * x[0] + r11 * x[1] + r12 * x[2] + (tz * w0 - tx * w2);
+    b[2] = r20 * x[0] + r21 * x[1] + r22 * x[2] + (tx * w1 - ty * w0);
+    b[3] = w0, b[4] = w1, b[5] = w2;
+}
+
 /* Eq. (7) of the paper: the rows C = [J_bt, Ad_{g_bt} J^t_tv] (ext, 6 x n) and the right side
- * Eq. (4)'s V = Ad_{g_bv} D^-1 h_v = (R v + t x R w, R w) with (v, w) = D^-1 h_v and
- * g_bv = g_bt g_tv (the same floats as admittance.py: admittance_twist). */
+ * Eq. (4)'s twist of F_v with g_bv = g_bt g_tv. */
 int rows_admittance(const rows_admittance_t *p, const double *ext, const double *g_bt,
                     const double *g_tv, const double *wrench)
 {
@@ -392,25 +513,45 @@ int rows_admittance(const rows_admittance_t *p, const double *ext, const double 
     for (int i = 0; i < 6; ++i)
         for (int64_t c = 0; c < n; ++c)
             p->A[i * lda + c] = ext[i * n + c];
-    double g[12]; /* the top 3x4 of g_bv = g_bt g_tv */
-    for (int i = 0; i < 3; ++i)
-        for (int j = 0; j < 4; ++j)
-            g[i * 4 + j] = g_bt[i * 4] * g_tv[j] + g_bt[i * 4 + 1] * g_tv[4 + j]
-                           + g_bt[i * 4 + 2] * g_tv[8 + j] + g_bt[i * 4 + 3] * g_tv[12 + j];
-    double x[6];
-    for (int i = 0; i < 6; ++i)
-        x[i] = wrench[i] / p->damping[i];
-    const double r00 = g[0], r01 = g[1], r02 = g[2], tx = g[3];
-    const double r10 = g[4], r11 = g[5], r12 = g[6], ty = g[7];
-    const double r20 = g[8], r21 = g[9], r22 = g[10], tz = g[11];
-    const double w0 = r00 * x[3] + r01 * x[4] + r02 * x[5];
-    const double w1 = r10 * x[3] + r11 * x[4] + r12 * x[5];
-    const double w2 = r20 * x[3] + r21 * x[4] + r22 * x[5];
-    double *b = p->b;
-    b[0] = r00 * x[0] + r01 * x[1] + r02 * x[2] + (ty * w2 - tz * w1);
-    b[1] = r10 * x[0] + r11 * x[1] + r12 * x[2] + (tz * w0 - tx * w2);
-    b[2] = r20 * x[0] + r21 * x[1] + r22 * x[2] + (tx * w1 - ty * w0);
-    b[3] = w0, b[4] = w1, b[5] = w2;
+    admittance_twist(g_bt, g_tv, p->damping, wrench, p->b);
+    return 0;
+}
+
+typedef struct {
+    double *A; /* (6 m, s), rows lda apart */
+    int64_t lda;
+    double *b;             /* (6 m,) */
+    int64_t m;             /* arms: 1 (Eq. (6), the master) or 2 (Eq. (5), naive) */
+    const double *damping; /* (6,) diagonal of D */
+    int64_t n[2];          /* per arm: the columns read, n_s + n_k */
+    const int64_t *src[2]; /* per arm: (n,) their columns in the matrix passed per tick */
+    int64_t ld[2];         /* per arm: that matrix's row stride */
+    const int64_t *dst[2]; /* per arm: (n,) their columns in the block (base, then the arm) */
+} rows_admittance_arms_t;
+
+/* Eqs. (6) and (5) of the paper: per arm k the rows B_k = [J_bt, Ad_{g_bt} J_k] over (q_s, q_k),
+ * i.e. the spatial Jacobian of tool frame k in the root frame over its base and arm joints
+ * (jac_k: a matrix whose columns src_k, rows ld_k apart, are that Jacobian: the model's screws
+ * or the Jacobian itself), each with the right side Eq. (4)'s twist of F_v, g_bv = g_a g_b
+ * (g_bt g_tv with a VKC, else the first tool's pose times its offset g_e1v). The other arm's
+ * columns of a row are never written (they stay zero). */
+int rows_admittance_arms(const rows_admittance_arms_t *p, const double *g_a, const double *g_b,
+                         const double *wrench, const double *jac1, const double *jac2)
+{
+    double v[6];
+    admittance_twist(g_a, g_b, p->damping, wrench, v);
+    const int64_t lda = p->lda;
+    for (int64_t k = 0; k < p->m; ++k) {
+        const double *jac = k == 0 ? jac1 : jac2;
+        const int64_t n = p->n[k], ld = p->ld[k], *src = p->src[k], *dst = p->dst[k];
+        for (int i = 0; i < 6; ++i) {
+            double *row = p->A + (6 * k + i) * lda;
+            const double *jr = jac + i * ld;
+            for (int64_t c = 0; c < n; ++c)
+                row[dst[c]] = jr[src[c]];
+            p->b[6 * k + i] = v[i];
+        }
+    }
     return 0;
 }
 
