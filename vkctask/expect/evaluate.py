@@ -23,7 +23,12 @@ import numpy as np
 from vkctask.expect.series import LogSeries, Series
 from vkctask.metrics import coefficient_of_variation, percentile
 from vkctask.spec.models import ExpectSpec
-from vkctask.spec.series import MetricName, parse_metric, unknown_metric_message
+from vkctask.spec.series import (
+    MetricName,
+    parse_metric,
+    series_needed,
+    unknown_metric_message,
+)
 
 Status = Literal["pass", "fail", "skipped"]
 
@@ -242,20 +247,3 @@ def evaluate(
     """
     log.load(series_needed(expectations))
     return [evaluate_one(e, log, full_duration) for e in expectations]
-
-
-def series_needed(expectations: Sequence[ExpectSpec]) -> list[str]:
-    """The series that evaluating ``expectations`` reads (``fallback`` for a count of
-    fallbacks; none for a count of ticks or an unknown name).
-    """
-    out: dict[str, None] = {}
-    for e in expectations:
-        name = parse_metric(e.metric)
-        if name is None:
-            continue
-        if name.is_count:
-            if name.aggregate != "ticks":
-                out["fallback"] = None
-        elif name.series is not None:
-            out[name.series] = None
-    return list(out)

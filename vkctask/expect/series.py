@@ -11,8 +11,9 @@ so evaluating claims on a long run costs the claims' series, not the run's messa
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -217,16 +218,45 @@ class LogSeries:
     :meth:`release` drops series no longer needed (a baseline goes topic by topic).
     """
 
-    def __init__(self, log: LogReader) -> None:
-        self.log = log
+    def __init__(self, log: LogReader | None, info: RunInfo | None = None, path: str = "") -> None:
+        """``LogSeries(reader)``: the series of the log ``reader`` reads. ``LogSeries(None,
+        info, path)``: of the log at ``path``, opened only if a series is asked for that was
+        not handed in (:meth:`held`).
+        """
+        self._log = log
+        self._path = path if log is None else str(log.path)
         self._cache: dict[str, Series | None] = {}
         self._names: dict[str, list[str]] = {}
-        self.info = _run_info(log)
+        if info is None:
+            info = _run_info(self._reader())
+        self.info = info
 
     @classmethod
     def open(cls, path: str) -> LogSeries:
         """Read the log at ``path`` (raises :class:`LogError`)."""
         return cls(LogReader(path))
+
+    @classmethod
+    def held(cls, path: str, info: RunInfo, held: HeldSeries) -> LogSeries:
+        """The series of the log at ``path``, of the run ``info`` describes, with the series
+        ``held`` holds already read (by a :class:`SeriesTap` while the log was written: the
+        same messages through the same extractors, so the same series as a pass over the
+        file gives, ``tests/expect/test_held_series.py``); anything else is read from the
+        file when asked for.
+        """
+        self = cls(None, info, path)
+        self._take(held)
+        return self
+
+    @property
+    def log(self) -> LogReader:
+        """The log's reader (the file is opened at the first use)."""
+        return self._reader()
+
+    def _reader(self) -> LogReader:
+        if self._log is None:
+            self._log = LogReader(self._path)
+        return self._log
 
     def load(self, names: Iterable[str]) -> None:
         """Decode the series ``names`` (those not already kept) in one pass over the log; a
@@ -261,28 +291,18 @@ class LogSeries:
         """One pass over the log: the series ``want[topic]`` of each topic, and the names of
         every series of those topics.
         """
-        topics = [t for t in want if t in TOPIC_SERIES and self.log.has_topic(t)]
-        pieces: dict[str, list[Series]] = {}
-        seen: dict[str, dict[str, None]] = {t: {} for t in topics}
-        for topic, log_times, datas in self.log.iter_raw(topics, BLOCK):
-            cols = _extract(self.log, topic, log_times, datas)
-            names = seen[topic]
-            keep = want[topic]
-            for name, series in cols.items():
-                names[name] = None
-                if name in keep:
-                    pieces.setdefault(name, []).append(series)
-        for topic in topics:
-            self._names[topic] = sorted(seen[topic])
-        for topic in want:
-            self._names.setdefault(topic, [])
-        times: dict[tuple[int, ...], FloatArray] = {}  # series of one topic share their times
-        for name, parts in pieces.items():
-            key = tuple(id(p.t) for p in parts)
-            shared = times.get(key)
-            if shared is None:
-                shared = times[key] = np.concatenate([p.t for p in parts])
-            self._cache[name] = Series(shared, np.concatenate([p.values for p in parts]))
+        log = self._reader()
+        topics = [t for t in want if t in TOPIC_SERIES and log.has_topic(t)]
+        pieces = _Pieces(want, topics)
+        for topic, log_times, datas in log.iter_raw(topics, BLOCK):
+            pieces.add(topic, _extract(log.path, topic, log_times, datas))
+        self._take(pieces.held(want))
+
+    def _take(self, held: HeldSeries) -> None:
+        """Keep what a pass (or a :class:`SeriesTap`) read: its series and series names."""
+        for topic, names in held.names.items():
+            self._names[topic] = names
+        self._cache.update(held.series)
 
     def names(self, topics: Iterable[str] | None = None) -> list[str]:
         """Every series of the log (of ``topics`` only, if given), sorted. Reading names
@@ -311,7 +331,9 @@ class LogSeries:
         return s.t[s.values > 0.5]
 
 
-def _extract(log: LogReader, topic: str, times: list[int], datas: list[bytes]) -> dict[str, Series]:
+def _extract(
+    path: str | Path, topic: str, times: list[int], datas: list[bytes]
+) -> dict[str, Series]:
     """The series of one block of ``topic``'s messages: through the topic's extractor from
     undecoded messages (:data:`vkctask.expect.fast.RAW_SERIES`) where it has one and the block
     is of the shape it reads, else by the definition (:data:`TOPIC_SERIES`) on the decoded
@@ -323,11 +345,11 @@ def _extract(log: LogReader, topic: str, times: list[int], datas: list[bytes]) -
         cols = fast(t, datas)
         if cols is not None:
             return {name: Series(tt, vv) for name, (tt, vv) in cols.items()}
-    block = list(zip(t.tolist(), decode_messages(datas, log.path, topic), strict=True))
+    block = list(zip(t.tolist(), decode_messages(datas, Path(path), topic), strict=True))
     try:
         return TOPIC_SERIES[topic](block)
     except (KeyError, IndexError, TypeError, ValueError) as err:
-        raise LogError(f"{log.path}: {topic}: messages lack a field: {err!r}") from err
+        raise LogError(f"{path}: {topic}: messages lack a field: {err!r}") from err
 
 
 def _topics_for(name: str) -> tuple[str, ...]:
@@ -348,20 +370,126 @@ def _topics_for(name: str) -> tuple[str, ...]:
 
 
 def _run_info(log: LogReader) -> RunInfo:
-    meta = log.metadata.get(METADATA_NAME, {})
+    return run_info(log.metadata, log.path, log.truncated, log.end_time)
+
+
+def run_info(
+    metadata: Mapping[str, Mapping[str, str]],
+    path: str | Path,
+    truncated: bool = False,
+    end_time: float = 0.0,
+) -> RunInfo:
+    """The :class:`RunInfo` of a log with these Metadata records (``{record name: {key:
+    value}}``, values as strings, as a log stores them), ``truncated`` (a killed run) with its
+    last message at ``end_time`` [s]; ``path`` names the log in errors.
+    """
+    meta = metadata.get(METADATA_NAME, {})
     live = meta.get("mode") == "serve"
     try:
         rate = float(meta["rate_hz"])
         if live:  # known at the end (a killed session has none: what was logged)
-            end = log.metadata.get(SESSION_METADATA_NAME, {}).get("duration")
-            duration = float(end) if end is not None else log.end_time + 1.0 / rate
+            end = metadata.get(SESSION_METADATA_NAME, {}).get("duration")
+            duration = float(end) if end is not None else end_time + 1.0 / rate
         else:
             duration = float(meta["duration"])
     except (KeyError, ValueError) as err:
         raise LogError(
-            f"{log.path}: not a vkctask run log (its metadata lacks the control rate and "
+            f"{path}: not a vkctask run log (its metadata lacks the control rate and "
             f"duration: {err})"
         ) from None
-    if log.truncated:  # a killed run: the simulated time is what was logged
-        duration = min(duration, log.end_time + 1.0 / rate)
+    if truncated:  # a killed run: the simulated time is what was logged
+        duration = min(duration, end_time + 1.0 / rate)
     return RunInfo(rate, duration, round(duration * rate), live)
+
+
+@dataclass
+class HeldSeries:
+    """Series read while a log was written (:class:`SeriesTap`), plain data (picklable: a
+    writer process hands them back): the series asked for by name (``None``: the log has
+    none of that name) and, per topic read, the names of all its series.
+    """
+
+    series: dict[str, Series | None] = field(default_factory=dict)
+    names: dict[str, list[str]] = field(default_factory=dict)
+
+
+class _Pieces:
+    """The blocks' series of one pass, gathered into whole series (only those wanted)."""
+
+    def __init__(self, want: Mapping[str, set[str]], topics: Iterable[str]) -> None:
+        self.want = want
+        self.parts: dict[str, list[Series]] = {}
+        self.seen: dict[str, dict[str, None]] = {t: {} for t in topics}
+
+    def add(self, topic: str, cols: dict[str, Series]) -> None:
+        """One block of ``topic``'s messages, as its extractor gave it."""
+        names = self.seen[topic]
+        keep = self.want[topic]
+        for name, series in cols.items():
+            names[name] = None
+            if name in keep:
+                self.parts.setdefault(name, []).append(series)
+
+    def held(self, want: Mapping[str, set[str]]) -> HeldSeries:
+        """The whole series (those of one topic share their times), the names per topic and
+        ``None`` for each series wanted that no block held.
+        """
+        out = HeldSeries()
+        for topic, seen in self.seen.items():
+            out.names[topic] = sorted(seen)
+        for topic in want:
+            out.names.setdefault(topic, [])
+        times: dict[tuple[int, ...], FloatArray] = {}  # series of one topic share their times
+        for name, parts in self.parts.items():
+            key = tuple(id(p.t) for p in parts)
+            shared = times.get(key)
+            if shared is None:
+                shared = times[key] = np.concatenate([p.t for p in parts])
+            out.series[name] = Series(shared, np.concatenate([p.values for p in parts]))
+        for names in want.values():
+            for name in names:
+                out.series.setdefault(name, None)
+        return out
+
+
+class SeriesTap:
+    """The series ``names`` of a log, read from its messages as they are written (a
+    :meth:`vkctask.log.LogWriter.tap` on :attr:`topics`): each topic's messages in blocks of
+    :data:`BLOCK` through the same extractors as a pass over the file (:class:`LogSeries`),
+    so :meth:`held` is what that pass would read, without reading the file back. ``path``
+    names the log in errors.
+    """
+
+    def __init__(self, names: Iterable[str], path: str | Path) -> None:
+        want: dict[str, set[str]] = {}
+        for name in names:
+            for topic in _topics_for(name):
+                want.setdefault(topic, set()).add(name)
+        self.want = want
+        self.path = str(path)
+        #: The topics whose messages :meth:`feed` wants.
+        self.topics = [t for t in want if t in TOPIC_SERIES]
+        self._pieces = _Pieces(want, [])
+        self._pending: dict[str, tuple[list[int], list[bytes]]] = {}
+
+    def feed(self, topic: str, ns: int, data: bytes) -> None:
+        """One message of ``topic`` at log time ``ns``, as written."""
+        pending = self._pending.get(topic)
+        if pending is None:
+            pending = self._pending[topic] = ([], [])
+            self._pieces.seen.setdefault(topic, {})
+        times, datas = pending
+        times.append(ns)
+        datas.append(data)
+        if len(times) >= BLOCK:
+            self._extract(topic)
+
+    def _extract(self, topic: str) -> None:
+        times, datas = self._pending.pop(topic)
+        self._pieces.add(topic, _extract(self.path, topic, times, datas))
+
+    def held(self) -> HeldSeries:
+        """The series asked for (after the log's last message)."""
+        for topic in list(self._pending):
+            self._extract(topic)
+        return self._pieces.held(self.want)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any, BinaryIO, cast
@@ -18,6 +18,9 @@ from vkctask.errors import LogError
 from vkctask.log.mcap_file import McapFile
 from vkctask.log.schemas import TOPICS, TopicSpec, topic_spec
 from vkctask.log.transforms import quaternion_from_rotation
+
+#: What :meth:`LogWriter.tap` calls with each message: ``(topic, log time [ns], JSON bytes)``.
+Tap = Callable[[str, int, bytes], None]
 
 #: Uncompressed size at which a chunk is compressed and written out (per chunk lane in use, see
 #: :func:`chunk_lane`). A process killed with SIGKILL loses at most the messages of the chunks
@@ -166,6 +169,9 @@ class LogWriter:
         self._writer: McapFile | None = None
         self._closed = False
         self._tf_templates: dict[tuple[tuple[str, str], ...], list[tuple[bytes, bytes]]] = {}
+        #: :meth:`tap`: by topic, and by the channel id of each tapped topic once it has one
+        self._tap_topics: dict[str, Tap] = {}
+        self._taps: dict[int, tuple[str, Tap]] = {}
 
     # -- lifecycle --------------------------------------------------------------------------
 
@@ -245,6 +251,18 @@ class LogWriter:
             raise LogError(f"topic {topic} is already registered")
         self._topics[topic] = topic_spec(topic, schema_name, schema)
 
+    def tap(self, topics: Iterable[str], fn: Tap) -> None:
+        """Call ``fn(topic, log time [ns], data)`` with every message written on ``topics``
+        from now on, as it is added to the file (its JSON bytes, whichever method wrote it):
+        e.g. :class:`vkctask.expect.series.SeriesTap`, which reads a run's claims from the messages
+        as they are written instead of from the file afterwards. One tap per topic.
+        """
+        for topic in topics:
+            self._tap_topics[topic] = fn
+            channel_id = self._channels.get(topic)
+            if channel_id is not None:
+                self._taps[channel_id] = (topic, fn)
+
     def _channel(self, topic: str) -> int:
         writer = self._require_open()
         spec = self._topics.get(topic)
@@ -268,6 +286,9 @@ class LogWriter:
         )
         self._channels[topic] = channel_id
         self._sequence[channel_id] = 0
+        tap = self._tap_topics.get(topic)
+        if tap is not None:
+            self._taps[channel_id] = (topic, tap)
         out: int = channel_id
         return out
 
@@ -303,6 +324,16 @@ class LogWriter:
             return
         seq = self._sequence[channel_id] = self._sequence[channel_id] + 1
         writer.add_message(channel_id, ns, data, seq)
+        if self._taps:
+            self._tapped(((channel_id, data, seq),), ns)
+
+    def _tapped(self, batch: Iterable[tuple[int, bytes, int]], ns: int) -> None:
+        """Hand the messages just added on tapped channels to their taps (:meth:`tap`)."""
+        taps = self._taps
+        for channel_id, data, _ in batch:
+            tap = taps.get(channel_id)
+            if tap is not None:
+                tap[1](tap[0], ns, data)
 
     def write_frame_transforms(self, t: float, transforms: Iterable[tuple[str, str, Any]]) -> None:
         """Add a ``foxglove.FrameTransforms`` message on ``/tf`` at simulated time ``t`` [s].
@@ -384,6 +415,8 @@ class LogWriter:
             seq = sequence[channel_id] = sequence[channel_id] + 1
             batch.append((channel_id, data, seq))
         writer.add_messages(ns, batch)
+        if self._taps:
+            self._tapped(batch, ns)
 
     def write_transform_values(
         self, t: float, frames: Sequence[tuple[str, str]], values: np.ndarray

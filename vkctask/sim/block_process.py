@@ -18,10 +18,10 @@ one pickle of the block's arrays into a pipe (``benchmarks/bench_log_offload.py`
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,6 +38,9 @@ from vkctask.sim.scenario import wrench_period, wrench_scenario
 from vkctask.sim.summary import ConstraintSummary, RunStats
 from vkctask.spec.models import Spec
 from vkctask.types import FloatArray
+
+if TYPE_CHECKING:  # imported where a run's claims are read (in its writer)
+    from vkctask.expect.series import HeldSeries, SeriesTap
 
 #: ``scene(spec, controller)`` → the run's scene (a picklable callable, e.g. a module-level
 #: function), built in the writer.
@@ -189,6 +192,9 @@ class RunLogResult:
     metrics: dict[str, float]
     constraints: list[ConstraintSummary]
     warnings: list[str]
+    #: The series the run's ``expect:`` claims read, read from the messages as they were
+    #: written (``RunWriter(claims=...)``; ``None`` if none were asked for).
+    series: HeldSeries | None = None
 
 
 class RunWriter:
@@ -201,7 +207,10 @@ class RunWriter:
     process's own, the same as the run's: with ``tools``, each phase's tool poses at the start
     as the run's controllers computed them, :func:`run_tool_poses`, built as a log writer's,
     :func:`log_controller`), the scenario's wrench samples (sampled from the spec for
-    ``duration`` when not given) for the scene's arrow scale. Commands
+    ``duration`` when not given) for the scene's arrow scale; ``claims``: the series the run's
+    ``expect:`` claims read (:func:`vkctask.spec.series.series_needed`), read from the messages
+    as they are written (a :class:`~vkctask.expect.series.SeriesTap` on the log) and handed
+    back with :meth:`result`, so the claims are evaluated without reading the log back. Commands
     (:meth:`__call__`, the :class:`~vkctask.log.offload.LogProcess` handler): ``("block",
     KeptBlock)`` writes a block, ``("phase", i, t)`` starts phase ``i`` at ``t``.
     """
@@ -215,8 +224,15 @@ class RunWriter:
         controllers: list[Controller] | None = None,
         wrenches: FloatArray | None = None,
         tools: list[ToolPoses] | None = None,
+        claims: Sequence[str] = (),
     ) -> None:
         self.log = log
+        self.tap: SeriesTap | None = None
+        if claims:
+            from vkctask.expect.series import SeriesTap
+
+            self.tap = SeriesTap(claims, log.path)
+            log.tap(self.tap.topics, self.tap.feed)
         self.phases = spec.phase_specs()
         if controllers is None:
             specs = [spec] + [ps for _, _, ps in self.phases[1:]]
@@ -281,7 +297,10 @@ class RunWriter:
         block).
         """
         stats = self.stats
-        return RunLogResult(stats.metrics(), list(stats.cons.values()), list(self.scene.warnings))
+        series = self.tap.held() if self.tap is not None else None
+        return RunLogResult(
+            stats.metrics(), list(stats.cons.values()), list(self.scene.warnings), series
+        )
 
 
 def run_tool_poses(controllers: list[Controller]) -> list[ToolPoses]:
@@ -313,9 +332,11 @@ def _run_writer_setup(
     physics: bool,
     tools: list[ToolPoses] | None,
     log: LogWriter,
+    *,
+    claims: Sequence[str] = (),
 ) -> RunWriter:
     """In the writer process: the run's writer, with its own controllers (a :data:`Setup`)."""
-    return RunWriter(log, spec, duration, physics, tools=tools)
+    return RunWriter(log, spec, duration, physics, tools=tools, claims=claims)
 
 
 class RunLog:
@@ -357,15 +378,22 @@ class RunLog:
         path: Path,
         metadata: Mapping[str, object],
         attachments: Mapping[str, tuple[bytes, str]],
+        claims: Sequence[str] = (),
     ) -> None:
         """Open the log in the writer process :meth:`start` started (without waiting for it:
         its error opening the file is raised at the first block or at :meth:`close`).
+        ``claims``: the series the writer reads as it writes (:class:`RunWriter`).
         """
         assert self._proc is not None, "RunLog.start() first (or RunLog.in_process)"
         self._physics = physics
         self._controllers = controllers
         setup = functools.partial(
-            _run_writer_setup, spec, duration, physics, run_tool_poses(controllers)
+            _run_writer_setup,
+            spec,
+            duration,
+            physics,
+            run_tool_poses(controllers),
+            claims=tuple(claims),
         )
         self._proc.open(path, metadata, attachments, setup=setup, wait=False)
         self.rec = self._recorder(controllers[0])
@@ -381,13 +409,16 @@ class RunLog:
         metadata: Mapping[str, object],
         attachments: Mapping[str, tuple[bytes, str]],
         wrenches: FloatArray,
+        claims: Sequence[str] = (),
     ) -> RunLog:
-        """The log written by the run's own process."""
+        """The log written by the run's own process (``claims``: as :meth:`open`'s)."""
         self = cls()
         self._log = LogWriter(path, metadata=metadata, attachments=attachments)
         self._log.open()
         try:
-            self._writer = RunWriter(self._log, spec, duration, physics, controllers, wrenches)
+            self._writer = RunWriter(
+                self._log, spec, duration, physics, controllers, wrenches, claims=claims
+            )
         except BaseException:
             self._log.close()
             raise

@@ -8,7 +8,8 @@ in blocks: :mod:`.blocks`), then the engine advances the world one control perio
 data: the only values that differ between two runs are the wall-clock timings on ``/solver``.
 The loop's other jobs live in their own modules: topic payloads and ``/tf`` (:mod:`.topics`),
 metrics (:mod:`.summary`), the spec's hash (:mod:`vkctask.spec.digest`); ``expect:`` entries
-are evaluated on the finished log by :mod:`vkctask.expect`.
+are evaluated by :mod:`vkctask.expect` on the series the log's writer read from the messages
+as it wrote them (the same series as reading the finished log back gives).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 from vkctask import __version__
 from vkctask.controller import Controller
 from vkctask.errors import LogError, ScenarioError, SolverError, VkcError
+from vkctask.log.writer import METADATA_NAME
 from vkctask.metrics import median, percentile
 from vkctask.sim.block_process import RunLog
 from vkctask.sim.engines import make_engine
@@ -34,6 +36,7 @@ from vkctask.sim.scenario import WrenchScenario, wrench_scenario
 from vkctask.sim.summary import ConstraintSummary
 from vkctask.spec.digest import resolved_yaml, spec_hash
 from vkctask.spec.models import Spec
+from vkctask.spec.series import series_needed
 from vkctask.types import FloatArray
 
 if TYPE_CHECKING:  # vkctask.expect (and the log's reader) load after the run, when it is read
@@ -192,9 +195,11 @@ def run_spec(
     under ``strict``, :class:`RunInterrupted` on Ctrl-C (a ``KeyboardInterrupt`` in the loop,
     or ``stop`` requesting it); the log is finalized either way.
 
-    With ``expect`` (the default) the spec's ``expect:`` entries are evaluated on the finished
-    log (:func:`vkctask.expect.evaluate`); callers that check the log themselves (the pytest
-    plugin, with the baseline too) pass ``expect=False``.
+    With ``expect`` (the default) the spec's ``expect:`` entries are evaluated on the log's
+    series (:func:`vkctask.expect.evaluate`; the series the claims read come back from the log's
+    writer, read from the messages as it wrote them, :class:`~vkctask.expect.series.SeriesTap`);
+    callers that check the log themselves (the pytest plugin, with the baseline too) pass
+    ``expect=False``.
 
     ``log_process``: write the log in a writer process (``True``: the loop keeps a row per
     tick and hands over a block per simulated second; the writer computes the reports,
@@ -249,10 +254,12 @@ def run_spec(
     if stop is not None:
         stop.begin()
     log_args = (spec, duration, controllers, engine.physical, path, metadata, attachments)
+    # The claims' series are read from the messages as the writer writes them (RunWriter).
+    claims = series_needed(spec.expect) if expect else []
     if runlog is not None:
-        runlog.open(*log_args)
+        runlog.open(*log_args, claims=claims)
     else:
-        runlog = RunLog.in_process(*log_args, wrenches=scenario.samples)
+        runlog = RunLog.in_process(*log_args, wrenches=scenario.samples, claims=claims)
     startup = time.perf_counter() - t_start
     try:
         for k in range(n):
@@ -337,10 +344,17 @@ def run_spec(
         log_process=runlog.offloaded,
     )
     from vkctask.expect import LogSeries, evaluate, unreached_phases
+    from vkctask.expect.series import run_info
 
     outcomes: list[Outcome] = []
     if expect and spec.expect:
-        # The evaluation streams the log, keeping only the series the claims read.
-        outcomes = evaluate(spec.expect, LogSeries.open(str(path)), spec.simulation.duration)
+        # The series the claims read came back from the writer (read from the messages as it
+        # wrote them); anything else a claim needs is read from the file.
+        if logged.series is not None:
+            info = run_info({METADATA_NAME: {k: str(v) for k, v in metadata.items()}}, path)
+            series = LogSeries.held(str(path), info, logged.series)
+        else:
+            series = LogSeries.open(str(path))
+        outcomes = evaluate(spec.expect, series, spec.simulation.duration)
     unreached = unreached_phases(spec, n, spec.controller.rate_hz)
     return RunResult(path, summary, outcomes, logged.warnings, unreached)

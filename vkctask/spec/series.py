@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -114,6 +115,23 @@ def parse_metric(name: str) -> MetricName | None:
     if parsed is None:
         return None
     return MetricName(head, parsed[0], parsed[1])
+
+
+def series_needed(expectations: Sequence[ExpectSpec]) -> list[str]:
+    """The series that evaluating ``expectations`` reads (``fallback`` for a count of
+    fallbacks; none for a count of ticks or an unknown name).
+    """
+    out: dict[str, None] = {}
+    for e in expectations:
+        name = parse_metric(e.metric)
+        if name is None:
+            continue
+        if name.is_count:
+            if name.aggregate != "ticks":
+                out["fallback"] = None
+        elif name.series is not None:
+            out[name.series] = None
+    return list(out)
 
 
 def metric_candidates(series: list[str]) -> list[str]:
