@@ -205,3 +205,75 @@ def test_lanes_read_back_as_mcaps_own_writer_and_keep_their_chunks_apart(
     assert all(len({lane_of[c] for c in ids}) == 1 for _, ids in chunks)
     if chunk_size == 512:
         assert len(chunks) > 2 * len(set(lanes))
+
+
+def _column_calls(
+    w: McapFile, chunk_size: int, columns: bool, lanes: tuple[int, ...] = (0, 1, 0, 2)
+) -> None:
+    """Blocks of ticks on four channels in three lanes (messages of many sizes, one channel
+    absent from some blocks), written tick by tick (``add_messages``) or block by block
+    (``add_columns``), with single messages and block boundaries between the blocks.
+    """
+    w.start(profile="", library="test")
+    s = w.register_schema(name="a", encoding="jsonschema", data=b"{}")
+    ch = [
+        w.register_channel(topic=f"/c{k}", message_encoding="json", schema_id=s, lane=lane)
+        for k, lane in enumerate(lanes)
+    ]
+    seq = dict.fromkeys(ch, 0)
+    tick = 0
+    for block in range(7):
+        n = 1 + (block * 13) % 40
+        used = ch if block % 3 else ch[:3]
+        times = [1000 * (tick + i) for i in range(n)]
+        data = {
+            c: [b"x" * ((tick + i) * (j + 3) % 97) + b"%d" % i for i in range(n)]
+            for j, c in enumerate(used)
+        }
+        if columns:
+            w.add_columns(times, [(c, data[c], seq[c] + 1) for c in used])
+        else:
+            for i in range(n):
+                w.add_messages(times[i], [(c, data[c][i], seq[c] + 1 + i) for c in used])
+        for c in used:
+            seq[c] += n
+        tick += n
+        w.add_message(ch[0], 1000 * tick, b"{}", seq[ch[0]] + 1)  # one message between blocks
+        seq[ch[0]] += 1
+        if block % 2:
+            w.flush()
+    w.add_columns([], [])  # nothing
+    w.finish()
+
+
+@pytest.mark.parametrize("chunk_size", [200, 700, 1 << 20])
+@pytest.mark.parametrize("lanes", [(0, 0, 0, 0), (0, 1, 0, 2)])
+def test_add_columns_writes_what_add_messages_writes_tick_by_tick(
+    chunk_size: int, lanes: tuple[int, ...]
+) -> None:
+    """A block of ticks in one add_columns call: the same file, byte for byte, as one
+    add_messages per tick (the same records, message indexes and statistics, and the chunks
+    closed after the same ticks), whatever the chunk size and the lanes.
+    """
+    files = []
+    for columns in (False, True):
+        out = io.BytesIO()
+        _column_calls(
+            McapFile(out, chunk_size=chunk_size, compression="zstd"), chunk_size, columns, lanes
+        )
+        files.append(out.getvalue())
+    assert files[0] == files[1]
+    content = _content(files[1])
+    assert len(content["messages"]) > 300  # type: ignore[arg-type]
+    records = StreamReader(io.BytesIO(files[1]), emit_chunks=True).records
+    chunks = [r for r in records if isinstance(r, Chunk)]
+    assert len(chunks) > (10 if chunk_size < 1000 else 3)
+
+
+def test_add_columns_needs_a_message_per_time() -> None:
+    w = McapFile(io.BytesIO(), chunk_size=1000, compression="")
+    w.start()
+    s = w.register_schema(name="a", encoding="jsonschema", data=b"{}")
+    c = w.register_channel(topic="/a", message_encoding="json", schema_id=s)
+    with pytest.raises(ValueError, match="2 messages for 3 log times"):
+        w.add_columns([1, 2, 3], [(c, [b"{}", b"{}"], 1)])

@@ -255,3 +255,67 @@ def test_the_per_tick_plan_keeps_the_numbers_of_the_full_read(spec_file: str) ->
         kept.append((row, row.copy()))
         state = engine.advance(state, cmd, scenario.at_tick(k))
     assert all(np.array_equal(row, copy) for row, copy in kept)
+
+
+def test_a_block_written_in_columns_is_the_block_written_tick_by_tick(tmp_path: Path) -> None:
+    """``BlockRecorder.write`` hands runs of plain solved ticks to the file in one call
+    (``LogWriter.write_encoded_columns``) and a fallback or degraded tick (with its ``/events``
+    message) alone: the file is byte for byte the one of every tick written by itself, on
+    blocks with fallbacks and degraded ticks at the start, in the middle and at the end.
+    """
+    from dataclasses import replace
+
+    from vkctask.sim.blocks import KeptBlock
+
+    spec = load_spec(SPECS / "twoarm_vkc.yaml")
+    c = Controller.from_spec(spec)
+    scenario = wrench_scenario(spec, c.dt, 0.5)
+    blocks: list[KeptBlock] = []
+    rec = BlockRecorder(c, None, sink=blocks.append, block_seconds=0.2)
+    state = c.initial_state()
+    for k in range(100):
+        cmd = c.step(state, scenario.at_tick(k), k * c.dt, report=False)
+        rec.tick(k * c.dt, state, scenario.at_tick(k), cmd)
+        state = c.integrate(state, cmd)
+    rec.flush()
+    assert len(blocks) == 3 and all(b.solved is not None for b in blocks)
+    # as if the solver had failed (no solved row) or relaxed (a row, and an event) there
+    fallback, degraded = {0, 7, 8, 33, 39, 40, 99}, {1, 9, 20, 21, 38, 79}
+    mixed, tick = [], 0
+    for b in blocks:
+        assert b.solved is not None
+        commands, rows = [], []
+        for i, cmd in enumerate(b.commands):
+            k = tick + i
+            if k in fallback:
+                cmd = replace(cmd, fallback=True, reason="stage qp2: infeasible")
+            else:
+                rows.append(b.solved[i])
+                if k in degraded:
+                    cmd = replace(cmd, degraded=True, reason="relaxed")
+            commands.append(cmd)
+        tick += len(commands)
+        mixed.append(replace(b, solved=np.stack(rows), commands=commands))
+
+    def tick_by_tick(log: LogWriter, times: object, columns: object) -> None:
+        for i, t in enumerate(times):  # type: ignore[arg-type]
+            log.write_encoded_tick(t, [(topic, data[i]) for topic, data in columns])  # type: ignore[attr-defined]
+
+    files = []
+    for columns in (True, False):
+        path = tmp_path / f"{columns}.mcap"
+        with LogWriter(path, chunk_size=4096) as log:
+            if not columns:
+                log.write_encoded_columns = lambda times, cols, log=log: tick_by_tick(  # type: ignore[method-assign]
+                    log, times, cols
+                )
+            writer = BlockRecorder(Controller.from_spec(spec), log)
+            for b in mixed:
+                writer.write(b)
+        files.append(path.read_bytes())
+    assert files[0] == files[1]
+    log = LogReader(tmp_path / "True.mcap")
+    events = [m["kind"] for _, m in log.messages("/events")]
+    assert events.count("fallback") == len(fallback) and events.count("degraded") == len(degraded)
+    assert len(log.messages("/joint_states")) == 100
+    assert len(log.messages("/tf")) == 100 - len(fallback)

@@ -32,8 +32,10 @@ from __future__ import annotations
 import struct
 import zlib
 from collections import defaultdict
+from itertools import accumulate
 from typing import IO, Any
 
+import numpy as np
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -57,6 +59,17 @@ MAGIC = b"\x89MCAP0\r\n"
 #: publish time (the data follows).
 _MESSAGE = struct.Struct("<BQHIQQ")
 _MESSAGE_FIXED = 2 + 4 + 8 + 8
+#: The same fixed part as a packed numpy record (a block's headers packed at once).
+_MESSAGE_DTYPE = np.dtype(
+    [
+        ("op", "u1"),
+        ("length", "<u8"),
+        ("channel", "<u2"),
+        ("sequence", "<u4"),
+        ("log_time", "<u8"),
+        ("publish_time", "<u8"),
+    ]
+)
 #: A Chunk record up to its compression string: opcode, length, start, end, size, CRC.
 _CHUNK_HEAD = struct.Struct("<BQQQQI")
 _U32 = struct.Struct("<I")
@@ -258,6 +271,108 @@ class McapFile:
         self._size = total
         if total > self._chunk_size * len(lanes):
             self.flush()
+
+    def add_columns(
+        self, log_times: list[int], columns: list[tuple[int, list[bytes], int]]
+    ) -> None:
+        """A block of ticks at once: at ``log_times[i]`` the messages ``data[i]`` of each column
+        ``(channel id, data, first sequence)`` in column order, with sequence ``first + i``.
+        The same records, message indexes, statistics and chunk boundaries as
+        :meth:`add_messages` called tick by tick (a chunk is closed after the tick whose
+        messages take the records past ``chunk_size`` per lane), with the sizes, offsets and
+        index entries of the whole block computed at once and its headers packed in one call
+        per tick.
+        """
+        nb = len(log_times)
+        if nb == 0 or not columns:
+            return
+        for _, data, _ in columns:
+            if len(data) != nb:
+                raise ValueError(f"a column holds {len(data)} messages for {nb} log times")
+        # each record's size: its header (opcode, length, channel, sequence, two times) + data
+        sizes = [[9 + _MESSAGE_FIXED + len(d) for d in data] for _, data, _ in columns]
+        per_tick = [sum(s) for s in zip(*sizes, strict=True)]
+        start = 0
+        while start < nb:
+            # the window of ticks up to (and with) the one after which add_messages flushes
+            limit = self._chunk_size * len(self._lanes)
+            total, end = self._size, start
+            while end < nb:
+                total += per_tick[end]
+                end += 1
+                if total > limit:
+                    break
+            self._add_window(log_times, columns, sizes, start, end)
+            self._size = total = sum(lane.size for lane in self._lanes)
+            if total > limit:
+                self.flush()
+            start = end
+
+    def _add_window(
+        self,
+        log_times: list[int],
+        columns: list[tuple[int, list[bytes], int]],
+        sizes: list[list[int]],
+        a: int,
+        b: int,
+    ) -> None:
+        """Ticks ``a`` to ``b`` of :meth:`add_columns` into their lanes' chunks in progress:
+        per lane, its records in tick order (each tick's columns in column order), their
+        headers packed as one array, their offsets one running sum.
+        """
+        first = self._lanes[0]
+        by_lane: dict[int, tuple[_Lane, list[int]]] = {}  # id(lane) → lane, its columns
+        for j, (channel_id, _, _) in enumerate(columns):
+            lane = self._lane_of.get(channel_id, first)
+            by_lane.setdefault(id(lane), (lane, []))[1].append(j)
+        times = log_times[a:b]
+        n = b - a
+        ticks = np.arange(a, b, dtype=np.int64)
+        for lane, cols in by_lane.values():
+            k = len(cols)
+            count = n * k
+            if k == 1:
+                datas = columns[cols[0]][1][a:b]
+                record_sizes = sizes[cols[0]][a:b]
+            else:
+                datas = [
+                    d
+                    for tick in zip(*(columns[j][1][a:b] for j in cols), strict=True)
+                    for d in tick
+                ]
+                record_sizes = [
+                    s for tick in zip(*(sizes[j][a:b] for j in cols), strict=True) for s in tick
+                ]
+            offsets = list(accumulate(record_sizes, initial=lane.size))
+            head = np.empty(count, dtype=_MESSAGE_DTYPE)
+            head["op"] = Opcode.MESSAGE
+            head["length"] = np.array(record_sizes, dtype=np.uint64) - 9
+            head["channel"] = np.tile([columns[j][0] for j in cols], n)
+            seq0 = np.array([columns[j][2] for j in cols], dtype=np.int64)
+            head["sequence"] = (ticks[:, None] + seq0[None, :]).ravel()
+            head["log_time"] = head["publish_time"] = np.repeat(np.array(times, np.uint64), k)
+            packed = head.tobytes()
+            w = _MESSAGE.size
+            parts: list[bytes] = [b""] * (2 * count)
+            parts[0::2] = [packed[o : o + w] for o in range(0, w * count, w)]
+            parts[1::2] = datas
+            lane.parts += parts
+            for m, j in enumerate(cols):
+                channel_id = columns[j][0]
+                entries = lane.index.get(channel_id)
+                if entries is None:
+                    entries = lane.index[channel_id] = []
+                pairs = [0] * (2 * n)
+                pairs[0::2] = times
+                pairs[1::2] = offsets[m:count:k]
+                entries += pairs
+            lo, hi = min(times), max(times)
+            if lane.messages == 0:
+                lane.start, lane.end = lo, hi
+            else:
+                lane.start, lane.end = min(lane.start, lo), max(lane.end, hi)
+            lane.messages += count
+            lane.size = offsets[-1]
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A Metadata record (after the chunk in progress, which is closed first)."""

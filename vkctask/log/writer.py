@@ -418,6 +418,30 @@ class LogWriter:
         if self._taps:
             self._tapped(batch, ns)
 
+    def write_encoded_columns(
+        self, times: Sequence[float], columns: Sequence[tuple[str, Sequence[bytes]]]
+    ) -> None:
+        """:meth:`write_encoded_tick` of a block of ticks at once: at each ``times[i]`` the
+        message ``data[i]`` of each ``(topic, data)`` column, in column order. The same
+        records as one :meth:`write_encoded_tick` per tick (chunks closed at the same
+        messages), for a fraction of its Python work per message
+        (:meth:`~vkctask.log.mcap_file.McapFile.add_columns`).
+        """
+        writer = self._require_open()
+        ns = [_to_ns(t) for t in times]
+        if any(len(data) != len(ns) for _, data in columns):
+            raise LogError(f"a column of messages does not hold one for each of {len(ns)} times")
+        channels, sequence = self._channels, self._sequence
+        batch = []
+        for topic, data in columns:
+            channel_id = channels.get(topic)
+            if channel_id is None:
+                channel_id = self._channel(topic)
+            seq0 = sequence[channel_id] + 1
+            sequence[channel_id] += len(data)
+            batch.append((channel_id, list(data), seq0))
+        writer.add_columns(ns, batch)
+
     def write_transform_values(
         self, t: float, frames: Sequence[tuple[str, str]], values: np.ndarray
     ) -> None:

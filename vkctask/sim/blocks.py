@@ -638,41 +638,59 @@ class BlockRecorder:
             if derived is not None and self.scene is not None and self.scene.vkc_parent
             else None
         )
+        solver = [_dumps(solver_payload(cmd)) for cmd in cmds]
+        # every tick's columns (topic, one message per tick), in the order a tick writes them
+        common: list[tuple[str, list[bytes]]] = [("/joint_states", js)]
+        if physics_msgs is not None:
+            common.append(("/physics", physics_msgs))
+        if vkc is not None:
+            common.append(("/vkc", vkc))
+        common.append(("/wrench", wr))
+        if wrench_msgs is not None:
+            common.append((WRENCH_TOPIC, wrench_msgs))
+        common += (("/command", command), ("/solver", solver))
+        # the solved ticks' columns, one message per solved tick
+        after: list[tuple[str, list[bytes]]] = []
+        if solved_msgs is not None:
+            constraints, metrics, tf = solved_msgs
+            after += (("/constraints", constraints), ("/metrics", metrics), ("/tf", tf))
+            if vkc_msgs is not None:
+                after.append((VKC_TOPIC, vkc_msgs))
+        # Runs of plain solved ticks go in one call; a fallback or degraded tick (with its
+        # /events message between or after its tick's messages) alone, as before.
         k_solved = 0
-        for i, cmd in enumerate(cmds):
+        i, nb = 0, len(cmds)
+        while i < nb:
+            cmd = cmds[i]
+            if not (cmd.fallback or cmd.degraded):
+                j = i + 1
+                while j < nb and not (cmds[j].fallback or cmds[j].degraded):
+                    j += 1
+                ks = k_solved + (j - i)
+                log.write_encoded_columns(
+                    times[i:j].tolist(),
+                    [(topic, col[i:j]) for topic, col in common]
+                    + [(topic, col[k_solved:ks]) for topic, col in after],
+                )
+                i, k_solved = j, ks
+                continue
             t = float(times[i])
-            items = [("/joint_states", js[i])]
-            if physics_msgs is not None:
-                items.append(("/physics", physics_msgs[i]))
-            if vkc is not None:
-                items.append(("/vkc", vkc[i]))
-            items.append(("/wrench", wr[i]))
-            if wrench_msgs is not None:
-                items.append((WRENCH_TOPIC, wrench_msgs[i]))
-            items += (("/command", command[i]), ("/solver", _dumps(solver_payload(cmd))))
+            items = [(topic, col[i]) for topic, col in common]
             if cmd.fallback:
                 log.write_encoded_tick(t, items)
                 log.write(
                     "/events", t, {"kind": "fallback", "stage": None, "message": cmd.reason or ""}
                 )
+                i += 1
                 continue
-            if cmd.degraded:  # on_infeasible: relax solved it with hard rows as slack
-                log.write_encoded_tick(t, items)
-                items = []
-                log.write(
-                    "/events", t, {"kind": "degraded", "stage": None, "message": cmd.reason or ""}
-                )
-            assert solved_msgs is not None and derived is not None
-            constraints, metrics, tf = solved_msgs
-            items += (
-                ("/constraints", constraints[k_solved]),
-                ("/metrics", metrics[k_solved]),
-                ("/tf", tf[k_solved]),
-            )
-            if vkc_msgs is not None:
-                items.append((VKC_TOPIC, vkc_msgs[k_solved]))
+            # on_infeasible: relax solved it with hard rows as slack
             log.write_encoded_tick(t, items)
+            log.write(
+                "/events", t, {"kind": "degraded", "stage": None, "message": cmd.reason or ""}
+            )
+            log.write_encoded_tick(t, [(topic, col[k_solved]) for topic, col in after])
             k_solved += 1
+            i += 1
         if derived is not None:
             for hook in self.hooks:
                 hook(log, Block(times[solved], derived["links"]))
