@@ -25,6 +25,7 @@ LAYERS: list[tuple[str, ...]] = [
         "vkctask.metrics",
         "vkctask.cache",
         "vkctask.native",
+        "vkctask.log_child",  # the standard library only: vkc starts the log writer with it
     ),
     ("vkctask.schema", "vkctask.layout"),
     ("vkctask.model",),

@@ -181,6 +181,12 @@ def run() -> None:
     INTERRUPT.install()
     for key, value in {**SINGLE_THREADED_BLAS, **NO_PYDANTIC_PLUGINS}.items():
         os.environ.setdefault(key, value)
+    # `vkc run`'s log writer process, started now: its imports run beside the CLI's, so that it
+    # is ready for the first blocks (vkctask.log_child; the run takes it when it opens its log)
+    from vkctask import log_child
+
+    if log_child.wanted(sys.argv[1:]):
+        log_child.prestart(log_child.RUN_PRELOAD)
     from vkctask.cli import main as cli_main
 
     cli_main()

@@ -51,6 +51,7 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+from vkctask import log_child
 from vkctask.errors import LogError
 from vkctask.log.writer import LogWriter
 
@@ -136,7 +137,10 @@ def _child_main(rfd: int, wfd: int) -> None:
     wconn = Connection(wfd, readable=False)
     # The first message: the caller's import path (so that ``setup`` callables of its modules
     # unpickle here, as multiprocessing's spawn does), then the modules to import at once.
-    sys_path, preload = pickle.loads(rconn.recv_bytes())
+    try:
+        sys_path, preload = pickle.loads(rconn.recv_bytes())
+    except (EOFError, OSError):  # the caller ended before it sent anything (Ctrl-C at launch)
+        os._exit(0)
     sys.path[:] = [p for p in sys_path if p not in sys.path] + sys.path
     # A thread empties the pipe as commands arrive, so the caller's send never waits for the
     # block being written (a pipe holds only what its buffer does). It keeps the raw bytes: the
@@ -254,27 +258,9 @@ class _Commands:
         self._send(("flush",))
 
 
-#: The writer process's command line after the interpreter (``python -c``): no ``__main__``
-#: of the caller is re-imported (multiprocessing's ``spawn`` would run an unguarded script's
-#: top level again), and the child's process group is its own, so a terminal's Ctrl-C reaches
-#: only the caller, which decides when the log ends.
-_CHILD = (
-    "import sys; from vkctask.log.offload import _child_main; "
-    "_child_main(int(sys.argv[1]), int(sys.argv[2]))"
-)
-
-#: Bytes the command pipe holds (Linux raises a pipe to at most ``/proc/sys/fs/pipe-max-size``,
-#: 1 MiB by default): a block of rows fits while the writer is busy.
-PIPE_BYTES = 1 << 20
-
-
-def _grow_pipe(fd: int) -> None:
-    try:
-        import fcntl
-
-        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), PIPE_BYTES)
-    except (ImportError, OSError):  # not Linux, or above the system's limit: the default
-        pass
+#: The writer process's command line and its command pipe's size (:mod:`vkctask.log_child`).
+_CHILD = log_child.CHILD
+PIPE_BYTES = log_child.PIPE_BYTES
 
 
 class LogProcess(_Commands):
@@ -315,33 +301,16 @@ class LogProcess(_Commands):
         self._closed = False
         self._opened = False
         self._error: str | None = None  # the child's error, once seen
-        cmd_r, cmd_w = os.pipe()
-        reply_r, reply_w = os.pipe()
-        _grow_pipe(cmd_w)
-        env = dict(os.environ)
-        env.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices; the caller has the core
-        # glibc: a block's arrays (~0.5 MB) always mmapped, so freed ones go back to the system
-        # (by default the threshold rises to the largest freed size, and they stay in the heap:
-        # ~10 MiB more at the end of a 600 s pr2_fig5 run, bench_memory)
-        env.setdefault("MALLOC_MMAP_THRESHOLD_", str(128 * 1024))
-        try:
-            self._proc = subprocess.Popen(
-                [sys.executable, "-c", _CHILD, str(cmd_r), str(reply_w)],
-                pass_fds=(cmd_r, reply_w),
-                stdin=subprocess.DEVNULL,
-                stdout=subprocess.DEVNULL,
-                env=env,
-                process_group=0,
-            )
-        except OSError as err:
-            for fd in (cmd_r, cmd_w, reply_r, reply_w):
-                os.close(fd)
-            raise LogError(f"{path}: could not start the log process: {err}") from err
-        os.close(cmd_r)
-        os.close(reply_w)
-        self._out = Connection(cmd_w, readable=False)
-        self._in = Connection(reply_r, writable=False)
-        self._send_bytes(pickle.dumps((list(sys.path), list(preload))))
+        # the child vkc started at launch for these modules (vkctask.log_child), else a new one
+        child = log_child.take(preload)
+        if child is None:
+            try:
+                child = log_child.spawn(preload)
+            except OSError as err:
+                raise LogError(f"{path}: could not start the log process: {err}") from err
+        self._proc = child.proc
+        self._out = child.out
+        self._in = child.replies
         if path is not None:
             self.open(path, metadata, attachments, setup=setup, wait=wait, **options)
 

@@ -32,6 +32,7 @@ from vkctask.errors import LogError, ScenarioError
 from vkctask.log import LogWriter
 from vkctask.log.offload import LogProcess, LogThread
 from vkctask.log.scene import RunScene, build_run_scene
+from vkctask.log_child import RUN_PRELOAD
 from vkctask.sim.blocks import BLOCK_SECONDS, PART_SECONDS, BlockRecorder, KeptBlock
 from vkctask.sim.engines import PhysicsSample
 from vkctask.sim.scenario import wrench_period, wrench_scenario
@@ -366,7 +367,7 @@ class RunLog:
     def start(cls) -> RunLog:
         """Start the writer process (it imports while the caller builds the run)."""
         self = cls()
-        self._proc = LogProcess(preload=("vkctask.sim.block_process",))
+        self._proc = LogProcess(preload=RUN_PRELOAD)
         return self
 
     def open(

@@ -1,0 +1,140 @@
+"""The writer process started at launch (``vkctask/log_child.py``): which command lines start
+it, that the run's log takes that very process, and that one nobody takes ends by itself and
+writes nothing.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from vkctask import log_child
+from vkctask.log.offload import LogProcess
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.parametrize(
+    ("argv", "env", "expected"),
+    [
+        (["run", "specs/pr2_fig5.yaml"], None, True),
+        (["run", "-q", "specs/pr2_fig5.yaml", "-o", "x.mcap"], None, True),
+        (["-v", "run", "specs/pr2_fig5.yaml"], None, True),
+        (["run", "--help"], None, False),
+        (["validate", "specs/pr2_fig5.yaml"], None, False),
+        (["plot", "run.mcap"], None, False),
+        ([], None, False),
+        (["run", "specs/pr2_fig5.yaml"], "0", False),
+        (["run", "specs/pr2_fig5.yaml"], "off", False),
+        (["run", "specs/pr2_fig5.yaml"], "1", True),
+        (["run", "specs/pr2_fig5.yaml"], "maybe", False),  # the runner says what is wrong
+    ],
+)
+def test_which_command_lines_start_a_writer(
+    monkeypatch: pytest.MonkeyPatch, argv: list[str], env: str | None, expected: bool
+) -> None:
+    if env is None:
+        monkeypatch.delenv(log_child.LOG_PROCESS_ENV, raising=False)
+        # the default needs two cores, as the runner's choice (use_log_process)
+        monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    else:
+        monkeypatch.setenv(log_child.LOG_PROCESS_ENV, env)
+    assert log_child.wanted(argv) is expected
+
+
+def test_one_core_starts_no_writer(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(log_child.LOG_PROCESS_ENV, raising=False)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    assert not log_child.wanted(["run", "specs/pr2_fig5.yaml"])
+
+
+def test_the_log_takes_the_writer_started_at_launch(tmp_path: Path) -> None:
+    """A LogProcess of the same modules takes the prestarted process (once); one of other
+    modules, or a second one, starts its own.
+    """
+    assert log_child.prestart(log_child.RUN_PRELOAD)
+    kept = log_child._kept
+    assert kept is not None
+    other = LogProcess(tmp_path / "other.mcap", preload=())
+    assert other.pid != kept.proc.pid
+    other.close()
+    log = LogProcess(preload=log_child.RUN_PRELOAD)
+    assert log.pid == kept.proc.pid and log_child._kept is None
+    log.open(tmp_path / "taken.mcap")
+    log.write("/events", 0.0, {"kind": "warning", "stage": None, "message": "hello"})
+    log.close()
+    assert kept.proc.returncode == 0
+    second = LogProcess(tmp_path / "second.mcap", preload=log_child.RUN_PRELOAD)
+    assert second.pid != kept.proc.pid
+    second.close()
+    from vkctask.log import LogReader
+
+    assert [m["message"] for _, m in LogReader(tmp_path / "taken.mcap").messages("/events")] == [
+        "hello"
+    ]
+
+
+def test_a_writer_that_ended_is_not_taken(tmp_path: Path) -> None:
+    assert log_child.prestart(())
+    kept = log_child._kept
+    assert kept is not None
+    kept.proc.kill()
+    kept.proc.wait()
+    log = LogProcess(tmp_path / "fresh.mcap")
+    assert log.pid != kept.proc.pid
+    log.close()
+    assert (tmp_path / "fresh.mcap").exists()
+
+
+_UNTAKEN = r"""
+import sys
+from vkctask import log_child
+log_child.prestart(log_child.RUN_PRELOAD)
+print(log_child._kept.proc.pid, flush=True)
+"""
+
+
+def test_a_writer_nobody_takes_ends_with_its_caller_and_writes_nothing(tmp_path: Path) -> None:
+    """``vkc run`` with a spec that does not load: the prestarted writer reads the end of its
+    pipe when the process exits, and ends without a file.
+    """
+    proc = subprocess.run(
+        [sys.executable, "-c", _UNTAKEN],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    pid = int(proc.stdout.split()[0])
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail(f"the untaken writer {pid} is still running")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_writer_whose_caller_ends_at_once_ends_quietly() -> None:
+    """Ctrl-C right after launch: the caller ends before the writer has read anything; the
+    writer ends without a word on the stderr it shares with the caller.
+    """
+    proc = subprocess.Popen(
+        [sys.executable, "-c", log_child.CHILD, "0", "1"],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0 and err == b""

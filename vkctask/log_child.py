@@ -1,0 +1,178 @@
+"""The log writer's child process, started with the standard library alone, so that ``vkc run``
+can start it before anything heavy is imported (:func:`prestart`, called by
+:mod:`vkctask.launch`).
+
+A run's writer process (:class:`vkctask.log.offload.LogProcess`, ``vkc run``'s
+:class:`~vkctask.sim.block_process.RunLog`) spends its first ~0.4 s importing numpy, the spec
+models and the controller's modules before it can write a block. Started when the run starts
+(after the run's own imports), the writer then begins a few hundred ticks behind the loop, and
+the end of the run waits for it to catch up. Started at launch instead, its imports run on the
+second core beside the run's own, and it is ready when the first blocks come.
+
+:func:`spawn` starts a child (a fresh interpreter running
+:func:`vkctask.log.offload._child_main`) and sends it the caller's ``sys.path`` and the modules
+to import at once; :func:`prestart` keeps one such child for the next
+:class:`~vkctask.log.offload.LogProcess` with the same modules (:func:`take`). A kept child
+that is never taken ends by itself when this process ends (it reads the end of its pipe, and
+writes no file).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # imported once the child is started (the import takes ~30 ms)
+    from multiprocessing.connection import Connection
+
+#: The writer process's command line after the interpreter (``python -c``): no ``__main__``
+#: of the caller is re-imported (multiprocessing's ``spawn`` would run an unguarded script's
+#: top level again), and the child's process group is its own, so a terminal's Ctrl-C reaches
+#: only the caller, which decides when the log ends.
+CHILD = (
+    "import sys; from vkctask.log.offload import _child_main; "
+    "_child_main(int(sys.argv[1]), int(sys.argv[2]))"
+)
+
+#: Bytes the command pipe holds (Linux raises a pipe to at most ``/proc/sys/fs/pipe-max-size``,
+#: 1 MiB by default): a block of rows fits while the writer is busy.
+PIPE_BYTES = 1 << 20
+
+#: The modules a run's writer imports at once (:meth:`vkctask.sim.block_process.RunLog.start`).
+RUN_PRELOAD = ("vkctask.sim.block_process",)
+
+#: The environment variable of :func:`vkctask.sim.runner.use_log_process` (``0``/``1``).
+LOG_PROCESS_ENV = "VKC_LOG_PROCESS"
+
+
+class Child:
+    """A started writer process: the process, the command pipe's writing end and the reply
+    pipe's reading end (as :class:`~multiprocessing.connection.Connection`), and the modules
+    it was told to import.
+    """
+
+    __slots__ = ("out", "preload", "proc", "replies")
+
+    def __init__(
+        self,
+        proc: subprocess.Popen[bytes],
+        out: Connection,
+        replies: Connection,
+        preload: tuple[str, ...],
+    ) -> None:
+        self.proc = proc
+        self.out = out
+        self.replies = replies
+        self.preload = preload
+
+
+def _grow_pipe(fd: int) -> None:
+    try:
+        import fcntl
+
+        fcntl.fcntl(fd, getattr(fcntl, "F_SETPIPE_SZ", 1031), PIPE_BYTES)
+    except (ImportError, OSError):  # not Linux, or above the system's limit: the default
+        pass
+
+
+def spawn(preload: Sequence[str] = ()) -> Child:
+    """Start a writer process and send it this process's ``sys.path`` and ``preload`` (the
+    modules it imports at once). Raises ``OSError`` if the process cannot be started.
+    """
+    cmd_r, cmd_w = os.pipe()
+    reply_r, reply_w = os.pipe()
+    _grow_pipe(cmd_w)
+    env = dict(os.environ)
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices; the caller has the core
+    # glibc: a block's arrays (~0.5 MB) always mmapped, so freed ones go back to the system
+    # (by default the threshold rises to the largest freed size, and they stay in the heap:
+    # ~10 MiB more at the end of a 600 s pr2_fig5 run, bench_memory)
+    env.setdefault("MALLOC_MMAP_THRESHOLD_", str(128 * 1024))
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, "-c", CHILD, str(cmd_r), str(reply_w)],
+            pass_fds=(cmd_r, reply_w),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            env=env,
+            process_group=0,
+        )
+    except OSError:
+        for fd in (cmd_r, cmd_w, reply_r, reply_w):
+            os.close(fd)
+        raise
+    os.close(cmd_r)
+    os.close(reply_w)
+    import pickle
+    from multiprocessing.connection import Connection
+
+    out = Connection(cmd_w, readable=False)
+    replies = Connection(reply_r, writable=False)
+    out.send_bytes(pickle.dumps((list(sys.path), list(preload))))
+    return Child(proc, out, replies, tuple(preload))
+
+
+#: The child :func:`prestart` started, until :func:`take` hands it over.
+_kept: Child | None = None
+
+
+def prestart(preload: Sequence[str]) -> bool:
+    """Start a writer process now, for the next :class:`~vkctask.log.offload.LogProcess` of
+    ``preload`` (:func:`take`); returns whether one was started (never raises: a child that
+    cannot be started is started again, or fails, where it is needed).
+    """
+    global _kept
+    if _kept is not None:
+        return True
+    try:
+        _kept = spawn(preload)
+    except OSError:
+        return False
+    return True
+
+
+def take(preload: Sequence[str]) -> Child | None:
+    """The child :func:`prestart` started for ``preload`` (once), if it is still running."""
+    global _kept
+    child = _kept
+    if child is None or child.preload != tuple(preload):
+        return None
+    _kept = None
+    if child.proc.poll() is not None:  # it ended (killed?): start another one
+        child.out.close()
+        child.replies.close()
+        return None
+    return child
+
+
+def log_process_env() -> bool | None:
+    """What :data:`LOG_PROCESS_ENV` asks for: ``True``, ``False``, or ``None`` (unset or not a
+    value it takes; :func:`vkctask.sim.runner.use_log_process` raises on the latter).
+    """
+    env = os.environ.get(LOG_PROCESS_ENV, "").strip().lower()
+    if env in ("0", "false", "no", "off"):
+        return False
+    if env in ("1", "true", "yes", "on"):
+        return True
+    return None
+
+
+def wanted(argv: Sequence[str]) -> bool:
+    """Whether a ``vkc`` command line (``argv`` after the program) will most likely write a
+    run's log in a writer process: ``vkc run`` (not its ``--help``), unless
+    :data:`LOG_PROCESS_ENV` says no or this process may use only one core (the rules of
+    :func:`vkctask.sim.runner.use_log_process` that are known before the spec is read).
+    """
+    words = [a for a in argv if not a.startswith("-")]
+    if not words or words[0] != "run" or "--help" in argv or "-h" in argv:
+        return False
+    env = log_process_env()
+    if env is not None:
+        return env
+    if os.environ.get(LOG_PROCESS_ENV, "").strip():
+        return False  # not a value the runner takes: it will say so
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return (cores or 1) >= 2
