@@ -279,23 +279,22 @@ def test_a_block_written_in_columns_is_the_block_written_tick_by_tick(tmp_path: 
         state = c.integrate(state, cmd)
     rec.flush()
     assert len(blocks) == 3 and all(b.solved is not None for b in blocks)
+    assert all(b.rows.shape[1] > b.base_width for b in blocks)
     # as if the solver had failed (no solved row) or relaxed (a row, and an event) there
     fallback, degraded = {0, 7, 8, 33, 39, 40, 99}, {1, 9, 20, 21, 38, 79}
     mixed, tick = [], 0
     for b in blocks:
-        assert b.solved is not None
-        commands, rows = [], []
+        rows, commands = b.rows.copy(), []
         for i, cmd in enumerate(b.commands):
             k = tick + i
             if k in fallback:
-                cmd = replace(cmd, fallback=True, reason="stage qp2: infeasible")
-            else:
-                rows.append(b.solved[i])
-                if k in degraded:
-                    cmd = replace(cmd, degraded=True, reason="relaxed")
+                cmd = cmd._replace(fallback=True, reason="stage qp2: infeasible")
+                rows[i, b.base_width :] = 0.0
+            elif k in degraded:
+                cmd = cmd._replace(degraded=True, reason="relaxed")
             commands.append(cmd)
         tick += len(commands)
-        mixed.append(replace(b, solved=np.stack(rows), commands=commands))
+        mixed.append(replace(b, rows=rows, commands=commands))
 
     def tick_by_tick(log: LogWriter, times: object, columns: object) -> None:
         for i, t in enumerate(times):  # type: ignore[arg-type]
@@ -319,3 +318,41 @@ def test_a_block_written_in_columns_is_the_block_written_tick_by_tick(tmp_path: 
     assert events.count("fallback") == len(fallback) and events.count("degraded") == len(degraded)
     assert len(log.messages("/joint_states")) == 100
     assert len(log.messages("/tf")) == 100 - len(fallback)
+
+
+def test_the_solver_topic_is_the_payload_of_each_tick() -> None:
+    """``/solver`` of a block from the kept tuples (``LoggedCommand``): the JSON of each
+    tick's ``solver_payload`` (its stages, times, fallback and reason), byte for byte, also
+    for a tick that reports fewer stages, a NaN time and a reason with quotes and non-ASCII
+    text.
+    """
+    import orjson
+
+    from vkctask.controller import StageReport
+    from vkctask.sim.blocks import logged_command
+    from vkctask.sim.topics import solver_payload
+
+    spec = load_spec(SPECS / "pr2_fig5.yaml")
+    c = Controller.from_spec(spec)
+    state = c.initial_state()
+    scenario = wrench_scenario(spec, c.dt, 0.1)
+    commands = []
+    for k in range(12):
+        cmd = c.step(state, scenario.at_tick(k), k * c.dt, report=False)
+        commands.append(cmd)
+        state = c.integrate(state, cmd)
+    first = commands[3].stages[0]
+    commands[3].stages = [first]  # stage 2 never ran
+    commands[5].stages = [
+        StageReport(s.name, False, "infeasible", 17, math.nan, s.total_time)
+        for s in commands[5].stages
+    ]
+    commands[5].fallback, commands[5].reason = True, 'stage qp2: "infeasible" – ±∞'
+    commands[7].reason = "relaxed"
+    rec = BlockRecorder(c, None, sink=lambda block: None)
+    got = rec._encode_solver([logged_command(cmd) for cmd in commands])
+    want = [
+        orjson.dumps(solver_payload(cmd), option=orjson.OPT_SERIALIZE_NUMPY) for cmd in commands
+    ]
+    assert got == want
+    assert b"null" in got[5] and b'"iterations":17' in got[5]

@@ -5,8 +5,9 @@ Per logged tick :meth:`BlockRecorder.tick` keeps one flat float row: ``t``, ``q`
 ``q̇``, ``χ̇``, the wrench, what a physics engine measured (:mod:`.physics_log`; nothing under
 the kinematic engine), and (for a solved tick) what the reports and metrics are made from:
 each constraint's task value and bound in its own units, its slack, whether it is active, both
-arms' Jacobians and poses and their γ (Eq. (9), from the tick's memo) and ``g_tv``. The solver
-statistics stay the tick's small :class:`~vkctask.controller.StageReport` objects.
+arms' Jacobians and poses and their γ (Eq. (9), from the tick's memo) and ``g_tv``, written
+into one buffer per part (no row allocated per tick). The solver statistics are kept as plain
+tuples (:class:`LoggedCommand`).
 
 Per block (:meth:`BlockRecorder.flush`, when the next tick would start a new simulated second,
 and at the end or on Ctrl-C) everything else is computed for all of the block's ticks at once:
@@ -31,14 +32,14 @@ import math
 from array import array
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import orjson
 
 from vkctask.compiler.stage import ACTIVE_TOL
 from vkctask.constraints.base import BoundConstraint, Constraint, TickBlock
-from vkctask.controller import Command, Controller, StageReport, State
+from vkctask.controller import Command, Controller, State
 from vkctask.conventions import VKC_FRAME
 from vkctask.log import LogWriter
 from vkctask.log.scene import (
@@ -70,7 +71,7 @@ from vkctask.sim.physics_log import (
     physics_width,
 )
 from vkctask.sim.summary import RunStats
-from vkctask.sim.topics import TfTree, solver_payload
+from vkctask.sim.topics import TfTree
 from vkctask.types import FloatArray
 
 #: A block holds at most this much simulated time [s].
@@ -102,32 +103,63 @@ def _dumps(x: Any) -> bytes:
     return orjson.dumps(x, option=_OPT)
 
 
-@dataclass(frozen=True)
-class LoggedCommand:
-    """What the log keeps of a tick's :class:`~vkctask.controller.Command` beside its row."""
+#: A stage's statistics as the log keeps them: a :class:`~vkctask.controller.StageReport`'s
+#: ``(name, status, iterations, solve_time, total_time)``.
+StageStats = tuple[str, str, int, float, float]
+
+
+class LoggedCommand(NamedTuple):
+    """What the log keeps of a tick's :class:`~vkctask.controller.Command` beside its row
+    (a tuple: a part of a block pickles ~10× faster than as objects, measured).
+    """
 
     fallback: bool
     degraded: bool
     reason: str | None
-    stages: list[StageReport]
+    stages: tuple[StageStats, ...]
     tick_time: float
+
+
+def logged_command(cmd: Command) -> LoggedCommand:
+    """:class:`LoggedCommand` of ``cmd``."""
+    return LoggedCommand(
+        cmd.fallback,
+        cmd.degraded,
+        cmd.reason,
+        tuple((s.name, s.status, s.iterations, s.solve_time, s.total_time) for s in cmd.stages),
+        cmd.tick_time,
+    )
 
 
 @dataclass(frozen=True)
 class KeptBlock:
     """A block of kept ticks, plain data (what :meth:`BlockRecorder.take` gives and
     :meth:`BlockRecorder.write` writes; picklable, for a writer in another process):
-    every tick's base row (B, base width), the solved ticks' full rows (S, width) or ``None``,
-    each tick's command, and the solved rows' layout (``None`` before the first solved tick).
-    ``ends_block``: whether the block ends with these ticks (else they are a part of it, and
-    its MCAP chunk stays open for the next part).
+    every tick's row (B, width): its first ``base_width`` numbers every tick's, the rest a
+    solved tick's (a fallback tick's are zeros; without a solved tick in the block the rows
+    are ``base_width`` wide), each tick's command, and the solved rows' layout (``None``
+    before the first solved tick). ``ends_block``: whether the block ends with these ticks
+    (else they are a part of it, and its MCAP chunk stays open for the next part).
     """
 
-    base: FloatArray
-    solved: FloatArray | None
+    rows: FloatArray
+    base_width: int
     commands: list[LoggedCommand]
     layout: tuple[list[tuple[str, int]], list[tuple[Any, ...]]] | None
     ends_block: bool = True
+
+    @property
+    def base(self) -> FloatArray:
+        """Every tick's base row (B, base width)."""
+        return self.rows[:, : self.base_width]
+
+    @property
+    def solved(self) -> FloatArray | None:
+        """The solved ticks' full rows (S, width), or ``None`` without one."""
+        index = [i for i, cmd in enumerate(self.commands) if not cmd.fallback]
+        if not index or self.rows.shape[1] == self.base_width:
+            return None
+        return self.rows if len(index) == len(self.commands) else self.rows[index]
 
 
 @dataclass(frozen=True)
@@ -244,7 +276,15 @@ class BlockRecorder:
         self._entries: list[_Entry] = []
         self._plan: list[Any] | None = None  # the per-tick reads (:meth:`_make_plan`)
         self._rows: list[FloatArray] = []
-        self._cmds: list[Command] = []
+        self._cmds: list[LoggedCommand] = []
+        # Once the layout is known, the rows of a part are written into one buffer (copied
+        # once when the part is taken, then reused): no row allocated, no stack per part.
+        self._buf: FloatArray | None = None
+        self._mixed = False  # rows kept before the layout was known: taken the long way
+        span = self._part if self._part is not None else self.block_seconds
+        self._ticks_per_part = (
+            math.ceil(span / controller.dt - 1e-9) + 2 if math.isfinite(span) else 64
+        )
         self._t0 = 0.0
         self._arm_names = [a.name for a in r.arms]
         # the topics of every tick, as templates: their constant JSON encoded once
@@ -338,8 +378,23 @@ class BlockRecorder:
                 parts += self._solved_parts()
             else:
                 self._solved_fast(parts)
-        self._rows.append(np.concatenate(parts))
-        self._cmds.append(cmd)
+        buf = self._buf
+        if buf is not None and not self._mixed:  # the layout known: into the part's buffer
+            n = len(self._rows)
+            if n == buf.shape[0]:
+                buf = self._buf = np.concatenate([buf, np.zeros_like(buf)])
+            row = buf[n]
+            if cmd.fallback:
+                np.concatenate(parts, out=row[: self._base.width])
+                row[self._base.width :] = 0.0
+            else:
+                np.concatenate(parts, out=row)
+            self._rows.append(row)
+        else:
+            self._rows.append(np.concatenate(parts))
+            if self._solved_layout is not None:
+                self._mixed = True  # rows of two widths in this part: take() pads them
+        self._cmds.append(logged_command(cmd))
 
     def _make_plan(self) -> None:
         """What :meth:`_solved_fast` reads per tick, in :meth:`_solved_parts`'s row order: per
@@ -569,19 +624,23 @@ class BlockRecorder:
         if not self._rows:  # the block's end alone, if some of it was handed over
             if not (ends_block and parted):
                 return None
-            return KeptBlock(np.zeros((0, self._base.width)), None, [], self._layout_data)
+            return KeptBlock(
+                np.zeros((0, self._base.width)), self._base.width, [], self._layout_data
+            )
         rows, cmds = self._rows, self._cmds
         self._rows, self._cmds = [], []
-        solved = [i for i, cmd in enumerate(cmds) if not cmd.fallback]
-        return KeptBlock(
-            base=np.stack([row[: self._base.width] for row in rows]),
-            solved=np.stack([rows[i] for i in solved]) if solved else None,
-            commands=[
-                LoggedCommand(c.fallback, c.degraded, c.reason, c.stages, c.tick_time) for c in cmds
-            ],
-            layout=self._layout_data,
-            ends_block=ends_block,
-        )
+        if self._buf is not None and not self._mixed:
+            kept = self._buf[: len(rows)].copy()  # the buffer is the next part's
+        else:
+            width = max(len(row) for row in rows)
+            kept = np.zeros((len(rows), width))
+            for i, row in enumerate(rows):
+                kept[i, : len(row)] = row
+            if self._solved_layout is not None:
+                cap = max(8, self._ticks_per_part)
+                self._buf = np.zeros((cap, self._solved_layout.width))
+                self._mixed = False
+        return KeptBlock(kept, self._base.width, cmds, self._layout_data, ends_block)
 
     def write(self, kept: KeptBlock) -> None:
         """Compute and write a block's messages (:meth:`take` of this recorder or of one of
@@ -638,7 +697,7 @@ class BlockRecorder:
             if derived is not None and self.scene is not None and self.scene.vkc_parent
             else None
         )
-        solver = [_dumps(solver_payload(cmd)) for cmd in cmds]
+        solver = self._encode_solver(cmds)
         # every tick's columns (topic, one message per tick), in the order a tick writes them
         common: list[tuple[str, list[bytes]]] = [("/joint_states", js)]
         if physics_msgs is not None:
@@ -696,6 +755,32 @@ class BlockRecorder:
                 hook(log, Block(times[solved], derived["links"]))
         if kept.ends_block:
             log.flush()
+
+    def _encode_solver(self, cmds: Sequence[LoggedCommand]) -> list[bytes]:
+        """The ``/solver`` message of each tick (:func:`vkctask.sim.topics.solver_payload`'s
+        JSON, from the kept tuples): one orjson call per tick, which for this small message
+        is ~3× faster than a :class:`JsonTemplate` (1.4 against 4.1 µs a tick, measured).
+        """
+        return [
+            _dumps(
+                {
+                    "stages": [
+                        {
+                            "name": name,
+                            "status": status,
+                            "iterations": iterations,
+                            "solve_time": solve_time,
+                            "total_time": total_time,
+                        }
+                        for name, status, iterations, solve_time, total_time in c.stages
+                    ],
+                    "tick_time": c.tick_time,
+                    "fallback": c.fallback,
+                    "reason": c.reason,
+                }
+            )
+            for c in cmds
+        ]
 
     def _chi_vectors(self, raw: FloatArray) -> FloatArray:
         """The logged χ of a block's kept χ rows (B, scalars + 9 per ball): the scalars, then a
