@@ -441,6 +441,15 @@ class LogWriter:
             sequence[channel_id] += len(data)
             batch.append((channel_id, list(data), seq0))
         writer.add_columns(ns, batch)
+        # A writer that hands its messages to taps as they are added (``LogWriter.tap`` where
+        # this writer has it) hands these over too, topic by topic, each in time order.
+        taps = getattr(self, "_taps", None)
+        if taps:
+            for channel_id, data, _ in batch:
+                tap = taps.get(channel_id)
+                if tap is not None:
+                    for t_ns, message in zip(ns, data, strict=True):
+                        tap[1](tap[0], t_ns, message)
 
     def write_transform_values(
         self, t: float, frames: Sequence[tuple[str, str]], values: np.ndarray
