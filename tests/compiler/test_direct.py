@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from vkctask.compiler import native_qp
 from vkctask.compiler.direct import DirectQP
 from vkctask.errors import CompileError
 
@@ -23,6 +24,8 @@ def path(request: pytest.FixtureRequest) -> str:
 
 
 def direct(path: str = "native") -> DirectQP:
+    if path == "native" and native_qp.kernel() is None:  # never under CI (it requires qp)
+        pytest.skip(f"no native DAQP solve: {native_qp.status()}")
     t = template()
     qp = DirectQP(t, t.compile(), native=path == "native")
     assert qp.native == (path == "native")
