@@ -10,16 +10,20 @@ reads takes the Python path.
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.constraints.conftest import controller, grasp_state, numpy_controller
+from tests.constraints.conftest import SPECS, grasp_state, numpy_controller
 from vkctask import native
 from vkctask.compiler import native_qp
 from vkctask.compiler.direct import DirectQP
+from vkctask.controller import Controller
 from vkctask.native import NativeError
+from vkctask.spec import load_spec
 
 from .test_qp import fill, template
 
@@ -83,12 +87,19 @@ def test_the_stages_options_reach_daqp() -> None:
     assert a.status == "iteration_limit"
 
 
+@cache
+def _native_controller(name: str) -> Controller:
+    """This module's own native build: stepped only here, tick for tick with its numpy twin,
+    so both DAQP warm starts have the same history (the iteration counts are compared)."""
+    return Controller.from_spec(load_spec(SPECS / f"{name}.yaml"))
+
+
 @pytest.mark.parametrize("name", ["pr2_fig5", "twoarm_vkc"])
 @given(seed=st.integers(0, 2**32 - 1))
 @settings(max_examples=10, deadline=None)
 def test_controller_ticks_equal_on_both_paths(name: str, seed: int) -> None:
     _need_kernel()
-    nat, ref = controller(name), numpy_controller(name, "qp")
+    nat, ref = _native_controller(name), numpy_controller(name, "qp")
     assert all(s.qp.native for s in nat.stages)
     assert not any(s.qp.native for s in ref.stages)
     rng = np.random.default_rng(seed)
@@ -109,7 +120,7 @@ def test_controller_ticks_equal_on_both_paths(name: str, seed: int) -> None:
 
 @pytest.mark.parametrize("name", ["pr2_fig5", "twoarm_vkc"])
 def test_a_closed_loop_is_the_same_on_both_paths(name: str) -> None:
-    nat, ref = controller(name), numpy_controller(name, "qp")
+    nat, ref = _native_controller(name), numpy_controller(name, "qp")
     state = nat.initial_state()
     w = np.array([0.5, 1.0, -1.0, 0.3, 0.2, -0.1])
     for k in range(60):

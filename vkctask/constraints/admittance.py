@@ -109,6 +109,14 @@ class Admittance(NativeRows):
             slice(int(o), int(o) + a.index.size) for o, a in zip(offsets, arms, strict=False)
         ]
 
+    def kernel_type(self) -> type[rows_native.RowsKernel]:
+        """Eq. (7)'s binding through the VKC, Eqs. (6)/(5)'s through the arms."""
+        return (
+            rows_native.AdmittanceKernel
+            if self.through == "vkc"
+            else rows_native.AdmittanceArmsKernel
+        )
+
     def fill_numpy(self, ctx: TickContext, out: RowBlock) -> None:
         """Rows ``C`` (or ``B_i``) over (base, χ or arms) and the commanded twist of F_v
         (numpy: the reference and the fallback of the native fill).

@@ -717,14 +717,20 @@ class NativeRows(Constraint):
     #: the native fill bound to :attr:`block` (:meth:`bind`), or ``None``: numpy's
     _kernel: rows_native.RowsKernel | None = None
 
+    def kernel_type(self) -> type[rows_native.RowsKernel]:
+        """The binding of this constraint's rows (default :attr:`kernel`; a kind with several
+        forms picks one).
+        """
+        return self.kernel
+
     def bind(self, block: RowBlock) -> None:
         """Use ``block`` and bind the native fill to it (``None`` when numpy's must run)."""
         super().bind(block)
-        self._kernel = rows_native.bind(self.kernel, self, block)
+        self._kernel = rows_native.bind(self.kernel_type(), self, block)
 
     def fill(self, ctx: TickContext, out: RowBlock) -> None:
         """This tick's rows: the native kernel's when it is bound, else :meth:`fill_numpy`."""
-        k = self._kernel if out is self.block else rows_native.bind(self.kernel, self, out)
+        k = self._kernel if out is self.block else rows_native.bind(self.kernel_type(), self, out)
         if k is None or k(ctx, self):
             self.fill_numpy(ctx, out)
 

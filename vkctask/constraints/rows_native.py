@@ -376,47 +376,28 @@ class RowsKernel:
         raise NotImplementedError
 
 
-class FrameInput:
-    """A frame's pose in ``ref`` (default the root) and its spatial Jacobian over ``joints``
-    (read where :class:`JacobianSource` says): this tick's two input addresses of a kernel.
+def _frame_input(
+    robot: Any, frame: str, joints: tuple[str, ...], ref: str | None
+) -> tuple[JacobianSource, Slot, Slot]:
+    """A frame's inputs to a kernel: where its spatial Jacobian over ``joints`` in ``ref``
+    (default the root) is read (:class:`JacobianSource`), and the slots of its pose and of that
+    matrix (the kernels call them straight, the tick's fewest Python calls).
     """
-
-    __slots__ = ("_jac", "_pose", "frame", "js", "ref")
-
-    def __init__(self, robot: Any, frame: str, joints: tuple[str, ...], ref: str | None) -> None:
-        self.frame, self.ref = frame, ref
-        self.js = JacobianSource(robot, frame, joints, ref)
-        self._pose, self._jac = Slot((4, 4)), Slot(self.js.shape)
-
-    def __call__(self, ctx: Any) -> tuple[int, int]:
-        """``(pose, Jacobian matrix)`` addresses for this tick (0: the numpy path)."""
-        return self._pose(ctx.relative_pose(self.frame, self.ref)), self._jac(self.js.matrix(ctx))
+    js = JacobianSource(robot, frame, joints, ref)
+    return js, Slot((4, 4)), Slot(js.shape)
 
 
-class _BothArms:
-    """Both arms' ``J^t_te`` side by side, (6, n1 + n2), as the closed loop and coordination
-    kernels read them: the tick context's own (``ctx.arms.both``) or, for arms with mimic
-    joints (which have none), the two Jacobians copied into a buffer of the binding's.
+def _joined(arms: Any, buf: FloatArray, n1: int) -> FloatArray | None:
+    """Both arms' ``J^t_te`` side by side for arms with mimic joints, whose tick context has
+    none (``arms.both`` is ``None``): the two copied into ``buf`` (6, n1 + n2) of the
+    binding's, or ``None`` when they are not of that shape (the numpy fill runs).
     """
-
-    __slots__ = ("_join", "n1", "slot")
-
-    def __init__(self, n1: int, n: int) -> None:
-        self.n1 = n1
-        self.slot = Slot((6, n))
-        self._join = np.zeros((6, n))
-
-    def __call__(self, arms: Any) -> int:
-        both = arms.both
-        if both is None:
-            j1, j2 = arms.jacobian
-            join, n1 = self._join, self.n1
-            if j1.shape != (6, n1) or j2.shape != (6, join.shape[1] - n1):
-                return 0
-            join[:, :n1] = j1
-            join[:, n1:] = j2
-            both = join
-        return self.slot(both)
+    j1, j2 = arms.jacobian
+    if j1.shape != (6, n1) or j2.shape != (6, buf.shape[1] - n1):
+        return None
+    buf[:, :n1] = j1
+    buf[:, n1:] = j2
+    return buf
 
 
 class ClosedLoopKernel(RowsKernel):
@@ -425,7 +406,7 @@ class ClosedLoopKernel(RowsKernel):
     Cholesky solve included.
     """
 
-    __slots__ = ("_jac", "_pose1", "_pose2", "scale")
+    __slots__ = ("_jac", "_join", "_n1", "_pose1", "_pose2", "scale")
     symbol = "rows_closed_loop"
 
     def __init__(self, lib: Any, c: ClosedLoop, out: RowBlock) -> None:
@@ -446,12 +427,15 @@ class ClosedLoopKernel(RowsKernel):
         )
         self._bind(lib, rec, c._sign, c._inv_vmax, c._ref_rt, c._ref_t, out)
         self._pose1, self._pose2 = Slot((4, 4)), Slot((4, 4))
-        self._jac = _BothArms(int(c.robot.arms[0].index.size), n)
+        self._jac, self._join, self._n1 = Slot((6, n)), np.zeros((6, n)), c.robot.arms[0].index.size
 
     def __call__(self, ctx: Any, c: ClosedLoop) -> int:
         """Reads both tool poses and both arms' Jacobians; 1 also for a singular Gram matrix."""
         arms = ctx.arms
-        p1, p2, jac = self._pose1(arms.pose[0]), self._pose2(arms.pose[1]), self._jac(arms)
+        both = arms.both
+        if both is None and (both := _joined(arms, self._join, self._n1)) is None:
+            return 1
+        p1, p2, jac = self._pose1(arms.pose[0]), self._pose2(arms.pose[1]), self._jac(both)
         if not (p1 and p2 and jac):
             return 1
         rc = int(self._fn(self.addr, p1, p2, jac, c.gain, c.saturate))
@@ -465,7 +449,7 @@ class ObstacleKernel(RowsKernel):
     <vkctask.constraints.obstacle.ObstacleAvoidance.fill>` in one call.
     """
 
-    __slots__ = ("_frame",)
+    __slots__ = ("_jac", "_js", "_pose")
     symbol = "rows_obstacle"
 
     def __init__(self, lib: Any, c: ObstacleAvoidance, out: RowBlock) -> None:
@@ -474,7 +458,8 @@ class ObstacleKernel(RowsKernel):
         center = _const(c._center)
         planar = _const(c._planar.astype(np.float64))
         gamma_d = _const(c._gamma_d)
-        self._frame = f = FrameInput(c.robot, c.frame, c.joints, None)
+        js, self._pose, self._jac = _frame_input(c.robot, c.frame, c.joints, None)
+        self._js = js
         rec = _ObstacleRec(
             a_addr,
             lda,
@@ -484,14 +469,15 @@ class ObstacleKernel(RowsKernel):
             native.address(center),
             native.address(planar),
             native.address(gamma_d),
-            native.address(f.js.src, np.int64),
-            f.js.ld,
+            native.address(js.src, np.int64),
+            js.ld,
         )
         self._bind(lib, rec, center, planar, gamma_d, out)
 
     def __call__(self, ctx: Any, c: ObstacleAvoidance) -> int:
         """Reads the frame's pose and Jacobian; the gain is read every tick."""
-        pose, jac = self._frame(ctx)
+        pose = self._pose(ctx.relative_pose(c.frame))
+        jac = self._jac(self._js.matrix(ctx))
         if not (pose and jac):
             return 1
         return int(self._fn(self.addr, pose, jac, c.gain))
@@ -537,16 +523,17 @@ class HeightKernel(RowsKernel):
     in one call, the target ``γ_d(t)`` and its rate included.
     """
 
-    __slots__ = ("_frame", "target")
+    __slots__ = ("_jac", "_js", "_pose", "target")
     symbol = "rows_height"
 
     def __init__(self, lib: Any, c: Height, out: RowBlock) -> None:
         n = int(c.support.size)
         a_addr, _, b_addr = _block(out, 1, n)
-        self._frame = f = FrameInput(c.robot, c.frame, c.joints, c.reference)
+        js, self._pose, self._jac = _frame_input(c.robot, c.frame, c.joints, c.reference)
+        self._js = js
         keep: list[object] = [out]
         rec = _HeightRec(a_addr, b_addr, n, c.axis, c.sign, c.margin)
-        rec.src, rec.ldj = native.address(f.js.src, np.int64), f.js.ld
+        rec.src, rec.ldj = native.address(js.src, np.int64), js.ld
         if not _target(rec.target, c.target, keep):
             raise ValueError("target kind")
         self.target = c.target
@@ -556,7 +543,8 @@ class HeightKernel(RowsKernel):
         """Reads the frame's pose in the reference frame and its Jacobian, and ``t``."""
         if c.target is not self.target:
             return 1  # a new target object: the numpy fill (rebind to go native again)
-        pose, jac = self._frame(ctx)
+        pose = self._pose(ctx.relative_pose(c.frame, c.reference))
+        jac = self._jac(self._js.matrix(ctx))
         if not (pose and jac):
             return 1
         return int(self._fn(self.addr, pose, jac, c.gain, ctx.t))
@@ -569,7 +557,18 @@ class CoordinationKernel(RowsKernel):
     pose_errors`) in one more (``rows_coordination_errors``).
     """
 
-    __slots__ = ("_err", "_err_addr", "_errors", "_gtv", "_jac", "_jtv", "_off", "_pose")
+    __slots__ = (
+        "_err",
+        "_err_addr",
+        "_errors",
+        "_gtv",
+        "_jac",
+        "_join",
+        "_jtv",
+        "_n1",
+        "_off",
+        "_pose",
+    )
     symbol = "rows_coordination"
 
     def __init__(self, lib: Any, c: Coordination, out: RowBlock) -> None:
@@ -580,7 +579,8 @@ class CoordinationKernel(RowsKernel):
         self._err_addr = native.address(self._err)
         self._bind(lib, _CoordinationRec(a_addr, lda, b_addr, n1, n2, nv), out)
         self._errors = lib.rows_coordination_errors
-        self._jac, self._jtv = _BothArms(n1, n1 + n2), Slot((6, nv))
+        self._jac, self._jtv = Slot((6, n1 + n2)), Slot((6, nv))
+        self._join, self._n1 = np.zeros((6, n1 + n2)), n1
         self._pose, self._off = (Slot((4, 4)), Slot((4, 4))), (Slot((4, 4)), Slot((4, 4)))
         self._gtv = Slot((4, 4))
 
@@ -589,7 +589,10 @@ class CoordinationKernel(RowsKernel):
         arms, j_tv = ctx.arms, ctx.j_tv
         if j_tv is None:
             return 1
-        jac, jtv = self._jac(arms), self._jtv(j_tv)
+        both = arms.both
+        if both is None and (both := _joined(arms, self._join, self._n1)) is None:
+            return 1
+        jac, jtv = self._jac(both), self._jtv(j_tv)
         if not (jac and jtv):
             return 1
         gain = c.gain
@@ -605,29 +608,62 @@ class CoordinationKernel(RowsKernel):
         return int(self._fn(self.addr, jac, jtv, gain, None))
 
 
+def _damping(c: Admittance) -> FloatArray:
+    """The diagonal of D as the kernels read it (``ValueError``: not 6 entries)."""
+    damping = _const(c.damping)
+    if damping.shape != (6,):
+        raise ValueError("damping")
+    return damping
+
+
 class AdmittanceKernel(RowsKernel):
-    """:meth:`Admittance.fill <vkctask.constraints.admittance.Admittance.fill>` in one call,
-    Eq. (4)'s commanded twist included: Eq. (7) through the VKC (``rows_admittance``), Eq. (6)
-    through the master arm or Eq. (5) through both (``rows_admittance_arms``).
+    """Eq. (7) (``rows_admittance``): :meth:`Admittance.fill
+    <vkctask.constraints.admittance.Admittance.fill>` through the VKC in one call, Eq. (4)'s
+    commanded twist included.
     """
 
-    __slots__ = ("_e1v", "_ext", "_g_a", "_g_b", "_jac", "_js", "_tip", "_wrench")
+    __slots__ = ("_ext", "_g_bt", "_g_tv", "_wrench")
+    symbol = "rows_admittance"
 
     def __init__(self, lib: Any, c: Admittance, out: RowBlock) -> None:
-        damping = _const(c.damping)
-        if damping.shape != (6,):
-            raise ValueError("damping")
-        width = int(c.support.size)
-        self._g_a, self._g_b, self._wrench = Slot((4, 4)), Slot((4, 4)), Slot((6,))
-        if c.through == "vkc":
-            a_addr, lda, b_addr = _block(out, 6, width)
-            rec = _AdmittanceRec(a_addr, lda, b_addr, width, native.address(damping))
-            self._ext = Slot((6, width))
-            self._js: tuple[JacobianSource, ...] = ()
-            self._bind(lib, rec, damping, out, symbol="rows_admittance")
-            return
+        if c.through != "vkc":
+            raise ValueError("through the arms: AdmittanceArmsKernel")
+        n = int(c.support.size)
+        a_addr, lda, b_addr = _block(out, 6, n)
+        damping = _damping(c)
+        self._bind(
+            lib, _AdmittanceRec(a_addr, lda, b_addr, n, native.address(damping)), damping, out
+        )
+        self._ext, self._g_bt, self._g_tv = Slot((6, n)), Slot((4, 4)), Slot((4, 4))
+        self._wrench = Slot((6,))
+
+    def __call__(self, ctx: Any, c: Admittance) -> int:
+        """Reads ``C``, ``g_bt``, ``g_tv`` and the wrench."""
+        if ctx.g_tv is None:
+            return 1
+        ext = self._ext(ctx.extended)
+        g_bt, g_tv = self._g_bt(ctx.torso_pose()), self._g_tv(ctx.g_tv)
+        w = self._wrench(ctx.wrench)
+        if not (ext and g_bt and g_tv and w):
+            return 1
+        return int(self._fn(self.addr, ext, g_bt, g_tv, w))
+
+
+class AdmittanceArmsKernel(RowsKernel):
+    """Eq. (6) through the master arm, Eq. (5) through both (``rows_admittance_arms``):
+    :meth:`Admittance.fill <vkctask.constraints.admittance.Admittance.fill>` in one call,
+    Eq. (4)'s commanded twist included.
+    """
+
+    __slots__ = ("_e1v", "_g_a", "_g_b", "_jac", "_js", "_tip", "_wrench")
+    symbol = "rows_admittance_arms"
+
+    def __init__(self, lib: Any, c: Admittance, out: RowBlock) -> None:
         arms = c._arms
-        a_addr, lda, b_addr = _block(out, 6 * len(arms), width)
+        if not arms:
+            raise ValueError("through the VKC: AdmittanceKernel")
+        a_addr, lda, b_addr = _block(out, 6 * len(arms), int(c.support.size))
+        damping = _damping(c)
         r = c.robot
         nb = int(r.base_index.size)
         self._js = tuple(JacobianSource(r, a.tip, r.base_joints + a.joints, c._root) for a in arms)
@@ -641,28 +677,21 @@ class AdmittanceKernel(RowsKernel):
         ]
         if any(d.size != js.src.size for d, js in zip(dst, self._js, strict=True)):
             raise ValueError("Jacobian columns")
-        arec = _AdmittanceArmsRec(a_addr, lda, b_addr, len(arms), native.address(damping))
+        rec = _AdmittanceArmsRec(a_addr, lda, b_addr, len(arms), native.address(damping))
         for k, (d, js) in enumerate(zip(dst, self._js, strict=True)):
-            arec.n[k], arec.ld[k] = d.size, js.ld
-            arec.src[k] = native.address(js.src, np.int64)
-            arec.dst[k] = native.address(d, np.int64)
+            rec.n[k], rec.ld[k] = d.size, js.ld
+            rec.src[k] = native.address(js.src, np.int64)
+            rec.dst[k] = native.address(d, np.int64)
         # no VKC: F_v rides on the first arm's tool frame (TickContext.vkc_world_pose)
         e1v = _const(r.g_e1v) if r.g_e1v is not None else np.eye(4)
         self._e1v, self._tip = native.address(e1v), r.arms[0].tip
-        self._bind(lib, arec, damping, out, dst, self._js, e1v, symbol="rows_admittance_arms")
+        self._bind(lib, rec, damping, out, dst, self._js, e1v)
+        self._g_a, self._g_b, self._wrench = Slot((4, 4)), Slot((4, 4)), Slot((6,))
 
     def __call__(self, ctx: Any, c: Admittance) -> int:
-        """Reads the wrench, ``g_bv``'s two factors and ``C`` or each arm's Jacobian."""
+        """Reads the wrench, ``g_bv``'s two factors and each arm's Jacobian."""
         w = self._wrench(ctx.wrench)
         g_tv = ctx.g_tv
-        if not self._js:  # through the VKC: C and g_bv = g_bt g_tv
-            if g_tv is None:
-                return 1
-            ext = self._ext(ctx.extended)
-            g_bt, gtv = self._g_a(ctx.torso_pose()), self._g_b(g_tv)
-            if not (ext and g_bt and gtv and w):
-                return 1
-            return int(self._fn(self.addr, ext, g_bt, gtv, w))
         if g_tv is not None:
             g_a, g_b = self._g_a(ctx.torso_pose()), self._g_b(g_tv)
         else:
@@ -681,7 +710,7 @@ class LinkDistanceKernel(RowsKernel):
     the two segments included.
     """
 
-    __slots__ = ("_frames",)
+    __slots__ = ("_jac", "_js", "_pose")
     symbol = "rows_link_distance"
 
     def __init__(self, lib: Any, c: LinkDistance, out: RowBlock) -> None:
@@ -693,10 +722,9 @@ class LinkDistanceKernel(RowsKernel):
         if seg.shape != (12,):
             raise ValueError("segments")
         # the same matrix for both links (the screws): one slot each still, cheap on a hit
-        fa, fb = self._frames = (
-            FrameInput(c.robot, c.links[0], c.joints[0], None),
-            FrameInput(c.robot, c.links[1], c.joints[1], None),
-        )
+        ja, pa, jaca = _frame_input(c.robot, c.links[0], c.joints[0], None)
+        jb, pb, jacb = _frame_input(c.robot, c.links[1], c.joints[1], None)
+        self._js, self._pose, self._jac = (ja, jb), (pa, pb), (jaca, jacb)
         rec = _LinkDistanceRec(
             a_addr,
             b_addr,
@@ -710,17 +738,20 @@ class LinkDistanceKernel(RowsKernel):
             c.radii[1],
             c.distance,
             c.margin,
-            native.address(fa.js.src, np.int64),
-            native.address(fb.js.src, np.int64),
-            fa.js.ld,
-            fb.js.ld,
+            native.address(ja.src, np.int64),
+            native.address(jb.src, np.int64),
+            ja.ld,
+            jb.ld,
         )
         self._bind(lib, rec, cols_a, cols_b, seg, out)
 
     def __call__(self, ctx: Any, c: LinkDistance) -> int:
         """Reads both links' poses and Jacobians; the gain is read every tick."""
-        fa, fb = self._frames
-        (pa, jac_a), (pb, jac_b) = fa(ctx), fb(ctx)
+        la, lb = c.links
+        pa = self._pose[0](ctx.relative_pose(la))
+        pb = self._pose[1](ctx.relative_pose(lb))
+        jac_a = self._jac[0](self._js[0].matrix(ctx))
+        jac_b = self._jac[1](self._js[1].matrix(ctx))
         if not (pa and pb and jac_a and jac_b):
             return 1
         return int(self._fn(self.addr, pa, pb, jac_a, jac_b, c.gain))
@@ -834,11 +865,11 @@ def bind(kernel: type[RowsKernel], c: Any, out: RowBlock) -> RowsKernel | None:
 
 
 __all__ = [
+    "AdmittanceArmsKernel",
     "AdmittanceKernel",
     "BaseTwistKernel",
     "ClosedLoopKernel",
     "CoordinationKernel",
-    "FrameInput",
     "HeightKernel",
     "JacobianSource",
     "JointLimitsKernel",
