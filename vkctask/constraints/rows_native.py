@@ -376,15 +376,19 @@ class RowsKernel:
         raise NotImplementedError
 
 
-def _frame_input(
-    robot: Any, frame: str, joints: tuple[str, ...], ref: str | None
-) -> tuple[JacobianSource, Slot, Slot]:
-    """A frame's inputs to a kernel: where its spatial Jacobian over ``joints`` in ``ref``
-    (default the root) is read (:class:`JacobianSource`), and the slots of its pose and of that
-    matrix (the kernels call them straight, the tick's fewest Python calls).
+class FrameInput:
+    """A frame's inputs to a kernel, laid out once: where its spatial Jacobian over ``joints``
+    in ``ref`` (default the root) is read (:attr:`js`, a :class:`JacobianSource`), and the
+    slots of its pose and of that matrix. The kernels keep the slots as their own attributes
+    too and call them straight (the tick's fewest Python calls); a fused tick reads ``js``.
     """
-    js = JacobianSource(robot, frame, joints, ref)
-    return js, Slot((4, 4)), Slot(js.shape)
+
+    __slots__ = ("_jac", "_pose", "frame", "js", "ref")
+
+    def __init__(self, robot: Any, frame: str, joints: tuple[str, ...], ref: str | None) -> None:
+        self.frame, self.ref = frame, ref
+        self.js = JacobianSource(robot, frame, joints, ref)
+        self._pose, self._jac = Slot((4, 4)), Slot(self.js.shape)
 
 
 def _joined(arms: Any, buf: FloatArray, n1: int) -> FloatArray | None:
@@ -449,7 +453,7 @@ class ObstacleKernel(RowsKernel):
     <vkctask.constraints.obstacle.ObstacleAvoidance.fill>` in one call.
     """
 
-    __slots__ = ("_jac", "_js", "_pose")
+    __slots__ = ("_frame", "_jac", "_js", "_pose")
     symbol = "rows_obstacle"
 
     def __init__(self, lib: Any, c: ObstacleAvoidance, out: RowBlock) -> None:
@@ -458,8 +462,9 @@ class ObstacleKernel(RowsKernel):
         center = _const(c._center)
         planar = _const(c._planar.astype(np.float64))
         gamma_d = _const(c._gamma_d)
-        js, self._pose, self._jac = _frame_input(c.robot, c.frame, c.joints, None)
-        self._js = js
+        self._frame = f = FrameInput(c.robot, c.frame, c.joints, None)
+        js = self._js = f.js
+        self._pose, self._jac = f._pose, f._jac
         rec = _ObstacleRec(
             a_addr,
             lda,
@@ -523,14 +528,15 @@ class HeightKernel(RowsKernel):
     in one call, the target ``γ_d(t)`` and its rate included.
     """
 
-    __slots__ = ("_jac", "_js", "_pose", "target")
+    __slots__ = ("_frame", "_jac", "_js", "_pose", "target")
     symbol = "rows_height"
 
     def __init__(self, lib: Any, c: Height, out: RowBlock) -> None:
         n = int(c.support.size)
         a_addr, _, b_addr = _block(out, 1, n)
-        js, self._pose, self._jac = _frame_input(c.robot, c.frame, c.joints, c.reference)
-        self._js = js
+        self._frame = f = FrameInput(c.robot, c.frame, c.joints, c.reference)
+        js = self._js = f.js
+        self._pose, self._jac = f._pose, f._jac
         keep: list[object] = [out]
         rec = _HeightRec(a_addr, b_addr, n, c.axis, c.sign, c.margin)
         rec.src, rec.ldj = native.address(js.src, np.int64), js.ld
@@ -624,6 +630,8 @@ class AdmittanceKernel(RowsKernel):
 
     __slots__ = ("_ext", "_g_bt", "_g_tv", "_wrench")
     symbol = "rows_admittance"
+    #: no Jacobians by source: ``C`` is the tick context's (the arms' form has them)
+    _js: tuple[JacobianSource, ...] = ()
 
     def __init__(self, lib: Any, c: Admittance, out: RowBlock) -> None:
         if c.through != "vkc":
@@ -710,7 +718,7 @@ class LinkDistanceKernel(RowsKernel):
     the two segments included.
     """
 
-    __slots__ = ("_jac", "_js", "_pose")
+    __slots__ = ("_frames", "_jac", "_js", "_pose")
     symbol = "rows_link_distance"
 
     def __init__(self, lib: Any, c: LinkDistance, out: RowBlock) -> None:
@@ -722,9 +730,12 @@ class LinkDistanceKernel(RowsKernel):
         if seg.shape != (12,):
             raise ValueError("segments")
         # the same matrix for both links (the screws): one slot each still, cheap on a hit
-        ja, pa, jaca = _frame_input(c.robot, c.links[0], c.joints[0], None)
-        jb, pb, jacb = _frame_input(c.robot, c.links[1], c.joints[1], None)
-        self._js, self._pose, self._jac = (ja, jb), (pa, pb), (jaca, jacb)
+        fa, fb = self._frames = (
+            FrameInput(c.robot, c.links[0], c.joints[0], None),
+            FrameInput(c.robot, c.links[1], c.joints[1], None),
+        )
+        ja, jb = fa.js, fb.js
+        self._js, self._pose, self._jac = (ja, jb), (fa._pose, fb._pose), (fa._jac, fb._jac)
         rec = _LinkDistanceRec(
             a_addr,
             b_addr,
@@ -870,6 +881,7 @@ __all__ = [
     "BaseTwistKernel",
     "ClosedLoopKernel",
     "CoordinationKernel",
+    "FrameInput",
     "HeightKernel",
     "JacobianSource",
     "JointLimitsKernel",
