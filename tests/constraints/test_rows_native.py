@@ -342,3 +342,34 @@ def test_coordination_pose_errors_native_equal_numpy(angle: float, seed: int) ->
         co.offsets = held
     assert_close(got.A, ref.A, "A")
     assert_close(got.b, ref.b, "b")
+
+
+#: how many Jacobian sources each kernel reads (RowsKernel.sources, what a fused tick binds)
+SOURCES = {
+    "ObstacleKernel": 1,
+    "HeightKernel": 1,
+    "LinkDistanceKernel": 2,
+    "ClosedLoopKernel": 0,
+    "CoordinationKernel": 0,
+    "AdmittanceKernel": 0,
+    "BaseTwistKernel": 0,
+}
+
+
+@pytest.mark.parametrize("name", ["pr2_fig5", "pr2_link_distance", "pr2_fig4_master_slave"])
+def test_every_kernel_names_the_jacobian_sources_it_reads(name: str) -> None:
+    """``RowsKernel.sources``: the matrices a kernel reads by source, as the tick context hands
+    them out (each of the shape its slot expects)."""
+    c = controller(name)
+    ctx = c.context(c.initial_state(), WRENCH, 0.0)
+    for s in c.stages:
+        for k in s.constraints:
+            kernel = getattr(k, "_kernel", None)
+            if kernel is None:
+                continue
+            kind = type(kernel).__name__
+            want = len(k._arms) if kind == "AdmittanceArmsKernel" else SOURCES[kind]
+            assert len(kernel.sources) == want, kind
+            for js in kernel.sources:
+                assert isinstance(js, rows_native.JacobianSource)
+                assert js.matrix(ctx).shape == js.shape, (kind, js.way)

@@ -375,6 +375,16 @@ class RowsKernel:
         """Fill the bound rows for this tick: 0 done, else the numpy fill must run."""
         raise NotImplementedError
 
+    @property
+    def sources(self) -> tuple[JacobianSource, ...]:
+        """The Jacobian sources the kernel reads per tick, in its C function's argument order
+        (a stable accessor: a fused tick binds the same matrices, :mod:`vkctask.compiler.
+        fused`): one for the obstacle and the height, one per link for link distance, one per
+        arm for the admittance through the arms; none for the kinds that read only the tick
+        context's own fields (poses, both arms' Jacobians, ``J^t_tv``, ``C``).
+        """
+        return ()
+
 
 class FrameInput:
     """A frame's inputs to a kernel, laid out once: where its spatial Jacobian over ``joints``
@@ -479,6 +489,11 @@ class ObstacleKernel(RowsKernel):
         )
         self._bind(lib, rec, center, planar, gamma_d, out)
 
+    @property
+    def sources(self) -> tuple[JacobianSource, ...]:
+        """The frame's Jacobian source."""
+        return (self._js,)
+
     def __call__(self, ctx: Any, c: ObstacleAvoidance) -> int:
         """Reads the frame's pose and Jacobian; the gain is read every tick."""
         pose = self._pose(ctx.relative_pose(c.frame))
@@ -544,6 +559,11 @@ class HeightKernel(RowsKernel):
             raise ValueError("target kind")
         self.target = c.target
         self._bind(lib, rec, *keep)
+
+    @property
+    def sources(self) -> tuple[JacobianSource, ...]:
+        """The frame's Jacobian source (in the reference frame)."""
+        return (self._js,)
 
     def __call__(self, ctx: Any, c: Height) -> int:
         """Reads the frame's pose in the reference frame and its Jacobian, and ``t``."""
@@ -696,6 +716,11 @@ class AdmittanceArmsKernel(RowsKernel):
         self._bind(lib, rec, damping, out, dst, self._js, e1v)
         self._g_a, self._g_b, self._wrench = Slot((4, 4)), Slot((4, 4)), Slot((6,))
 
+    @property
+    def sources(self) -> tuple[JacobianSource, ...]:
+        """Each arm's tool Jacobian source over (base, arm), the master's (or arm 1's) first."""
+        return self._js
+
     def __call__(self, ctx: Any, c: Admittance) -> int:
         """Reads the wrench, ``g_bv``'s two factors and each arm's Jacobian."""
         w = self._wrench(ctx.wrench)
@@ -755,6 +780,11 @@ class LinkDistanceKernel(RowsKernel):
             jb.ld,
         )
         self._bind(lib, rec, cols_a, cols_b, seg, out)
+
+    @property
+    def sources(self) -> tuple[JacobianSource, ...]:
+        """Both links' Jacobian sources, link a's first."""
+        return self._js
 
     def __call__(self, ctx: Any, c: LinkDistance) -> int:
         """Reads both links' poses and Jacobians; the gain is read every tick."""
