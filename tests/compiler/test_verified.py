@@ -117,3 +117,33 @@ def test_a_run_with_a_verified_cache_imports_no_cvxpy_yourdfpy_or_trimesh(cache:
         [sys.executable, "-c", code, log], capture_output=True, text=True, env=env, check=True
     )
     assert warm.stdout.strip() == ""
+
+
+def test_the_fingerprint_reads_the_versions_of_cvxpy_daqp_numpy_as_installed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The versions come from the ``dist-info`` folder beside each module, without importing
+    it and without ``importlib.metadata``'s search; they are what ``importlib.metadata``
+    says, and another version gives another fingerprint."""
+    from importlib.metadata import version
+
+    for name in ("cvxpy", "daqp", "numpy"):
+        assert verified.installed_version(name) == version(name)
+    assert verified.installed_version("vkctask_no_such_module") == "none"
+    # a package of its own in a folder with its dist-info: the version is the folder's
+    (tmp_path / "vkcfake").mkdir()
+    (tmp_path / "vkcfake" / "__init__.py").write_text("raise ImportError('never imported')\n")
+    (tmp_path / "vkcfake-1.2.3.dist-info").mkdir()
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert verified.installed_version("vkcfake") == "1.2.3"
+    template = QPTemplate("s")
+    template.add_block("a", 2, np.array([1.0, 1.0]))
+    before = verified.fingerprint(template)
+    monkeypatch.setattr(verified, "installed_version", lambda name: "9.9.9")
+    verified._code_digest.cache_clear()
+    try:
+        assert verified.fingerprint(template) != before
+    finally:
+        monkeypatch.undo()
+        verified._code_digest.cache_clear()
+    assert verified.fingerprint(template) == before

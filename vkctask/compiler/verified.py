@@ -23,6 +23,7 @@ cannot be written only means verifying every time. ``VKCTASK_VERIFY=always`` ign
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import os
 from collections.abc import Iterator
@@ -53,19 +54,46 @@ def cache_dir() -> Path:
     return cache_root() / "verified"
 
 
+def installed_version(name: str) -> str:
+    """The installed version of the distribution ``name`` whose top-level module is ``name``
+    (``"none"`` if it is not installed), without importing it: the ``<name>-<version>.dist-info``
+    folder beside the module ``import name`` would load (how pip installs a wheel), else what
+    :func:`importlib.metadata.version` says. ``importlib.metadata`` finds a distribution by
+    searching every folder of ``sys.path`` and parsing its ``METADATA`` file: ~5 ms a name on
+    a warm run's start-up (three names, measured).
+    """
+    spec = importlib.util.find_spec(name)
+    if spec is None or spec.origin is None:
+        return "none"
+    origin = Path(spec.origin)
+    folder = origin.parent.parent if spec.submodule_search_locations else origin.parent
+    prefix = f"{name}-"
+    try:
+        found = [
+            e.name[len(prefix) : -len(".dist-info")]
+            for e in os.scandir(folder)
+            if e.name.startswith(prefix) and e.name.endswith(".dist-info")
+        ]
+    except OSError:
+        found = []
+    if len(found) == 1 and found[0] and "-" not in found[0]:
+        return found[0]
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "none"
+
+
 @cache
 def _code_digest() -> str:
     """The versions and sources that decide how a template becomes its two problems."""
-    from importlib.metadata import PackageNotFoundError, version
-
     from vkctask.compiler import direct, qp
 
     h = hashlib.sha256()
     for dist in ("cvxpy", "daqp", "numpy"):
-        try:
-            h.update(f"{dist}={version(dist)};".encode())
-        except PackageNotFoundError:
-            h.update(f"{dist}=none;".encode())
+        h.update(f"{dist}={installed_version(dist)};".encode())
     for module in (qp, direct):
         h.update(Path(str(module.__file__)).read_bytes())
     h.update(Path(__file__).read_bytes())

@@ -204,6 +204,7 @@ def probe() -> list[KernelStatus]:
 def forget() -> None:
     """Drop the memo of :func:`load` (tests change ``VKCTASK_NATIVE`` or ``CC`` between loads)."""
     _LOADED.clear()
+    _COMPILERS.clear()
 
 
 def address(a: np.ndarray, dtype: type = np.float64) -> int:
@@ -221,14 +222,25 @@ class _Unavailable(Exception):
     """Why a kernel cannot be loaded (becomes a status line or a NativeError)."""
 
 
+#: :func:`_compiler`'s answer by ``(CC, PATH)``: resolving the program on PATH is a
+#: ``stat`` per PATH folder, which every kernel's load would repeat (~1-2 ms each).
+_COMPILERS: dict[tuple[str, str], list[str]] = {}
+
+
 def _compiler() -> list[str]:
-    """The compiler command line, its program resolved on PATH."""
-    words = shlex.split(os.environ.get("CC", "") or "cc")
-    program = shutil.which(words[0]) if words else None
-    if program is None:
-        wanted = words[0] if words else "cc"
-        raise _Unavailable(f"no C compiler: {wanted!r} is not on PATH (set CC)")
-    return [program, *words[1:]]
+    """The compiler command line, its program resolved on PATH (memoised per ``CC`` and
+    ``PATH``: the same program for every kernel of the process).
+    """
+    key = (os.environ.get("CC", ""), os.environ.get("PATH", ""))
+    found = _COMPILERS.get(key)
+    if found is None:
+        words = shlex.split(key[0] or "cc")
+        program = shutil.which(words[0]) if words else None
+        if program is None:
+            wanted = words[0] if words else "cc"
+            raise _Unavailable(f"no C compiler: {wanted!r} is not on PATH (set CC)")
+        found = _COMPILERS[key] = [program, *words[1:]]
+    return list(found)
 
 
 def _digest(source: Path, compiler: list[str]) -> str:
