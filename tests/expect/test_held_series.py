@@ -113,10 +113,18 @@ def _spec_claims() -> list[str]:
 
 @pytest.mark.parametrize("log_process", [True, False])
 def test_a_runs_outcomes_equal_those_of_its_log_read_back(
-    tmp_path: Path, log_process: bool
+    tmp_path: Path, log_process: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    def read_back(path: str) -> LogSeries:
+        raise AssertionError(
+            "the run read its log back: a message on a tapped topic was written without "
+            "reaching LogWriter.tap (every LogWriter method that adds messages must call it)"
+        )
+
     spec = load_spec(SPECS / "pr2_fig5.yaml", overrides=_spec_claims())
-    run = run_spec(spec, log_path=tmp_path / "r.mcap", duration=1.0, log_process=log_process)
+    with monkeypatch.context() as m:
+        m.setattr(LogSeries, "open", staticmethod(read_back))
+        run = run_spec(spec, log_path=tmp_path / "r.mcap", duration=1.0, log_process=log_process)
     assert len(run.expectations) == 14 and sum(e.status == "pass" for e in run.expectations) > 8
     assert any(e.partial for e in run.expectations)
     back = evaluate(spec.expect, LogSeries.open(str(run.log_path)), spec.simulation.duration)
@@ -140,6 +148,20 @@ def test_with_phases_and_with_fallbacks_too(tmp_path: Path) -> None:
     assert run.expectations[0].status == "fail" and run.expectations[0].value == 40
     back = evaluate(spec.expect, LogSeries.open(str(run.log_path)), spec.simulation.duration)
     _same_outcomes(run.expectations, back)
+
+
+def test_a_tap_that_missed_messages_is_not_complete(tmp_path: Path) -> None:
+    """A message written past the tap (a way of writing that does not call it) makes the tap
+    incomplete: the run then reads its log back instead of using short series."""
+    tap = SeriesTap(["chi_dot_norm", "fallback"], tmp_path / "x.mcap")
+    with LogWriter(tmp_path / "x.mcap") as log:
+        log.tap(tap.topics, tap.feed)
+        log.write_encoded("/vkc", 0.0, b'{"name":["a"],"position":[0],"velocity":[1]}')
+        assert tap.complete(log.counts())
+        log._taps.clear()  # as if a new way of writing forgot the taps
+        log.write_encoded("/vkc", 0.005, b'{"name":["a"],"position":[0],"velocity":[2]}')
+        assert log.counts()["/vkc"] == 2 and tap.fed == {"/vkc": 1}
+        assert not tap.complete(log.counts())
 
 
 def test_held_series_read_what_they_lack_from_the_file(tmp_path: Path) -> None:

@@ -471,9 +471,12 @@ class SeriesTap:
         self.topics = [t for t in want if t in TOPIC_SERIES]
         self._pieces = _Pieces(want, [])
         self._pending: dict[str, tuple[list[int], list[bytes]]] = {}
+        #: Messages fed, by topic (checked against what the log wrote: :meth:`complete`).
+        self.fed: dict[str, int] = {}
 
     def feed(self, topic: str, ns: int, data: bytes) -> None:
         """One message of ``topic`` at log time ``ns``, as written."""
+        self.fed[topic] = self.fed.get(topic, 0) + 1
         pending = self._pending.get(topic)
         if pending is None:
             pending = self._pending[topic] = ([], [])
@@ -487,6 +490,13 @@ class SeriesTap:
     def _extract(self, topic: str) -> None:
         times, datas = self._pending.pop(topic)
         self._pieces.add(topic, _extract(self.path, topic, times, datas))
+
+    def complete(self, written: Mapping[str, int]) -> bool:
+        """Whether every message the log wrote on the tapped topics (``written``: counts by
+        topic, :meth:`vkctask.log.LogWriter.counts`) was fed: a way of writing that bypassed
+        the tap would otherwise leave series short (the run then reads its log back).
+        """
+        return all(self.fed.get(t, 0) == written.get(t, 0) for t in self.topics)
 
     def held(self) -> HeldSeries:
         """The series asked for (after the log's last message)."""

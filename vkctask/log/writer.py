@@ -263,6 +263,10 @@ class LogWriter:
             if channel_id is not None:
                 self._taps[channel_id] = (topic, fn)
 
+    def counts(self) -> dict[str, int]:
+        """The number of messages written so far, by topic."""
+        return {topic: self._sequence[cid] for topic, cid in self._channels.items()}
+
     def _channel(self, topic: str) -> int:
         writer = self._require_open()
         spec = self._topics.get(topic)

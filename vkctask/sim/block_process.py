@@ -298,7 +298,9 @@ class RunWriter:
         block).
         """
         stats = self.stats
-        series = self.tap.held() if self.tap is not None else None
+        series = None
+        if self.tap is not None and self.tap.complete(self.log.counts()):
+            series = self.tap.held()  # else (a message the tap missed) the run reads the log
         return RunLogResult(
             stats.metrics(), list(stats.cons.values()), list(self.scene.warnings), series
         )
