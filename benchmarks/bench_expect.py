@@ -55,7 +55,7 @@ main()
 def legacy(msgspec: bool = False, chunks: bool = False) -> Iterator[None]:
     """Read logs as before: mcap's reader (unless ``chunks``) and the definition of every series
     (unless ``msgspec``)."""
-    import vkctask.expect.series as series_module
+    import vkctask.expect.fast as series_module  # RAW_SERIES: the extractors series.py uses
     import vkctask.log.chunks as chunk_reader
 
     saved_supported, saved_raw = chunk_reader.supported, dict(series_module.RAW_SERIES)

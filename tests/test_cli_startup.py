@@ -83,8 +83,9 @@ def test_vkc_runs_with_single_threaded_blas_unless_told_otherwise() -> None:
 
 
 def test_a_run_loads_the_logs_read_side_only_after_its_last_tick(tmp_path: Path) -> None:
-    """The first tick waits for nothing a run needs only afterwards: the ``expect:`` pass and
-    the log's reader (mcap's reader, msgspec) load after the loop, and they do load then."""
+    """The first tick waits for nothing a run needs only afterwards: the ``expect:`` pass
+    loads after the loop; the log's reader (mcap's reader, msgspec) not at all, since the
+    claims' series come back from the log's writer (``tests/expect/test_held_series.py``)."""
     env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache")}
     read_side = ["vkctask.expect", "vkctask.log.reader", "mcap.reader", "msgspec"]
     code = (
@@ -112,7 +113,7 @@ def test_a_run_loads_the_logs_read_side_only_after_its_last_tick(tmp_path: Path)
         )
         lines = dict(line.split(":", 1) for line in out.stdout.splitlines() if ":" in line)
         assert lines["at the first tick"].strip() == ""
-        assert lines["at the end"].strip().split(",") == read_side  # the claims were read
+        assert lines["at the end"].strip() == "vkctask.expect"  # the claims were evaluated
 
 
 def test_vkc_does_not_scan_for_pydantic_plugins_unless_told_otherwise(tmp_path: Path) -> None:

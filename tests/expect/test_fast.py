@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-import vkctask.expect.series as series_module
+import vkctask.expect.fast as fast_module
 from vkctask.errors import LogError
 from vkctask.expect import LogSeries
 from vkctask.expect.fast import RAW_SERIES
@@ -209,7 +209,7 @@ def test_a_log_of_another_shape_reads_by_the_definition_with_its_errors(
         used.append(out is not None)
         return out
 
-    monkeypatch.setitem(series_module.RAW_SERIES, "/constraints", spy)
+    monkeypatch.setitem(fast_module.RAW_SERIES, "/constraints", spy)
     log = write(tmp_path / "a.mcap", [constraint("a", violation=0.5 * k) for k in range(5)])
     s = log.get("constraint.a.violation")
     assert s is not None and used == [True]

@@ -14,16 +14,21 @@ import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from vkctask.errors import LogError
-from vkctask.expect.fast import RAW_SERIES
-from vkctask.log import METADATA_NAME, SESSION_METADATA_NAME, LogReader
-from vkctask.log.reader import decode_messages
+from vkctask.log import METADATA_NAME, SESSION_METADATA_NAME
 from vkctask.spec.models import WRENCH_AXES
 from vkctask.spec.series import CONSTRAINT_FIELDS, PHYSICS_HEADS
+
+if TYPE_CHECKING:
+    from vkctask.log import LogReader
+
+# The log's read side (mcap's reader, the chunk reader, zstandard, lz4) and the msgspec
+# extractors load where a log is read or messages are decoded: a run whose claims' series came
+# back from its writer (LogSeries.held) evaluates them without either.
 
 FloatArray = np.ndarray
 
@@ -234,6 +239,8 @@ class LogSeries:
     @classmethod
     def open(cls, path: str) -> LogSeries:
         """Read the log at ``path`` (raises :class:`LogError`)."""
+        from vkctask.log import LogReader
+
         return cls(LogReader(path))
 
     @classmethod
@@ -255,6 +262,8 @@ class LogSeries:
 
     def _reader(self) -> LogReader:
         if self._log is None:
+            from vkctask.log import LogReader
+
             self._log = LogReader(self._path)
         return self._log
 
@@ -339,6 +348,9 @@ def _extract(
     is of the shape it reads, else by the definition (:data:`TOPIC_SERIES`) on the decoded
     messages.
     """
+    from vkctask.expect.fast import RAW_SERIES
+    from vkctask.log.reader import decode_messages
+
     t = np.array(times, dtype=np.int64) / 1e9  # the reader's ns / 1e9, element by element
     fast = RAW_SERIES.get(topic)
     if fast is not None:
