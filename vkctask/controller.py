@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from vkctask.compiler.build import ToolPoses, build
+from vkctask.compiler.fused import BAD_Q, BAD_WRENCH, FusedTick
 from vkctask.compiler.stage import Stage, StageResult
 from vkctask.constraints.base import ConstraintReport, DualArm, Grasp, TickContext
 from vkctask.model import RobotModel, VirtualChain, VkcState, midpoint_frame
@@ -118,6 +119,8 @@ class Controller:
         self._vkc_names = [] if self.chain is None else list(self.chain.names)
         self.last_context: TickContext | None = None
         self._last: tuple[FloatArray, list[StageResult]] | None = None
+        #: the whole tick as one native call (compiler/fused.py), or None: the unfused path
+        self._fused: FusedTick | None = FusedTick.bind(robot, stages, self._u)
 
     # -- construction --------------------------------------------------------------------
     @classmethod
@@ -228,17 +231,69 @@ class Controller:
         u = self._u
         u[:] = 0.0
         wrench = np.asarray(wrench, dtype=float)
+        fz = self._fused
+        if (
+            fz is not None
+            and wrench.shape == (6,)
+            and (self.chain is None or state.chi is not None)
+            and fz.ready()
+        ):
+            return self._step_fused(fz, state, wrench, t, t0, report)
         if wrench.shape != (6,) or not _finite(wrench):
             return self._safe(state, [], f"non-finite or malformed wrench {wrench!r}", t0)
         if not _finite(state.q):
             return self._safe(state, [], "non-finite joint positions", t0)
         ctx = self.context(state, wrench, t)
         self.last_context = ctx
-        results: list[StageResult] = []
+        return self._solve(state, ctx, [], t0, report)
+
+    def _step_fused(
+        self, fz: FusedTick, state: State, wrench: FloatArray, t: float, t0: float, report: bool
+    ) -> Command:
+        """:meth:`step` as one native call (:mod:`vkctask.compiler.fused`): pinocchio's forward
+        pass, then the kinematics, every stage's rows and solve in ``tick_run``. A stage the
+        call hands back (a kernel declined the tick, or its solve failed) and the stages after
+        it are finished by :meth:`_solve`, as the unfused tick would.
+        """
+        kin = self.model.forward(state.q)
+        ctx = TickContext(self.robot, t, state.q, kin, state.chi, wrench)
+        buf = ctx._nat = fz.kin.prepare(state.chi)
+        if buf.gtv is not None and buf.jtv is not None:
+            ctx.g_tv, ctx.j_tv = buf.gtv[...], buf.jtv[...]
+        code = fz.run(state.q, wrench, t, buf)
+        if code == BAD_WRENCH:
+            return self._safe(state, [], f"non-finite or malformed wrench {wrench!r}", t0)
+        if code == BAD_Q:
+            return self._safe(state, [], "non-finite joint positions", t0)
+        self.last_context = ctx
+        stages = self.stages
+        done = len(stages) if code == 0 else (code - 3) // 2
+        results = [StageResult(stages[k].name, *fz.result(k)) for k in range(done)]
+        fz.after(buf)  # (a stage handed back rewrites its own on the Python path)
+        if code == 0:
+            return self._command(ctx, self._u.copy(), results, t0, report)
+        # stage `done`'s solve failed (an even code): its result, then the Python path's
+        failed = StageResult(stages[done].name, *fz.result(done)) if code % 2 == 0 else None
+        return self._solve(state, ctx, results, t0, report, failed)
+
+    def _solve(
+        self,
+        state: State,
+        ctx: TickContext,
+        results: list[StageResult],
+        t0: float,
+        report: bool,
+        failed: StageResult | None = None,
+    ) -> Command:
+        """Solve the stages after those in ``results`` (``failed``: the next one's result,
+        already solved), handling failures as :meth:`step` says.
+        """
+        u = self._u
         degraded: list[str] = []
         needs: list[tuple[str, float]] = []
-        for stage in self.stages:
-            res = stage.run(ctx, u)
+        for stage in self.stages[len(results) :]:
+            res = stage.run(ctx, u) if failed is None else failed
+            failed = None
             results.append(res)
             if res.qp.ok:
                 continue

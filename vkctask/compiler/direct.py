@@ -164,14 +164,26 @@ class DirectQP:
             nat.configure(settings)
             self._configured = options
         flag = nat.tick()
+        return self.native_result(flag, t0=t0)
+
+    def native_result(
+        self, flag: int, solve_time: float = 0.0, t0: float | None = None
+    ) -> QPResult:
+        """The result of the native solve that returned ``flag`` (its solution, iterations and
+        objective are the kernel's outputs until the next solve): what :meth:`solve_fast`
+        returns, and the fused tick (:mod:`vkctask.compiler.fused`) reads. ``solve_time``, or
+        the time since ``t0``.
+        """
+        nat = self._native
+        assert nat is not None
         out = nat.out
         if flag < 0:
             what = out[2]
             if what == NOT_FINITE:
-                return self._failed("non-finite input", t0)
+                return self._failed("non-finite input", t0, solve_time=solve_time)
             if what == SETUP_FAILED:
-                return self._failed(f"DAQP setup failed ({flag})", t0)
-            return self._failed(_status(flag), t0, int(out[1]))
+                return self._failed(f"DAQP setup failed ({flag})", t0, solve_time=solve_time)
+            return self._failed(_status(flag), t0, int(out[1]), solve_time=solve_time)
         x = nat.x.copy()
         return QPResult(
             True,
@@ -179,7 +191,7 @@ class DirectQP:
             x[: self.n],
             {k: x[sl] for k, sl in self._slacks},
             int(out[1]),
-            time.perf_counter() - t0,
+            solve_time if t0 is None else time.perf_counter() - t0,
             float(out[0]),
         )
 
@@ -270,14 +282,16 @@ class DirectQP:
                 self._views[k][:] = v
             self.reset()
 
-    def _failed(self, status: str, t0: float, iterations: int = 0) -> QPResult:
+    def _failed(
+        self, status: str, t0: float | None, iterations: int = 0, *, solve_time: float = 0.0
+    ) -> QPResult:
         return QPResult(
             ok=False,
             status=status,
             u=np.zeros(self.n),
             slacks={g.name: np.zeros(g.rows) for g in self.groups if g.soft},
             iterations=iterations,
-            solve_time=time.perf_counter() - t0,
+            solve_time=solve_time if t0 is None else time.perf_counter() - t0,
         )
 
 

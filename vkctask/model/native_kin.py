@@ -300,6 +300,15 @@ class NativeKin:
         """Run ``kin_tick`` for the configuration pinocchio's data holds now (the caller has
         just run :meth:`PinEngine.compute`) and ``chi``; returns the buffer it wrote.
         """
+        b = self.prepare(chi)
+        self._fn(self._pref, b.addr)
+        return b
+
+    def prepare(self, chi: VkcState | None) -> KinBuffers:
+        """What :meth:`tick` does before its call: a free buffer and ``chi`` where the kernel
+        reads it; the fused tick (:mod:`vkctask.compiler.fused`) then runs ``kin_tick`` into
+        the returned buffer itself.
+        """
         b = self.buffers()
         if self.chain is not None:
             assert chi is not None
@@ -313,7 +322,6 @@ class NativeKin:
                 assert b.gtv is not None and b.jtv is not None
                 b.gtv[...] = g
                 b.jtv[...] = j
-        self._fn(self._pref, b.addr)
         return b
 
 
