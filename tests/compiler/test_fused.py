@@ -22,7 +22,6 @@ from tests.constraints.conftest import SPECS, grasp_state
 from vkctask import native
 from vkctask.compiler import fused
 from vkctask.controller import Command, Controller, State
-from vkctask.model import native_kin
 from vkctask.sim.scenario import wrench_scenario
 from vkctask.spec import load_spec
 
@@ -236,8 +235,18 @@ def test_the_plan_follows_the_stages() -> None:
     assert not fz.ready()
     stage._glue = glue
     assert fz.ready()
-    with native_kin.numpy_path():
+    # a load with another u rebinds the glue's u (Stage.load): the plan waits for a tick
+    # that binds the controller's u again
+    ctx = ca.context(state, np.zeros(6), 0.0)
+    stage.load(ctx, np.zeros_like(ca._u))
+    assert not fz.ready()
+    ca.step(state, np.zeros(6), 0.0)
+    assert fz.ready()
+    with native.numpy_path("kin"):
         assert not fz.ready()
+    with native.numpy_path("tick"):
+        assert not fz.ready()
+        assert not ca.step(state, np.zeros(6), 0.0).fallback  # the unfused tick
     qp = stage.qp
     qp.native = False  # daqp.Model: the plan's solver handle is gone
     try:
@@ -253,6 +262,8 @@ def test_the_plan_follows_the_stages() -> None:
 
 
 def test_native_off_builds_no_plan(monkeypatch: pytest.MonkeyPatch) -> None:
+    with native.numpy_path("tick"):
+        assert _build("pr2_fig5")._fused is None
     monkeypatch.setenv(native.ENV_MODE, "0")
     c = _build("pr2_fig5")
     assert c._fused is None

@@ -160,7 +160,7 @@ class FusedTick:
         """The fused plan of ``stages`` on ``robot`` writing ``u``, or ``None`` when some piece
         of the tick is not native (see the module doc) or the ``tick`` kernel is unavailable.
         """
-        if native.mode() == "off":
+        if not native.enabled("tick"):
             return None
         nk = robot.native_kin()
         if nk is None or (nk.chain is not None and not nk.closed_form):
@@ -252,8 +252,11 @@ class FusedTick:
             raise _Unfusable("stage bounds")
         if glue.u is not self.u and not glue.bind_u(self.u):
             raise _Unfusable("u")
-        for name in ("qp", "_glue", "_bounds_kernel", "_plan"):
+        for name in ("qp", "_glue", "_bounds_kernel", "_plan", "_lin", "path", "solver"):
             self.guards.append((stage, name, getattr(stage, name)))
+        # the glue reads u through the address it was last bound to (a load with another u
+        # rebinds it: Stage.load)
+        self.guards.append((glue, "u", self.u))
         self.guards.append((qp, "_native", solver))
         self._op(OP_STAGE, si)
         for step in stage._plan:
@@ -349,8 +352,8 @@ class FusedTick:
         rebind a stage, switch a solver to ``daqp.Model`` or take the numpy path) and every
         stage's options are the ones its solver was configured with.
         """
-        if self.robot.native_kin() is not self.kin:
-            return False  # the numpy kinematics (numpy_path()), or a new fold plan
+        if native.held("tick") or self.robot.native_kin() is not self.kin:
+            return False  # a numpy_path() (of the tick, or of the kinematics), a new fold plan
         for obj, name, value in self.guards:
             if getattr(obj, name, None) is not value:
                 return False
