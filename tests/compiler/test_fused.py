@@ -25,7 +25,7 @@ from vkctask.controller import Command, Controller, State
 from vkctask.sim.scenario import wrench_scenario
 from vkctask.spec import load_spec
 
-#: Specs whose every tick fuses (pr2_fig4_vkc's coordination gain > 0 hands stage 2 back).
+#: Specs whose every tick fuses.
 FUSED = ["pr2_fig5", "twoarm_vkc", "pr2_link_distance", "pr2_fig4_vkc"]
 
 
@@ -173,19 +173,29 @@ def test_bad_inputs_give_the_unfused_safe_command(what: str, reason: str) -> Non
 
 
 def test_a_declined_stage_is_finished_by_the_python_path() -> None:
-    # pr2_fig4_vkc's coordination has a gain: its pose errors are numpy's, so tick_run hands
-    # stage 2 back after solving stage 1
+    # pr2_fig4_vkc's coordination (stage 2) has a gain; without its pose-error function the
+    # op declines (as a kernel returning non-zero does), so tick_run hands stage 2 back after
+    # solving stage 1 and Controller._solve finishes the tick
     ca, cb = _fresh_pair("pr2_fig4_vkc")
     fz = ca._fused
     assert fz is not None
+    (op,) = [o for o in fz._op_arr if o.kind == fused.OP_COORDINATION]
+    fn2, op.fn2 = op.fn2, None
     state = grasp_state(ca, np.random.default_rng(9))
-    ctx = ca.context(state, np.zeros(6), 0.0)
-    buf = fz.kin.prepare(state.chi)
-    ctx._nat = buf
-    ca._u[:] = 0.0
-    assert fz.run(state.q, np.zeros(6), 0.0, buf) == 3 + 2 * 1
-    cb.step(state, np.zeros(6), 0.0)  # the twin's stage 1 solved too (the same warm start)
-    _same_tick(ca, cb, ca.step(state, np.zeros(6), 0.2), cb.step(state, np.zeros(6), 0.2))
+    try:
+        for k in range(4):
+            t = 0.1 * k
+            a, b = ca.step(state, np.zeros(6), t), cb.step(state, np.zeros(6), t)
+            _same_tick(ca, cb, a, b)
+        buf = fz.kin.prepare(state.chi)
+        assert fz.run(state.q, np.zeros(6), 0.0, buf) == 3 + 2 * 1  # stage 2 handed back
+        cb.step(state, np.zeros(6), 0.0)  # the twin's stages solved too (the same warm start)
+    finally:
+        op.fn2 = fn2
+    a, b = ca.step(state, np.zeros(6), 0.5), cb.step(state, np.zeros(6), 0.5)
+    assert fz.run(state.q, np.zeros(6), 0.0, fz.kin.prepare(state.chi)) == fused.OK
+    cb.step(state, np.zeros(6), 0.0)
+    _same_tick(ca, cb, ca.step(state, np.zeros(6), 0.6), cb.step(state, np.zeros(6), 0.6))
 
 
 @pytest.mark.parametrize("on_infeasible", ["stop", "relax"])

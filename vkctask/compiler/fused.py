@@ -21,7 +21,7 @@ was bound to, and the stages' results.
 no ``tick`` kernel, the numpy kinematics, a constraint or bound on the numpy fill, a stage
 with frozen rows or a reference solve, an objective whose linear cost is not Eq. (9)'s, a
 pose or Jacobian the plan cannot address. A kernel that declines a tick (the closed loop's
-singular Gram matrix, a coordination gain > 0) or a failed solve returns to the Python path at
+singular Gram matrix) or a failed solve returns to the Python path at
 that stage (:meth:`Controller.step` finishes the tick there).
 """
 
@@ -58,8 +58,10 @@ class _Op(ctypes.Structure):
         ("stage", c_int64),
         ("fn", c_void_p),
         ("rec", c_void_p),
-        ("off", c_int64 * 4),
-        ("fix", c_void_p * 4),
+        ("fn2", c_void_p),
+        ("aux", c_void_p),
+        ("off", c_int64 * 8),
+        ("fix", c_void_p * 8),
         ("sc", c_int64),
         ("n", c_int64),
         ("dst", c_void_p),
@@ -176,9 +178,10 @@ class FusedTick:
     def _op(self, kind: int, stage: int, fn: int = 0, rec: int = 0, *,
             inputs: tuple[tuple[int, int], ...] = (),
             scalars: tuple[tuple[object, str], ...] = (), n: int = 0, dst: int = 0,
-            idx: int = 0) -> None:  # fmt: skip
+            idx: int = 0, fn2: int = 0, aux: int = 0) -> None:  # fmt: skip
         op = _Op()
         op.kind, op.stage, op.fn, op.rec = kind, stage, fn, rec
+        op.fn2, op.aux = fn2, aux
         for k, (off, fix) in enumerate(inputs):
             op.off[k], op.fix[k] = off, fix
         op.sc = len(self._scalar_src)
@@ -318,19 +321,34 @@ class FusedTick:
                      scalars=((c, "gain"), (c, "saturate")))  # fmt: skip
             self._scales.append((c, k))
         elif kind == "ObstacleKernel":
+            f = k._frame
             self._op(OP_OBSTACLE, si, fn, rec,
-                     inputs=(self._pose(c.frame, None), self._jacobian(k._js)),
+                     inputs=(self._pose(f.frame, f.ref), self._jacobian(f.js)),
                      scalars=((c, "gain"),))  # fmt: skip
         elif kind == "HeightKernel":
             self.guards.append((c, "target", k.target))
+            f = k._frame
             self._op(OP_HEIGHT, si, fn, rec,
-                     inputs=(self._pose(c.frame, c.reference), self._jacobian(k._js)),
+                     inputs=(self._pose(f.frame, f.ref), self._jacobian(f.js)),
                      scalars=((c, "gain"),))  # fmt: skip
         elif kind == "CoordinationKernel":
+            # with a gain the pose errors too (rows_coordination_errors): the offsets are the
+            # constraint's own arrays, read in place (and the tuple guarded)
+            offsets = c.offsets
+            if len(offsets) != 2 or any(
+                o.shape != (4, 4) or o.dtype != np.float64 or not o.flags.c_contiguous
+                for o in offsets
+            ):
+                raise _Unfusable("coordination offsets")
+            self.guards.append((c, "offsets", offsets))
             self._op(OP_COORDINATION, si, fn, rec,
-                     inputs=(self._field("both"), self._field("jtv")),
-                     scalars=((c, "gain"),))  # fmt: skip
+                     inputs=(self._field("both"), self._field("jtv"), self._field("pose1"),
+                             self._field("pose2"), self._field("gtv"), self._fixed(offsets[0]),
+                             self._fixed(offsets[1])),
+                     scalars=((c, "gain"),), fn2=_fn(k._errors), aux=k._err_addr)  # fmt: skip
         elif kind == "AdmittanceKernel":
+            if k._js:  # through the arms (Eqs. (5), (6)): not laid out here
+                raise _Unfusable("admittance through the arms")
             self._op(OP_ADMITTANCE, si, fn, rec,
                      inputs=(self._field("ext"), self._field("gbt"), self._field("gtv"),
                              self._fixed(self.w)))  # fmt: skip
@@ -338,10 +356,10 @@ class FusedTick:
             self._op(OP_BASE_TWIST, si, fn, rec, inputs=(self._fixed(self.q),),
                      scalars=((c, "linear"),), n=int(c._theta))  # fmt: skip
         elif kind == "LinkDistanceKernel":
-            la, lb = c.links
+            fa, fb = k._frames
             self._op(OP_LINK_DISTANCE, si, fn, rec,
-                     inputs=(self._pose(la, None), self._pose(lb, None),
-                             self._jacobian(k._js[0]), self._jacobian(k._js[1])),
+                     inputs=(self._pose(fa.frame, fa.ref), self._pose(fb.frame, fb.ref),
+                             self._jacobian(fa.js), self._jacobian(fb.js)),
                      scalars=((c, "gain"),))  # fmt: skip
         else:
             raise _Unfusable(kind)

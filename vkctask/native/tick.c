@@ -18,7 +18,7 @@
  *
  * Return value: 0 every stage solved; 1 the wrench is not finite; 2 q is not finite;
  * 3 + 2k stage k must be redone by the Python path (a kernel declined this tick: e.g. the
- * closed loop's singular Gram matrix, a coordination gain > 0); 4 + 2k stage k's solve failed
+ * closed loop's singular Gram matrix); 4 + 2k stage k's solve failed
  * (DAQP's flag in flags[k]). Stages before k are solved and their solution written into u.
  *
  * C11 plus POSIX clock_gettime for the stage times (CLOCK_MONOTONIC, the clock of Python's
@@ -36,7 +36,9 @@ enum {
     OP_CLOSED_LOOP = 4, /* rows_closed_loop(rec, in0, in1, in2, gain, saturate) */
     OP_OBSTACLE = 5,    /* rows_obstacle(rec, in0, in1, gain) */
     OP_HEIGHT = 6,      /* rows_height(rec, in0, in1, gain, t) */
-    OP_COORDINATION = 7, /* rows_coordination(rec, in0, in1, gain, NULL); gain > 0 declines */
+    OP_COORDINATION = 7, /* rows_coordination(rec, in0, in1, gain, NULL or err): with a
+                            gain > 0, err from fn2 = rows_coordination_errors(in5, in6, in2,
+                            in3, in4, aux) first */
     OP_ADMITTANCE = 8,  /* rows_admittance(rec, in0, in1, in2, in3) */
     OP_BASE_TWIST = 9,  /* rows_base_twist(rec, in0[n], linear) */
     OP_JOINT_LIMITS = 10, /* rows_joint_limits(rec, in0, gain, margin) */
@@ -54,6 +56,8 @@ typedef int (*pose_jac_fn)(const void *, const double *, const double *, double)
 typedef int (*height_fn)(const void *, const double *, const double *, double, double);
 typedef int (*coordination_fn)(const void *, const double *, const double *, double,
                                const double *);
+typedef int (*coordination_errors_fn)(const double *, const double *, const double *,
+                                      const double *, const double *, double *);
 typedef int (*admittance_fn)(const void *, const double *, const double *, const double *,
                              const double *);
 typedef int (*base_twist_fn)(const void *, double, double);
@@ -68,8 +72,10 @@ typedef struct {
     int64_t stage;
     void *fn;             /* the kernel's function (one of the types above) */
     void *rec;            /* its bound record or handle */
-    int64_t off[4];       /* input k: the kin buffer + off[k] doubles, unless fix[k] */
-    const double *fix[4]; /* input k at a fixed address (bound arrays, scratch) */
+    void *fn2;            /* a second function (OP_COORDINATION: its pose errors) */
+    double *aux;          /* its output (OP_COORDINATION: the errors, 12) */
+    int64_t off[8];       /* input k: the kin buffer + off[k] doubles, unless fix[k] */
+    const double *fix[8]; /* input k at a fixed address (bound arrays, scratch) */
     int64_t sc;           /* index of the op's first scalar in the plan's scalars */
     int64_t n;            /* a count, a frame or an index (see the op) */
     double *dst;          /* OP_FRAME, OP_SCREWS, OP_LINEAR, OP_SOLVE: where it writes */
@@ -149,14 +155,24 @@ int tick_run(const tick_plan *p, double *kinbuf, double t) {
             declined = ((height_fn)o->fn)(o->rec, input(o, kinbuf, 0), input(o, kinbuf, 1), s[0],
                                           t);
             break;
-        case OP_COORDINATION:
-            /* a gain > 0 needs the pose-error twists (numpy's): the Python path's stage */
-            if (s[0] > 0.0)
-                declined = 1;
-            else
-                declined = ((coordination_fn)o->fn)(o->rec, input(o, kinbuf, 0),
-                                                     input(o, kinbuf, 1), s[0], NULL);
+        case OP_COORDINATION: {
+            /* Eq. (8); with a gain > 0 its right side is the gain times the pose-error twists
+             * (rows_coordination_errors), as CoordinationKernel calls them */
+            const double *err = NULL;
+            if (s[0] > 0.0) {
+                if (o->fn2 == NULL) {
+                    declined = 1;
+                    break;
+                }
+                ((coordination_errors_fn)o->fn2)(input(o, kinbuf, 5), input(o, kinbuf, 6),
+                                                  input(o, kinbuf, 2), input(o, kinbuf, 3),
+                                                  input(o, kinbuf, 4), o->aux);
+                err = o->aux;
+            }
+            declined = ((coordination_fn)o->fn)(o->rec, input(o, kinbuf, 0), input(o, kinbuf, 1),
+                                                 s[0], err);
             break;
+        }
         case OP_ADMITTANCE:
             declined = ((admittance_fn)o->fn)(o->rec, input(o, kinbuf, 0), input(o, kinbuf, 1),
                                               input(o, kinbuf, 2), input(o, kinbuf, 3));
