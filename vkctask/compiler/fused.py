@@ -36,6 +36,7 @@ import numpy as np
 from vkctask import native
 from vkctask.compiler.direct import DirectQP
 from vkctask.compiler.qp import QPResult
+from vkctask.constraints.rows_native import KernelInputs
 
 if TYPE_CHECKING:
     from vkctask.compiler.stage import Stage
@@ -229,7 +230,9 @@ class FusedTick:
         return self._fixed(g)
 
     def _jacobian(self, js: Any) -> tuple[int, int]:
-        """Input: a :class:`~vkctask.constraints.rows_native.JacobianSource`'s matrix."""
+        """Input: a :class:`~vkctask.constraints.rows_native.JacobianSource`'s matrix (its
+        ``way``: the model's screws, both arms' side by side; by name is not laid out here).
+        """
         if js.way == "arms":
             return self._field("both")
         if js.way != "screws" or js.shape != (6, self._nb):
@@ -272,10 +275,11 @@ class FusedTick:
         self._op(OP_GLUE, si, _fn(self._lib_glue()), int(glue._handle.value or 0))
         bk: Any = stage._bounds_kernel
         if bk is not None:
-            if type(bk).__name__ != "JointLimitsKernel":
+            bki = KernelInputs(bk)
+            if bki.symbol != "rows_joint_limits" or not bki.fn:
                 raise _Unfusable("bounds")
             bc = stage._dynamic[0]
-            self._op(OP_JOINT_LIMITS, si, _fn(bk._fn), bk.addr, inputs=(self._fixed(self.q),),
+            self._op(OP_JOINT_LIMITS, si, bki.fn, bki.rec, inputs=(self._fixed(self.q),),
                      scalars=((bc, "gain"), (bc, "margin")))  # fmt: skip
         if stage._lin:
             if not stage._lin_assign:
@@ -312,26 +316,30 @@ class FusedTick:
         return lib.qp_load_run
 
     def _fill(self, si: int, c: Any, k: Any) -> None:
-        """The op of constraint ``c``'s bound kernel ``k`` (rows_native's kernel classes)."""
-        kind = type(k).__name__
-        fn, rec = _fn(k._fn), k.addr
-        if kind == "ClosedLoopKernel":
+        """The op of constraint ``c``'s bound kernel ``k`` (what it reads per tick:
+        :class:`~vkctask.constraints.rows_native.KernelInputs`).
+        """
+        ki = KernelInputs(k)
+        kind, fn, rec = ki.symbol, ki.fn, ki.rec
+        if not fn:
+            raise _Unfusable("no function")
+        if kind == "rows_closed_loop":
             self._op(OP_CLOSED_LOOP, si, fn, rec,
                      inputs=(self._field("pose1"), self._field("pose2"), self._field("both")),
                      scalars=((c, "gain"), (c, "saturate")))  # fmt: skip
             self._scales.append((c, k))
-        elif kind == "ObstacleKernel":
-            f = k._frame
+        elif kind == "rows_obstacle":
+            ((frame, ref, js),) = ki.frames
             self._op(OP_OBSTACLE, si, fn, rec,
-                     inputs=(self._pose(f.frame, f.ref), self._jacobian(f.js)),
+                     inputs=(self._pose(frame, ref), self._jacobian(js)),
                      scalars=((c, "gain"),))  # fmt: skip
-        elif kind == "HeightKernel":
-            self.guards.append((c, "target", k.target))
-            f = k._frame
+        elif kind == "rows_height":
+            self.guards.append((c, "target", ki.target))
+            ((frame, ref, js),) = ki.frames
             self._op(OP_HEIGHT, si, fn, rec,
-                     inputs=(self._pose(f.frame, f.ref), self._jacobian(f.js)),
+                     inputs=(self._pose(frame, ref), self._jacobian(js)),
                      scalars=((c, "gain"),))  # fmt: skip
-        elif kind == "CoordinationKernel":
+        elif kind == "rows_coordination" and ki.errors is not None:
             # with a gain the pose errors too (rows_coordination_errors): the offsets are the
             # constraint's own arrays, read in place (and the tuple guarded)
             offsets = c.offsets
@@ -341,25 +349,24 @@ class FusedTick:
             ):
                 raise _Unfusable("coordination offsets")
             self.guards.append((c, "offsets", offsets))
+            fn2, aux = ki.errors
             self._op(OP_COORDINATION, si, fn, rec,
                      inputs=(self._field("both"), self._field("jtv"), self._field("pose1"),
                              self._field("pose2"), self._field("gtv"), self._fixed(offsets[0]),
                              self._fixed(offsets[1])),
-                     scalars=((c, "gain"),), fn2=_fn(k._errors), aux=k._err_addr)  # fmt: skip
-        elif kind == "AdmittanceKernel":
-            if k._js:  # through the arms (Eqs. (5), (6)): not laid out here
-                raise _Unfusable("admittance through the arms")
+                     scalars=((c, "gain"),), fn2=fn2, aux=aux)  # fmt: skip
+        elif kind == "rows_admittance":  # through the VKC, Eq. (7) (not through the arms)
             self._op(OP_ADMITTANCE, si, fn, rec,
                      inputs=(self._field("ext"), self._field("gbt"), self._field("gtv"),
                              self._fixed(self.w)))  # fmt: skip
-        elif kind == "BaseTwistKernel":
+        elif kind == "rows_base_twist":
             self._op(OP_BASE_TWIST, si, fn, rec, inputs=(self._fixed(self.q),),
                      scalars=((c, "linear"),), n=int(c._theta))  # fmt: skip
-        elif kind == "LinkDistanceKernel":
-            fa, fb = k._frames
+        elif kind == "rows_link_distance":
+            (fa, ra, ja), (fb, rb, jb) = ki.frames
             self._op(OP_LINK_DISTANCE, si, fn, rec,
-                     inputs=(self._pose(fa.frame, fa.ref), self._pose(fb.frame, fb.ref),
-                             self._jacobian(fa.js), self._jacobian(fb.js)),
+                     inputs=(self._pose(fa, ra), self._pose(fb, rb), self._jacobian(ja),
+                             self._jacobian(jb)),
                      scalars=((c, "gain"),))  # fmt: skip
         else:
             raise _Unfusable(kind)

@@ -905,6 +905,39 @@ def bind(kernel: type[RowsKernel], c: Any, out: RowBlock) -> RowsKernel | None:
         return None
 
 
+class KernelInputs:
+    """What a bound kernel reads per tick, for a caller that makes its C call itself (the
+    fused tick, :mod:`vkctask.compiler.fused`, calls ``symbol`` at ``fn`` with the record at
+    ``rec`` from C): the function, and per kind what :meth:`RowsKernel.__call__` fetches.
+
+    * ``frames``: the kernel's :class:`FrameInput` objects in their call's order, as ``(frame, ref,
+      JacobianSource)`` (obstacle, height, link distance);
+    * ``errors``: coordination's pose-error function (``rows_coordination_errors``) and the
+      address of the 12 doubles it writes, which ``rows_coordination`` then reads;
+    * ``target``: height's target object (the kernel declines another one).
+
+    The other inputs (poses, Jacobians of the tick context, the scalars of the constraint)
+    are the ones :meth:`RowsKernel.__call__` names in its docstring.
+    """
+
+    __slots__ = ("errors", "fn", "frames", "rec", "symbol", "target")
+
+    def __init__(self, k: RowsKernel) -> None:
+        self.symbol: str = k._fn.__name__
+        self.fn = int(ctypes.cast(k._fn, c_void_p).value or 0)
+        self.rec = k.addr
+        frames: list[FrameInput] = []
+        if isinstance(k, (ObstacleKernel, HeightKernel)):
+            frames = [k._frame]
+        elif isinstance(k, LinkDistanceKernel):
+            frames = list(k._frames)
+        self.frames = tuple((f.frame, f.ref, f.js) for f in frames)
+        self.errors: tuple[int, int] | None = None
+        if isinstance(k, CoordinationKernel):
+            self.errors = (int(ctypes.cast(k._errors, c_void_p).value or 0), k._err_addr)
+        self.target = k.target if isinstance(k, HeightKernel) else None
+
+
 __all__ = [
     "AdmittanceArmsKernel",
     "AdmittanceKernel",
@@ -915,6 +948,7 @@ __all__ = [
     "HeightKernel",
     "JacobianSource",
     "JointLimitsKernel",
+    "KernelInputs",
     "LinkDistanceKernel",
     "ObstacleKernel",
     "RowsKernel",
