@@ -910,8 +910,9 @@ class KernelInputs:
     fused tick, :mod:`vkctask.compiler.fused`, calls ``symbol`` at ``fn`` with the record at
     ``rec`` from C): the function, and per kind what :meth:`RowsKernel.__call__` fetches.
 
-    * ``frames``: the kernel's :class:`FrameInput` objects in their call's order, as ``(frame, ref,
-      JacobianSource)`` (obstacle, height, link distance);
+    * ``frames``: the kernel's frame inputs (a frame's pose in ``ref`` and its Jacobian) in
+      their call's order, as ``(frame, ref, JacobianSource)`` (obstacle, height, link
+      distance);
     * ``errors``: coordination's pose-error function (``rows_coordination_errors``) and the
       address of the 12 doubles it writes, which ``rows_coordination`` then reads;
     * ``target``: height's target object (the kernel declines another one).
@@ -926,12 +927,13 @@ class KernelInputs:
         self.symbol: str = k._fn.__name__
         self.fn = int(ctypes.cast(k._fn, c_void_p).value or 0)
         self.rec = k.addr
-        frames: list[FrameInput] = []
+        sources: tuple[JacobianSource, ...] = ()
         if isinstance(k, (ObstacleKernel, HeightKernel)):
-            frames = [k._frame]
+            sources = (k._js,)
         elif isinstance(k, LinkDistanceKernel):
-            frames = list(k._frames)
-        self.frames = tuple((f.frame, f.ref, f.js) for f in frames)
+            sources = tuple(k._js)
+        # each frame input: the pose of js.frame in js.ref and the Jacobian js reads
+        self.frames = tuple((js.frame, js.ref, js) for js in sources)
         self.errors: tuple[int, int] | None = None
         if isinstance(k, CoordinationKernel):
             self.errors = (int(ctypes.cast(k._errors, c_void_p).value or 0), k._err_addr)
