@@ -927,11 +927,9 @@ class KernelInputs:
         self.symbol: str = k._fn.__name__
         self.fn = int(ctypes.cast(k._fn, c_void_p).value or 0)
         self.rec = k.addr
-        sources: tuple[JacobianSource, ...] = ()
-        if isinstance(k, (ObstacleKernel, HeightKernel)):
-            sources = (k._js,)
-        elif isinstance(k, LinkDistanceKernel):
-            sources = tuple(k._js)
+        # the kinds whose frame poses the caller supplies (RowsKernel.sources, in call order)
+        framed = isinstance(k, (ObstacleKernel, HeightKernel, LinkDistanceKernel))
+        sources = k.sources if framed else ()
         # each frame input: the pose of js.frame in js.ref and the Jacobian js reads
         self.frames = tuple((js.frame, js.ref, js) for js in sources)
         self.errors: tuple[int, int] | None = None
