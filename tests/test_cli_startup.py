@@ -82,18 +82,16 @@ def test_vkc_runs_with_single_threaded_blas_unless_told_otherwise() -> None:
             assert _vkc_in_process(["version"], two, loaded) == "2"
 
 
-def test_a_run_loads_the_logs_read_side_only_after_its_last_tick(tmp_path: Path) -> None:
-    """The first tick waits for nothing a run needs only afterwards: the ``expect:`` pass
-    loads after the loop; the log's reader (mcap's reader, msgspec) not at all, since the
-    claims' series come back from the log's writer (``tests/expect/test_held_series.py``)."""
-    env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache")}
-    read_side = ["vkctask.expect", "vkctask.log.reader", "mcap.reader", "msgspec"]
-    code = (
+def _probe_first_tick(probe: str, tmp_path: Path, after: str) -> str:
+    """A script that runs a 0.02 s ``vkc run`` of the spec through the entry point's ``run``,
+    executing ``probe`` (lines of a function body that append to ``seen``) at the first
+    ``Controller.step`` only, and then ``after`` (lines that print what was seen)."""
+    return (
         "import sys\n"
         "import vkctask.controller as c\n"
         "step, seen = c.Controller.step, []\n"
         "def first(self, *a, **k):\n"
-        f"    seen.extend(m for m in {read_side!r} if m in sys.modules)\n"
+        f"{probe}"
         "    c.Controller.step = step\n"
         "    return step(self, *a, **k)\n"
         "c.Controller.step = first\n"
@@ -104,8 +102,21 @@ def test_a_run_loads_the_logs_read_side_only_after_its_last_tick(tmp_path: Path)
         "    main()\n"
         "except SystemExit:\n"
         "    pass\n"
-        f"print('at the first tick:', ','.join(seen))\n"
-        f"print('at the end:', ','.join(m for m in {read_side!r} if m in sys.modules))\n"
+        f"{after}"
+    )
+
+
+def test_a_run_loads_the_logs_read_side_only_after_its_last_tick(tmp_path: Path) -> None:
+    """The first tick waits for nothing a run needs only afterwards: the ``expect:`` pass
+    loads after the loop; the log's reader (mcap's reader, msgspec) not at all, since the
+    claims' series come back from the log's writer (``tests/expect/test_held_series.py``)."""
+    env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache")}
+    read_side = ["vkctask.expect", "vkctask.log.reader", "mcap.reader", "msgspec"]
+    code = _probe_first_tick(
+        f"    seen.extend(m for m in {read_side!r} if m in sys.modules)\n",
+        tmp_path,
+        "print('at the first tick:', ','.join(seen))\n"
+        f"print('at the end:', ','.join(m for m in {read_side!r} if m in sys.modules))\n",
     )
     for _ in range(2):  # cold (the stages verified), then warm
         out = subprocess.run(
@@ -135,25 +146,12 @@ def test_a_warm_vkc_run_reads_its_spec_back_and_builds_no_spec_validator(tmp_pat
     first run did all of it.
     """
     env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache")}
-    code = (
-        "import sys\n"
-        "import vkctask.controller as c\n"
-        "step, seen = c.Controller.step, []\n"
-        "def first(self, *a, **k):\n"
+    code = _probe_first_tick(
         "    from vkctask.spec.models import Spec, StageSpec\n"
         "    seen.extend([Spec.__pydantic_complete__, StageSpec.__pydantic_complete__,\n"
-        "                 'lxml.etree' in sys.modules, 'yaml' in sys.modules])\n"
-        "    c.Controller.step = step\n"
-        "    return step(self, *a, **k)\n"
-        "c.Controller.step = first\n"
-        f"sys.argv = ['vkc', 'run', {str(SPEC)!r}, '-q', '-d', '0.02', '-o', "
-        f"{str(tmp_path / 'r.mcap')!r}]\n"
-        "from vkctask.launch import run as main\n"
-        "try:\n"
-        "    main()\n"
-        "except SystemExit:\n"
-        "    pass\n"
-        "print('at the first tick:', seen)\n"
+        "                 'lxml.etree' in sys.modules, 'yaml' in sys.modules])\n",
+        tmp_path,
+        "print('at the first tick:', seen)\n",
     )
     seen = []
     for _ in range(2):  # the spec's first run, then a warm one

@@ -17,7 +17,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.constraints.conftest import SPECS, grasp_state, numpy_controller
+from tests.constraints.conftest import SPECS, assert_same_commands, grasp_state, numpy_controller
 from vkctask import native
 from vkctask.compiler import native_load
 from vkctask.controller import Controller
@@ -73,16 +73,7 @@ def test_every_stage_loads_the_same_arrays(name: str, seed: int) -> None:
 
 @pytest.mark.parametrize("name", NAMES)
 def test_the_commands_are_the_same(name: str) -> None:
-    nat, ref = _native_controller(name), numpy_controller(name, "qp_load")
-    state = nat.initial_state()
-    w = np.array([0.5, 1.0, -1.0, 0.3, 0.2, -0.1])
-    for k in range(30):
-        a = nat.step(state, w, k * nat.dt, report=False)
-        b = ref.step(state, w, k * nat.dt, report=False)
-        assert not a.fallback and not b.fallback
-        np.testing.assert_allclose(a.qdot, b.qdot, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(a.chi_dot, b.chi_dot, rtol=0, atol=1e-12)
-        state = nat.integrate(state, a)
+    assert_same_commands(_native_controller(name), numpy_controller(name, "qp_load"), 30, 1e-12)
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf])

@@ -17,7 +17,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.constraints.conftest import SPECS, grasp_state, numpy_controller
+from tests.constraints.conftest import SPECS, assert_same_commands, grasp_state, numpy_controller
 from vkctask import native
 from vkctask.compiler import native_qp
 from vkctask.compiler.direct import DirectQP
@@ -120,16 +120,7 @@ def test_controller_ticks_equal_on_both_paths(name: str, seed: int) -> None:
 
 @pytest.mark.parametrize("name", ["pr2_fig5", "twoarm_vkc"])
 def test_a_closed_loop_is_the_same_on_both_paths(name: str) -> None:
-    nat, ref = _native_controller(name), numpy_controller(name, "qp")
-    state = nat.initial_state()
-    w = np.array([0.5, 1.0, -1.0, 0.3, 0.2, -0.1])
-    for k in range(60):
-        a = nat.step(state, w, k * nat.dt, report=False)
-        b = ref.step(state, w, k * nat.dt, report=False)
-        assert not a.fallback and not b.fallback
-        np.testing.assert_allclose(a.qdot, b.qdot, rtol=0, atol=TOL)
-        np.testing.assert_allclose(a.chi_dot, b.chi_dot, rtol=0, atol=TOL)
-        state = nat.integrate(state, a)
+    assert_same_commands(_native_controller(name), numpy_controller(name, "qp"), 60, TOL)
 
 
 @pytest.fixture

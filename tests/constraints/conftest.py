@@ -50,6 +50,21 @@ def numpy_controller(name: str, *kernels: str) -> Controller:
         return Controller.from_spec(load_spec(SPECS / f"{name}.yaml"))
 
 
+def assert_same_commands(nat: Controller, ref: Controller, ticks: int, atol: float) -> None:
+    """Step both controllers tick for tick in one closed loop (from ``nat``'s initial state,
+    under one wrench, integrating ``nat``'s command): no tick falls back, and both commands
+    (q̇ and χ̇) agree to ``atol``."""
+    state = nat.initial_state()
+    w = np.array([0.5, 1.0, -1.0, 0.3, 0.2, -0.1])
+    for k in range(ticks):
+        a = nat.step(state, w, k * nat.dt, report=False)
+        b = ref.step(state, w, k * nat.dt, report=False)
+        assert not a.fallback and not b.fallback
+        np.testing.assert_allclose(a.qdot, b.qdot, rtol=0, atol=atol)
+        np.testing.assert_allclose(a.chi_dot, b.chi_dot, rtol=0, atol=atol)
+        state = nat.integrate(state, a)
+
+
 def random_state(c: Controller, rng: np.random.Generator) -> State:
     """A random configuration inside the joint limits, and a random VKC state."""
     m = c.model
