@@ -36,6 +36,7 @@ complete chunks, as a killed ``vkc run`` does.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import importlib
 import os
@@ -128,6 +129,46 @@ class _Worker:
             return None
 
 
+#: How many bytes of commands the writer process holds unread (:class:`_Inbox`): a run whose
+#: writer is behind by more waits for it (back pressure), instead of the writer's memory growing
+#: with the run's length (bench_memory's 600 s pr2_fig5 run: writer peak 235 -> 135 MiB).
+INBOX_BYTES = 16 << 20
+
+
+class _Inbox:
+    """The writer process's queue of raw commands, bounded in bytes: :meth:`put` waits while
+    more than ``limit`` bytes are unread. The pipe then stays full and the caller's send waits:
+    a run ahead of its writer slows to the writer's pace and the writer's memory stays flat in
+    the run's length (``benchmarks/bench_memory.py``). Nothing is lost either way: what a send
+    returned from is in the pipe or here. ``None`` (the caller is gone) never waits.
+    """
+
+    def __init__(self, limit: int) -> None:
+        self._items: collections.deque[bytes | None] = collections.deque()
+        self._bytes = 0
+        self._limit = limit
+        self._cv = threading.Condition()
+
+    def put(self, data: bytes | None) -> None:
+        with self._cv:
+            if data is not None:
+                while self._bytes > self._limit:
+                    self._cv.wait()
+                self._bytes += len(data)
+            self._items.append(data)
+            self._cv.notify_all()
+
+    def get(self) -> bytes | None:
+        with self._cv:
+            while not self._items:
+                self._cv.wait()
+            data = self._items.popleft()
+            if data is not None:
+                self._bytes -= len(data)
+            self._cv.notify_all()
+            return data
+
+
 def _child_main(rfd: int, wfd: int) -> None:
     """The writer process's main (``python -c`` of :data:`_CHILD`): commands in on ``rfd``,
     replies out on ``wfd``.
@@ -148,7 +189,7 @@ def _child_main(rfd: int, wfd: int) -> None:
     # import lock or the GIL (the preload and the setup build, which the first blocks of a run
     # meet: unpickled here, a block waited for its module's import with the pipe full, and the
     # caller's send with it, 0.1-0.24 s measured).
-    inbox: queue.Queue[bytes | None] = queue.Queue()
+    inbox = _Inbox(INBOX_BYTES)
 
     def receive() -> None:
         while True:
