@@ -7,21 +7,27 @@ each varying leaf is a slot (:class:`Num`, :class:`Nums`, :class:`Raw`), by enco
 example with orjson and cutting it at the slots. A block is then encoded with one orjson call
 for all of its floats (orjson writes the shortest text that reads back to the same double, and
 ``null`` for NaN and ±inf, as :func:`vkctask.log.writer.encode_json` does for a message dict)
-and one ``bytes.join`` per message: no Python work per float, so a block of ticks costs little
-more than its floats' text. The bytes equal those of encoding each tick's message dict with
-orjson (``tests/log/test_template.py``).
+and the messages spliced from the constant pieces and that text: no Python work per float, so a
+block of ticks costs little more than its floats' text. The splice is the native kernel
+``splice`` (``vkctask/native/splice.c``: every message written into one buffer in one pass),
+else (``VKCTASK_NATIVE=0``, no compiler) one ``bytes.split`` of the text and one ``bytes.join``
+per message. The bytes equal those of encoding each tick's message dict with orjson, on both
+paths (``tests/log/test_template.py``).
 """
 
 from __future__ import annotations
 
+import ctypes
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from itertools import accumulate, chain
 from typing import Any
 
 import numpy as np
 import orjson
 
+from vkctask import native
 from vkctask.types import FloatArray
 
 _OPT = orjson.OPT_SERIALIZE_NUMPY
@@ -96,6 +102,13 @@ class JsonTemplate:
         self.raws = kinds.count("r")
         self._fpos = [i for i, k in enumerate(kinds) if k == "f"]
         self._rpos = [i for i, k in enumerate(kinds) if k == "r"]
+        # for the native splice: the pieces back to back, where each starts, and per slot -1
+        # (a float) or its raw column (the raw columns' numbering, by the sequences passed)
+        self._consts = b"".join(self.pieces)
+        self._const_off = np.array(
+            list(accumulate((len(p) for p in self.pieces), initial=0)), dtype=np.int64
+        )
+        self._slots: dict[tuple[int, ...], Any] = {}
 
     def encode(self, floats: FloatArray, raws: Sequence[Sequence[bytes]] = ()) -> list[bytes]:
         """The messages of a block: ``floats`` (B, :attr:`floats`), ``raws`` one sequence of
@@ -109,6 +122,9 @@ class JsonTemplate:
             raise ValueError(f"expected {self.raws} raw slots of {nb} values each")
         if nb == 0:
             return []
+        lib = _splice_lib()
+        if lib is not None:
+            return self._encode_native(lib, values, raws, nb)
         ns = len(self.kinds)
         width = 2 * ns + 1  # pieces and slots of one message
         seq: list[bytes] = [b""] * (nb * width)
@@ -123,3 +139,75 @@ class JsonTemplate:
             seq[2 * pos + 1 :: width] = list(column)
         join = b"".join
         return [join(seq[k : k + width]) for k in range(0, nb * width, width)]
+
+    def _encode_native(
+        self, lib: Any, values: FloatArray, raws: Sequence[Sequence[bytes]], nb: int
+    ) -> list[bytes]:
+        """:meth:`encode` by the native splice (``vkctask/native/splice.c``): the same bytes."""
+        flat = np.ascontiguousarray(values).ravel()
+        text = orjson.dumps(flat, option=_OPT) if self.floats else b""
+        # the raw columns, each once (``/tf`` passes one list of stamps for all its frames)
+        columns: list[Sequence[bytes]] = []
+        seen: dict[int, int] = {}
+        pattern = []
+        for column in raws:
+            k = seen.get(id(column))
+            if k is None:
+                k = seen[id(column)] = len(columns)
+                columns.append(column)
+            pattern.append(k)
+        key = tuple(pattern)
+        slots = self._slots.get(key)
+        if slots is None:
+            kinds = np.full(len(self.kinds), -1, dtype=np.int32)
+            kinds[self._rpos] = pattern
+            slots = self._slots[key] = kinds
+        entries = list(chain.from_iterable(columns))
+        raw_text = b"".join(entries)
+        raw_off = np.array(list(accumulate(map(len, entries), initial=0)), dtype=np.int64)
+        raw_bytes = sum(int(raw_off[(k + 1) * nb] - raw_off[k * nb]) for k in pattern)
+        cap = len(text) + nb * len(self._consts) + raw_bytes
+        out = np.empty(cap, dtype=np.uint8)
+        ends = np.empty(nb, dtype=np.int64)
+        w = lib.vkc_splice(
+            text,
+            len(text),
+            nb,
+            len(self.kinds),
+            self._consts,
+            self._const_off.ctypes.data,
+            slots.ctypes.data,
+            raw_text,
+            raw_off.ctypes.data,
+            out.ctypes.data,
+            cap,
+            ends.ctypes.data,
+        )
+        if w < 0:  # cannot happen for orjson's text of these floats: a bug, not bad input
+            raise RuntimeError("the native JSON splice did not fit the template's slots")
+        data = out[:w].tobytes()
+        stops = ends.tolist()
+        return [data[a:b] for a, b in zip([0, *stops[:-1]], stops, strict=True)]
+
+
+_LIB: list[Any] = []  # the loaded kernel, once per process (an empty list: not asked yet)
+
+
+def _splice_lib() -> Any:
+    """The ``splice`` kernel, or ``None`` when the Python path runs (``VKCTASK_NATIVE=0``, a
+    :func:`vkctask.native.numpy_path`, or no compiler). Asked per block and topic.
+    """
+    if not native.enabled("splice"):
+        return None
+    if not _LIB:
+        lib = native.load("splice")
+        if lib is not None:
+            fn = lib.vkc_splice
+            fn.restype = ctypes.c_int64
+            i64, ptr = ctypes.c_int64, ctypes.c_void_p
+            fn.argtypes = [
+                ctypes.c_char_p, i64, i64, i64, ctypes.c_char_p, ptr, ptr,
+                ctypes.c_char_p, ptr, ptr, i64, ptr,
+            ]  # fmt: skip
+        _LIB.append(lib)
+    return _LIB[0]
