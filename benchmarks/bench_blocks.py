@@ -5,9 +5,11 @@ ways of handing a block's messages to the MCAP file.
 
 One process runs the spec's controller tick by tick (steps and integration, as ``vkc run``)
 with every tick kept by :class:`vkctask.sim.blocks.BlockRecorder` and a block written every
-simulated second, and times, per tick: the control step, keeping the row (``tick``) and
-writing the blocks (``flush``: reports, metrics, /tf, encoding, MCAP, compression) spread over
-the block's ticks. Blocks alternate between the two ways of adding a tick's messages to the
+simulated second, and times, per tick: the control step, keeping the row (``tick``), taking
+the block's rows (``take``: the kept rows as plain arrays, the raw rows expanded,
+:mod:`vkctask.sim.row_plan`) and writing the blocks (``write``: reports, metrics, /tf,
+encoding, MCAP, compression), the last two spread over the block's ticks; logging is keep +
+take + write. Blocks alternate between the two ways of adding a tick's messages to the
 file, so both are measured in the same run on the same ticks: one ``write_encoded`` call per
 message (the baseline) and one ``write_encoded_tick`` per tick. Prints medians over the
 blocks (µs per tick) and logging / control.
@@ -44,7 +46,7 @@ def main() -> None:
     n = round(args.seconds / c.dt)
     per_block = round(1.0 / c.dt)
     scen = wrench_scenario(spec, c.dt, n * c.dt)
-    control, keep = [], []
+    control, keep, take = [], [], []
     write: dict[str, list[float]] = {"per message": [], "per tick": []}
     with tempfile.TemporaryDirectory() as tmp:
         log = LogWriter(Path(tmp) / "bench.mcap").open()
@@ -73,8 +75,12 @@ def main() -> None:
                 way = "per tick" if (k + 1) // per_block % 2 else "per message"
                 log.write_encoded_tick = batched if way == "per tick" else per_message  # type: ignore[method-assign]
                 t3 = time.perf_counter()
-                rec.flush()
-                write[way].append((time.perf_counter() - t3) / per_block)
+                kept = rec.take()
+                t4 = time.perf_counter()
+                assert kept is not None
+                rec.write(kept)
+                take.append((t4 - t3) / per_block)
+                write[way].append((time.perf_counter() - t4) / per_block)
         rec.flush()
         log.close()
     step = statistics.median(control) * 1e6
@@ -85,6 +91,9 @@ def main() -> None:
     )
     print(f"control (step + integration)        {step:8.1f}")
     print(f"keep the row (tick)                 {row:8.1f}   {row / step:5.2f} of control")
+    took = statistics.median(take) * 1e6
+    print(f"take the block's rows (take)        {took:8.1f}   {took / step:5.2f} of control")
+    row += took
     base = statistics.median(write["per message"]) * 1e6
     for way, times in write.items():
         w = statistics.median(times) * 1e6

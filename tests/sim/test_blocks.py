@@ -240,6 +240,7 @@ def test_the_per_tick_plan_keeps_the_numbers_of_the_full_read(spec_file: str) ->
     engine = make_engine(spec, c)
     scenario = wrench_scenario(spec, c.dt, 0.3)
     rec = BlockRecorder(c, None, sink=lambda block: None)
+    rec.raw_rows = False  # the per-tick path (the raw plan's rows: tests/sim/test_row_plan.py)
     state = engine.initial_state()
     kept = []
     for k in range(40):

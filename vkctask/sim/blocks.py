@@ -70,6 +70,7 @@ from vkctask.sim.physics_log import (
     physics_series_block,
     physics_width,
 )
+from vkctask.sim.row_plan import RawRowPlan
 from vkctask.sim.summary import RunStats
 from vkctask.sim.topics import TfTree
 from vkctask.types import FloatArray
@@ -206,6 +207,12 @@ class _Layout:
 class BlockRecorder:
     """Keeps a row per logged tick and writes the log block by block (see the module doc)."""
 
+    #: Whether a solved tick's row is kept raw and expanded per part (:mod:`.row_plan`; the
+    #: same rows as the per-tick :meth:`_solved_fast`, which runs when this is off or the raw
+    #: plan does not give the first solved tick's row bit for bit). Read at the first solved
+    #: tick.
+    raw_rows: bool = True
+
     def __init__(
         self,
         controller: Controller,
@@ -275,6 +282,8 @@ class BlockRecorder:
         self._solved_layout: _Layout | None = None
         self._entries: list[_Entry] = []
         self._plan: list[Any] | None = None  # the per-tick reads (:meth:`_make_plan`)
+        # a solved tick's sources, kept raw and expanded per part (:mod:`.row_plan`)
+        self._raw: RawRowPlan | None = None
         self._rows: list[FloatArray] = []
         self._cmds: list[LoggedCommand] = []
         # Once the layout is known, the rows of a part are written into one buffer (copied
@@ -373,27 +382,39 @@ class BlockRecorder:
         if self.physics:
             assert physics is not None, "a physics recorder needs each tick's PhysicsSample"
             parts.append(physics_row(physics))
-        if not cmd.fallback:
-            if self._plan is None:
-                parts += self._solved_parts()
-            else:
-                self._solved_fast(parts)
         buf = self._buf
         if buf is not None and not self._mixed:  # the layout known: into the part's buffer
             n = len(self._rows)
             if n == buf.shape[0]:
                 buf = self._buf = np.concatenate([buf, np.zeros_like(buf)])
             row = buf[n]
+            raw = self._raw
             if cmd.fallback:
                 np.concatenate(parts, out=row[: self._base.width])
-                row[self._base.width :] = 0.0
+                if raw is None:
+                    row[self._base.width :] = 0.0  # (the raw rows' are zeroed by take)
+            elif raw is not None:  # the raw row: expanded per part by take (_RawPlan)
+                raw.tick(self.c, parts)
+                np.concatenate(parts, axis=None, out=row)
             else:
+                self._solved_fast(parts)
                 np.concatenate(parts, out=row)
             self._rows.append(row)
-        else:
-            self._rows.append(np.concatenate(parts))
-            if self._solved_layout is not None:
-                self._mixed = True  # rows of two widths in this part: take() pads them
+            self._cmds.append(logged_command(cmd))
+            return
+        if not cmd.fallback:
+            if self._plan is None:
+                nbase = len(parts)
+                parts += self._solved_parts()
+                if self._plan is not None and self.raw_rows:  # the layout set on this tick
+                    self._raw = RawRowPlan.build(
+                        self.c, self._plan, parts[:nbase], self._base.width, np.concatenate(parts)
+                    )
+            else:
+                self._solved_fast(parts)
+        self._rows.append(np.concatenate(parts))
+        if self._solved_layout is not None:
+            self._mixed = True  # rows of two widths in this part: take() pads them
         self._cmds.append(logged_command(cmd))
 
     def _make_plan(self) -> None:
@@ -630,7 +651,10 @@ class BlockRecorder:
         rows, cmds = self._rows, self._cmds
         self._rows, self._cmds = [], []
         if self._buf is not None and not self._mixed:
-            kept = self._buf[: len(rows)].copy()  # the buffer is the next part's
+            if self._raw is not None:  # the raw rows expanded (a new array)
+                kept = self._raw.expand(self._buf[: len(rows)], [c.fallback for c in cmds])
+            else:
+                kept = self._buf[: len(rows)].copy()  # the buffer is the next part's
         else:
             width = max(len(row) for row in rows)
             kept = np.zeros((len(rows), width))
@@ -638,7 +662,8 @@ class BlockRecorder:
                 kept[i, : len(row)] = row
             if self._solved_layout is not None:
                 cap = max(8, self._ticks_per_part)
-                self._buf = np.zeros((cap, self._solved_layout.width))
+                width = self._solved_layout.width if self._raw is None else self._raw.width
+                self._buf = np.zeros((cap, width))
                 self._mixed = False
         return KeptBlock(kept, self._base.width, cmds, self._layout_data, ends_block)
 

@@ -1,0 +1,163 @@
+"""The raw row plan (vkctask/sim/row_plan.py): a solved tick's sources kept per tick and
+expanded per part give the rows of the per-tick path bit for bit, on every path a tick takes
+(fused, unfused, numpy, fallback and degraded ticks, physics rows), and a run's log is the same
+file byte for byte with the plan on or off.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tests.sim.test_run_log_process import CASES as LOG_CASES
+from tests.sim.test_run_log_process import _content, _untimed
+from vkctask import native
+from vkctask.controller import Controller
+from vkctask.sim import run_spec
+from vkctask.sim.blocks import BlockRecorder, KeptBlock
+from vkctask.sim.engines import make_engine
+from vkctask.sim.scenario import wrench_scenario
+from vkctask.spec import load_spec
+
+ROOT = Path(__file__).resolve().parents[2]
+SPECS = ROOT / "specs"
+#: Stage 2 of twoarm_vkc with a hard coordination (8): infeasible, relaxed every tick.
+RELAXED = [
+    "controller.stages[1].constraints[0]={type: coordination, gain: 1.0}",
+    "controller.on_infeasible=relax",
+]
+#: ticks whose wrench is NaN: the safe command (a fallback tick, no solved row)
+NAN_TICKS = {0, 1, 17, 18, 49, 50, 51, 88}
+
+
+def _both(spec_file: str, overrides: list[str], ticks: int) -> tuple[KeptBlock, KeptBlock]:
+    """The ticks kept by a recorder with the raw plan and by one without, fed the same closed
+    loop (the raw one reads each tick first), handed over in parts of 0.1 s.
+    """
+    spec = load_spec(SPECS / spec_file, overrides=overrides)
+    c = Controller.from_spec(spec)
+    engine = make_engine(spec, c)
+    physics = engine.physical
+    scenario = wrench_scenario(spec, c.dt, ticks * c.dt)
+    got: dict[bool, list[KeptBlock]] = {True: [], False: []}
+    recs = {}
+    for raw in (True, False):
+        rec = BlockRecorder(
+            c, None, sink=got[raw].append, part_seconds=0.1, block_seconds=0.3, physics=physics
+        )
+        rec.raw_rows = raw
+        recs[raw] = rec
+    state = engine.initial_state()
+    for k in range(ticks):
+        t = k * c.dt
+        wrench = engine.sense(scenario.at_tick(k))
+        if k in NAN_TICKS:
+            wrench = np.full(6, np.nan)
+        cmd = c.step(state, wrench, t, report=False)
+        for raw in (True, False):
+            recs[raw].tick(t, state, wrench, cmd, engine.sample())
+        state = engine.advance(state, cmd, scenario.at_tick(k))
+    for raw in (True, False):
+        recs[raw].flush()
+    assert recs[True]._raw is not None, "the raw plan declined a shipped spec"
+    assert recs[False]._raw is None
+    return _joined(got[True]), _joined(got[False])
+
+
+def _joined(parts: list[KeptBlock]) -> KeptBlock:
+    width = max(p.rows.shape[1] for p in parts)
+    rows = [np.pad(p.rows, ((0, 0), (0, width - p.rows.shape[1]))) for p in parts]
+    return KeptBlock(
+        np.concatenate(rows), parts[0].base_width, [c for p in parts for c in p.commands], None
+    )
+
+
+def _same(a: KeptBlock, b: KeptBlock) -> None:
+    assert a.rows.shape == b.rows.shape
+    assert a.rows.tobytes() == b.rows.tobytes()  # bit for bit, NaN and the sign of 0 too
+    assert a.commands == b.commands
+
+
+CASES = [
+    ("pr2_fig5.yaml", []),  # fused
+    ("pr2_fig4_vkc.yaml", []),
+    ("pr2_link_distance.yaml", []),
+    ("pr2_fig4_master_slave.yaml", []),  # unfused (admittance through the arms)
+    ("pr2_naive.yaml", []),
+    ("pr2_refine.yaml", []),  # frozen rows
+    ("twoarm_vkc.yaml", RELAXED),  # degraded ticks: hard rows' slack in the active flags
+]
+
+
+@pytest.mark.parametrize(("spec_file", "overrides"), CASES, ids=[c[0] for c in CASES])
+def test_raw_rows_are_the_per_tick_rows(spec_file: str, overrides: list[str]) -> None:
+    raw, ref = _both(spec_file, overrides, 100)
+    assert sum(c.fallback for c in ref.commands) == len(NAN_TICKS)
+    if overrides is RELAXED:
+        assert sum(c.degraded for c in ref.commands) == 100 - len(NAN_TICKS)
+    _same(raw, ref)
+
+
+def test_raw_rows_on_the_numpy_path() -> None:
+    with native.numpy_path():
+        raw, ref = _both("pr2_fig5.yaml", [], 60)
+    _same(raw, ref)
+
+
+def test_raw_rows_with_physics() -> None:
+    pytest.importorskip("mujoco")
+    raw, ref = _both("pr2_fig5_mujoco.yaml", [], 60)
+    assert raw.rows.shape[1] > ref.base_width
+    _same(raw, ref)
+
+
+def test_a_plan_that_misreads_declines(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The plan checks itself on the tick it is built on: a plan whose expansion is wrong
+    (here, the products' sign) is not used, and the per-tick path keeps the same rows.
+    """
+    from vkctask.sim import row_plan
+
+    real = row_plan.RawRowPlan.expand
+
+    def wrong(self: row_plan.RawRowPlan, raw: np.ndarray, fallback: list[bool]) -> np.ndarray:
+        out = real(self, raw, fallback)
+        for dst, *_ in self._products:
+            out[:, dst] = -out[:, dst]
+        return out
+
+    monkeypatch.setattr(row_plan.RawRowPlan, "expand", wrong)
+    spec = load_spec(SPECS / "pr2_fig5.yaml")
+    c = Controller.from_spec(spec)
+    rec = BlockRecorder(c, None, sink=lambda block: None)
+    state = c.initial_state()
+    cmd = c.step(state, np.zeros(6), 0.0, report=False)
+    rec.tick(0.0, state, np.zeros(6), cmd)
+    assert rec._plan is not None and rec._raw is None
+
+
+def _run_log(tmp_path: Path, case: str, raw: bool, log_process: bool) -> list[Any]:
+    spec_file, overrides, duration = LOG_CASES[case]
+    path = tmp_path / f"{case}-{raw}.mcap"
+    spec = load_spec(SPECS / spec_file, overrides=overrides)
+    BlockRecorder.raw_rows = raw
+    try:
+        result = run_spec(spec, log_path=path, duration=duration, log_process=log_process)
+    finally:
+        BlockRecorder.raw_rows = True
+    return [_content(path), _untimed(result)]
+
+
+@pytest.mark.parametrize(
+    ("case", "log_process"), [("pr2_fig5", True), ("switch", False), ("fallbacks", False)]
+)
+def test_the_log_is_the_same(tmp_path: Path, case: str, log_process: bool) -> None:
+    """A run's log with the raw plan has the messages, chunks, metadata and summary of the
+    per-tick path, byte for byte (``/solver`` without its wall-clock timings): blocks handed
+    over in parts, a phase switch mid-block, fallback ticks.
+    """
+    assert _run_log(tmp_path, case, True, log_process) == _run_log(
+        tmp_path, case, False, log_process
+    )
