@@ -2,8 +2,10 @@
 neither the plotting stack nor the QP stack; each command imports what it needs when run; a
 command line that names a command registers only that one (``vkc run`` loads no other command
 module, and no rich with ``--quiet``); a run loads the log's read side (the ``expect:`` pass)
-only after its last tick; the ``vkc`` process runs OpenBLAS single-threaded and does not scan
-the installed packages for pydantic plugins."""
+only after its last tick, and whose log a writer process writes, no MCAP records and no
+package-metadata parser at all before it; the ``vkc`` process runs OpenBLAS single-threaded,
+does not scan the installed packages for pydantic plugins, and runs no garbage collection
+over its start-up."""
 
 from __future__ import annotations
 
@@ -11,6 +13,8 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 from vkctask.cli import COMMANDS
 
@@ -163,3 +167,61 @@ def test_a_warm_vkc_run_reads_its_spec_back_and_builds_no_spec_validator(tmp_pat
     # in it) and parsed the URDF
     assert seen[0] == "at the first tick: [True, False, True, True]"
     assert seen[1] == "at the first tick: [False, False, False, False]"
+
+
+def test_a_run_whose_log_a_writer_process_writes_imports_no_mcap_records_or_metadata_parser(
+    tmp_path: Path,
+) -> None:
+    """By its first tick a warm ``vkc run`` (its log written by the writer process) has not
+    imported mcap's records (the file is the writer's) nor :mod:`email`'s parser (daqp's version
+    is read from its ``dist-info`` folder's name, not parsed from its metadata).
+    """
+    env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache"), "VKC_LOG_PROCESS": "1"}
+    never = ["mcap.records", "vkctask.log.mcap_file", "email.parser"]
+    code = _probe_first_tick(
+        f"    seen.extend(m for m in {never!r} if m in sys.modules)\n",
+        tmp_path,
+        "print('at the first tick:', ','.join(seen))\n",
+    )
+    for _ in range(2):  # cold, then warm
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+        )
+    assert out.stdout.strip().splitlines()[-1] == "at the first tick:"
+
+
+_GC_PROBE = (
+    "    import gc\n"
+    "    seen.extend([sum(g['collections'] for g in gc.get_stats()) - COLLECTIONS,\n"
+    "                 gc.isenabled(), gc.get_freeze_count() > 0])\n"
+)
+
+
+@pytest.mark.parametrize("sigint", ["handled", "ignored"])
+def test_a_run_collects_no_garbage_over_its_start_up_and_resumes_at_its_first_tick(
+    tmp_path: Path, sigint: str
+) -> None:
+    """From launch to the first tick, no collection of any generation (its start-up's objects
+    are the process's lasting ones); at the first tick the collector runs again, with them
+    frozen: also when Ctrl-C's handler is not installed (SIGINT ignored, a background job)."""
+    env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache")}
+    code = _probe_first_tick(_GC_PROBE, tmp_path, "print('at the first tick:', seen)\n")
+    # counted from the entry point on (the probe's own imports come before it)
+    head = "import gc, signal\n" + (
+        "signal.signal(signal.SIGINT, signal.SIG_IGN)\n" if sigint == "ignored" else ""
+    )
+    code = head + code.replace(
+        "from vkctask.launch import run as main\n",
+        "from vkctask.launch import run as main\n"
+        "COLLECTIONS = sum(g['collections'] for g in gc.get_stats())\n",
+    )
+    for _ in range(2):  # cold (a long start-up: stages verified, kernels built), then warm
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+        )
+        assert out.stdout.strip().splitlines()[-1] == "at the first tick: [0, True, True]"
+
+
+def test_a_command_other_than_run_resumes_the_collector_once_the_cli_is_imported() -> None:
+    show = "(__import__('gc').isenabled(), __import__('gc').get_freeze_count() > 0)"
+    assert _vkc_in_process(["version"], dict(os.environ), show) == "(True, True)"

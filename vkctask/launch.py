@@ -25,11 +25,21 @@ run, measured by ``benchmarks/bench_run.py``) is skipped, as the writer process 
 (:mod:`vkctask.log.offload`). The exit status and the output are the same either way
 (``tests/test_cli_exit.py``). Any other command, or a process that still has a non-daemon
 thread running, ends as Python ends it.
+
+The start of the process: Python's cyclic garbage collector is paused while ``vkc`` imports
+and builds (:data:`STARTUP_GC`). A start-up allocates ~100 000 objects that live as long as
+the process (modules, classes, functions, the controller), and the collector's runs over them
+find next to nothing (23 objects in pr2_fig5's one full collection) but cost the first tick
+~50-80 ms (a full collection before it, ~50 ms on this machine, and the younger generations'
+runs during the imports; ``benchmarks/bench_run.py``). The collector resumes with everything
+alive then frozen (:func:`gc.freeze`: never traversed again, as after a fork), once the CLI is
+imported, or for ``vkc run`` once the run is about to open its log (:class:`RunStop`).
 """
 
 from __future__ import annotations
 
 import atexit
+import gc
 import os
 import signal
 import sys
@@ -141,6 +151,57 @@ class Finish:
 FINISH = Finish()
 
 
+class StartupGC:
+    """The cyclic garbage collector paused over the process's start-up (one per process:
+    :data:`STARTUP_GC`; see the module doc).
+    """
+
+    def __init__(self) -> None:
+        self.paused = False
+
+    def pause(self) -> None:
+        """Pause the collector (if it runs; a collector the caller disabled stays disabled)."""
+        if gc.isenabled():
+            gc.disable()
+            self.paused = True
+
+    def resume(self) -> None:
+        """Freeze every object alive now (:func:`gc.freeze`: later collections skip them) and
+        resume the collector, if :meth:`pause` paused it (idempotent).
+        """
+        if self.paused:
+            self.paused = False
+            gc.freeze()
+            gc.enable()
+
+
+#: The process's start-up collector pause, begun by :func:`run`.
+STARTUP_GC = StartupGC()
+
+
+class RunStop:
+    """The :class:`~vkctask.sim.runner.StopRequest` ``vkc run`` hands the runner: Ctrl-C
+    through :data:`INTERRUPT` (when its handler is installed), and the end of the start-up's
+    collector pause (:data:`STARTUP_GC`) once the run is about to open its log, its controllers
+    built: the first tick waits for no collection of what the start-up made.
+    """
+
+    def __init__(self, interrupt: Interrupt) -> None:
+        self.interrupt = interrupt
+
+    def begin(self) -> None:
+        """The run opens its log (the runner calls this just before its first tick)."""
+        STARTUP_GC.resume()
+        if self.interrupt.installed:
+            self.interrupt.begin()
+
+    def requested(self) -> bool:
+        """Whether Ctrl-C was pressed (never, without the handler: Python's own
+        ``KeyboardInterrupt`` stops the run then).
+        """
+        return self.interrupt.installed and self.interrupt.requested()
+
+
 def exit_status(code: object) -> int:
     """The process's exit status for ``SystemExit(code)``, as Python computes it: ``None`` 0, an
     integer itself, anything else 1 (after printing it on stderr, as Python does).
@@ -178,6 +239,7 @@ def run() -> None:
     the CLI (which ends with ``SystemExit``, as a typer application does). For callers that go
     on after the command (tests, benchmarks); the ``vkc`` command is :func:`main`.
     """
+    STARTUP_GC.pause()  # until the CLI is imported, or a run's first tick (module doc)
     INTERRUPT.install()
     for key, value in {**SINGLE_THREADED_BLAS, **NO_PYDANTIC_PLUGINS}.items():
         os.environ.setdefault(key, value)
@@ -189,7 +251,15 @@ def run() -> None:
         log_child.prestart(log_child.RUN_PRELOAD)
     from vkctask.cli import main as cli_main
 
+    if not _names_run(sys.argv[1:]):  # a run resumes it at its first tick (RunStop)
+        STARTUP_GC.resume()
     cli_main()
+
+
+def _names_run(argv: list[str]) -> bool:
+    """Whether a ``vkc`` command line names the ``run`` command."""
+    words = [a for a in argv if not a.startswith("-")]
+    return bool(words) and words[0] == "run"
 
 
 def main() -> None:

@@ -41,8 +41,11 @@ CHILD = (
 #: 1 MiB by default): a block of rows fits while the writer is busy.
 PIPE_BYTES = 1 << 20
 
-#: The modules a run's writer imports at once (:meth:`vkctask.sim.block_process.RunLog.start`).
-RUN_PRELOAD = ("vkctask.sim.block_process",)
+#: The modules a run's writer imports at once (:meth:`vkctask.sim.block_process.RunLog.start`):
+#: everything it needs before its first block (its controllers, the scene, the block writer,
+#: the file's records), so that nothing is imported between the run's ``open`` and the first
+#: block but what the spec asks for.
+RUN_PRELOAD = ("vkctask.sim.block_process", "vkctask.log.mcap_file")
 
 #: The environment variable of :func:`vkctask.sim.runner.use_log_process` (``0``/``1``).
 LOG_PROCESS_ENV = "VKC_LOG_PROCESS"

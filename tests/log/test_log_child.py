@@ -1,10 +1,11 @@
 """The writer process started at launch (``vkctask/log_child.py``): which command lines start
-it, that the run's log takes that very process, and that one nobody takes ends by itself and
-writes nothing.
+it, that the run's log takes that very process, that one nobody takes ends by itself and
+writes nothing, and that it collects no garbage over its imports and setup.
 """
 
 from __future__ import annotations
 
+import gc
 import os
 import subprocess
 import sys
@@ -138,3 +139,30 @@ def test_a_writer_whose_caller_ends_at_once_ends_quietly() -> None:
     )
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 0 and err == b""
+
+
+class _GcSeen:
+    """A writer's handler (:func:`_gc_setup`) that reports the collector's state."""
+
+    def __init__(self, during_setup: bool) -> None:
+        self.seen = [during_setup]
+
+    def __call__(self, payload: object) -> None:
+        self.seen += [gc.isenabled(), gc.get_freeze_count() > 0]
+
+    def result(self) -> list[bool]:
+        return self.seen
+
+
+def _gc_setup(log: object) -> _GcSeen:
+    return _GcSeen(gc.isenabled())
+
+
+def test_the_writer_collects_nothing_over_its_setup_then_runs_the_collector(
+    tmp_path: Path,
+) -> None:
+    """Paused through its imports and setup; running for its blocks, with what the setup made
+    frozen (``vkctask.log.offload._child_main``)."""
+    log = LogProcess(tmp_path / "gc.mcap", setup=_gc_setup, preload=())
+    log.submit("a block")
+    assert log.close() == [False, True, True]

@@ -162,7 +162,7 @@ def run(
 
     2 usage error · 3 solver failure under --strict · 130 interrupted (log finalized)
     """
-    from vkctask.launch import FINISH, INTERRUPT
+    from vkctask.launch import FINISH, INTERRUPT, RunStop
     from vkctask.sim.runner import RunInterrupted, run_spec  # cvxpy only when running
 
     loaded = load_spec_from_cli(spec, sets, duration=duration)
@@ -181,7 +181,8 @@ def run(
             elapsed = bar.tasks[0].elapsed or 1e-9
             bar.update(task, completed=k, total=n, sim=k * dt, rate=k / elapsed)
 
-    stop = INTERRUPT if INTERRUPT.installed else None
+    # Ctrl-C (when the launcher's handler is installed) and the start-up's collector pause
+    stop = RunStop(INTERRUPT)
     try:
         with INTERRUPT.run_scope():
             result = run_spec(

@@ -24,7 +24,6 @@ import contextlib
 import ctypes
 import functools
 import weakref
-from importlib import metadata
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -88,11 +87,15 @@ _reason: str | None = None  # why the Python path runs (None: not decided yet)
 
 
 def installed_daqp_version() -> str | None:
-    """The installed daqp distribution's version, or ``None``."""
-    try:
-        return metadata.version("daqp")
-    except metadata.PackageNotFoundError:
-        return None
+    """The installed daqp distribution's version, or ``None``: its ``dist-info`` folder's name
+    (:func:`vkctask.compiler.verified.installed_version`; ``importlib.metadata.version`` would
+    search ``sys.path`` and parse the metadata with :mod:`email`, ~5-10 ms of every run's
+    start-up).
+    """
+    from vkctask.compiler.verified import installed_version
+
+    version = installed_version("daqp")
+    return None if version == "none" else version
 
 
 def kernel() -> ctypes.CDLL | None:

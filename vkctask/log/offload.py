@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import gc
 import importlib
 import os
 import pickle
@@ -174,6 +175,12 @@ def _child_main(rfd: int, wfd: int) -> None:
     replies out on ``wfd``.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the caller decides when the log ends
+    # The cyclic collector paused over the imports and the setup, and resumed with what they
+    # made frozen (never traversed again), as ``vkc`` does (vkctask.launch, STARTUP_GC): their
+    # collections found nothing to free, and cost the writer ~50-100 ms of CPU beside the run's
+    # own start-up, and a full collection in its first blocks.
+    paused = gc.isenabled()
+    gc.disable()
     rconn = Connection(rfd, writable=False)
     wconn = Connection(wfd, readable=False)
     # The first message: the caller's import path (so that ``setup`` callables of its modules
@@ -230,6 +237,10 @@ def _child_main(rfd: int, wfd: int) -> None:
             worker = _Worker(path, metadata, attachments, options, setup)
             if preload_error is not None and worker.error is None:
                 worker.error = preload_error
+            if paused:  # set up: the collector resumes, over what the blocks make only
+                paused = False
+                gc.freeze()
+                gc.enable()
             reply("opened", worker.error)
         elif op == "sync":
             reply("synced", None if worker is None else worker.error)

@@ -7,7 +7,7 @@ import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any, BinaryIO, cast
+from typing import IO, TYPE_CHECKING, Any, BinaryIO, cast
 
 import numpy as np
 import orjson
@@ -15,9 +15,12 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 
 from vkctask import __version__
 from vkctask.errors import LogError
-from vkctask.log.mcap_file import McapFile
 from vkctask.log.schemas import TOPICS, TopicSpec, topic_spec
 from vkctask.log.transforms import quaternion_from_rotation
+
+if TYPE_CHECKING:  # imported when a log is opened: a run whose log a writer process writes
+    # imports this module (its block recorder's JSON helpers) but never mcap's records (~13 ms)
+    from vkctask.log.mcap_file import McapFile
 
 #: What :meth:`LogWriter.tap` calls with each message: ``(topic, log time [ns], JSON bytes)``.
 Tap = Callable[[str, int, bytes], None]
@@ -196,6 +199,8 @@ class LogWriter:
             self._file = _FlushingFile(self._path)
         except OSError as err:
             raise LogError(f"cannot create log {self._path}: {err.strerror or err}") from err
+        from vkctask.log.mcap_file import McapFile
+
         try:
             writer = McapFile(
                 cast(IO[bytes], self._file),
