@@ -11,11 +11,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from vkctask import metrics
 from vkctask.errors import VkcError
 from vkctask.metrics import (
     closed_loop_error,
     coefficient_of_variation,
     dual_arm_manipulability,
+    dual_arm_manipulability_batch,
     manipulability,
     median,
     percentile,
@@ -186,6 +188,70 @@ def test_dual_arm_bounds_and_symmetry_property(J1: np.ndarray, J2: np.ndarray) -
 def test_dual_arm_equals_sdp_property(seed: int) -> None:
     J1, J2 = _random_jacobians(seed, n1=6 + seed % 3, n2=7)
     assert dual_arm_manipulability(J1, J2) == pytest.approx(sdp_dual_arm(J1, J2), rel=1e-4)
+
+
+def _with_singular_values(rng: np.random.Generator, s: list[float]) -> np.ndarray:
+    u, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    v, _ = np.linalg.qr(rng.normal(size=(7, 7)))
+    return np.asarray(u @ np.diag(s) @ v[:6])
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_dual_arm_batch_matches_the_sdp(seed: int) -> None:
+    J1, J2 = _random_jacobians(seed)
+    got = dual_arm_manipulability_batch(J1[None], J2[None])[0]
+    assert got == pytest.approx(sdp_dual_arm(J1, J2), rel=1e-4)
+    assert got == pytest.approx(dual_arm_manipulability(J1, J2), rel=1e-12)
+
+
+def test_dual_arm_batch_takes_the_svd_form_near_a_singularity(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Ticks whose arms are near a singularity (cond 1e5, squared above GRAM_COND2_MAX) are
+    the SVD form's to the last digits; through the Gram matrices they would be 1e-6 apart
+    (measured), so the test fails if the guard lets them through. Well-conditioned ticks of
+    the same block take the Gram form: the SVD form sees only the near-singular ones.
+    """
+    rng = np.random.default_rng(7)
+    near = [_with_singular_values(rng, [1.0, 1.0, 0.9, 0.8, 0.5, 1e-5]) for _ in range(4)]
+    well = [rng.normal(size=(6, 7)) for _ in range(4)]
+    j1 = np.array(near + well + well[:2] + [np.zeros((6, 7))])
+    j2 = np.array(well + well[::-1] + near[:2] + [rng.normal(size=(6, 7))])
+    seen: list[int] = []
+    svd_form = metrics._dual_svd
+
+    def spy(a1: np.ndarray, a2: np.ndarray) -> np.ndarray:
+        seen.append(len(a1))
+        return svd_form(a1, a2)
+
+    monkeypatch.setattr(metrics, "_dual_svd", spy)
+    got = dual_arm_manipulability_batch(j1, j2)
+    want = [dual_arm_manipulability(a, b) for a, b in zip(j1, j2, strict=True)]
+    # the zero arm (A_1 singular: no Cholesky) sends the whole block to the SVD form
+    np.testing.assert_allclose(got, want, rtol=1e-13)
+    assert got[-1] == 0.0 and seen == [len(j1)]
+    seen.clear()
+    got = dual_arm_manipulability_batch(j1[:-1], j2[:-1])
+    near_ticks = [0, 1, 2, 3, 8, 9]
+    np.testing.assert_allclose(got[near_ticks], np.array(want)[near_ticks], rtol=1e-13)
+    np.testing.assert_allclose(got, want[:-1], rtol=1e-10)
+    assert seen == [len(near_ticks)]
+
+
+@settings(max_examples=60, deadline=None)
+@given(_jacobian, _jacobian)
+def test_dual_arm_batch_equals_the_one_tick_form_property(J1: np.ndarray, J2: np.ndarray) -> None:
+    """Any pair of Jacobians, rank-deficient ones included (hypothesis tries zeros and repeated
+    entries): the batch gives the one-tick SVD form's value, 0 for a singular arm.
+    """
+    j1 = np.array([J1, J2, J1])
+    j2 = np.array([J2, J1, 0.5 * J1])
+    got = dual_arm_manipulability_batch(j1, j2)
+    want = [dual_arm_manipulability(a, b) for a, b in zip(j1, j2, strict=True)]
+    scale = max(manipulability(J1), manipulability(J2))
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-12 * scale)
+    for g, w in zip(got, want, strict=True):
+        assert (g == 0.0) == (w == 0.0)
 
 
 # -- twists and closed-loop error -------------------------------------------------------------

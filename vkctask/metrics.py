@@ -220,9 +220,30 @@ def median(values: Sequence[float] | np.ndarray) -> float:
 # -- the same metrics over a block of ticks (the runner's block logger) ------------------------
 
 
+#: :func:`dual_arm_manipulability_batch` computes a tick through the Gram matrices when a bound on
+#: both arms' squared condition numbers is below this (else through the SVDs).
+GRAM_COND2_MAX = 1e6
+
+
 def dual_arm_manipulability_batch(J1: ArrayLike, J2: ArrayLike) -> np.ndarray:
     """:func:`dual_arm_manipulability` (Eq. (12)) of each tick of a block: ``J1`` (B, m, n1),
-    ``J2`` (B, m, n2) → (B,). The same closed form, with LAPACK's SVD batched over the block.
+    ``J2`` (B, m, n2) → (B,). The same closed form, ``γ_dm = √det(A_1) · Π_k min(1, √λ_k)``,
+    through the Gram matrices instead of three SVDs per tick (about 3× cheaper in numpy's
+    batched LAPACK: 5 against 16 µs a tick, measured on blocks of 50 pr2_fig5 ticks):
+    ``A_1 = J_1 J_1ᵀ = L Lᵀ`` (Cholesky, so ``W = L`` whitens ``E_1`` and
+    ``√det A_1 = Π diag L``), ``K = L⁻¹ J_2`` and ``λ_k`` the eigenvalues of
+    ``M = K Kᵀ = L⁻¹ A_2 L⁻ᵀ`` (symmetric: ``eigvalsh``).
+
+    Forming ``J Jᵀ`` squares the condition number, so this form differs from the SVD form by
+    up to about ``ε cond²`` relative (1e-13 on pr2_fig5's arms, whose cond is at most 22), and
+    near a singularity it would lose the digits the SVD form keeps. A tick is therefore
+    computed this way only when an upper bound on both arms' squared condition numbers is
+    below :data:`GRAM_COND2_MAX` (there the two forms differ by less than 2e-11 relative,
+    measured on 20000 random Gaussian 6×7 pairs):
+    ``cond²(J_1) ≤ tr(A_1) tr(A_1⁻¹)`` with ``tr(A_1⁻¹) = ‖L⁻¹‖²_F``, and
+    ``cond²(J_2) ≤ tr(A_2) tr(A_1⁻¹) / λ_min(M)`` (``λ_min(A_2) ≥ λ_min(M) λ_min(A_1)``). Every
+    other tick (and a block whose ``A_1`` is not numerically positive definite) goes through
+    the SVD form of :func:`dual_arm_manipulability`, with its rank test: 0 for a singular arm.
     """
     A1 = np.asarray(J1, dtype=float)
     A2 = np.asarray(J2, dtype=float)
@@ -236,16 +257,43 @@ def dual_arm_manipulability_batch(J1: ArrayLike, J2: ArrayLike) -> np.ndarray:
     if idx.size == 0:
         return out
     a1, a2 = A1[idx], A2[idx]
+    gram1 = a1 @ a1.transpose(0, 2, 1)
+    try:
+        L = np.linalg.cholesky(gram1)
+    except np.linalg.LinAlgError:  # an A_1 not numerically positive definite: the SVDs
+        out[idx] = _dual_svd(a1, a2)
+        return out
+    # (a nearly singular tick may overflow or go negative here: it takes the SVD form below)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        Li = np.linalg.inv(L)
+        K = Li @ a2
+        lam = np.linalg.eigvalsh(K @ K.transpose(0, 2, 1))  # ascending
+        inv_trace = (Li * Li).sum(axis=(1, 2))  # tr(A_1⁻¹)
+        cond1 = (a1 * a1).sum(axis=(1, 2)) * inv_trace
+        cond2 = (a2 * a2).sum(axis=(1, 2)) * inv_trace / lam[:, 0]
+        gram = (lam[:, 0] > 0.0) & (cond1 < GRAM_COND2_MAX) & (cond2 < GRAM_COND2_MAX)
+        val = np.prod(np.diagonal(L, axis1=1, axis2=2), axis=1) * np.sqrt(
+            np.prod(np.minimum(1.0, lam), axis=1)
+        )
+    if not gram.all():
+        rest = np.flatnonzero(~gram)
+        val[rest] = _dual_svd(a1[rest], a2[rest])
+    out[idx] = val
+    return out
+
+
+def _dual_svd(a1: np.ndarray, a2: np.ndarray) -> np.ndarray:
+    """:func:`dual_arm_manipulability`'s SVD form (and rank test) of a block of finite ticks."""
     U, s1, _ = np.linalg.svd(a1, full_matrices=False)
     s2 = np.linalg.svd(a2, compute_uv=False)
     eps = np.finfo(float).eps
     ok1 = s1.min(axis=1) > s1.max(axis=1) * max(a1.shape[1:]) * eps
     ok2 = s2.min(axis=1) > s2.max(axis=1) * max(a2.shape[1:]) * eps
-    K = (U.transpose(0, 2, 1) @ a2) / s1[:, :, None]
+    # a singular first arm's K is not formed (1/0: LAPACK's SVD fails on it); its value is 0
+    K = (U.transpose(0, 2, 1) @ a2) / np.where(ok1, s1.T, 1.0).T[:, :, None]
     root_lambda = np.linalg.svd(K, compute_uv=False)
     val = np.prod(s1, axis=1) * np.prod(np.minimum(1.0, root_lambda), axis=1)
-    out[idx] = np.where(ok1 & ok2, val, 0.0)
-    return out
+    return np.where(ok1 & ok2, val, 0.0)
 
 
 def closed_loop_error_batch(

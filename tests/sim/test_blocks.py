@@ -141,7 +141,8 @@ def test_batch_metrics_equal_the_one_tick_metrics() -> None:
     j1[4, 0, 0] = np.nan  # → NaN
     got = dual_arm_manipulability_batch(j1, j2)
     want = [dual_arm_manipulability(a, b) for a, b in zip(j1, j2, strict=True)]
-    np.testing.assert_allclose(got, want, rtol=1e-12, equal_nan=True)
+    # the batch goes through the Gram matrices (ε cond² apart from the SVD form: 1e-11 here)
+    np.testing.assert_allclose(got, want, rtol=1e-10, equal_nan=True)
     assert got[3] == 0.0 and math.isnan(got[4])
     g1 = np.tile(np.eye(4), (10, 1, 1))
     g2 = np.tile(np.eye(4), (10, 1, 1))
