@@ -7,7 +7,7 @@ import math
 import cvxpy as cp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -238,8 +238,20 @@ def test_dual_arm_batch_takes_the_svd_form_near_a_singularity(
     assert seen == [len(near_ticks)]
 
 
+def _lapack_gives_up() -> tuple[np.ndarray, np.ndarray]:
+    """A pair hypothesis found: a rank-5 J1 (a nearly singular Cholesky factor) and a J2 of
+    subnormal-scale entries and one 1, on which LAPACK's eigvalsh did not converge."""
+    J1 = np.ones((6, 7))
+    J1[0, :2] = J1[1, 4] = J1[2, 2] = J1[3, 3] = 0.0
+    J2 = np.full((6, 7), 1.25438793e-161)
+    J2[0, 2] = J2[1, 3] = J2[2, 0] = J2[3, 1] = 0.0
+    J2[4, 0] = 1.0
+    return J1, J2
+
+
 @settings(max_examples=60, deadline=None)
 @given(_jacobian, _jacobian)
+@example(*_lapack_gives_up())
 def test_dual_arm_batch_equals_the_one_tick_form_property(J1: np.ndarray, J2: np.ndarray) -> None:
     """Any pair of Jacobians, rank-deficient ones included (hypothesis tries zeros and repeated
     entries): the batch gives the one-tick SVD form's value, 0 for a singular arm.

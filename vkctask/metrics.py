@@ -263,18 +263,26 @@ def dual_arm_manipulability_batch(J1: ArrayLike, J2: ArrayLike) -> np.ndarray:
     except np.linalg.LinAlgError:  # an A_1 not numerically positive definite: the SVDs
         out[idx] = _dual_svd(a1, a2)
         return out
-    # (a nearly singular tick may overflow or go negative here: it takes the SVD form below)
+    val = np.empty(idx.size)
+    gram = np.zeros(idx.size, dtype=bool)  # the ticks the Gram form gives
+    # (a nearly singular tick may overflow here: it takes the SVD form below)
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
         Li = np.linalg.inv(L)
-        K = Li @ a2
-        lam = np.linalg.eigvalsh(K @ K.transpose(0, 2, 1))  # ascending
         inv_trace = (Li * Li).sum(axis=(1, 2))  # tr(A_1⁻¹)
         cond1 = (a1 * a1).sum(axis=(1, 2)) * inv_trace
-        cond2 = (a2 * a2).sum(axis=(1, 2)) * inv_trace / lam[:, 0]
-        gram = (lam[:, 0] > 0.0) & (cond1 < GRAM_COND2_MAX) & (cond2 < GRAM_COND2_MAX)
-        val = np.prod(np.diagonal(L, axis1=1, axis2=2), axis=1) * np.sqrt(
-            np.prod(np.minimum(1.0, lam), axis=1)
-        )
+        first = cond1 < GRAM_COND2_MAX  # the first arm well conditioned (False for NaN)
+        sel = slice(None) if first.all() else np.flatnonzero(first)
+        K = Li[sel] @ a2[sel]
+        try:
+            lam = np.linalg.eigvalsh(K @ K.transpose(0, 2, 1))  # ascending
+        except np.linalg.LinAlgError:  # LAPACK gave up on one of them: the SVDs for all
+            lam = None
+        if lam is not None:
+            cond2 = (a2[sel] * a2[sel]).sum(axis=(1, 2)) * inv_trace[sel] / lam[:, 0]
+            gram[sel] = (lam[:, 0] > 0.0) & (cond2 < GRAM_COND2_MAX)
+            val[sel] = np.prod(np.diagonal(L[sel], axis1=1, axis2=2), axis=1) * np.sqrt(
+                np.prod(np.minimum(1.0, lam), axis=1)
+            )
     if not gram.all():
         rest = np.flatnonzero(~gram)
         val[rest] = _dual_svd(a1[rest], a2[rest])
