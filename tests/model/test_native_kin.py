@@ -23,6 +23,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.constraints.conftest import controller, random_state
+from tests.model.rounding import fold_tolerance
 from vkctask import native
 from vkctask.controller import Controller, State
 from vkctask.model import native_kin
@@ -57,17 +58,6 @@ def generated(n: int) -> Controller:
     return Controller.from_spec(load_spec(path))
 
 
-def _conditioning(jac: np.ndarray, sizes: list[int]) -> float:
-    """The largest condition number of J Jᵀ (or Jᵀ J) over the chains of ``sizes``, finite."""
-    worst, o = 1.0, 0
-    for s in sizes:
-        sv = np.linalg.svd(jac[:, : o + s], compute_uv=False)
-        o += s
-        if sv[-1] > 1e-8 * sv[0]:
-            worst = max(worst, float(sv[0] / sv[-1]) ** 2)
-    return worst
-
-
 def _scale(x: np.ndarray) -> float:
     return max(1.0, float(np.abs(x).max(initial=0.0)))
 
@@ -100,19 +90,22 @@ def assert_same_context(c: Controller, state: State) -> None:
         assert nat.g_tv is None and nat.j_tv is None
     entries = c.robot.manip_plan.entries
     assert entries, "every shipped spec reads Eq. (9) of some chain"
-    for key, _, _ in entries:
+    # γ and ∇γ round apart with the conditioning of the chain's Gram matrix (a narrow arm near
+    # a singular posture: 1.2 % of random states of bench_scaling's 2 × 5 robot were off by
+    # ~1e-11 at κ ~ 1e3-1e4): compared to tests/model/rounding.py's tolerance
+    chains = {0: ref.arm_jacobian(0), 1: ref.arm_jacobian(1)}
+    if c.chain is not None:
+        assert ref.j_tv is not None
+        chains.update({"vkc": ref.j_tv, "extended": ref.extended})
+    keys = [key for key, _, _ in entries]
+    # and a chain no objective registered, folded on request from the native fields
+    keys += [key for key in chains if key not in keys]
+    for key in keys:
+        tol = fold_tolerance(chains[key])
         g_ref, d_ref = ref.manipulability(key)
         g_nat, d_nat = nat.manipulability(key)
-        assert g_nat == pytest.approx(g_ref, rel=TOL, abs=TOL)
-        same(d_ref, d_nat)
-    # a chain no objective registered is folded on request from the native fields
-    for key in (0, 1, "vkc", "extended"):
-        if key in ("vkc", "extended") and c.chain is None:
-            continue
-        g_ref, d_ref = ref.manipulability(key)
-        g_nat, d_nat = nat.manipulability(key)
-        assert g_nat == pytest.approx(g_ref, rel=TOL, abs=TOL)
-        same(d_ref, d_nat)
+        assert g_nat == pytest.approx(g_ref, rel=tol, abs=tol)
+        np.testing.assert_allclose(d_nat, d_ref, rtol=0, atol=tol * _scale(d_ref))
 
 
 @pytest.mark.parametrize("name", ["pr2_fig5", "twoarm_vkc", "pr2_fig4_master_slave"])
@@ -163,10 +156,15 @@ def test_kin_fold_equals_serial_fold(seed: int, sizes: list[int]) -> None:
     assert out is not None
     g_nat, d_nat = out
     # Both paths round differently (the Cholesky order differs), and that difference grows with
-    # the conditioning of J Jᵀ: a repeated column gives κ ~ 1e6 and a gradient equal to ~4e-12
-    # of its size (seed=1, sizes=[7]). The tolerance is therefore TOL or 64 ε κ, whichever is
-    # larger, and never above 1e-8: a wrong term would still be off by O(1).
-    tol = min(1e-8, max(TOL, 64 * np.finfo(float).eps * _conditioning(jac, sizes)))
+    # the conditioning of each chain's own Gram matrix (tests/model/rounding.py: 64 ε κ, at
+    # least TOL, at most 1e-8; seed=15417, sizes=[2, 6]: the second chain's own six columns
+    # have κ = 1.1e5 and γ was off by 2e-12, while κ of the first eight columns, which the
+    # tolerance read before, is 47).
+    chains, o = [], 0
+    for s in sizes:
+        chains.append(jac[:, o : o + s])
+        o += s
+    tol = fold_tolerance(*chains)
     np.testing.assert_allclose(g_nat, g_ref, rtol=tol, atol=tol)
     np.testing.assert_allclose(d_nat, d_ref, rtol=0, atol=tol * _scale(d_ref))
     for g, gr in zip(g_nat, g_ref, strict=True):

@@ -13,6 +13,7 @@ from vkctask.model.chain import serial_manipulabilities, serial_manipulability
 from vkctask.model.lie import adjoint
 
 from .conftest import central_fd, random_q
+from .rounding import fold_tolerance
 
 
 @given(
@@ -52,10 +53,13 @@ def test_chains_side_by_side_equal_the_two_step_reference(seed: int, sizes: list
     if len(jacs) > 1:
         jacs[1][:, :] = 0.0  # rank 0: γ = 0, ∇γ = 0, and the others untouched
     got = serial_manipulabilities(jacs)
+    # the fold and the two-step reference round apart with each chain's conditioning (a fixed
+    # 1e-10 failed 11 of ~50 000 random chains, κ up to 5e10): tests/model/rounding.py
+    tol = fold_tolerance(*jacs)
     for jac, (gamma, grad) in zip(jacs, got, strict=True):
         g_ref, d_ref = manipulability_and_gradient(jac, serial_jacobian_derivative(jac))
-        assert gamma == pytest.approx(g_ref, rel=1e-10)
-        np.testing.assert_allclose(grad, d_ref, atol=1e-10 * max(1.0, np.abs(d_ref).max()))
+        assert gamma == pytest.approx(g_ref, rel=tol, abs=tol)
+        np.testing.assert_allclose(grad, d_ref, atol=tol * max(1.0, np.abs(d_ref).max()))
 
 
 def test_rank_deficient_gives_zero_not_nan() -> None:
