@@ -288,7 +288,10 @@ def main() -> None:
     encoders = {"JSON, a dict per message": json_dicts, "JSON, templates per block": json_templates}
     encoders["protobuf, templates per block"] = protobuf
     encoders["protobuf, numpy records per block"] = protobuf_records
+    from vkctask.log.mcap_file import _compressor
+
     compressors: dict[str, Callable[[bytes], bytes]] = {
+        "the log's": _compressor("zstd"),  # zstd 1 with a smaller table, longer matches
         "zstd 1": zstandard.ZstdCompressor(level=1).compress,
         "zstd 3": zstandard.ZstdCompressor(level=3).compress,
         "lz4": lz4.frame.compress,

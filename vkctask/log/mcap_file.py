@@ -84,8 +84,13 @@ def _compressor(name: str) -> Any:
         import zstandard
 
         # level 1, not zstd's default 3: on pr2_fig5's chunks it is faster and compresses as
-        # well (benchmarks/bench_encodings.py)
-        return zstandard.ZstdCompressor(level=1).compress
+        # well (benchmarks/bench_encodings.py); with a smaller match table (hash_log 13, level
+        # 1's is 14) and matches of 7 bytes or more (level 1: 6): the log's JSON repeats its
+        # keys and names, not short runs of digits, so this is ~10 % faster for the same file
+        # (240 chunks of a 20 s pr2_fig5 run: 27.2 against 30.2 µs a tick, 10.66 against
+        # 10.65 MB)
+        params = zstandard.ZstdCompressionParameters.from_level(1, hash_log=13, min_match=7)
+        return zstandard.ZstdCompressor(compression_params=params).compress
     if name == "lz4":
         import lz4.frame
 
