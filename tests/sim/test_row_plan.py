@@ -6,6 +6,7 @@ file byte for byte with the plan on or off.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -33,9 +34,17 @@ RELAXED = [
 NAN_TICKS = {0, 1, 17, 18, 49, 50, 51, 88}
 
 
-def _both(spec_file: str, overrides: list[str], ticks: int) -> tuple[KeptBlock, KeptBlock]:
+def _both(
+    spec_file: str,
+    overrides: list[str],
+    ticks: int,
+    numpy_kin: range = range(0),
+    rebind: int | None = None,
+) -> tuple[KeptBlock, KeptBlock]:
     """The ticks kept by a recorder with the raw plan and by one without, fed the same closed
-    loop (the raw one reads each tick first), handed over in parts of 0.1 s.
+    loop (the raw one reads each tick first), handed over in parts of 0.1 s. The ticks
+    ``numpy_kin`` run their kinematics on the numpy path (no native buffer to copy); at tick
+    ``rebind`` every constraint is bound to a new block over the same arrays.
     """
     spec = load_spec(SPECS / spec_file, overrides=overrides)
     c = Controller.from_spec(spec)
@@ -56,13 +65,21 @@ def _both(spec_file: str, overrides: list[str], ticks: int) -> tuple[KeptBlock, 
         wrench = engine.sense(scenario.at_tick(k))
         if k in NAN_TICKS:
             wrench = np.full(6, np.nan)
-        cmd = c.step(state, wrench, t, report=False)
+        if k == rebind:
+            for stage in c.stages:
+                for con in stage.constraints:
+                    con.block = dataclasses.replace(con.block)
+        if k in numpy_kin:
+            with native.numpy_path("kin"):
+                cmd = c.step(state, wrench, t, report=False)
+        else:
+            cmd = c.step(state, wrench, t, report=False)
         for raw in (True, False):
             recs[raw].tick(t, state, wrench, cmd, engine.sample())
         state = engine.advance(state, cmd, scenario.at_tick(k))
     for raw in (True, False):
         recs[raw].flush()
-    assert recs[True]._raw is not None, "the raw plan declined a shipped spec"
+    assert (recs[True]._raw is None) == (rebind is not None), "the raw plan declined"
     assert recs[False]._raw is None
     return _joined(got[True]), _joined(got[False])
 
@@ -104,6 +121,22 @@ def test_raw_rows_are_the_per_tick_rows(spec_file: str, overrides: list[str]) ->
 def test_raw_rows_on_the_numpy_path() -> None:
     with native.numpy_path():
         raw, ref = _both("pr2_fig5.yaml", [], 60)
+    _same(raw, ref)
+
+
+def test_raw_rows_without_the_native_kinematics_buffer() -> None:
+    """A plan that copies the native kinematics buffer, on ticks whose kinematics ran on the
+    numpy path: the numbers it reads from the buffer are read one by one, to the same rows.
+    """
+    raw, ref = _both("pr2_fig5.yaml", [], 90, numpy_kin=range(30, 60))
+    _same(raw, ref)
+
+
+def test_a_constraint_bound_again_ends_the_raw_rows() -> None:
+    """A constraint bound to another block after the plan was made: the part's raw rows so
+    far are expanded, and the recorder goes on by the per-tick path, to the same rows.
+    """
+    raw, ref = _both("pr2_fig5.yaml", [], 90, rebind=44)
     _same(raw, ref)
 
 

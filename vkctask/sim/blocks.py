@@ -70,7 +70,7 @@ from vkctask.sim.physics_log import (
     physics_series_block,
     physics_width,
 )
-from vkctask.sim.row_plan import RawRowPlan
+from vkctask.sim.row_plan import RawRowPlan, StalePlan, stage_stats
 from vkctask.sim.summary import RunStats
 from vkctask.sim.topics import TfTree
 from vkctask.types import FloatArray
@@ -127,7 +127,7 @@ def logged_command(cmd: Command) -> LoggedCommand:
         cmd.fallback,
         cmd.degraded,
         cmd.reason,
-        tuple((s.name, s.status, s.iterations, s.solve_time, s.total_time) for s in cmd.stages),
+        tuple(map(stage_stats, cmd.stages)),
         cmd.tick_time,
     )
 
@@ -393,8 +393,17 @@ class BlockRecorder:
                 np.concatenate(parts, out=row[: self._base.width])
                 if raw is None:
                     row[self._base.width :] = 0.0  # (the raw rows' are zeroed by take)
-            elif raw is not None:  # the raw row: expanded per part by take (_RawPlan)
-                raw.tick(self.c, parts)
+            elif raw is not None:  # the raw row: expanded per part by take (.row_plan)
+                nbase = len(parts)
+                try:
+                    raw.tick(self.c, parts)
+                except StalePlan:  # a constraint bound again: the per-tick path from now on
+                    del parts[nbase:]
+                    self._decline_raw()
+                    self._solved_fast(parts)
+                    self._rows.append(np.concatenate(parts))
+                    self._cmds.append(logged_command(cmd))
+                    return
                 np.concatenate(parts, axis=None, out=row)
             else:
                 self._solved_fast(parts)
@@ -416,6 +425,19 @@ class BlockRecorder:
         if self._solved_layout is not None:
             self._mixed = True  # rows of two widths in this part: take() pads them
         self._cmds.append(logged_command(cmd))
+
+    def _decline_raw(self) -> None:
+        """Stop keeping raw rows (:class:`~vkctask.sim.row_plan.StalePlan`): the part's raw rows
+        so far expanded, the rest of the part kept row by row (``take`` pads it, as a part
+        that saw the layout appear), later parts by :meth:`_solved_fast`.
+        """
+        raw, buf = self._raw, self._buf
+        assert raw is not None and buf is not None
+        n = len(self._rows)
+        kept = raw.expand(buf[:n], [c.fallback for c in self._cmds])
+        self._rows = list(kept)
+        self._raw = None
+        self._mixed = True
 
     def _make_plan(self) -> None:
         """What :meth:`_solved_fast` reads per tick, in :meth:`_solved_parts`'s row order: per

@@ -5,23 +5,32 @@ metrics are made from (the row layout of :meth:`~vkctask.sim.blocks.BlockRecorde
 Most of those numbers are products or copies of arrays the tick has already filled: a
 constraint's value ``A u`` and its bound ``b`` (the kinds whose report is the default
 :meth:`~vkctask.constraints.base.Constraint.task_value`), the active flags' ``A u + ν`` over
-the stage's columns, the bounds' ranges, both arms' Jacobians and poses. Computed per tick in
-Python each is a small numpy call with its overhead (~80 µs a tick in all, measured).
+the stage's columns, the bounds' ranges, both arms' Jacobians and poses, γ and ``g_tv``.
+Computed per tick in Python each is a small numpy call with its overhead (~40–80 µs a tick in
+all, measured).
 
-:class:`RawRowPlan` therefore keeps per solved tick only the *sources*: ``u``, each
-constraint's rows ``A`` and ``b``, each slack, the report inputs a kind computes itself, the
-arms' Jacobians and poses, γ and ``g_tv``, all copied into one raw row by one
-``np.concatenate``; and :meth:`RawRowPlan.expand` turns a part's raw rows into the kept rows
-with one product per constraint for the whole part (``np.matmul`` of the stacked rows: the
-same BLAS call per tick as ``A @ x`` makes, so the same numbers bit for bit) and one gather
-for every copied number. The kept rows are exactly those of the per-tick path: the plan checks
-that on the tick it is built on (:meth:`RawRowPlan.build` returns ``None`` otherwise, and the
-recorder keeps the per-tick path), and ``tests/sim/test_row_plan.py`` over whole runs.
+:class:`RawRowPlan` therefore keeps per solved tick only the *sources*, copied into one raw
+row by one ``np.concatenate``: ``u``; the solver buffers the constraints' rows ``A`` and ``b``
+are views of (each buffer whole, once: a stage's rows share one); each slack; the report inputs
+and task values a kind computes itself; the bounds' ranges that change; on the native path the
+tick's kinematics buffer whole (:class:`~vkctask.model.native_kin.KinBuffers`: the arms'
+Jacobians and poses, γ, ``g_tv``), else those read one by one. :meth:`RawRowPlan.expand` turns
+a part's raw rows into the kept rows with one gather for every copied number and one product
+per constraint for the whole part (``np.matmul`` of the stacked rows, made contiguous: the
+same BLAS call per tick as the tick's ``A @ x``, so the same numbers bit for bit).
+
+The kept rows are exactly those of the per-tick path: the plan checks that on the tick it is
+built on (:meth:`RawRowPlan.build` returns ``None`` otherwise, and the recorder keeps the
+per-tick path) and ``tests/sim/test_row_plan.py`` over whole runs. A constraint bound to
+another block after the plan was made (:meth:`~vkctask.constraints.base.Constraint.bind`)
+makes :meth:`RawRowPlan.tick` raise :class:`StalePlan`; the recorder then expands what it kept
+and goes on by the per-tick path.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -32,10 +41,15 @@ from vkctask.model.lie import inv_se3
 from vkctask.types import FloatArray, IntArray
 
 # per-tick op codes (RawRowPlan.tick)
-_DEF, _TV, _INP, _SLACK, _SLACK_FN, _ACT, _BTV, _BLOHI, _ARMS, _GAMMA, _GTV, _U = range(12)
+(_U, _ROOTS, _TV, _INP, _SLACK, _SLACK_FN, _NU, _BTV, _BLOHI, _KIN, _ARMS, _GAMMA, _GTV) = range(13)
+_FLAGS = 13
 
-_ONE = np.ones(1)
-_ZERO = np.zeros(1)
+#: a stage's statistics as :class:`~vkctask.sim.blocks.LoggedCommand` keeps them
+stage_stats = attrgetter("name", "status", "iterations", "solve_time", "total_time")
+
+
+class StalePlan(Exception):
+    """A constraint reads another block than the one the plan copies (it was bound again)."""
 
 
 def _default_task_value(con: Constraint) -> bool:
@@ -46,6 +60,34 @@ def _default_report_slack(con: Constraint) -> bool:
     return type(con).report_slack is Constraint.report_slack
 
 
+def _root(a: FloatArray) -> FloatArray:
+    r = a
+    while isinstance(r.base, np.ndarray):
+        r = r.base
+    return r
+
+
+def _index_in(view: FloatArray, root: FloatArray) -> IntArray | None:
+    """The flat indices of ``view``'s numbers in ``root`` (C-contiguous float64), shaped as
+    ``view``; ``None`` if ``view`` does not lie in ``root`` as a strided view.
+    """
+    if not root.flags.c_contiguous or root.dtype != np.float64 or view.dtype != np.float64:
+        return None
+    off = view.__array_interface__["data"][0] - root.__array_interface__["data"][0]
+    if off % 8 or any(s % 8 for s in view.strides) or off < 0:
+        return None
+    out: IntArray = np.full(view.shape, off // 8, dtype=np.intp)
+    for d, (n, stride) in enumerate(zip(view.shape, view.strides, strict=True)):
+        shape = [1] * view.ndim
+        shape[d] = n
+        out = out + (np.arange(n, dtype=np.intp) * (stride // 8)).reshape(shape)
+    if out.size and (out.min() < 0 or out.max() >= root.size):
+        return None
+    if not np.array_equal(root.reshape(-1)[out], view):
+        return None
+    return out
+
+
 class RawRowPlan:
     """The per-tick copies and per-part products of a solved tick's row (see the module doc).
 
@@ -54,60 +96,67 @@ class RawRowPlan:
     and its bounds ``(bound, block report, static range)``) on a solved tick.
     """
 
-    def __init__(
-        self,
-        ops: list[tuple[Any, ...]],
-        width: int,
-        copies: tuple[IntArray, IntArray],
-        products: list[tuple[slice, slice, int, int, IntArray, slice | None, int | None]],
-        consts: list[tuple[slice, FloatArray]],
-        base_width: int,
-        full_width: int,
-    ) -> None:
+    def __init__(self, ops: list[tuple[Any, ...]], flags: FloatArray) -> None:
         self._ops = ops
+        self._flags = flags  # per tick: whether each active flag's row had a slack
         #: the raw row's width: the base row, then the solved tick's sources
-        self.width = width
-        self._copy_src, self._copy_dst = copies
-        self._products = products
-        self._consts = consts
-        self._bw = base_width
-        self._full = full_width
+        self.width = 0
+        self._bw = 0
+        self._full = 0
+        # the raw column of each kept column (a product's or constant's: a placeholder)
+        self._copy_src: IntArray = np.zeros(0, np.intp)
+        # the raw columns of the products' operands, side by side
+        self._operands: IntArray = np.zeros(0, np.intp)
+        # (kept columns, k, s, where in the operands A (k, s) starts, x (s,), ν (k,) or -1,
+        # ν's flag or -1)
+        self._products: list[tuple[slice, int, int, int, int, int, int]] = []
+        self._consts: list[tuple[slice, FloatArray]] = []
 
     # -- per tick ---------------------------------------------------------------------------
     def tick(self, c: Controller, values: list[Any]) -> None:
-        """Append the last solved tick's sources to ``values`` (the raw row's solved part)."""
+        """Append the last solved tick's sources to ``values`` (the raw row's solved part);
+        raises :class:`StalePlan` when a constraint was bound to another block.
+        """
         ctx = c.last_context
         last = c._last
         assert ctx is not None and last is not None
         u, results = last
         append = values.append
         slacks = [res.qp.slacks for res in results]
+        flags = self._flags
         for op in self._ops:
             code = op[0]
-            if code == _DEF:
-                blk = op[1].block
-                append(blk.A)
-                append(blk.b)
-            elif code == _ACT:
+            if code == _SLACK:
                 nu = slacks[op[1]].get(op[2])
-                append(op[3])
-                append(op[4])
-                if nu is None:
-                    append(op[5])
-                    append(_ZERO)
-                else:
-                    append(nu)
-                    append(_ONE)
-            elif code == _SLACK:
-                nu = slacks[op[1]].get(op[2])
+                if op[4] >= 0:
+                    flags[op[4]] = nu is not None
                 append(op[3] if nu is None else nu)
-            elif code == _SLACK_FN:
+            elif code == _ROOTS:
+                for con, blk in op[1]:
+                    if con.block is not blk:
+                        raise StalePlan(con.name)
+                values += op[2]
+            elif code == _KIN:
+                nat = ctx._nat
+                if nat is not None and nat.arr.size == op[1]:
+                    append(nat.arr)
+                else:
+                    append(self._kin_generic(ctx, op))
+            elif code == _NU:
                 nu = slacks[op[1]].get(op[2])
-                append(op[4].report_slack(op[3] if nu is None else nu))
+                flags[op[4]] = nu is not None
+                append(op[3] if nu is None else nu)
             elif code == _INP:
                 append(op[1].report_inputs(ctx, u))
             elif code == _TV:
                 values += op[1].task_value(ctx, u)
+            elif code == _U:
+                append(u)
+            elif code == _FLAGS:
+                append(flags)
+            elif code == _SLACK_FN:
+                nu = slacks[op[1]].get(op[2])
+                append(op[4].report_slack(op[3] if nu is None else nu))
             elif code == _BTV:
                 values += op[1].task_value(ctx, u, op[2])[:2]
             elif code == _BLOHI:
@@ -119,22 +168,27 @@ class RawRowPlan:
                 jac, pose = arms.jacobian, arms.pose
                 values += (jac[0], jac[1], pose[0], pose[1])
             elif code == _GAMMA:
-                nat, gam = ctx._nat, op[1]
-                if nat is not None and ctx._manip is None and gam is not None:
-                    # the registered chains' γ as the kernel wrote them (what manipulability
-                    # reads on the native path, without building its dict of gradients)
-                    g = nat.gam
-                    append(g[gam[0] : gam[0] + 1])
-                    append(g[gam[1] : gam[1] + 1])
-                else:
-                    append(np.array([ctx.arm_manipulability(0)[0], ctx.arm_manipulability(1)[0]]))
-            elif code == _GTV:
-                g_tv = ctx.g_tv
-                append(
-                    g_tv if g_tv is not None else inv_se3(ctx.torso_pose()) @ ctx.vkc_world_pose()
-                )
-            else:  # _U
-                append(u)
+                append(np.array([ctx.arm_manipulability(0)[0], ctx.arm_manipulability(1)[0]]))
+            else:  # _GTV
+                append(_g_tv(ctx))
+
+    @staticmethod
+    def _kin_generic(ctx: Any, op: tuple[Any, ...]) -> FloatArray:
+        """A tick without the native kinematics buffer: the numbers the plan reads from it,
+        written where the buffer has them.
+        """
+        _, _, scratch, ij1, ij2, ip1, ip2, ig, igtv = op
+        arms = ctx.arms
+        scratch[ij1] = arms.jacobian[0]
+        scratch[ij2] = arms.jacobian[1]
+        scratch[ip1] = arms.pose[0]
+        scratch[ip2] = arms.pose[1]
+        scratch[ig[0]] = ctx.arm_manipulability(0)[0]
+        scratch[ig[1]] = ctx.arm_manipulability(1)[0]
+        if igtv is not None:
+            scratch[igtv] = _g_tv(ctx)
+        out: FloatArray = scratch
+        return out
 
     # -- per part ---------------------------------------------------------------------------
     def expand(self, raw: FloatArray, fallback: Sequence[bool]) -> FloatArray:
@@ -142,24 +196,23 @@ class RawRowPlan:
         tick's solved part is zeros, as the per-tick path keeps it.
         """
         nb = raw.shape[0]
-        bw = self._bw
-        out = np.empty((nb, self._full))
-        out[:, :bw] = raw[:, :bw]
-        out[:, self._copy_dst] = raw[:, self._copy_src]
-        for dst, a_sl, k, s, x_idx, nu_sl, flag in self._products:
-            # contiguous, as a tick's rows are: the same BLAS call per tick (a strided view
-            # takes numpy's own loop, which sums in another order)
-            a = np.ascontiguousarray(raw[:, a_sl]).reshape(nb, k, s)
-            x = np.ascontiguousarray(raw[:, x_idx])  # (fancy indexing gives F order)
-            y = np.matmul(a, x[:, :, None])[:, :, 0]
-            if nu_sl is not None and flag is not None:
-                with_nu = raw[:, flag] != 0.0
-                y[with_nu] = y[with_nu] + raw[with_nu, nu_sl]
+        out = np.take(raw, self._copy_src, axis=1)  # every copied number (products: below)
+        ops = np.take(raw, self._operands, axis=1)  # the products' operands, side by side
+        rs = ops.strides[0]
+        for dst, k, s, oa, ox, onu, oflag in self._products:
+            # each tick's A (k, s) and x (s,) contiguous, as the tick's own rows and u[cols]:
+            # the same BLAS call per tick (a strided operand takes numpy's own loop, which sums
+            # in another order)
+            a = np.ndarray((nb, k, s), np.float64, ops, 8 * oa, (rs, 8 * s, 8))
+            x = np.ndarray((nb, s, 1), np.float64, ops, 8 * ox, (rs, 8, 8))
+            y = np.matmul(a, x)[:, :, 0]
+            if onu >= 0:  # + ν on the ticks that had one (exactly: not + 0 on the others)
+                y = np.where(ops[:, oflag : oflag + 1] != 0.0, y + ops[:, onu : onu + k], y)
             out[:, dst] = y
         for dst, value in self._consts:
             out[:, dst] = value
         if any(fallback):
-            out[np.asarray(fallback, dtype=bool), bw:] = 0.0
+            out[np.asarray(fallback, dtype=bool), self._bw :] = 0.0
         return out
 
     # -- build ------------------------------------------------------------------------------
@@ -178,123 +231,207 @@ class RawRowPlan:
         """
         ctx = c.last_context
         assert ctx is not None and c._last is not None
-        u, _ = c._last
-        nu_total = u.size
         ops: list[tuple[Any, ...]] = []
-        # kept items: ("copy", raw op index, raw item) / ("product", ...) / ("const", value)
+        # what the kept row is made of, in its order: ("copy", src) / ("const", value) /
+        # ("product", a, columns, nu, flag), each source as (op, item, flat index or None)
         kept: list[tuple[Any, ...]] = []
+        roots: dict[int, FloatArray] = {}
+        guards: list[tuple[Constraint, Any]] = []
+        nflags = 0
 
-        def add(op: tuple[Any, ...], *items: tuple[Any, ...]) -> None:
-            ops.append(op)
-            kept.extend((len(ops) - 1, *item) for item in items)
+        def root_of(a: FloatArray) -> tuple[str, int, IntArray] | None:
+            r = _root(a)
+            idx = _index_in(a, r)
+            if idx is None:
+                return None
+            roots.setdefault(id(r), r)
+            return ("root", id(r), idx)
 
-        # u first: the products read their x from here (the tick's own u)
-        add((_U,))
+        def op(*o: Any) -> int:
+            ops.append(o)
+            return len(ops) - 1
+
+        u_op = op(_U)
         for si, (cols, cons, bounds) in enumerate(plan):
+            columns = np.asarray(cols, dtype=np.intp)
             for con, block, soft, rows, zeros in cons:
                 if block:
-                    add((_INP, con), ("copy", 0))
+                    if type(con).report_inputs is not Constraint.report_inputs:
+                        kept.append(("copy", (op(_INP, con), 0, None)))
+                    # (else none: the default's are no numbers)
                 elif _default_task_value(con):
+                    blk = con.block
+                    a, b = root_of(blk.A), root_of(blk.b)
                     support = np.asarray(con.support, dtype=np.intp)
-                    add((_DEF, con), ("product", 0, support, None), ("copy", 1))
+                    if a is None or b is None:
+                        return None
+                    guards.append((con, blk))
+                    kept.append(("product", a, support, None, None))
+                    kept.append(("copy", b))
                 else:
-                    add((_TV, con), ("copy", 0), ("copy", 1))
+                    i = op(_TV, con)
+                    kept += [("copy", (i, 0, None)), ("copy", (i, 1, None))]
+                nu_src: tuple[Any, ...] | None = None
+                flag = -1
+                if rows is not None:
+                    flag, nflags = nflags, nflags + 1
                 if soft:
                     if _default_report_slack(con):
-                        add((_SLACK, si, con.name, zeros), ("copy", 0))
+                        i = op(_SLACK, si, con.name, zeros, flag)
+                        nu_src = (i, 0, None)
                     else:
-                        add((_SLACK_FN, si, con.name, zeros, con), ("copy", 0))
+                        i = op(_SLACK_FN, si, con.name, zeros, con)
+                    kept.append(("copy", (i, 0, None)))
                 if rows is not None:
-                    a, b = rows
-                    add(
-                        (_ACT, si, con.name, a, b, zeros),
-                        ("product", 0, np.asarray(cols, dtype=np.intp), (2, 3)),
-                        ("copy", 1),
-                    )
+                    if nu_src is None:  # hard rows: a slack only when relaxed
+                        nu_src = (op(_NU, si, con.name, zeros, flag), 0, None)
+                    a, b = root_of(rows[0]), root_of(rows[1])
+                    if a is None or b is None:
+                        return None
+                    kept.append(("product", a, columns, nu_src, flag))
+                    kept.append(("copy", b))
             for bc, block, fixed in bounds:
                 if not block:
-                    add((_BTV, bc, cols), ("copy", 0), ("copy", 1))
+                    i = op(_BTV, bc, cols)
+                    kept += [("copy", (i, 0, None)), ("copy", (i, 1, None))]
                 if fixed is not None:
-                    kept.append((None, "const", fixed[0]))
-                    kept.append((None, "const", fixed[1]))
+                    kept += [("const", fixed[0]), ("const", fixed[1])]
                 else:
-                    add((_BLOHI, bc, cols), ("copy", 0), ("copy", 1))
-        robot = c.robot
-        gam = None
-        entries = {key: g for key, g, _ in robot.manip_plan.entries}
-        if 0 in entries and 1 in entries:
-            gam = (int(entries[0]), int(entries[1]))
-        add((_ARMS,), ("copy", 0), ("copy", 1), ("copy", 2), ("copy", 3))
-        add((_GAMMA, gam), ("copy", 0))  # (one or two items: copied as one)
-        add((_GTV,), ("copy", 0))
-        none = (np.zeros(0, np.intp), np.zeros(0, np.intp))
+                    i = op(_BLOHI, bc, cols)
+                    kept += [("copy", (i, 0, None)), ("copy", (i, 1, None))]
+        root_list = list(roots.values())
+        roots_op = op(_ROOTS, tuple(guards), tuple(root_list))
+        root_item = {key: j for j, key in enumerate(roots)}
+        kept = [_resolve(item, roots_op, root_item) for item in kept]
+        kin = _kin_op(c, ctx)
+        if kin is not None:
+            k = op(*kin)
+            for idx in (kin[3], kin[4], kin[5], kin[6], np.asarray(kin[7])):
+                kept.append(("copy", (k, 0, idx)))
+            g_tv = (k, 0, kin[8]) if kin[8] is not None else (op(_GTV), 0, None)
+            kept.append(("copy", g_tv))
+        else:
+            i = op(_ARMS)
+            kept += [("copy", (i, j, None)) for j in range(4)]
+            kept.append(("copy", (op(_GAMMA), 0, None)))
+            kept.append(("copy", (op(_GTV), 0, None)))
+        flags = np.zeros(nflags)
+        flags_op = op(_FLAGS)
+        self = cls(ops, flags)
         # the raw layout: each op's items' sizes on this tick
-        item_at: dict[tuple[int, int], tuple[int, int, tuple[int, ...]]] = {}
+        item_at: dict[tuple[int, int], tuple[int, int]] = {}
         raw_parts: list[Any] = list(base)
         off = base_width
-        for i, op in enumerate(ops):
-            one = cls([op], 0, none, [], [], 0, 0)
+        for i, o in enumerate(ops):
             got: list[Any] = []
-            one.tick(c, got)
-            if op[0] == _GAMMA:
-                got = [np.concatenate([np.ravel(g) for g in got])]
+            one = cls([o], flags)
+            try:
+                one.tick(c, got)
+            except StalePlan:
+                return None
             for j, g in enumerate(got):
-                arr = np.asarray(g, dtype=float)
-                item_at[(i, j)] = (off, arr.size, arr.shape)
-                off += arr.size
+                size = np.size(g)
+                item_at[(i, j)] = (off, size)
+                off += size
             raw_parts += got
         width = off
-        u_raw = item_at[(0, 0)][0]
-        src: list[int] = []
-        dst: list[int] = []
-        products: list[tuple[slice, slice, int, int, IntArray, slice | None, int | None]] = []
-        consts: list[tuple[slice, FloatArray]] = []
+
+        def where(src: tuple[int, int, IntArray | None]) -> IntArray:
+            start, size = item_at[(src[0], src[1])]
+            local = np.arange(size, dtype=np.intp) if src[2] is None else src[2]
+            return np.asarray(local, dtype=np.intp) + start
+
+        # the kept row: a gather of the raw row (the base, every copied number; a product's
+        # or constant's columns gather a placeholder, overwritten), then the products and
+        # constants; the products' operands gathered side by side
+        src_l: list[IntArray] = [np.arange(base_width, dtype=np.intp)]
+        operands: list[IntArray] = []
+        n_ops = 0
         cur = base_width
         for item in kept:
-            i, what = item[0], item[1]
-            if what == "const":
-                value = np.asarray(item[2], dtype=float)
-                consts.append((slice(cur, cur + value.size), value.copy()))
+            if item[0] == "const":
+                value = np.asarray(item[1], dtype=float).reshape(-1)
+                self._consts.append((slice(cur, cur + value.size), value.copy()))
+                src_l.append(np.zeros(value.size, dtype=np.intp))
                 cur += value.size
-                continue
-            if what == "copy":
-                start, size, _ = item_at[(i, item[2])]
-                src += range(start, start + size)
-                dst += range(cur, cur + size)
-                cur += size
-                continue
-            # a product: rows (k, s) of item j times u over `columns`, (+ ν where flagged)
-            j, columns, nu = item[2], item[3], item[4]
-            start, size, shape = item_at[(i, j)]
-            k, s = (shape[0], shape[1]) if len(shape) == 2 else (1, size)
-            if k * s != size or s != columns.size:
-                return None
-            x_idx = u_raw + columns
-            nu_sl = flag = None
-            if nu is not None:
-                ns, nsize, _ = item_at[(i, nu[0])]
-                nu_sl = slice(ns, ns + nsize)
-                flag = item_at[(i, nu[1])][0]
-            products.append(
-                (slice(cur, cur + k), slice(start, start + size), k, s, x_idx, nu_sl, flag)
-            )
-            cur += k
-        if cur != expected.size or nu_total != item_at[(0, 0)][1]:
+            elif item[0] == "copy":
+                s = where(item[1]).reshape(-1)
+                src_l.append(s)
+                cur += s.size
+            else:
+                _, a_src, columns, nu_src, flag = item
+                a_idx = where(a_src)
+                if a_idx.ndim != 2 or a_idx.shape[1] != columns.size:
+                    return None
+                k, s_ = a_idx.shape
+                parts = [a_idx.reshape(-1), item_at[(u_op, 0)][0] + columns]
+                onu = oflag = -1
+                if nu_src is not None:
+                    parts += [where(nu_src).reshape(-1), [item_at[(flags_op, 0)][0] + flag]]
+                    onu, oflag = n_ops + k * s_ + s_, n_ops + k * s_ + s_ + k
+                self._products.append(
+                    (slice(cur, cur + k), k, s_, n_ops, n_ops + k * s_, onu, oflag)
+                )
+                for p in parts:
+                    operands.append(np.asarray(p, dtype=np.intp))
+                    n_ops += len(p)
+                src_l.append(np.zeros(k, dtype=np.intp))
+                cur += k
+        if cur != expected.size:
             return None
-        plan_ = cls(
-            ops,
-            width,
-            (np.asarray(src, dtype=np.intp), np.asarray(dst, dtype=np.intp)),
-            products,
-            consts,
-            base_width,
-            cur,
-        )
+        self._copy_src = np.concatenate(src_l)
+        self._operands = np.concatenate(operands) if operands else np.zeros(0, np.intp)
+        self.width, self._bw, self._full = width, base_width, cur
         # the check: this tick's raw row, expanded, is the per-tick path's row bit for bit
         row = np.concatenate(raw_parts, axis=None)
         if row.size != width:
             return None
-        got_row = plan_.expand(row[None], [False])[0]
+        got_row = self.expand(row[None], [False])[0]
         if got_row.tobytes() != np.asarray(expected, dtype=float).tobytes():
             return None
-        return plan_
+        return self
+
+
+def _g_tv(ctx: Any) -> FloatArray:
+    """F_v in the torso frame; without a VKC, where the wrench acts (as the per-tick path)."""
+    g: FloatArray = (
+        ctx.g_tv if ctx.g_tv is not None else inv_se3(ctx.torso_pose()) @ ctx.vkc_world_pose()
+    )
+    return g
+
+
+def _resolve(item: tuple[Any, ...], roots_op: int, root_item: dict[int, int]) -> tuple[Any, ...]:
+    """``item`` with its ("root", id, index) sources as (the roots op, the root's item, index)."""
+
+    def fix(src: Any) -> Any:
+        if isinstance(src, tuple) and src and src[0] == "root":
+            return (roots_op, root_item[src[1]], src[2])
+        return src
+
+    return tuple(fix(x) for x in item)
+
+
+def _kin_op(c: Controller, ctx: Any) -> tuple[Any, ...] | None:
+    """The op copying the native kinematics buffer whole, with where the arms' Jacobians and
+    poses, γ and ``g_tv`` sit in it; ``None`` without a native buffer this tick, when γ of the
+    arms is not in the registered fold, or a field is not a view of the buffer.
+    """
+    nat = ctx._nat
+    if nat is None:
+        return None
+    entries = {key: g for key, g, _ in c.robot.manip_plan.entries}
+    if 0 not in entries or 1 not in entries:
+        return None
+    arr = nat.arr
+    arms = ctx.arms
+    idx = [_index_in(v, arr) for v in (*arms.jacobian, *arms.pose)]
+    gam = _index_in(nat.gam, arr)
+    g_tv = None
+    if ctx.g_tv is not None:
+        g_tv = _index_in(ctx.g_tv, arr)
+        if g_tv is None:
+            return None
+    if gam is None or any(i is None for i in idx):
+        return None
+    ig = (int(gam[int(entries[0])]), int(gam[int(entries[1])]))
+    return (_KIN, arr.size, np.zeros(arr.size), *idx, ig, g_tv)
