@@ -88,6 +88,12 @@ def wrap(fn, key, keep=False):
     return wrapper
 
 def patch(name, module):
+    if name == "vkctask.sim.block_process":  # the log's close follows the last tick at once
+        close = module.RunLog.close
+        def closing(self):
+            mark("last_tick")
+            return close(self)
+        module.RunLog.close = closing
     if name == "vkctask.cli.options":
         module.load_spec_from_cli = wrap(module.load_spec_from_cli, "spec")
     elif name == "vkctask.sim.runner":
@@ -103,7 +109,10 @@ def patch(name, module):
         cls.step = first_step
 
 class Hook(importlib.abc.MetaPathFinder):
-    names = {"vkctask.cli.options", "vkctask.sim.runner", "vkctask.controller"}
+    names = {
+        "vkctask.cli.options", "vkctask.sim.runner", "vkctask.controller",
+        "vkctask.sim.block_process",
+    }
 
     def find_spec(self, name, path, target=None):
         if name not in self.names:
@@ -141,6 +150,93 @@ from vkctask.launch import main
 main()  # the real entry point, as the vkc script runs it: its exit is measured too
 """
 
+#: The writer process's probe: the ``sitecustomize`` of the processes this script starts
+#: (their ``PYTHONPATH`` leads with its folder; no other ``sitecustomize`` is installed), which
+#: acts only in ``vkc run``'s writer process (``python -c`` of ``vkctask.log_child.CHILD``,
+#: whose arguments are two pipe descriptors) when ``VKC_BENCH_WRITER`` names a file: it wraps,
+#: as ``vkctask.log.offload`` is first imported, the writer's main, its preload imports, its
+#: log's open and setup, each command it applies and its close, and writes their clock times
+#: (and its CPU time at each) to that file as the writer ends (``os._exit``). Nothing of the
+#: writer's work changes; the run's process is left alone.
+WRITER_PROBE = r"""
+import os, sys
+_OUT = os.environ.get("VKC_BENCH_WRITER")
+if _OUT and len(sys.argv) == 3 and all(a.isdigit() for a in sys.argv[1:]):
+    import json, time, importlib.abc, importlib.machinery
+    _t0 = time.time()
+    _marks = {"start": (_t0, time.process_time())}
+    _busy = [0.0, 0, None, None]  # seconds applying commands, how many, first start, last end
+
+    def _mark(key):
+        _marks.setdefault(key, (time.time(), time.process_time()))
+
+    def _patch(m):
+        main, worker = m._child_main, m._Worker
+        init, apply, close = worker.__init__, worker.apply, worker.close
+        real = m.importlib
+
+        class _Imports:  # the preload, as _child_main imports it
+            @staticmethod
+            def import_module(name):
+                _mark("preload.in")
+                try:
+                    return real.import_module(name)
+                finally:
+                    _marks["preload.out"] = (time.time(), time.process_time())
+
+        def child_main(*a):
+            _mark("main")  # numpy and vkctask.log imported, the pipes open
+            exit_ = os._exit
+
+            def _exit(code):
+                _mark("exit")
+                with open(_OUT, "w") as f:
+                    json.dump({"marks": _marks, "busy": _busy}, f)
+                exit_(code)
+
+            os._exit = _exit
+            return main(*a)
+
+        def w_init(self, *a, **k):
+            _mark("open")
+            init(self, *a, **k)
+            _mark("ready")
+
+        def w_apply(self, cmd):
+            t = time.time()
+            apply(self, cmd)
+            e = time.time()
+            _busy[0] += e - t
+            _busy[1] += 1
+            _busy[2] = t if _busy[2] is None else _busy[2]
+            _busy[3] = e
+
+        def w_close(self):
+            _mark("close")
+            close(self)
+            _mark("closed")
+
+        m.importlib = _Imports
+        m._child_main = child_main
+        worker.__init__, worker.apply, worker.close = w_init, w_apply, w_close
+
+    class _Hook(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path, target=None):
+            if name != "vkctask.log.offload":
+                return None
+            spec = importlib.machinery.PathFinder.find_spec(name, path)
+            exec_module = spec.loader.exec_module
+
+            def patched(module):
+                exec_module(module)
+                _patch(module)
+
+            spec.loader.exec_module = patched
+            return spec
+
+    sys.meta_path.insert(0, _Hook())
+"""
+
 #: What every run imports: the import floor a first tick cannot beat.
 FLOOR = r"""
 import resource, time, json
@@ -161,9 +257,30 @@ IN_PROCESS = {"VKC_LOG_PROCESS": "0"}
 
 
 def _env(cache: Path, extra: dict[str, str] | None = None) -> dict[str, str]:
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "VKCTASK_CACHE_DIR": str(cache)}
+    # the writer's probe (WRITER_PROBE, written beside the cache) leads the path
+    path = os.pathsep.join([str(cache.parent / "probe"), str(ROOT)])
+    env = {**os.environ, "PYTHONPATH": path, "VKCTASK_CACHE_DIR": str(cache)}
     env.pop("VKC_LOG_PROCESS", None)
+    env.pop("VKC_BENCH_WRITER", None)
     return {**env, **(extra or {})}
+
+
+def _writer_timeline(path: Path, t_launch: float, last_tick: float) -> dict[str, float]:
+    """The writer process's timeline (WRITER_PROBE's file), in seconds after launch."""
+    if not path.exists():
+        return {}
+    data = json.loads(path.read_text())
+    m, (busy, count, first, last) = data["marks"], data["busy"]
+    out = {f"writer_{k.replace('.', '_')}": m[k][0] - t_launch for k in m}
+    out.update({f"writer_cpu_{k.replace('.', '_')}": m[k][1] for k in m})
+    out["writer_busy"] = busy
+    out["writer_commands"] = count
+    if first is not None:
+        out["writer_first_command"] = first - t_launch
+        out["writer_last_command"] = last - t_launch
+        # how long the writer still wrote after the run's last tick
+        out["writer_behind"] = last - last_tick
+    return out
 
 
 def run_child(
@@ -178,12 +295,17 @@ def run_child(
     """One fresh ``vkc run`` process; its phases in seconds."""
     args = [spec, "-o", str(out), "--duration", repr(duration)]
     args += [a for o in overrides for a in ("--set", o)] + (["--quiet"] if quiet else [])
+    probe = cache.parent / "probe"
+    probe.mkdir(exist_ok=True)
+    (probe / "sitecustomize.py").write_text(WRITER_PROBE)
+    timeline = cache.parent / "writer.json"
+    timeline.unlink(missing_ok=True)
     t_launch = time.time()
     proc = subprocess.run(
         [sys.executable, "-c", CHILD, *args],
         capture_output=True,
         text=True,
-        env=_env(cache, env),
+        env={**_env(cache, env), "VKC_BENCH_WRITER": str(timeline)},
     )
     wall = time.time() - t_launch
     if proc.returncode != 0:
@@ -205,6 +327,8 @@ def run_child(
         "log_mb": out.stat().st_size / 1e6,
         "cpu_total": data["cpu"] + data["writer_cpu"],
         "rss_total": data["maxrss_mb"] + (data["writer_maxrss_mb"] if data["log_process"] else 0),
+        "last_tick": m["last_tick"][0] - t_launch,
+        **_writer_timeline(timeline, t_launch, m["last_tick"][0]),
     }
 
 
@@ -291,6 +415,25 @@ def main() -> None:
     )
     print(f"  expect: evaluation after the run    {med(runs, 'evaluation'):7.2f} s")
     print(f"  output and exit                     {med(runs, 'exit'):7.2f} s")
+    if all("writer_ready" in r for r in runs):
+        w = {k: med(runs, k) for k in runs[0] if k.startswith("writer_")}
+        print(
+            "  the writer process, s after launch: started "
+            f"{w['writer_start']:.2f}, its first imports done {w['writer_main']:.2f}, "
+            f"its preload done {w['writer_preload_out']:.2f} "
+            f"(CPU {w['writer_cpu_preload_out']:.2f} s), the log opened "
+            f"{w['writer_open']:.2f}, ready {w['writer_ready']:.2f} "
+            f"(CPU {w['writer_cpu_ready']:.2f} s); the run's first tick "
+            f"{first:.2f}, its last {med(runs, 'last_tick'):.2f}"
+        )
+        span = max(1e-9, w["writer_last_command"] - w["writer_first_command"])
+        print(
+            f"    writing the run's parts {w['writer_busy']:.2f} s "
+            f"({w['writer_commands']:.0f} commands, from {w['writer_first_command']:.2f} to "
+            f"{w['writer_last_command']:.2f} s, busy {w['writer_busy'] / span:.0%} of it); "
+            f"behind the run's last tick by {w['writer_behind']:.2f} s; file finalized "
+            f"{w['writer_closed']:.2f} s"
+        )
     print(f"  peak RSS                            {med(runs, 'maxrss_mb'):7.0f} MB")
     if all(r["log_process"] for r in runs):
         print(f"  peak RSS of the writer process      {med(runs, 'writer_maxrss_mb'):7.0f} MB")
