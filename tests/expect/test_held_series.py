@@ -178,3 +178,32 @@ def test_held_series_read_what_they_lack_from_the_file(tmp_path: Path) -> None:
     _same_series(held.get("wrench.fx"), back.get("wrench.fx"))  # read from the file
     assert held.names() == back.names()
     np.testing.assert_array_equal(held.fallback_times(), back.fallback_times())
+
+
+def test_the_tap_keeps_only_the_series_asked_for_and_joins_them_once() -> None:
+    """A block's extractor gives its series as rows of one matrix (``/metrics``: every metric
+    of the block): the tap keeps copies of the rows its claims read, not the matrix with the
+    rest, so a long run's writer holds one float per tick per claimed series (bench_memory).
+    Joining the blocks leaves one piece per series, and joining again gives the same series.
+    """
+    from vkctask.expect.series import _Pieces
+
+    pieces = _Pieces({"/metrics": {"a"}}, ["/metrics"])
+    blocks = []
+    for k in range(3):
+        t = np.arange(4.0) + 4 * k
+        matrix = np.arange(12.0).reshape(3, 4) + 100 * k  # rows a, b, c of the block
+        blocks.append(matrix)
+        pieces.add("/metrics", {name: Series(t, matrix[i]) for i, name in enumerate("abc")})
+    kept = pieces.parts["a"]
+    assert all(p.values.base is None for p in kept)  # not views of the matrices
+    assert sum(p.values.nbytes for p in kept) == 3 * 4 * 8
+    first = pieces.held({"/metrics": {"a"}})
+    assert len(pieces.parts["a"]) == 1
+    again = pieces.held({"/metrics": {"a"}})
+    for held in (first, again):
+        s = held.series["a"]
+        assert s is not None
+        np.testing.assert_array_equal(s.values, np.concatenate([m[0] for m in blocks]))
+        np.testing.assert_array_equal(s.t, np.arange(12.0))
+    assert first.names == again.names == {"/metrics": ["a", "b", "c"]}

@@ -440,6 +440,10 @@ class _Pieces:
         for name, series in cols.items():
             names[name] = None
             if name in keep:
+                if series.values.base is not None:
+                    # a row of the extractor's whole block (``/metrics``: every metric of the
+                    # block in one matrix): kept alone, not with the rows nobody asked for
+                    series = Series(series.t, series.values.copy())
                 self.parts.setdefault(name, []).append(series)
 
     def held(self, want: Mapping[str, set[str]]) -> HeldSeries:
@@ -452,12 +456,16 @@ class _Pieces:
         for topic in want:
             out.names.setdefault(topic, [])
         times: dict[tuple[int, ...], FloatArray] = {}  # series of one topic share their times
-        for name, parts in self.parts.items():
+        for name in list(self.parts):
+            parts = self.parts[name]
             key = tuple(id(p.t) for p in parts)
             shared = times.get(key)
             if shared is None:
                 shared = times[key] = np.concatenate([p.t for p in parts])
-            out.series[name] = Series(shared, np.concatenate([p.values for p in parts]))
+            whole = out.series[name] = Series(shared, np.concatenate([p.values for p in parts]))
+            # the blocks give way to the whole series as each is joined: the join holds one
+            # series twice at most, not every series (a 600 s run's writer: -12 MiB at its end)
+            self.parts[name] = [whole]
         for names in want.values():
             for name in names:
                 out.series.setdefault(name, None)
