@@ -36,7 +36,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import orjson
 from numpy.typing import NDArray
 
 from vkctask.log.template import JsonTemplate, Num, Raw
@@ -115,6 +114,14 @@ def _stamp(t: float) -> dict[str, int]:
     ns = round(float(t) * 1e9)
     sec, nsec = divmod(ns, 1_000_000_000)
     return {"sec": sec, "nsec": nsec}
+
+
+def _stamps(times: Sequence[float] | F64) -> list[bytes]:
+    """The JSON of each :func:`_stamp` (``{"sec":…,"nsec":…}``; the same bytes as orjson of
+    the dict, for times ≥ 0), for a block of ticks.
+    """
+    ns = [round(t * 1e9) for t in np.asarray(times, float).tolist()]
+    return [b'{"sec":%d,"nsec":%d}' % divmod(x, 1_000_000_000) for x in ns]
 
 
 def _vec(v: Any) -> dict[str, float]:
@@ -701,19 +708,18 @@ class WrenchArrows:
         :meth:`template` (pass it to build it once).
         """
         arrows = self._arrows(wrenches)
-        rows = []
-        for k in range(len(arrows[0][0])):
-            row: list[float] = []
-            for (norms, quats), scale in zip(
-                arrows, (self.force_scale, self.torque_scale), strict=True
-            ):
-                length = round(norms[k] * scale, _DIGITS)
-                head = 0.3 * length if length < 0.2 else 0.06  # as _arrow
-                row += [*quats[k], length - head, head]
-            rows.append(row)
-        stamps = [orjson.dumps(_stamp(t)) for t in np.asarray(times, float).tolist()]
+        n = len(arrows[0][0])
+        columns: list[F64] = []  # per arrow: its quaternion, shaft and head lengths
+        scales = (self.force_scale, self.torque_scale)
+        for (norms, quats), scale in zip(arrows, scales, strict=True):
+            # the length as _arrow rounds it (Python's round of each, not numpy's), then the
+            # head and shaft by the same IEEE operations as _arrow's
+            length = np.array([round(x * scale, _DIGITS) for x in norms], dtype=float)
+            head = np.where(length < 0.2, 0.3 * length, 0.06)
+            columns += [np.array(quats, dtype=float).reshape(n, 4), (length - head)[:, None]]
+            columns.append(head[:, None])
         tpl = template if template is not None else self.template()
-        return tpl.encode(np.array(rows, dtype=float).reshape(-1, 12), [stamps])
+        return tpl.encode(np.concatenate(columns, axis=1), [_stamps(times)])
 
     def update(self, t: float, wrench: Any) -> Message:
         """The ``/scene/wrench`` message of one tick (plain floats: a few µs)."""
@@ -772,13 +778,12 @@ def vkc_encoded_updates(
     parent: str, times: Sequence[float] | F64, t_pv: F64, template: JsonTemplate | None = None
 ) -> list[bytes]:
     """:func:`vkc_updates` encoded (the same bytes as orjson of each message)."""
-    pts = [
-        [round(float(x), _DIGITS), round(float(y), _DIGITS), round(float(z), _DIGITS)] * 2
-        for x, y, z in np.asarray(t_pv, float).reshape(-1, 3).tolist()
-    ]
-    stamps = [orjson.dumps(_stamp(t)) for t in np.asarray(times, float).tolist()]
+    flat = np.asarray(t_pv, float).reshape(-1, 3)
+    # Python's round of each coordinate (as vkc_update), for the sphere and the line's end
+    pts = np.array([round(x, _DIGITS) for x in flat.ravel().tolist()], dtype=float)
+    pts = pts.reshape(-1, 3)
     tpl = template if template is not None else vkc_template(parent)
-    return tpl.encode(np.array(pts, dtype=float).reshape(-1, 6), [stamps])
+    return tpl.encode(np.concatenate([pts, pts], axis=1), [_stamps(times)])
 
 
 # -- a run's scene -----------------------------------------------------------------------------
