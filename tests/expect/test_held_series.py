@@ -207,3 +207,63 @@ def test_the_tap_keeps_only_the_series_asked_for_and_joins_them_once() -> None:
         np.testing.assert_array_equal(s.values, np.concatenate([m[0] for m in blocks]))
         np.testing.assert_array_equal(s.t, np.arange(12.0))
     assert first.names == again.names == {"/metrics": ["a", "b", "c"]}
+
+
+@pytest.mark.parametrize(
+    ("spec", "overrides", "duration", "log_process"),
+    [
+        ("pr2_fig5.yaml", [], 2.0, True),  # 400 ticks: the reader's blocks of 256 messages
+        ("pr2_fig5.yaml", [], 2.0, False),
+        ("pr2_fig4_switch.yaml", ["phases[0].start=0.5"], 1.5, True),  # phases, VKC from 0.5 s
+        ("twoarm_vkc.yaml", [INFEASIBLE], 0.3, False),  # every tick falls back: the messages
+        ("pr2_fig5_mujoco.yaml", [], 0.3, True),  # a measured joint velocity
+    ],
+)
+def test_the_series_a_writer_reads_from_its_arrays_are_the_files_bit_for_bit(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    spec: str,
+    overrides: list[str],
+    duration: float,
+    log_process: bool,
+) -> None:
+    """The block writer hands the claims' series to the tap from the arrays it encodes the
+    messages from (``BlockRecorder._tap_series``), not decoded back: every series of the log
+    asked for, they are those of reading the finished file (names per topic included), in
+    both log modes, with phases (a VKC from the second phase on: /metrics' drift and /vkc
+    read from the messages) and with fallbacks.
+    """
+    if spec.endswith("mujoco.yaml"):
+        pytest.importorskip("mujoco")
+    import vkctask.sim.runner as runner
+    from vkctask.sim.blocks import BlockRecorder
+
+    claims = "expect=[{metric: ticks, min: 0}]"
+    s = load_spec(SPECS / spec, overrides=[*overrides, claims])
+    first = run_spec(s, log_path=tmp_path / "a.mcap", duration=duration, expect=False)
+    names = LogSeries.open(str(first.log_path)).names()
+    assert len(names) > 20
+    held: list[HeldSeries] = []
+    fed: list[str] = []
+    real_held, real_feed = LogSeries.held.__func__, BlockRecorder._tap_series  # type: ignore[attr-defined]
+
+    def keep(cls: type[LogSeries], path: str, info: object, h: HeldSeries) -> LogSeries:
+        held.append(h)
+        return real_held(cls, path, info, h)  # type: ignore[no-any-return]
+
+    def spy(self: BlockRecorder, *args: object) -> None:
+        fed.append("part")
+        real_feed(self, *args)
+
+    monkeypatch.setattr(LogSeries, "held", classmethod(keep))
+    monkeypatch.setattr(BlockRecorder, "_tap_series", spy)
+    monkeypatch.setattr(runner, "series_needed", lambda expect: names)
+    run = run_spec(s, log_path=tmp_path / "b.mcap", duration=duration, log_process=log_process)
+    assert len(held) == 1, "the run read its log back"
+    back = LogSeries.open(str(run.log_path))
+    assert back.names() == names
+    for name in names:
+        _same_series(held[0].series[name], back.get(name))
+    assert held[0].names == {t: back.names([t]) for t in held[0].names}
+    if not log_process:  # in this process the spy sees whether the arrays' path was taken
+        assert bool(fed) == (not overrides or overrides[0] != INFEASIBLE)

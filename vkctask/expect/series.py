@@ -493,9 +493,38 @@ class SeriesTap:
         self._pending: dict[str, tuple[list[int], list[bytes]]] = {}
         #: Messages fed, by topic (checked against what the log wrote: :meth:`complete`).
         self.fed: dict[str, int] = {}
+        #: By topic, how many of the next messages :meth:`feed` is given were already read
+        #: as series (:meth:`feed_series`).
+        self._skip: dict[str, int] = {}
+
+    def feed_series(
+        self, topic: str, count: int, series: Mapping[str, tuple[FloatArray, FloatArray]]
+    ) -> None:
+        """The next ``count`` messages of ``topic``, as series: every series those messages
+        hold, by name, as ``(log times [s], values)`` (log time in ns / 1e9, as the file gives
+        it), exactly as the topic's extractor reads them from the JSON (NaN for ``null``):
+        the writer's arrays the messages were encoded from
+        (:meth:`vkctask.sim.blocks.BlockRecorder.write`), so that they are not decoded
+        again. Those messages must then be written: :meth:`feed` counts them without reading
+        them (:meth:`complete` is false until it has). The series of a topic whose names
+        depend on which messages are read together (``/metrics`` and the vector topics:
+        from a block's first message) are fed this way only when all of the run's messages
+        on it have the same names (``tests/expect/test_held_series.py`` holds them equal to
+        the file's, bit for bit).
+        """
+        if topic in self._pending:  # the messages fed before these first, in time order
+            self._extract(topic)
+        self.fed[topic] = self.fed.get(topic, 0) + count
+        self._skip[topic] = self._skip.get(topic, 0) + count
+        self._pieces.seen.setdefault(topic, {})
+        self._pieces.add(topic, {name: Series(t, v) for name, (t, v) in series.items()})
 
     def feed(self, topic: str, ns: int, data: bytes) -> None:
         """One message of ``topic`` at log time ``ns``, as written."""
+        skip = self._skip.get(topic)
+        if skip:  # read already, as series (feed_series)
+            self._skip[topic] = skip - 1
+            return
         self.fed[topic] = self.fed.get(topic, 0) + 1
         pending = self._pending.get(topic)
         if pending is None:
@@ -516,7 +545,9 @@ class SeriesTap:
         topic, :meth:`vkctask.log.LogWriter.counts`) was fed: a way of writing that bypassed
         the tap would otherwise leave series short (the run then reads its log back).
         """
-        return all(self.fed.get(t, 0) == written.get(t, 0) for t in self.topics)
+        return all(
+            self.fed.get(t, 0) == written.get(t, 0) and not self._skip.get(t) for t in self.topics
+        )
 
     def held(self) -> HeldSeries:
         """The series asked for (after the log's last message)."""

@@ -33,7 +33,13 @@ from vkctask.log import LogWriter
 from vkctask.log.offload import LogProcess, LogThread
 from vkctask.log.scene import RunScene, build_run_scene
 from vkctask.log_child import RUN_PRELOAD
-from vkctask.sim.blocks import BLOCK_SECONDS, PART_SECONDS, BlockRecorder, KeptBlock
+from vkctask.sim.blocks import (
+    BLOCK_SECONDS,
+    PART_SECONDS,
+    BlockRecorder,
+    KeptBlock,
+    tap_array_topics,
+)
 from vkctask.sim.engines import PhysicsSample
 from vkctask.sim.scenario import wrench_period, wrench_scenario
 from vkctask.sim.summary import ConstraintSummary, RunStats
@@ -262,6 +268,9 @@ class RunWriter:
             log.write("/events", 0.0, {"kind": "warning", "stage": None, "message": warning})
         self.stats = RunStats(period=wrench_period(spec.simulation.wrench))
         self.rec = BlockRecorder(c, log, scene=self.scene, physics=physics, stats=self.stats)
+        # the recorders hand the tap the series of these topics from their arrays
+        self._tap_topics = tap_array_topics(controllers)
+        self._tap(self.rec)
         if len(self.phases) > 1:
             self.stats.mark_phase(self.phases[0][0])
             log.write("/events", 0.0, _phase_event(self.phases[0][0], c.method, 0.0))
@@ -283,6 +292,12 @@ class RunWriter:
             stats=self.stats,
             prefix=f"{name}.",
         )
+        self._tap(self.rec)
+
+    def _tap(self, rec: BlockRecorder) -> None:
+        """Give a recorder the run's tap (the claims' series, :class:`SeriesTap`)."""
+        rec.tap = self.tap
+        rec.tap_topics = self._tap_topics
 
     def __call__(self, cmd: tuple[Any, ...]) -> None:
         """Apply one command of the run (see the class doc)."""

@@ -32,7 +32,7 @@ import math
 from array import array
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import orjson
@@ -73,7 +73,11 @@ from vkctask.sim.physics_log import (
 from vkctask.sim.row_plan import RawRowPlan, StalePlan, stage_stats
 from vkctask.sim.summary import RunStats
 from vkctask.sim.topics import TfTree
+from vkctask.spec.models import WRENCH_AXES
 from vkctask.types import FloatArray
+
+if TYPE_CHECKING:  # the writer's, where a run's claims are read (RunWriter)
+    from vkctask.expect.series import SeriesTap
 
 #: A block holds at most this much simulated time [s].
 BLOCK_SECONDS = 1.0
@@ -102,6 +106,35 @@ BlockHook = Callable[[LogWriter, Block], None]
 
 def _dumps(x: Any) -> bytes:
     return orjson.dumps(x, option=_OPT)
+
+
+def _json_numbers(x: FloatArray) -> FloatArray:
+    """``x`` as the log's reader reads it back: NaN where it is not finite (JSON ``null``)."""
+    finite = np.isfinite(x)
+    return x if finite.all() else np.where(finite, x, math.nan)
+
+
+def _same(x: FloatArray) -> FloatArray:
+    return x
+
+
+def tap_array_topics(controllers: Sequence[Controller]) -> frozenset[str]:
+    """The topics whose series the recorders of a run with these phases' controllers hand a
+    tap from their arrays (:meth:`BlockRecorder._tap_series`): ``/solver`` and
+    ``/constraints`` (whose series are each message's, read alone), and the topics whose
+    series names come from the first message of each block the reader reads (``/metrics``,
+    ``/vkc``, ``/joint_states``, ``/wrench``) if every phase's messages on them have the same
+    names; else those are read from the messages, as the file would be.
+    """
+    topics = {"/solver", "/constraints", "/wrench"}
+    if len({tuple(c.joint_names) for c in controllers}) == 1:
+        topics.add("/joint_states")
+    arms = {(tuple(a.name for a in c.robot.arms), c.chain is not None) for c in controllers}
+    if len(arms) == 1:
+        topics.add("/metrics")
+    if len({tuple(c.vkc_names) for c in controllers if c.chain is not None}) <= 1:
+        topics.add("/vkc")
+    return frozenset(topics)
 
 
 #: A stage's statistics as the log keeps them: a :class:`~vkctask.controller.StageReport`'s
@@ -281,6 +314,7 @@ class BlockRecorder:
         self._n1, self._n2 = (len(a.joints) for a in r.arms)
         self._solved_layout: _Layout | None = None
         self._entries: list[_Entry] = []
+        self._unique_entries = True
         self._plan: list[Any] | None = None  # the per-tick reads (:meth:`_make_plan`)
         # a solved tick's sources, kept raw and expanded per part (:mod:`.row_plan`)
         self._raw: RawRowPlan | None = None
@@ -341,6 +375,23 @@ class BlockRecorder:
         if self.has_vkc:
             metrics["vkc_drift"] = {"translation": Num(), "rotation": Num()}
         self._metrics = JsonTemplate(metrics)
+        #: The series of /metrics' columns (:meth:`_derive`'s order), as the log's reader names
+        #: them (vkctask.expect.series: _metrics)
+        self._metric_names = [
+            f"manipulability.{a1}",
+            f"manipulability.{a2}",
+            "dual_arm_manipulability",
+            "closed_loop.translation_error",
+            "closed_loop.rotation_error",
+            f"twist_norm.{a1}",
+            f"twist_norm.{a2}",
+            "twist_difference_norm",
+            "manipulability_gap",
+            "dual_arm_ratio",
+            "tool_velocity_difference_norm",
+        ]
+        if self.has_vkc:
+            self._metric_names += ["vkc_drift.translation", "vkc_drift.rotation"]
         self._constraints: JsonTemplate | None = None  # from the first solved tick's layout
         self._scene_wrench = scene.wrench.template() if scene is not None else None
         self._scene_vkc = (
@@ -348,6 +399,11 @@ class BlockRecorder:
             if scene is not None and scene.vkc_parent is not None
             else None
         )
+        #: A run's claims' series read as the log is written (set by
+        #: :class:`~vkctask.sim.block_process.RunWriter`), and the topics whose series this
+        #: recorder hands it from its arrays (:meth:`_tap_series`, :func:`tap_array_topics`).
+        self.tap: SeriesTap | None = None
+        self.tap_topics: frozenset[str] = frozenset()
 
     # -- per tick -------------------------------------------------------------------------
     def tick(
@@ -643,6 +699,8 @@ class BlockRecorder:
                 }
             )
         self._constraints = JsonTemplate({"constraints": example})
+        # (a name twice in one message: the reader's own rule, so the tap reads the messages)
+        self._unique_entries = len({e.name for e in self._entries}) == len(self._entries)
 
     # -- per block ------------------------------------------------------------------------
     def flush(self) -> None:
@@ -762,6 +820,8 @@ class BlockRecorder:
             after += (("/constraints", constraints), ("/metrics", metrics), ("/tf", tf))
             if vkc_msgs is not None:
                 after.append((VKC_TOPIC, vkc_msgs))
+        if self.tap is not None and derived is not None:  # the claims' series, from the arrays
+            self._tap_series(cmds, times, derived, q, velocity, chidot, wrench)
         # Runs of plain solved ticks go in one call; a fallback or degraded tick (with its
         # /events message between or after its tick's messages) alone, as before.
         k_solved = 0
@@ -829,6 +889,79 @@ class BlockRecorder:
             for c in cmds
         ]
 
+    def _tap_series(
+        self,
+        cmds: Sequence[LoggedCommand],
+        times: FloatArray,
+        derived: dict[str, Any],
+        q: FloatArray,
+        velocity: FloatArray,
+        chidot: FloatArray,
+        wrench: FloatArray,
+    ) -> None:
+        """Hand :attr:`tap` the series of this part's messages on :attr:`tap_topics` from the
+        arrays they are encoded from (:meth:`SeriesTap.feed_series`), instead of its decoding
+        them back from their JSON: the same numbers (orjson writes the shortest text that
+        reads back to the same double; ``null`` for NaN and ±inf, read as NaN) under the
+        names each topic's extractor gives (:data:`vkctask.expect.series.TOPIC_SERIES`). A part
+        with a fallback or degraded tick is left to the messages (their ``/events`` and their
+        own messages come between the columns).
+        """
+        tap = self.tap
+        assert tap is not None
+        if any(cmd.fallback or cmd.degraded for cmd in cmds):
+            return
+        topics = self.tap_topics.intersection(tap.topics)
+        if not topics:
+            return
+        n = len(cmds)
+        t = np.rint(times * 1e9).astype(np.int64) / 1e9  # the log's ns (round(t · 1e9)) / 1e9
+        if "/solver" in topics:
+            from vkctask.expect.fast import _gather
+
+            signatures = [tuple([st[0] for st in cmd.stages]) for cmd in cmds]
+            stages = [st for cmd in cmds for st in cmd.stages]
+            values = _json_numbers(
+                np.array([[st[3] for st in stages], [st[2] for st in stages]], dtype=float)
+            ).reshape(2, len(stages))
+            columns = _gather(t, signatures, values, "solver", ("solve_time", "iterations"))
+            if columns is not None:
+                tick = _json_numbers(np.array([cmd.tick_time for cmd in cmds], dtype=float))
+                columns["tick_time"] = (t, tick)
+                columns["fallback"] = (t, np.zeros(n))
+                tap.feed_series("/solver", n, columns)
+        if "/constraints" in topics and self._unique_entries:
+            clean = _json_numbers if not np.isfinite(derived["constraints"][0]).all() else _same
+            columns = {}
+            for name, v, c, a in derived["constraint_series"]:
+                columns[f"constraint.{name}.violation"] = (t, clean(v))
+                columns[f"constraint.{name}.slack_cost"] = (t, clean(c))
+                columns[f"constraint.{name}.active"] = (t, a.astype(float))
+            tap.feed_series("/constraints", n, columns)
+        if "/metrics" in topics:
+            m = _json_numbers(derived["metrics"])
+            tap.feed_series(
+                "/metrics", n, {name: (t, m[:, k]) for k, name in enumerate(self._metric_names)}
+            )
+        if "/vkc" in topics and self.has_vkc:
+            v = _json_numbers(np.ascontiguousarray(chidot))
+            columns = {"chi_dot_norm": (t, np.linalg.norm(v, axis=1))}
+            for k, j in enumerate(self.c.vkc_names):
+                columns[f"vkc.{j}.velocity"] = (t, v[:, k].copy())
+            tap.feed_series("/vkc", n, columns)
+        if "/joint_states" in topics:
+            qq, vv = _json_numbers(q), _json_numbers(velocity)
+            columns = {}
+            for k, j in enumerate(self.c.joint_names):
+                columns[f"joint.{j}.position"] = (t, qq[:, k])
+                columns[f"joint.{j}.velocity"] = (t, vv[:, k])
+            tap.feed_series("/joint_states", n, columns)
+        if "/wrench" in topics:
+            h = _json_numbers(wrench)
+            tap.feed_series(
+                "/wrench", n, {f"wrench.{a}": (t, h[:, k]) for k, a in enumerate(WRENCH_AXES)}
+            )
+
     def _chi_vectors(self, raw: FloatArray) -> FloatArray:
         """The logged χ of a block's kept χ rows (B, scalars + 9 per ball): the scalars, then a
         quaternion per ball, the numbers :meth:`VkcState.to_vector` gives (the same function
@@ -855,6 +988,7 @@ class BlockRecorder:
         u = block[:, bs["qdot"].start : bs["chidot"].stop]  # u = [q̇; χ̇]
         # constraints: value, bound, violation, slack cost, active; folded into the summary
         floats, active = [], []
+        tapped: list[tuple[str, FloatArray, FloatArray, Any]] = []  # for _tap_series
         for e in self._entries:
             inputs = block[:, e.values]
             if e.block:
@@ -883,8 +1017,10 @@ class BlockRecorder:
                 a = np.any(block[:, e.act[0]] >= block[:, e.act[1]] - ACTIVE_TOL, axis=1)
             floats += [value, bound, slack, c[:, None], v[:, None]]
             active.append([_BOOL[x] for x in a.tolist()])
+            tapped.append((e.name, v, c, a))
             self.stats.add_constraint_block(self.prefix + e.name, e.kind, e.stage, v, c)
         out["constraints"] = (np.concatenate(floats, axis=1), active)
+        out["constraint_series"] = tapped
         # metrics
         j1 = block[:, s["J1"]].reshape(nb, 6, self._n1)
         j2 = block[:, s["J2"]].reshape(nb, 6, self._n2)
