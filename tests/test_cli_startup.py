@@ -138,7 +138,7 @@ def test_vkc_does_not_scan_for_pydantic_plugins_unless_told_otherwise(tmp_path: 
     assert _vkc_in_process(["version"], {**env, "PYDANTIC_DISABLE_PLUGINS": ""}, show) == ""
     # validating a spec then never reads the installed packages' entry points
     args = ["validate", str(SPEC)]
-    scanned = "__import__('pydantic.plugin._loader').plugin._loader._plugins is not None"
+    scanned = "sys.modules['pydantic.plugin._loader']._plugins is not None"
     assert _vkc_in_process(args, env, scanned) == "False"
     assert _vkc_in_process(args, {**env, "PYDANTIC_DISABLE_PLUGINS": ""}, scanned) == "True"
 
@@ -225,3 +225,43 @@ def test_a_run_collects_no_garbage_over_its_start_up_and_resumes_at_its_first_ti
 def test_a_command_other_than_run_resumes_the_collector_once_the_cli_is_imported() -> None:
     show = "(__import__('gc').isenabled(), __import__('gc').get_freeze_count() > 0)"
     assert _vkc_in_process(["version"], dict(os.environ), show) == "(True, True)"
+
+
+def test_a_warm_run_imports_no_package_metadata_while_pydantic_plugins_are_off(
+    tmp_path: Path,
+) -> None:
+    """pydantic's plugin loader imports importlib.metadata (and email) only to scan for
+    plugins; with them disabled (vkc's default) a stand-in answers for it
+    (``vkctask.launch.skip_plugin_loader``), so a warm run's first tick waits for neither;
+    with plugins enabled pydantic's own loader runs (the test above)."""
+    env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache")}
+    never = ["importlib.metadata", "email"]
+    code = _probe_first_tick(
+        f"    seen.extend(m for m in {never!r} if m in sys.modules)\n",
+        tmp_path,
+        "print('at the first tick:', ','.join(seen))\n",
+    )
+    for _ in range(2):  # cold, then warm
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+        )
+    assert out.stdout.strip().splitlines()[-1] == "at the first tick:"
+
+
+def test_the_plugin_loader_stand_in_hands_over_to_pydantics_own_when_plugins_are_enabled() -> None:
+    code = (
+        "import os, sys\n"
+        "os.environ['PYDANTIC_DISABLE_PLUGINS'] = '__all__'\n"
+        "from vkctask import launch\n"
+        "launch.skip_plugin_loader()\n"
+        "import pydantic\n"
+        "class M(pydantic.BaseModel):\n"
+        "    x: int\n"
+        "stand_in = sys.modules[launch.PLUGIN_LOADER]\n"
+        "print(type(stand_in).__name__, M(x=1).x, 'importlib.metadata' in sys.modules)\n"
+        "os.environ['PYDANTIC_DISABLE_PLUGINS'] = ''\n"
+        "print(list(stand_in.get_plugins()), type(sys.modules[launch.PLUGIN_LOADER]).__name__,\n"
+        "      sys.modules[launch.PLUGIN_LOADER]._plugins is not None)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.splitlines() == ["_NoPluginLoader 1 False", "[] module True"]

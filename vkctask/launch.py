@@ -40,13 +40,16 @@ from __future__ import annotations
 
 import atexit
 import gc
+import importlib
 import os
 import signal
 import sys
 import threading
+import types
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from types import FrameType
+from typing import Any
 
 EXIT_INTERRUPTED = 130
 
@@ -130,6 +133,49 @@ SINGLE_THREADED_BLAS = {"OPENBLAS_NUM_THREADS": "1"}
 #: metadata (~130 here) that the first tick waited for. vkctask's spec models use no plugin.
 #: Set before the CLI imports pydantic, unless the user set it (an empty value keeps plugins).
 NO_PYDANTIC_PLUGINS = {"PYDANTIC_DISABLE_PLUGINS": "__all__"}
+
+#: pydantic's plugin loader, the module its validators ask for their plugins.
+PLUGIN_LOADER = "pydantic.plugin._loader"
+
+
+class _NoPluginLoader(types.ModuleType):
+    """Stands in for pydantic's plugin loader (:data:`PLUGIN_LOADER`) while plugins are
+    disabled (:data:`NO_PYDANTIC_PLUGINS`, or the user's own setting that disables them all).
+
+    With plugins disabled, pydantic's ``get_plugins()`` returns none at once, but its module
+    imports :mod:`importlib.metadata` (and with it :mod:`email`, ~15 ms of a run's start-up,
+    measured) only to be able to scan the installed packages' entry points, which it then never
+    does. This module's ``get_plugins()`` returns none too while the setting disables them;
+    anything else (the setting changed, another name of the module) loads pydantic's own module
+    in its place and answers from it.
+    """
+
+    def get_plugins(self) -> tuple[()] | Any:
+        if os.environ.get("PYDANTIC_DISABLE_PLUGINS") in _PLUGINS_OFF:
+            return ()
+        return self._real().get_plugins()
+
+    def _real(self) -> types.ModuleType:
+        if sys.modules.get(PLUGIN_LOADER) is self:
+            del sys.modules[PLUGIN_LOADER]
+        return importlib.import_module(PLUGIN_LOADER)
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return getattr(self._real(), name)
+
+
+#: The values of ``PYDANTIC_DISABLE_PLUGINS`` that disable every plugin (pydantic's own test).
+_PLUGINS_OFF = ("__all__", "1", "true")
+
+
+def skip_plugin_loader() -> None:
+    """Put :class:`_NoPluginLoader` in place of pydantic's plugin loader, if plugins are all
+    disabled and the loader is not imported yet.
+    """
+    if os.environ.get("PYDANTIC_DISABLE_PLUGINS") in _PLUGINS_OFF:
+        sys.modules.setdefault(PLUGIN_LOADER, _NoPluginLoader(PLUGIN_LOADER))
 
 
 class Finish:
@@ -243,6 +289,7 @@ def run() -> None:
     INTERRUPT.install()
     for key, value in {**SINGLE_THREADED_BLAS, **NO_PYDANTIC_PLUGINS}.items():
         os.environ.setdefault(key, value)
+    skip_plugin_loader()
     # `vkc run`'s log writer process, started now: its imports run beside the CLI's, so that it
     # is ready for the first blocks (vkctask.log_child; the run takes it when it opens its log)
     from vkctask import log_child
