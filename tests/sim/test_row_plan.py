@@ -194,3 +194,31 @@ def test_the_log_is_the_same(tmp_path: Path, case: str, log_process: bool) -> No
     assert _run_log(tmp_path, case, True, log_process) == _run_log(
         tmp_path, case, False, log_process
     )
+
+
+def test_a_kept_part_pickles_to_itself() -> None:
+    """What goes to the writer process: a part's rows, its commands (pickled as plain
+    tuples, unpickled as :class:`LoggedCommand`) and its layout, as kept.
+    """
+    import pickle
+
+    from vkctask.sim.blocks import LoggedCommand
+
+    spec = load_spec(SPECS / "twoarm_vkc.yaml", overrides=RELAXED)
+    c = Controller.from_spec(spec)
+    parts: list[KeptBlock] = []
+    rec = BlockRecorder(c, None, sink=parts.append, part_seconds=0.1)
+    state = c.initial_state()
+    for k in range(30):
+        cmd = c.step(state, np.zeros(6), k * c.dt, report=False)
+        rec.tick(k * c.dt, state, np.zeros(6), cmd)
+        state = c.integrate(state, cmd)
+    raw = parts[-1]
+    assert raw.layout is not None and not raw.ends_block
+    back = pickle.loads(pickle.dumps(raw, protocol=pickle.HIGHEST_PROTOCOL))
+    assert isinstance(back, KeptBlock)
+    assert back.rows.tobytes() == raw.rows.tobytes() and back.base_width == raw.base_width
+    assert back.commands == raw.commands and back.layout == raw.layout
+    assert back.ends_block == raw.ends_block
+    assert all(type(c) is LoggedCommand for c in back.commands)
+    assert back.commands[5].degraded and back.commands[5].reason == raw.commands[5].reason

@@ -182,6 +182,15 @@ class KeptBlock:
     layout: tuple[list[tuple[str, int]], list[tuple[Any, ...]]] | None
     ends_block: bool = True
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # the commands as plain tuples: a part's pickle ~4× faster than of NamedTuples (each
+        # of which pickles through copyreg's __reduce_ex__), measured
+        return (
+            _kept_block,
+            (self.rows, self.base_width, [tuple(c) for c in self.commands], self.layout,
+             self.ends_block),
+        )  # fmt: skip
+
     @property
     def base(self) -> FloatArray:
         """Every tick's base row (B, base width)."""
@@ -194,6 +203,18 @@ class KeptBlock:
         if not index or self.rows.shape[1] == self.base_width:
             return None
         return self.rows if len(index) == len(self.commands) else self.rows[index]
+
+
+def _kept_block(
+    rows: FloatArray,
+    base_width: int,
+    commands: list[tuple[Any, ...]],
+    layout: tuple[list[tuple[str, int]], list[tuple[Any, ...]]] | None,
+    ends_block: bool,
+) -> KeptBlock:
+    """A :class:`KeptBlock` unpickled (its commands pickled as plain tuples)."""
+    make = LoggedCommand._make
+    return KeptBlock(rows, base_width, [make(c) for c in commands], layout, ends_block)
 
 
 @dataclass(frozen=True)
