@@ -43,9 +43,18 @@ PIPE_BYTES = 1 << 20
 
 #: The modules a run's writer imports at once (:meth:`vkctask.sim.block_process.RunLog.start`):
 #: everything it needs before its first block (its controllers, the scene, the block writer,
-#: the file's records), so that nothing is imported between the run's ``open`` and the first
-#: block but what the spec asks for.
-RUN_PRELOAD = ("vkctask.sim.block_process", "vkctask.log.mcap_file")
+#: the file's records and compressor, the claims' series tap with its decoders, DAQP's module
+#: that its stages bind), so that between the run's ``open`` and its first block the writer
+#: imports nothing (its setup: 51-81 -> 35-65 ms, measured at load 4), while before the
+#: ``open`` it waits anyway.
+RUN_PRELOAD = (
+    "vkctask.sim.block_process",
+    "vkctask.log.mcap_file",
+    "vkctask.expect.series",
+    "vkctask.expect.fast",
+    "zstandard",
+    "daqp",
+)
 
 #: The environment variable of :func:`vkctask.sim.runner.use_log_process` (``0``/``1``).
 LOG_PROCESS_ENV = "VKC_LOG_PROCESS"

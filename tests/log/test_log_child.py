@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -166,3 +167,46 @@ def test_the_writer_collects_nothing_over_its_setup_then_runs_the_collector(
     log = LogProcess(tmp_path / "gc.mcap", setup=_gc_setup, preload=())
     log.submit("a block")
     assert log.close() == [False, True, True]
+
+
+def _setup_seen(setup: Any, log: object) -> _ModulesSeen:
+    """``setup`` (a run's writer setup), reporting the modules it imported."""
+    before = set(sys.modules)
+    setup(log)
+    return _ModulesSeen(sorted(set(sys.modules) - before))
+
+
+class _ModulesSeen:
+    def __init__(self, new: list[str]) -> None:
+        self.new = new
+
+    def __call__(self, payload: object) -> None:
+        pass
+
+    def result(self) -> list[str]:
+        return self.new
+
+
+def test_a_runs_writer_imports_nothing_heavy_once_the_run_opens_its_log(tmp_path: Path) -> None:
+    """What a run's writer needs for its setup (the controllers' stages bind DAQP's module,
+    the file's compressor, the claims' tap and its decoders) is in its preload
+    (``log_child.RUN_PRELOAD``), imported while it waits for the run's ``open``."""
+    import functools
+
+    from vkctask.controller import Controller
+    from vkctask.sim.block_process import _run_writer_setup, run_tool_poses
+    from vkctask.spec import load_spec
+    from vkctask.spec.series import series_needed
+
+    spec = load_spec(ROOT / "specs" / "pr2_fig5.yaml")
+    tools = run_tool_poses([Controller.from_spec(spec)])
+    claims = tuple(series_needed(spec.expect))
+    setup = functools.partial(_run_writer_setup, spec, 1.0, False, tools, claims=claims)
+    log = LogProcess(
+        tmp_path / "setup.mcap",
+        setup=functools.partial(_setup_seen, setup),
+        preload=log_child.RUN_PRELOAD,
+    )
+    new = log.close()
+    heavy = ["daqp", "zstandard", "msgspec", "vkctask.expect.series", "vkctask.log.mcap_file"]
+    assert [m for m in heavy if m in new] == []
