@@ -60,7 +60,7 @@ from vkctask.metrics import (
     tool_velocity_difference_batch,
     vkc_drift_batch,
 )
-from vkctask.model.batch import link_poses_batch
+from vkctask.model.batch import EdgePoses, link_poses_batch
 from vkctask.model.lie import inv_se3, quaternion_from_rotation, quaternions_from_rotations
 from vkctask.sim.engines import PhysicsSample
 from vkctask.sim.physics_log import (
@@ -304,6 +304,7 @@ class BlockRecorder:
         self.hooks = list(hooks)
         self.scene = scene  # the per-tick scene topics (/scene/wrench, /scene/vkc), if any
         self.tf = TfTree(controller)
+        self._edges: EdgePoses | None = None  # /tf's link edges (built at the first block)
         self.has_vkc = controller.chain is not None
         r = controller.robot
         nq = controller.model.nq
@@ -1093,21 +1094,23 @@ class BlockRecorder:
                 self.stats.series[key] = array("d", [math.nan] * done)
         self.stats.add_series_block(series, t)
         out["metrics"] = np.stack(metric_cols, axis=1)
-        # /tf: every link relative to its parent, F_v under the torso, the object under the root
+        # /tf: every link relative to its parent (from the joint between them: EdgePoses), F_v
+        # under the torso, the object under the root
         links = link_poses_batch(self.c.model, q)
         out["links"] = links
-        gp, gc = links[:, self.tf._parent], links[:, self.tf._child]
-        rpt = gp[:, :, :3, :3].transpose(0, 1, 3, 2)
-        rot = rpt @ gc[:, :, :3, :3]
-        trans = (rpt @ (gc[:, :, :3, 3] - gp[:, :, :3, 3])[..., None])[..., 0]
+        if self._edges is None:
+            self._edges = EdgePoses(self.c.model, self.tf._parent, self.tf._child)
         g_tv = block[:, s["g_tv"]].reshape(nb, 1, 4, 4)
         out["g_tv"] = g_tv[:, 0, :3, 3]
         tip1, tip2 = self.tf._tips
         g_obj = object_poses(links[:, tip1], links[:, tip2])[:, None]
-        rot = np.concatenate([rot, g_tv[:, :, :3, :3], g_obj[:, :, :3, :3]], axis=1)
-        trans = np.concatenate([trans, g_tv[:, :, :3, 3], g_obj[:, :, :3, 3]], axis=1)
+        rot = np.concatenate([g_tv[:, :, :3, :3], g_obj[:, :, :3, :3]], axis=1)
+        trans = np.concatenate([g_tv[:, :, :3, 3], g_obj[:, :, :3, 3]], axis=1)
         quat = quaternions_from_rotations(rot)
-        out["tf"] = np.concatenate([trans, quat], axis=2)  # (B, frames, 7)
+        out["tf"] = np.concatenate(  # (B, frames, 7)
+            [self._edges.translations_and_quaternions(q), np.concatenate([trans, quat], axis=2)],
+            axis=1,
+        )
         return out
 
     def _encode_solved(
