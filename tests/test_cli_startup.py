@@ -173,11 +173,13 @@ def test_a_run_whose_log_a_writer_process_writes_imports_no_mcap_records_or_meta
     tmp_path: Path,
 ) -> None:
     """By its first tick a warm ``vkc run`` (its log written by the writer process) has not
-    imported mcap's records (the file is the writer's) nor :mod:`email`'s parser (daqp's version
-    is read from its ``dist-info`` folder's name, not parsed from its metadata).
+    imported mcap's records (the file is the writer's), :mod:`email`'s parser (daqp's version
+    is read from its ``dist-info`` folder's name, not parsed from its metadata), nor the XML
+    parser and the packaged-resource reader the scene is built with (in the writer).
     """
     env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache"), "VKC_LOG_PROCESS": "1"}
     never = ["mcap.records", "vkctask.log.mcap_file", "email.parser"]
+    never += ["xml.etree.ElementTree", "importlib.resources"]  # the scene's, built by the writer
     code = _probe_first_tick(
         f"    seen.extend(m for m in {never!r} if m in sys.modules)\n",
         tmp_path,

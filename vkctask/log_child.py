@@ -44,9 +44,9 @@ PIPE_BYTES = 1 << 20
 #: The modules a run's writer imports at once (:meth:`vkctask.sim.block_process.RunLog.start`):
 #: everything it needs before its first block (its controllers, the scene, the block writer,
 #: the file's records and compressor, the claims' series tap with its decoders, DAQP's module
-#: that its stages bind), so that between the run's ``open`` and its first block the writer
-#: imports nothing (its setup: 51-81 -> 35-65 ms, measured at load 4), while before the
-#: ``open`` it waits anyway.
+#: that its stages bind, the scene's XML parser and packaged schema reader), so that between
+#: the run's ``open`` and its first block the writer imports nothing (its setup: 51-81 -> 35-65
+#: ms, measured at load 4), while before the ``open`` it waits anyway.
 RUN_PRELOAD = (
     "vkctask.sim.block_process",
     "vkctask.log.mcap_file",
@@ -54,6 +54,9 @@ RUN_PRELOAD = (
     "vkctask.expect.fast",
     "zstandard",
     "daqp",
+    "xml.etree.ElementTree",
+    "importlib.resources",
+    "base64",
 )
 
 #: The environment variable of :func:`vkctask.sim.runner.use_log_process` (``0``/``1``).

@@ -209,4 +209,5 @@ def test_a_runs_writer_imports_nothing_heavy_once_the_run_opens_its_log(tmp_path
     )
     new = log.close()
     heavy = ["daqp", "zstandard", "msgspec", "vkctask.expect.series", "vkctask.log.mcap_file"]
+    heavy += ["xml.etree.ElementTree", "importlib.resources"]
     assert [m for m in heavy if m in new] == []

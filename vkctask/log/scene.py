@@ -24,16 +24,13 @@ a picture, and the log stays small.
 
 from __future__ import annotations
 
-import base64
 import json
 import math
-import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cache
-from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,6 +39,11 @@ from vkctask.log.template import JsonTemplate, Num, Raw
 from vkctask.log.transforms import quaternion_from_rotation, rotation_from_quaternion
 from vkctask.model.lie import rpy_to_matrix
 from vkctask.urdf import UrdfTree
+
+if TYPE_CHECKING:  # imported where the scene is built (the log's writer), not by every module
+    # that imports this one: a run whose log a writer process writes imports this module (its
+    # block recorder's names) but never reads a URDF's XML, a packaged schema or a mesh here
+    import xml.etree.ElementTree as ET
 
 F64 = NDArray[np.float64]
 Message = dict[str, Any]
@@ -97,6 +99,8 @@ def scene_update_schema() -> dict[str, Any]:
     """Foxglove's ``foxglove.SceneUpdate`` JSON Schema, as published by foxglove-sdk
     (``schemas/jsonschema/SceneUpdate.json``, shipped verbatim in ``vkctask/log/foxglove``).
     """
+    from importlib import resources
+
     text = resources.files("vkctask.log").joinpath("foxglove/SceneUpdate.json").read_text("utf-8")
     schema: dict[str, Any] = json.loads(text)
     return schema
@@ -208,6 +212,8 @@ class Shape:
                 "top_scale": 1.0,
             }
         assert self.model is not None
+        import base64
+
         return "models", {
             **base,
             "scale": _vec(self.size),
@@ -328,6 +334,8 @@ def robot_geometry(urdf: str | Path, *, text: str | None = None) -> RobotGeometr
     ``missing_meshes``; nothing raises for them. A plain XML read (the joint tree comes from
     :func:`vkctask.urdf.load_urdf`): trimesh is imported only when the URDF names a mesh.
     """
+    import xml.etree.ElementTree as ET
+
     path = Path(urdf)
     source = text if text is not None else path.read_text(encoding="utf-8")
     root = ET.fromstring(source)
