@@ -133,6 +133,32 @@ def test_quaternions_from_rotations_take_each_branch_like_the_scalar_form() -> N
     assert np.all(got[:, 3] >= 0.0)
 
 
+@pytest.mark.parametrize("axis", [None, 0, 1, 2])
+def test_quaternions_of_a_one_branch_stack_are_the_masked_forms_bit_for_bit(
+    axis: int | None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A stack whose rotations all take one of Shepperd's branches (near the identity: w;
+    near a half-turn about x, y or z: that axis) is computed through that branch alone: the
+    same quaternions, bit for bit, as the masked form over all four."""
+    import vkctask.model.lie as lie
+
+    masked = lie._quaternions_masked
+    calls: list[int] = []
+    monkeypatch.setattr(lie, "_quaternions_masked", lambda m: calls.append(len(m)) or masked(m))
+    rng = np.random.default_rng(8)
+    turn = np.zeros(3) if axis is None else np.pi * np.eye(3)[axis]
+    stack = np.array([exp_so3(turn + 0.2 * rng.normal(size=3)) for _ in range(60)])
+    got = quaternions_from_rotations(stack)
+    assert not calls  # one branch: computed alone
+    assert got.tobytes() == masked(stack).tobytes()
+    want = np.array([quaternion_from_rotation(*r.ravel().tolist()) for r in stack])
+    np.testing.assert_allclose(got, want, atol=1e-15)
+    other = np.eye(3) if axis is not None else exp_so3([np.pi, 0.0, 0.0])
+    mixed = np.concatenate([stack, other[None]])  # two branches: the masked form
+    assert quaternions_from_rotations(mixed).tobytes() == masked(mixed).tobytes()
+    assert calls == [61]
+
+
 def test_batch_metrics_equal_the_one_tick_metrics() -> None:
     rng = np.random.default_rng(6)
     j1 = rng.normal(size=(30, 6, 7))
