@@ -82,11 +82,15 @@ def test_serve_and_robot_sim_reproduce_vkc_run_and_zero_when_the_robot_stops(
         stats = _stats(sim_out)
         assert stats["periods"] == round(duration * 200)
 
-        # The robot stopped publishing: serve zeroes every command within the timeout.
+        # The robot stopped publishing: serve zeroes every command within the timeout. Wait
+        # for both arms' zeros: serve publishes the right arm's command first, and the
+        # listener may hold it before the left arm's arrives.
         def zeroed() -> bool:
             js = listen.get("/joint_states")
-            cmds = listen.get(RIGHT)
-            return bool(js) and any(t > js[-1][0] and not any(m.data) for t, m in cmds)
+            return bool(js) and all(
+                any(t > js[-1][0] and not any(m.data) for t, m in listen.get(topic))
+                for topic in (RIGHT, LEFT)
+            )
 
         assert listen.wait_for(zeroed, timeout=5.0)
         last_state = listen.get("/joint_states")[-1][0]
