@@ -180,6 +180,12 @@ def test_a_run_whose_log_a_writer_process_writes_imports_no_mcap_records_or_meta
     env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache"), "VKC_LOG_PROCESS": "1"}
     never = ["mcap.records", "vkctask.log.mcap_file", "email.parser"]
     never += ["xml.etree.ElementTree", "importlib.resources"]  # the scene's, built by the writer
+    assert _imported_by_the_first_tick(never, env, tmp_path) == []
+
+
+def _imported_by_the_first_tick(never: list[str], env: dict[str, str], tmp_path: Path) -> list[str]:
+    """Which of the modules ``never`` a warm run (after a cold one) has imported by its first
+    tick."""
     code = _probe_first_tick(
         f"    seen.extend(m for m in {never!r} if m in sys.modules)\n",
         tmp_path,
@@ -189,7 +195,9 @@ def test_a_run_whose_log_a_writer_process_writes_imports_no_mcap_records_or_meta
         out = subprocess.run(
             [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
         )
-    assert out.stdout.strip().splitlines()[-1] == "at the first tick:"
+    last = out.stdout.strip().splitlines()[-1]
+    assert last.startswith("at the first tick:"), out.stdout
+    return [m for m in last.removeprefix("at the first tick:").strip().split(",") if m]
 
 
 _GC_PROBE = (
@@ -237,17 +245,7 @@ def test_a_warm_run_imports_no_package_metadata_while_pydantic_plugins_are_off(
     (``vkctask.launch.skip_plugin_loader``), so a warm run's first tick waits for neither;
     with plugins enabled pydantic's own loader runs (the test above)."""
     env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache")}
-    never = ["importlib.metadata", "email"]
-    code = _probe_first_tick(
-        f"    seen.extend(m for m in {never!r} if m in sys.modules)\n",
-        tmp_path,
-        "print('at the first tick:', ','.join(seen))\n",
-    )
-    for _ in range(2):  # cold, then warm
-        out = subprocess.run(
-            [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
-        )
-    assert out.stdout.strip().splitlines()[-1] == "at the first tick:"
+    assert _imported_by_the_first_tick(["importlib.metadata", "email"], env, tmp_path) == []
 
 
 def test_the_plugin_loader_stand_in_hands_over_to_pydantics_own_when_plugins_are_enabled() -> None:
