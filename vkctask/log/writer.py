@@ -273,6 +273,10 @@ class LogWriter:
         return {topic: self._sequence[cid] for topic, cid in self._channels.items()}
 
     def _channel(self, topic: str) -> int:
+        """The channel id of ``topic``, its schema and channel registered on first use."""
+        channel_id = self._channels.get(topic)
+        if channel_id is not None:
+            return channel_id
         writer = self._require_open()
         spec = self._topics.get(topic)
         if spec is None:
@@ -311,9 +315,7 @@ class LogWriter:
 
     def write(self, topic: str, t: float, message: Mapping[str, Any]) -> None:
         """Add one message on ``topic`` at simulated time ``t`` [s]."""
-        channel_id = self._channels.get(topic)
-        if channel_id is None:
-            channel_id = self._channel(topic)
+        channel_id = self._channel(topic)
         spec = self._topics[topic]
         if not isinstance(message, Mapping):
             raise LogError(f"{topic}: a message is a mapping, got {type(message).__name__}")
@@ -373,9 +375,7 @@ class LogWriter:
             if type(parent) is not str or type(child) is not str:
                 raise LogError(f"/tf: frame ids must be strings, got {parent!r}, {child!r}")
             frames.append((parent, child))
-        channel_id = self._channels.get("/tf")
-        if channel_id is None:
-            channel_id = self._channel("/tf")
+        channel_id = self._channel("/tf")
         sec, nsec = divmod(ns, _NS_PER_S)
         self._add(channel_id, ns, encode_json(_frame_transforms(frames, sec, nsec, values)))
 
@@ -394,9 +394,7 @@ class LogWriter:
         rot = poses[:, :3, :3].reshape(len(frames), 9).tolist()
         for (tx, ty, tz), r in zip(poses[:, :3, 3].tolist(), rot, strict=True):
             values += (tx, ty, tz, *quaternion_from_rotation(*r))
-        channel_id = self._channels.get("/tf")
-        if channel_id is None:
-            channel_id = self._channel("/tf")
+        channel_id = self._channel("/tf")
         sec, nsec = divmod(ns, _NS_PER_S)
         self._add(channel_id, ns, encode_json(_frame_transforms(list(frames), sec, nsec, values)))
 
@@ -404,9 +402,7 @@ class LogWriter:
         """Add one message on ``topic`` whose JSON the caller encoded (the block logger,
         which encodes each topic's constant parts once); not checked against the schema.
         """
-        channel_id = self._channels.get(topic)
-        if channel_id is None:
-            channel_id = self._channel(topic)
+        channel_id = self._channel(topic)
         self._add(channel_id, _to_ns(t), data)
 
     def write_encoded_tick(self, t: float, messages: Sequence[tuple[str, bytes]]) -> None:
@@ -415,12 +411,10 @@ class LogWriter:
         """
         ns = _to_ns(t)
         writer = self._require_open()
-        channels, sequence = self._channels, self._sequence
+        sequence = self._sequence
         batch = []
         for topic, data in messages:
-            channel_id = channels.get(topic)
-            if channel_id is None:
-                channel_id = self._channel(topic)
+            channel_id = self._channel(topic)
             seq = sequence[channel_id] = sequence[channel_id] + 1
             batch.append((channel_id, data, seq))
         writer.add_messages(ns, batch)
@@ -440,19 +434,17 @@ class LogWriter:
         ns = [_to_ns(t) for t in times]
         if any(len(data) != len(ns) for _, data in columns):
             raise LogError(f"a column of messages does not hold one for each of {len(ns)} times")
-        channels, sequence = self._channels, self._sequence
+        sequence = self._sequence
         batch = []
         for topic, data in columns:
-            channel_id = channels.get(topic)
-            if channel_id is None:
-                channel_id = self._channel(topic)
+            channel_id = self._channel(topic)
             seq0 = sequence[channel_id] + 1
             sequence[channel_id] += len(data)
             batch.append((channel_id, list(data), seq0))
         writer.add_columns(ns, batch)
         # A writer that hands its messages to taps as they are added (``LogWriter.tap`` where
         # this writer has it) hands these over too, topic by topic, each in time order.
-        taps = getattr(self, "_taps", None)
+        taps = self._taps
         if taps:
             for channel_id, data, _ in batch:
                 tap = taps.get(channel_id)
@@ -485,9 +477,7 @@ class LogWriter:
             for number, piece in zip(numbers[7 * k : 7 * k + 7], _TF_NUMBER_PIECES, strict=True):
                 out += (number, piece)
         out.append(b"]}")
-        channel_id = self._channels.get("/tf")
-        if channel_id is None:
-            channel_id = self._channel("/tf")
+        channel_id = self._channel("/tf")
         self._add(channel_id, ns, b"".join(out))
 
     def flush(self) -> None:
