@@ -111,6 +111,24 @@ class _Worker:
         except BaseException:
             self.error = traceback.format_exc()
 
+    def submit_many(self, payloads: list[Any]) -> None:
+        """Hand the handler several ``submit`` payloads that were waiting together: at once
+        through its ``many(payloads)`` when it has one (``vkc run``'s writer,
+        :class:`~vkctask.sim.block_process.RunWriter`, writes a block's parts as one), else
+        one by one. The same outcome as applying them one by one, the first error kept.
+        """
+        if self.error is not None:
+            return
+        many = getattr(self.handler, "many", None)
+        if many is None or len(payloads) == 1:
+            for payload in payloads:
+                self.apply(("submit", payload))
+            return
+        try:
+            many(payloads)
+        except BaseException:
+            self.error = traceback.format_exc()
+
     def close(self) -> None:
         try:
             self.log.close()
@@ -134,6 +152,14 @@ class _Worker:
 #: writer is behind by more waits for it (back pressure), instead of the writer's memory growing
 #: with the run's length (bench_memory's 600 s pr2_fig5 run: writer peak 235 -> 135 MiB).
 INBOX_BYTES = 16 << 20
+
+#: At most this many commands waiting in the inbox are taken at once; consecutive ``submit``
+#: payloads among them go to the handler together (:meth:`_Worker.submit_many`). A writer that
+#: is behind thus writes a block's parts as one (``vkc run``'s parts are a quarter of a block):
+#: fewer, larger calls for the same bytes (a 20 s pr2_fig5 run's parts replayed in process:
+#: 160 against 113 µs per tick, measured), while a writer that keeps up still writes each
+#: part as it comes.
+COALESCE = 8
 
 
 class _Inbox:
@@ -160,14 +186,23 @@ class _Inbox:
             self._cv.notify_all()
 
     def get(self) -> bytes | None:
+        return self.get_many(1)[0]
+
+    def get_many(self, most: int, wait: bool = True) -> list[bytes | None]:
+        """Up to ``most`` commands in order: the next one (waited for, unless ``wait`` is
+        false: then none if none is here) and those already here behind it (never waited for).
+        """
         with self._cv:
-            while not self._items:
+            while wait and not self._items:
                 self._cv.wait()
-            data = self._items.popleft()
-            if data is not None:
-                self._bytes -= len(data)
+            out: list[bytes | None] = []
+            while self._items and len(out) < most:
+                data = self._items.popleft()
+                if data is not None:
+                    self._bytes -= len(data)
+                out.append(data)
             self._cv.notify_all()
-            return data
+            return out
 
 
 def _child_main(rfd: int, wfd: int) -> None:
@@ -221,18 +256,31 @@ def _child_main(rfd: int, wfd: int) -> None:
         with contextlib.suppress(OSError):  # the caller may be gone: go on, then finalize
             wconn.send(message)
 
-    while True:
-        data = inbox.get()
-        cmd: tuple[Any, ...]
+    def decode(data: bytes | None) -> tuple[Any, ...]:
         if data is None:
-            cmd = ("close",)
-        else:
-            try:
-                cmd = pickle.loads(data)
-            except BaseException:  # a command that does not unpickle here
-                cmd = ("error", traceback.format_exc())
+            return ("close",)
+        try:
+            cmd: tuple[Any, ...] = pickle.loads(data)
+        except BaseException:  # a command that does not unpickle here
+            return ("error", traceback.format_exc())
+        return cmd
+
+    pending: collections.deque[tuple[Any, ...]] = collections.deque()
+    while True:
+        if not pending:
+            pending.extend(map(decode, inbox.get_many(COALESCE)))
+        cmd = pending.popleft()
         op = cmd[0]
-        if op == "open":
+        if op == "submit" and worker is not None:  # with the submits waiting right behind it
+            payloads = [cmd[1]]
+            while len(payloads) < COALESCE:
+                if not pending:
+                    pending.extend(map(decode, inbox.get_many(COALESCE, wait=False)))
+                if not pending or pending[0][0] != "submit":
+                    break
+                payloads.append(pending.popleft()[1])
+            worker.submit_many(payloads)
+        elif op == "open":
             _, path, metadata, attachments, options, setup = cmd
             worker = _Worker(path, metadata, attachments, options, setup)
             if preload_error is not None and worker.error is None:

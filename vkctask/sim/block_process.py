@@ -38,6 +38,7 @@ from vkctask.sim.blocks import (
     PART_SECONDS,
     BlockRecorder,
     KeptBlock,
+    join_parts,
     tap_array_topics,
 )
 from vkctask.sim.engines import PhysicsSample
@@ -307,6 +308,27 @@ class RunWriter:
             self.switch(cmd[1], cmd[2])
         else:
             raise LogError(f"unknown run log command {cmd[0]!r}")
+
+    def many(self, cmds: Sequence[tuple[Any, ...]]) -> None:
+        """Apply commands that waited together in the writer's inbox
+        (:meth:`vkctask.log.offload._Worker.submit_many`): consecutive parts of one block
+        written as one (:func:`~vkctask.sim.blocks.join_parts`: the same bytes as one by one,
+        in fewer and larger calls), the rest as :meth:`__call__` does.
+        """
+        run: list[KeptBlock] = []
+        for cmd in cmds:
+            if cmd[0] != "block":
+                if run:
+                    self.rec.write(join_parts(run))
+                    run = []
+                self(cmd)
+                continue
+            run.append(cmd[1])
+            if cmd[1].ends_block:
+                self.rec.write(join_parts(run))
+                run = []
+        if run:
+            self.rec.write(join_parts(run))
 
     def result(self) -> RunLogResult:
         """The run's metrics, constraint summaries and the scene's warnings (after the last

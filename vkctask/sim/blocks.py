@@ -217,6 +217,29 @@ def _kept_block(
     return KeptBlock(rows, base_width, [make(c) for c in commands], layout, ends_block)
 
 
+def join_parts(parts: Sequence[KeptBlock]) -> KeptBlock:
+    """Consecutive parts of one block (each but the last with ``ends_block`` false) as one
+    :class:`KeptBlock`: their ticks' rows and commands in order, the layout of the first that
+    has one. :meth:`BlockRecorder.write` writes it as it writes the parts one by one, byte
+    for byte: every message, the chunks' boundaries (closed per tick) and the block's end
+    (a writer that is behind writes its waiting parts as one, fewer and larger calls:
+    :meth:`vkctask.sim.block_process.RunWriter.many`).
+    """
+    if len(parts) == 1:
+        return parts[0]
+    if any(p.ends_block for p in parts[:-1]):
+        raise ValueError("only the last of the parts joined may end its block")
+    width = max(p.rows.shape[1] for p in parts)
+    rows = np.zeros((sum(p.rows.shape[0] for p in parts), width))
+    i = 0
+    for p in parts:  # a part without a solved tick is only base_width wide: zeros beyond
+        rows[i : i + p.rows.shape[0], : p.rows.shape[1]] = p.rows
+        i += p.rows.shape[0]
+    layout = next((p.layout for p in parts if p.layout is not None), None)
+    commands = [c for p in parts for c in p.commands]
+    return KeptBlock(rows, parts[0].base_width, commands, layout, parts[-1].ends_block)
+
+
 @dataclass(frozen=True)
 class _Entry:
     """One row of the ``/constraints`` message: where its numbers sit in a tick's row.

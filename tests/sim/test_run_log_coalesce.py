@@ -1,0 +1,162 @@
+"""A writer process that is behind takes the commands waiting in its inbox together
+(``vkctask/log/offload.py``, :data:`~vkctask.log.offload.COALESCE`) and hands consecutive
+``submit`` payloads to a handler with a ``many`` method at once; ``vkc run``'s writer
+(:meth:`RunWriter.many`) writes a block's waiting parts as one (:func:`join_parts`). The
+file is the same, byte for byte, however the parts were grouped: the grouping depends on
+timing, the log must not.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import random
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import vkctask.sim.block_process as bp
+from vkctask.log import LogWriter
+from vkctask.log.offload import COALESCE, LogProcess
+from vkctask.sim import run_spec
+from vkctask.sim.blocks import KeptBlock, join_parts
+from vkctask.spec import load_spec
+
+SPECS = Path(__file__).resolve().parents[2] / "specs"
+INFEASIBLE = "controller.stages[1].constraints[0]={type: coordination, gain: 1.0}"
+
+
+class _Slow:
+    """A handler whose first payload takes long (so that the next ones wait in the inbox);
+    it records how the payloads came: alone (``__call__``) or together (``many``).
+    """
+
+    def __init__(self, many: bool) -> None:
+        self.calls: list[list[Any]] = []
+        if many:
+            self.many = self._many
+
+    def __call__(self, payload: Any) -> None:
+        if not self.calls:
+            time.sleep(0.5)
+        self.calls.append([payload])
+
+    def _many(self, payloads: list[Any]) -> None:
+        if not self.calls:
+            time.sleep(0.5)
+        self.calls.append(list(payloads))
+
+    def result(self) -> list[list[Any]]:
+        return self.calls
+
+
+def _with_many(log: LogWriter) -> _Slow:
+    return _Slow(many=True)
+
+
+def _without_many(log: LogWriter) -> _Slow:
+    return _Slow(many=False)
+
+
+@pytest.mark.parametrize("many", [True, False], ids=["many", "one_by_one"])
+def test_waiting_submits_reach_the_handler_together_in_order(tmp_path: Path, many: bool) -> None:
+    proc = LogProcess(tmp_path / "x.mcap", setup=_with_many if many else _without_many)
+    for k in range(20):
+        proc.submit(k)
+    calls = proc.close()
+    assert [p for call in calls for p in call] == list(range(20))  # all, in order
+    sizes = [len(call) for call in calls]
+    assert max(sizes) <= COALESCE
+    if many:  # the submits waited behind the slow first call
+        assert max(sizes) > 1
+    else:  # a handler without ``many`` gets each payload alone, as before
+        assert sizes == [1] * 20
+
+
+class _Recorded:
+    """Stands in for the writer process: keeps what the run hands it."""
+
+    cmds: list[Any]
+    setup: Any
+
+    def __init__(self, preload: Any = None) -> None:
+        self.pid = None
+
+    def open(self, path: Path, metadata: Any, attachments: Any, setup: Any, wait: bool) -> None:
+        _Recorded.setup = (path, metadata, attachments, setup)
+        _Recorded.cmds = []
+
+    def submit(self, cmd: Any) -> None:
+        _Recorded.cmds.append(cmd)
+
+    def close(self) -> Any:
+        return _replay(Path(_Recorded.setup[0]), None)
+
+
+def _replay(path: Path, groups: list[int] | None) -> Any:
+    """The recorded commands written by a :class:`RunWriter`: one by one (``groups`` None)
+    or through :meth:`RunWriter.many` in groups of those sizes.
+    """
+    _, metadata, attachments, setup = _Recorded.setup
+    with LogWriter(path, metadata=metadata, attachments=attachments) as log:
+        writer = setup(log)
+        cmds = list(_Recorded.cmds)
+        if groups is None:
+            for cmd in cmds:
+                writer(cmd)
+        else:
+            i = 0
+            for size in groups:
+                writer.many(cmds[i : i + size])
+                i += size
+            assert i == len(cmds)
+    return writer.result()
+
+
+CASES = {
+    "pr2_fig5": ("pr2_fig5.yaml", [], 2.2),  # two blocks and a part, in parts of 50 ticks
+    "switch": ("pr2_fig4_switch.yaml", ["phases[0].start=0.7"], 1.5),  # a phase between parts
+    "fallbacks": ("twoarm_vkc.yaml", [INFEASIBLE], 0.6),  # rows without a solution
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_parts_written_together_make_the_same_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, case: str
+) -> None:
+    spec_file, overrides, duration = CASES[case]
+    spec = load_spec(SPECS / spec_file, overrides=overrides)
+    monkeypatch.setattr(bp, "LogProcess", _Recorded)
+    run_spec(spec, log_path=tmp_path / "run.mcap", duration=duration, log_process=True)
+    cmds = _Recorded.cmds
+    monkeypatch.setattr(time, "time_ns", lambda: 1)  # the attachments' create time, fixed
+    assert sum(1 for c in cmds if c[0] == "block" and not c[1].ends_block) >= 2
+    one = tmp_path / "one_by_one.mcap"
+    want = _replay(one, None)
+    rng = random.Random(7)
+    groupings = [[len(cmds)], [2] * (len(cmds) // 2) + [len(cmds) % 2]]
+    groupings.append([])
+    while sum(groupings[-1]) < len(cmds):
+        groupings[-1].append(min(rng.randint(1, COALESCE), len(cmds) - sum(groupings[-1])))
+    digest = hashlib.sha256(one.read_bytes()).hexdigest()
+    for k, groups in enumerate(groupings):
+        path = tmp_path / f"grouped_{k}.mcap"
+        got = _replay(path, [g for g in groups if g])
+        assert hashlib.sha256(path.read_bytes()).hexdigest() == digest, groups
+        assert repr(got) == repr(want)  # the metrics, summaries and held series too
+
+
+def test_join_parts_keeps_every_tick_and_refuses_a_block_end_inside() -> None:
+    layout: tuple[list[tuple[str, int]], list[tuple[Any, ...]]] = ([("x", 1)], [])
+    a = KeptBlock(np.ones((2, 3)), 3, [], None, ends_block=False)  # no solved tick: base only
+    b = KeptBlock(np.full((3, 5), 2.0), 3, [], layout, ends_block=False)
+    c = KeptBlock(np.zeros((0, 3)), 3, [], None, ends_block=True)  # the block's end alone
+    j = join_parts([a, b, c])
+    assert j.rows.shape == (5, 5) and j.ends_block and j.layout is layout
+    assert (j.rows[:2, :3] == 1).all() and (j.rows[:2, 3:] == 0).all()
+    assert (j.rows[2:] == 2).all()
+    assert join_parts([a]) is a
+    with pytest.raises(ValueError, match="only the last"):
+        join_parts([c, a])
