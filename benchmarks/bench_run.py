@@ -202,14 +202,30 @@ if _OUT and len(sys.argv) == 3 and all(a.isdigit() for a in sys.argv[1:]):
             init(self, *a, **k)
             _mark("ready")
 
-        def w_apply(self, cmd):
-            t = time.time()
-            apply(self, cmd)
-            e = time.time()
+        many = worker.submit_many
+        _inside = [False]  # in submit_many, whose payloads alone it applies one by one
+
+        def _busy_for(t, e, n):
             _busy[0] += e - t
-            _busy[1] += 1
+            _busy[1] += n
             _busy[2] = t if _busy[2] is None else _busy[2]
             _busy[3] = e
+
+        def w_apply(self, cmd):
+            if _inside[0]:
+                return apply(self, cmd)
+            t = time.time()
+            apply(self, cmd)
+            _busy_for(t, time.time(), 1)
+
+        def w_many(self, payloads):  # submits that waited together: each a command
+            t = time.time()
+            _inside[0] = True
+            try:
+                many(self, payloads)
+            finally:
+                _inside[0] = False
+            _busy_for(t, time.time(), len(payloads))
 
         def w_close(self):
             _mark("close")
@@ -219,6 +235,7 @@ if _OUT and len(sys.argv) == 3 and all(a.isdigit() for a in sys.argv[1:]):
         m.importlib = _Imports
         m._child_main = child_main
         worker.__init__, worker.apply, worker.close = w_init, w_apply, w_close
+        worker.submit_many = w_many
 
     class _Hook(importlib.abc.MetaPathFinder):
         def find_spec(self, name, path, target=None):
