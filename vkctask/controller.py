@@ -121,6 +121,7 @@ class Controller:
         self._last: tuple[FloatArray, list[StageResult]] | None = None
         #: the whole tick as one native call (compiler/fused.py), or None: the unfused path
         self._fused: FusedTick | None = FusedTick.bind(robot, stages, self._u)
+        self._whole_fused = False  # the last step ran whole in the fused call (last_fused)
 
     # -- construction --------------------------------------------------------------------
     @classmethod
@@ -161,6 +162,18 @@ class Controller:
     def vkc_names(self) -> list[str]:
         """Names of ``Command.chi_dot``'s entries."""
         return self._vkc_names
+
+    @property
+    def last_fused(self) -> FusedTick | None:
+        """The fused plan (:mod:`vkctask.compiler.fused`) when the last :meth:`step` ran whole
+        in its one native call, every stage solved there; else ``None``. Until the next step
+        the numbers of that tick are then where the plan wrote them: the command in the plan's
+        ``u``, each stage's solution (slacks included) in its solver's ``x``, the rows in the
+        stages' solver arrays, the kinematics in :attr:`last_context`'s buffer and the frame
+        poses the rows read in :meth:`FusedTick.frame_pose` (what a log recorder copies,
+        :mod:`vkctask.sim.row_plan`).
+        """
+        return self._fused if self._whole_fused else None
 
     def initial_state(self) -> State:
         """The spec's initial configuration and the VKC at the midpoint frame F_v."""
@@ -228,6 +241,7 @@ class Controller:
         """
         t0 = time.perf_counter()
         self.last_context, self._last = None, None  # nothing stale after an early fallback
+        self._whole_fused = False
         u = self._u
         u[:] = 0.0
         wrench = np.asarray(wrench, dtype=float)
@@ -271,6 +285,7 @@ class Controller:
         results = [StageResult(stages[k].name, *fz.result(k)) for k in range(done)]
         fz.after(buf)  # (a stage handed back rewrites its own on the Python path)
         if code == 0:
+            self._whole_fused = True
             return self._command(ctx, self._u.copy(), results, t0, report)
         # stage `done`'s solve failed (an even code): its result, then the Python path's
         failed = StageResult(stages[done].name, *fz.result(done)) if code % 2 == 0 else None

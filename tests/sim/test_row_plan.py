@@ -118,6 +118,131 @@ def test_raw_rows_are_the_per_tick_rows(spec_file: str, overrides: list[str]) ->
     _same(raw, ref)
 
 
+#: pr2_fig5 with a time-varying height target: the bound is the one op a fused tick's copy
+#: leaves to Python (the target at the tick's time)
+SINE_HEIGHT = [
+    "controller.stages[1].constraints[2].target={type: sine, offset: -0.05, amplitude: 0.02, "
+    "frequency: 0.5}"
+]
+
+
+@pytest.mark.parametrize(
+    ("spec_file", "overrides", "fused"),
+    [
+        ("pr2_fig5.yaml", [], True),
+        ("pr2_fig5.yaml", SINE_HEIGHT, True),
+        ("twoarm_vkc.yaml", [], True),  # a report_slack in Python beside the copy
+        ("pr2_fig4_switch.yaml", [], True),
+        ("pr2_fig4_master_slave.yaml", [], False),  # unfused
+        ("pr2_link_distance.yaml", [], False),  # no arm's γ in the fold: the op loop
+    ],
+    ids=["pr2_fig5", "sine_height", "twoarm_vkc", "switch", "master_slave", "link_distance"],
+)
+def test_fused_ticks_are_copied_in_one_call(
+    monkeypatch: pytest.MonkeyPatch, spec_file: str, overrides: list[str], fused: bool
+) -> None:
+    """A tick solved whole in the fused call keeps its raw row by one native copy of the
+    arrays that tick wrote (RawRowPlan.tick_fused), checked against the op loop on the first
+    such tick and kept on: every solved tick after the first part (whose rows are kept row by
+    row) takes it, to the per-tick path's rows bit for bit; an unfused controller never does,
+    nor a plan without the native kinematics buffer.
+    """
+    from vkctask.sim import row_plan
+
+    real = row_plan.RawRowPlan.tick_fused
+    copied: list[bool] = []
+
+    def counted(self: row_plan.RawRowPlan, *args: Any) -> bool:
+        done = real(self, *args)
+        copied.append(done)
+        return done
+
+    monkeypatch.setattr(row_plan.RawRowPlan, "tick_fused", counted)
+    raw, ref = _both(spec_file, overrides, 100)
+    _same(raw, ref)
+    first_part = 20  # 0.1 s at 200 Hz
+    solved = sum(not c.fallback for c in ref.commands[first_part:])
+    assert copied.count(True) == (solved if fused else 0)
+
+
+def test_a_fused_copy_that_misreads_is_dropped(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The first fused tick is also kept by the op loop: a copy that gives another row (here
+    the native call writes nothing) is dropped for good, and the rows stay the per-tick ones.
+    """
+    from vkctask.sim import row_plan
+
+    real = row_plan.RawRowPlan._bind_fused
+
+    def broken(self: row_plan.RawRowPlan, *args: Any) -> None:
+        real(self, *args)
+        assert self.fused is not None
+        self.fused.run = lambda plan, kin, row: None
+
+    monkeypatch.setattr(row_plan.RawRowPlan, "_bind_fused", broken)
+    spec = load_spec(SPECS / "pr2_fig5.yaml")
+    c = Controller.from_spec(spec)
+    got: dict[bool, list[KeptBlock]] = {True: [], False: []}
+    recs = {}
+    for raw in (True, False):
+        recs[raw] = BlockRecorder(c, None, sink=got[raw].append, part_seconds=0.1)
+        recs[raw].raw_rows = raw
+    state = c.initial_state()
+    for k in range(60):
+        cmd = c.step(state, np.zeros(6), k * c.dt, report=False)
+        for raw in (True, False):
+            recs[raw].tick(k * c.dt, state, np.zeros(6), cmd)
+        state = c.integrate(state, cmd)
+    for raw in (True, False):
+        recs[raw].flush()
+    plan = recs[True]._raw
+    assert plan is not None and plan._checked and plan.fused is None
+    _same(_joined(got[True]), _joined(got[False]))
+
+
+def test_report_poses_are_the_reports_numbers() -> None:
+    """Each kind's declared pose (Constraint.report_pose / value_pose) gives the numbers of
+    its report_inputs / task_value, on the native and the numpy path.
+    """
+    from vkctask.constraints.base import Constraint
+
+    seen = set()
+    for numpy_path in (False, True):
+        for spec_file, overrides in (("pr2_fig5.yaml", []), ("pr2_fig5.yaml", SINE_HEIGHT)):
+            spec = load_spec(SPECS / spec_file, overrides=overrides)
+            with native.numpy_path() if numpy_path else _nothing():
+                c = Controller.from_spec(spec)
+                state = c.initial_state()
+                for k in range(3):
+                    cmd = c.step(state, np.array([0, 1.0, 1.0, 0.5, 0, 0]), 0.3 * k)
+                    ctx, (u, _) = c.last_context, c._last
+                    assert ctx is not None and (ctx._nat is None) == numpy_path
+                    for stage in c.stages:
+                        for con in stage.constraints:
+                            read = con.report_pose()
+                            if read is not None:
+                                pose = ctx.relative_pose(read.frame, read.ref)
+                                got = pose[read.index].reshape(-1)
+                                assert got.tobytes() == con.report_inputs(ctx, u).tobytes()
+                                seen.add(con.kind)
+                            read = con.value_pose()
+                            if read is not None:
+                                value, bound = con.task_value(ctx, u)
+                                pose = ctx.relative_pose(read.frame, read.ref)
+                                assert pose[read.index].reshape(-1).tobytes() == value.tobytes()
+                                assert con.task_bound(ctx.t).tobytes() == bound.tobytes()
+                                seen.add(con.kind)
+                            if type(con).report_pose is Constraint.report_pose:
+                                assert con.report_pose() is None
+                    state = c.integrate(state, cmd)
+    assert seen == {"obstacle", "closed_loop", "height"}
+
+
+def _nothing() -> Any:
+    import contextlib
+
+    return contextlib.nullcontext()
+
+
 def test_raw_rows_on_the_numpy_path() -> None:
     with native.numpy_path():
         raw, ref = _both("pr2_fig5.yaml", [], 60)

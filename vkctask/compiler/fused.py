@@ -371,6 +371,17 @@ class FusedTick:
         else:
             raise _Unfusable(kind)
 
+    def frame_pose(self, frame: str) -> np.ndarray | None:
+        """The (4, 4) array each tick of the plan copies ``frame``'s pose in the root frame
+        into (from pinocchio's ``oMf``, right after the kinematics: the numbers of
+        ``TickContext.relative_pose(frame)``), or ``None`` when no op of the plan reads it.
+        """
+        model = self.robot.model
+        engine = model._pin
+        if engine is None or frame not in model._frame_index:
+            return None
+        return self._frames.get(int(engine.frame_ids[model.frame_id(frame)]))
+
     # -- per tick ----------------------------------------------------------------------------
     def ready(self) -> bool:
         """Whether the stages still use what the plan was bound to (a test or a tool may

@@ -20,7 +20,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 
@@ -573,6 +573,16 @@ class TickBlock:
     inputs: FloatArray
 
 
+class PoseRead(NamedTuple):
+    """Numbers of one pose of a tick: ``ctx.relative_pose(frame, ref)[index]``, flattened
+    (:meth:`Constraint.report_pose`, :meth:`Constraint.value_pose`).
+    """
+
+    frame: str
+    ref: str | None
+    index: Any  # a numpy index into the (4, 4) pose
+
+
 @dataclass
 class RowBlock:
     """A constraint's block of rows, filled in place every tick (no allocation).
@@ -688,6 +698,26 @@ class Constraint(ABC):
         with :attr:`block_report`; the same numbers as tick by tick, to rounding).
         """
         raise NotImplementedError(f"{type(self).__name__} has no block report")
+
+    # -- where the reports' per-tick numbers are read (a log recorder copies them) ---------
+    def report_pose(self) -> PoseRead | None:
+        """When :meth:`report_inputs` is the numbers of one pose of the tick,
+        ``ctx.relative_pose(frame, ref)[index]`` flattened: that pose. A log recorder then
+        copies them from where the tick wrote the pose (:mod:`vkctask.sim.row_plan`) instead
+        of calling :meth:`report_inputs`. Default ``None``: no such pose.
+        """
+        return None
+
+    def value_pose(self) -> PoseRead | None:
+        """When :meth:`task_value`'s value is ``ctx.relative_pose(frame, ref)[index]``
+        flattened and its bound :meth:`task_bound` of the tick's time: that pose (as
+        :meth:`report_pose`). Default ``None``.
+        """
+        return None
+
+    def task_bound(self, t: float) -> FloatArray:
+        """:meth:`task_value`'s bound at time ``t`` (kinds with a :meth:`value_pose`)."""
+        raise NotImplementedError(f"{type(self).__name__} has no value pose")
 
     def violation(self, value: FloatArray, bound: FloatArray) -> float:
         """How far the task is from satisfied, ≥ 0, in the units of :meth:`task_value`."""

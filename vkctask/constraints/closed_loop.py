@@ -14,6 +14,7 @@ from vkctask.constraints.base import (
     Constraint,
     DualArm,
     NativeRows,
+    PoseRead,
     RowBlock,
     TickBlock,
     TickContext,
@@ -203,6 +204,11 @@ class ClosedLoop(NativeRows):
         r = self.robot
         g12 = ctx.relative_pose(r.arms[1].tip, r.arms[0].tip)
         return g12[:3].ravel()
+
+    def report_pose(self) -> PoseRead:
+        """:meth:`report_inputs`: the top 3 × 4 rows of ``g_{e1,e2}``."""
+        r = self.robot
+        return PoseRead(r.arms[1].tip, r.arms[0].tip, slice(0, 3))
 
     def task_value_block(self, ticks: TickBlock) -> tuple[FloatArray, FloatArray]:
         """:meth:`task_value` of a block, from each tick's ``g_{e1,e2}`` (the quaternion of

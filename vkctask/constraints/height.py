@@ -14,6 +14,7 @@ from vkctask.constraints.base import (
     Constraint,
     DualArm,
     NativeRows,
+    PoseRead,
     RowBlock,
     TickContext,
 )
@@ -127,6 +128,14 @@ class Height(NativeRows):
     def task_value(self, ctx: TickContext, u: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Height (m) against the target (m)."""
         return np.array([self.height(ctx)]), np.array([self.target.value(ctx.t)])
+
+    def value_pose(self) -> PoseRead:
+        """:meth:`task_value`'s value: the frame's origin along the axis of the reference."""
+        return PoseRead(self.frame, self.reference, (self.axis, slice(3, 4)))
+
+    def task_bound(self, t: float) -> FloatArray:
+        """:meth:`task_value`'s bound: the target at ``t``."""
+        return np.array([self.target.value(t)])
 
 
 class HeightKind(Kind):

@@ -15,6 +15,7 @@ from vkctask.constraints.base import (
     Constraint,
     DualArm,
     NativeRows,
+    PoseRead,
     RowBlock,
     TickBlock,
     TickContext,
@@ -165,6 +166,10 @@ class ObstacleAvoidance(NativeRows):
         """The frame's origin in the root frame (3,), memoised by the tick's rows."""
         out: FloatArray = ctx.relative_pose(self.frame)[:3, 3]
         return out
+
+    def report_pose(self) -> PoseRead:
+        """:meth:`report_inputs`: the frame's origin in the root frame."""
+        return PoseRead(self.frame, None, (slice(0, 3), 3))
 
     def task_value_block(self, ticks: TickBlock) -> tuple[FloatArray, FloatArray]:
         """:meth:`task_value` of a block, from each tick's frame origin."""

@@ -368,6 +368,8 @@ class BlockRecorder:
         # Once the layout is known, the rows of a part are written into one buffer (copied
         # once when the part is taken, then reused): no row allocated, no stack per part.
         self._buf: FloatArray | None = None
+        self._buf_addr = 0  # its address and row stride (_set_buf)
+        self._stride = 0
         self._mixed = False  # rows kept before the layout was known: taken the long way
         span = self._part if self._part is not None else self.block_seconds
         self._ticks_per_part = (
@@ -487,7 +489,7 @@ class BlockRecorder:
         if buf is not None and not self._mixed:  # the layout known: into the part's buffer
             n = len(self._rows)
             if n == buf.shape[0]:
-                buf = self._buf = np.concatenate([buf, np.zeros_like(buf)])
+                buf = self._set_buf(np.concatenate([buf, np.zeros_like(buf)]))
             row = buf[n]
             raw = self._raw
             if cmd.fallback:
@@ -497,7 +499,14 @@ class BlockRecorder:
             elif raw is not None:  # the raw row: expanded per part by take (.row_plan)
                 nbase = len(parts)
                 try:
-                    raw.tick(self.c, parts)
+                    # a tick run whole in the fused call: its sources copied in one native call
+                    if (
+                        raw.fused is None
+                        or self.c.last_fused is None
+                        or not raw.tick_fused(self.c, row, parts, self._buf_addr + n * self._stride)
+                    ):
+                        raw.tick(self.c, parts)
+                        np.concatenate(parts, axis=None, out=row)
                 except StalePlan:  # a constraint bound again: the per-tick path from now on
                     del parts[nbase:]
                     self._decline_raw()
@@ -505,7 +514,6 @@ class BlockRecorder:
                     self._rows.append(np.concatenate(parts))
                     self._cmds.append(logged_command(cmd))
                     return
-                np.concatenate(parts, axis=None, out=row)
             else:
                 self._solved_fast(parts)
                 np.concatenate(parts, out=row)
@@ -526,6 +534,13 @@ class BlockRecorder:
         if self._solved_layout is not None:
             self._mixed = True  # rows of two widths in this part: take() pads them
         self._cmds.append(logged_command(cmd))
+
+    def _set_buf(self, buf: FloatArray) -> FloatArray:
+        """Write the part's rows into ``buf`` (C-contiguous) from now on."""
+        self._buf = buf
+        self._buf_addr = int(buf.__array_interface__["data"][0])
+        self._stride = int(buf.strides[0])
+        return buf
 
     def _decline_raw(self) -> None:
         """Stop keeping raw rows (:class:`~vkctask.sim.row_plan.StalePlan`): the part's raw rows
@@ -788,7 +803,7 @@ class BlockRecorder:
             if self._solved_layout is not None:
                 cap = max(8, self._ticks_per_part)
                 width = self._solved_layout.width if self._raw is None else self._raw.width
-                self._buf = np.zeros((cap, width))
+                self._set_buf(np.zeros((cap, width)))
                 self._mixed = False
         return KeptBlock(kept, self._base.width, cmds, self._layout_data, ends_block)
 

@@ -19,6 +19,21 @@ a part's raw rows into the kept rows with one gather for every copied number and
 per constraint for the whole part (``np.matmul`` of the stacked rows, made contiguous: the
 same BLAS call per tick as the tick's ``A @ x``, so the same numbers bit for bit).
 
+A kind whose report numbers are those of one pose of the tick says so
+(:meth:`~vkctask.constraints.base.Constraint.report_pose`,
+:meth:`~vkctask.constraints.base.Constraint.value_pose`: the obstacle's frame origin, the
+closed loop's ``g_{e1,e2}``, the height's coordinate): a pose the kinematics buffer holds is
+then read from its copy, another one copied whole per tick, instead of a call of the kind.
+
+After a tick run whole in the fused native call (:attr:`Controller.last_fused
+<vkctask.controller.Controller.last_fused>`) every source sits in an array bound at build
+time (the command, each stage's solution, the solver arrays, the frame poses the rows read,
+the bounds) or in the tick's kinematics buffer, so :meth:`RawRowPlan.tick_fused` copies the
+raw row in one native call (``vkctask/native/gather.c``), leaving to Python only what no
+array holds (a time-varying task bound, a kind's own task value or slack report). The op
+loop :meth:`RawRowPlan.tick` keeps every other tick; the first fused tick is kept by both and
+the copy dropped unless they agree bit for bit.
+
 The kept rows are exactly those of the per-tick path: the plan checks that on the tick it is
 built on (:meth:`RawRowPlan.build` returns ``None`` otherwise, and the recorder keeps the
 per-tick path) and ``tests/sim/test_row_plan.py`` over whole runs. A constraint bound to
@@ -29,20 +44,24 @@ and goes on by the per-tick path.
 
 from __future__ import annotations
 
+import ctypes
 from collections.abc import Sequence
 from operator import attrgetter
 from typing import Any
 
 import numpy as np
 
-from vkctask.constraints.base import Constraint
+from vkctask import native
+from vkctask.constraints.base import Constraint, PoseRead
 from vkctask.controller import Controller
 from vkctask.model.lie import inv_se3
 from vkctask.types import FloatArray, IntArray
 
 # per-tick op codes (RawRowPlan.tick)
 (_U, _ROOTS, _TV, _INP, _SLACK, _SLACK_FN, _NU, _BTV, _BLOHI, _KIN, _ARMS, _GAMMA, _GTV) = range(13)
-_FLAGS = 13
+_FLAGS, _POSE, _BOUND = 13, 14, 15
+#: the ops a fused tick's gather cannot copy: run in Python, written into their raw columns
+_PY_OPS = (_TV, _INP, _SLACK_FN, _BTV, _BOUND, _GTV)
 
 #: a stage's statistics as :class:`~vkctask.sim.blocks.LoggedCommand` keeps them
 stage_stats = attrgetter("name", "status", "iterations", "solve_time", "total_time")
@@ -111,6 +130,9 @@ class RawRowPlan:
         # ν's flag or -1)
         self._products: list[tuple[slice, int, int, int, int, int, int]] = []
         self._consts: list[tuple[slice, FloatArray]] = []
+        #: a fused tick's raw row as one native copy (:meth:`tick_fused`), or ``None``
+        self.fused: _FusedGather | None = None
+        self._checked = False  # the copy was held to :meth:`tick` on a fused tick
 
     # -- per tick ---------------------------------------------------------------------------
     def tick(self, c: Controller, values: list[Any]) -> None:
@@ -163,6 +185,10 @@ class RawRowPlan:
                 bc, cols = op[1], op[2]
                 append(bc.lo[cols])
                 append(bc.hi[cols])
+            elif code == _POSE:
+                append(ctx.relative_pose(op[1], op[2]))
+            elif code == _BOUND:
+                append(op[1].task_bound(ctx.t))
             elif code == _ARMS:
                 arms = ctx.arms
                 jac, pose = arms.jacobian, arms.pose
@@ -172,12 +198,152 @@ class RawRowPlan:
             else:  # _GTV
                 append(_g_tv(ctx))
 
+    def tick_fused(self, c: Controller, row: FloatArray, base: list[Any], addr: int) -> bool:
+        """Write the last tick's whole raw row into ``row`` (at address ``addr``) when that
+        tick ran whole in the fused native call (:attr:`Controller.last_fused`): ``base``
+        (the base row's parts) concatenated, then the solved part copied from the arrays the
+        tick wrote in one native call (``vkctask/native/gather.c``) and the few ops it cannot
+        copy run here. ``False`` (nothing to rely on in ``row``) when the copy cannot serve
+        this tick; :meth:`tick` then does. The first fused tick is also kept by :meth:`tick`,
+        and the copy is dropped for good unless the two give the same kept row bit for bit.
+        Raises :class:`StalePlan` as :meth:`tick`.
+        """
+        fg = self.fused
+        ctx = c.last_context
+        assert fg is not None and ctx is not None
+        nat = ctx._nat
+        if nat is None or nat.arr.size != fg.kin_size:
+            return False
+        for con, blk in fg.guards:
+            if con.block is not blk:
+                raise StalePlan(con.name)
+        for obj, name, value in fg.same:
+            if getattr(obj, name) is not value:
+                return False
+        np.concatenate(base, out=row[: self._bw])
+        fg.run(fg.plan, nat.addr, addr)
+        for bound, obj, start, stop in fg.py:
+            if bound:  # a task bound at the tick's time
+                row[start:stop] = obj.task_bound(ctx.t)
+            else:  # a plan of one op
+                vals: list[Any] = []
+                obj.tick(c, vals)
+                np.concatenate(vals, axis=None, out=row[start:stop])
+        if not self._checked:
+            self._checked = True
+            vals = list(base)
+            self.tick(c, vals)
+            ref = np.concatenate(vals, axis=None)
+            mine = self.expand(row[None], [False])
+            if mine.tobytes() != self.expand(ref[None], [False]).tobytes():
+                self.fused = None
+                row[:] = ref
+        return True
+
+    def _bind_fused(self, c: Controller, item_at: dict[tuple[int, int], tuple[int, int]]) -> None:
+        """Lay out :meth:`tick_fused`'s copy for controller ``c`` (its fused plan, the raw
+        layout ``item_at``: per op and item its columns); none when ``c`` has no fused tick,
+        the ``gather`` kernel is unavailable, or a source is not where the copy could read it.
+        """
+        fz = c._fused
+        if fz is None or not native.enabled("gather"):
+            return
+        lib = native.load("gather")
+        if lib is None:
+            return
+        src: list[int] = []
+        src_off: list[int] = []
+        lens: list[int] = []
+        dst: list[int] = []
+        keep: list[Any] = []
+        guards: tuple[tuple[Constraint, Any], ...] = ()
+        same: list[tuple[object, str, object]] = []
+        py: list[tuple[bool, Any, int, int]] = []
+        kin_size = -1
+        flags = np.zeros(self._flags.size)
+
+        def copy(a: FloatArray, start: int, at: int, n: int) -> None:
+            keep.append(a)
+            src.append(native.address(a) + 8 * start)
+            src_off.append(0)
+            lens.append(n)
+            dst.append(at)
+
+        nitems: dict[int, int] = {}
+        for i, _ in item_at:
+            nitems[i] = nitems.get(i, 0) + 1
+        for i, o in enumerate(self._ops):
+            code = o[0]
+            off, n = item_at[(i, 0)]
+            if code == _U:
+                if fz.u.size != n:
+                    return
+                copy(fz.u, 0, off, n)
+            elif code == _ROOTS:
+                guards = o[1]
+                for j, r in enumerate(o[2]):
+                    copy(r, 0, *item_at[(i, j)])
+            elif code == _KIN:
+                kin_size = n
+                src.append(0)
+                src_off.append(0)
+                lens.append(n)
+                dst.append(off)
+            elif code == _POSE and o[2] is None and fz.frame_pose(o[1]) is not None:
+                g = fz.frame_pose(o[1])
+                assert g is not None and n == 16
+                copy(g, 0, off, n)
+            elif code in (_SLACK, _NU):
+                si, name, zeros, flag = o[1:5]
+                qp = fz.qps[si]
+                solver = getattr(qp, "_native", None)
+                sl = getattr(qp, "_slack_index", {}).get(name)
+                if code == _SLACK:  # a soft group's slack: in the solver's solution
+                    if solver is None or sl is None or sl.stop - sl.start != n:
+                        return
+                    copy(solver.x, sl.start, off, n)
+                    if flag >= 0:
+                        flags[flag] = 1.0
+                else:  # hard rows: no slack on a tick solved in the fused call
+                    if sl is not None or zeros.size != n:
+                        return
+                    copy(zeros, 0, off, n)
+            elif code == _FLAGS:
+                copy(flags, 0, off, n)
+            elif code == _BLOHI:
+                bc, cols = o[1], np.asarray(o[2], dtype=np.intp).reshape(-1)
+                for j, name in enumerate(("lo", "hi")):
+                    a = getattr(bc, name)
+                    if a.dtype != np.float64 or not a.flags.c_contiguous:
+                        return
+                    same.append((bc, name, a))
+                    at = item_at[(i, j)][0]
+                    for start, stop, d in _runs(cols):
+                        copy(a, start, at + d, stop - start)
+            elif code in _PY_OPS or code == _POSE:
+                last_off, last_n = item_at[(i, nitems[i] - 1)]
+                one = (True, o[1]) if code == _BOUND else (False, RawRowPlan([o], self._flags))
+                py.append((*one, off, last_off + last_n))
+            else:  # (_ARMS, _GAMMA: a plan without the kinematics buffer)
+                return
+        if kin_size < 0:
+            return
+        arrays = [np.asarray(x, dtype=np.int64) for x in (src, src_off, lens, dst)]
+        plan = _GatherPlan(len(src), *(native.address(a, np.int64) for a in arrays))
+        run = lib.gather_run
+        run.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        run.restype = None
+        keep += arrays
+        self.fused = _FusedGather(
+            run, ctypes.addressof(plan), (plan, keep, fz), kin_size, guards, tuple(same), py
+        )
+
     @staticmethod
     def _kin_generic(ctx: Any, op: tuple[Any, ...]) -> FloatArray:
         """A tick without the native kinematics buffer: the numbers the plan reads from it,
         written where the buffer has them.
         """
-        _, _, scratch, ij1, ij2, ip1, ip2, ig, igtv = op
+        _, _, scratch, ij1, ij2, ip1, ip2, ig, igtv, poses = op
         arms = ctx.arms
         scratch[ij1] = arms.jacobian[0]
         scratch[ij2] = arms.jacobian[1]
@@ -187,6 +353,8 @@ class RawRowPlan:
         scratch[ig[1]] = ctx.arm_manipulability(1)[0]
         if igtv is not None:
             scratch[igtv] = _g_tv(ctx)
+        for frame, ref, at in poses:  # the report poses the plan reads from the buffer
+            scratch[at] = ctx.relative_pose(frame, ref).reshape(-1)
         out: FloatArray = scratch
         return out
 
@@ -252,12 +420,34 @@ class RawRowPlan:
             return len(ops) - 1
 
         u_op = op(_U)
+        kin = _kin_op(c, ctx)
+        k_op = op(*kin) if kin is not None else -1
+        pose_ops: dict[tuple[str, str | None], int] = {}
+        square = np.arange(16, dtype=np.intp).reshape(4, 4)
+
+        def pose_src(read: PoseRead) -> tuple[int, int, IntArray]:
+            # a pose in the kinematics buffer is copied with it; another one on its own
+            local = square[read.index].reshape(-1)
+            if kin is not None:
+                field = _kin_field(c, ctx, read.frame, read.ref)
+                if field is not None:
+                    kin[-1].append((read.frame, read.ref, field))  # (for a numpy-path tick)
+                    return (k_op, 0, field[local])
+            key = (read.frame, read.ref)
+            i = pose_ops.get(key)
+            if i is None:
+                i = pose_ops[key] = op(_POSE, read.frame, read.ref)
+            return (i, 0, local)
+
         for si, (cols, cons, bounds) in enumerate(plan):
             columns = np.asarray(cols, dtype=np.intp)
             for con, block, soft, rows, zeros in cons:
                 if block:
                     if type(con).report_inputs is not Constraint.report_inputs:
-                        kept.append(("copy", (op(_INP, con), 0, None)))
+                        read = con.report_pose()
+                        kept.append(
+                            ("copy", (op(_INP, con), 0, None) if read is None else pose_src(read))
+                        )
                     # (else none: the default's are no numbers)
                 elif _default_task_value(con):
                     blk = con.block
@@ -268,6 +458,8 @@ class RawRowPlan:
                     guards.append((con, blk))
                     kept.append(("product", a, support, None, None))
                     kept.append(("copy", b))
+                elif (read := con.value_pose()) is not None:
+                    kept += [("copy", pose_src(read)), ("copy", (op(_BOUND, con), 0, None))]
                 else:
                     i = op(_TV, con)
                     kept += [("copy", (i, 0, None)), ("copy", (i, 1, None))]
@@ -303,12 +495,10 @@ class RawRowPlan:
         roots_op = op(_ROOTS, tuple(guards), tuple(root_list))
         root_item = {key: j for j, key in enumerate(roots)}
         kept = [_resolve(item, roots_op, root_item) for item in kept]
-        kin = _kin_op(c, ctx)
         if kin is not None:
-            k = op(*kin)
             for idx in (kin[3], kin[4], kin[5], kin[6], np.asarray(kin[7])):
-                kept.append(("copy", (k, 0, idx)))
-            g_tv = (k, 0, kin[8]) if kin[8] is not None else (op(_GTV), 0, None)
+                kept.append(("copy", (k_op, 0, idx)))
+            g_tv = (k_op, 0, kin[8]) if kin[8] is not None else (op(_GTV), 0, None)
             kept.append(("copy", g_tv))
         else:
             i = op(_ARMS)
@@ -389,7 +579,50 @@ class RawRowPlan:
         got_row = self.expand(row[None], [False])[0]
         if got_row.tobytes() != np.asarray(expected, dtype=float).tobytes():
             return None
+        self._bind_fused(c, item_at)
         return self
+
+
+class _GatherPlan(ctypes.Structure):
+    """``gather_plan`` of gather.c (field for field)."""
+
+    _fields_ = [
+        ("n", ctypes.c_int64),
+        ("src", ctypes.c_void_p),
+        ("src_off", ctypes.c_void_p),
+        ("len", ctypes.c_void_p),
+        ("dst_off", ctypes.c_void_p),
+    ]
+
+
+class _FusedGather:
+    """:meth:`RawRowPlan.tick_fused`'s copy: the bound ``gather_run`` and its plan (address),
+    what they read (kept alive), the kinematics buffer's size, the constraints' blocks the
+    copied solver arrays are (a stale one raises :class:`StalePlan`), the arrays that must
+    still be the ones bound, and the ops run in Python (whether it is a constraint's
+    :meth:`~vkctask.constraints.base.Constraint.task_bound`, the constraint or a plan of one
+    op, its raw columns).
+    """
+
+    __slots__ = ("guards", "keep", "kin_size", "plan", "py", "run", "same")
+
+    def __init__(self, run: Any, plan: int, keep: Any, kin_size: int,
+                 guards: tuple[tuple[Constraint, Any], ...],
+                 same: tuple[tuple[object, str, object], ...],
+                 py: list[tuple[bool, Any, int, int]]) -> None:  # fmt: skip
+        self.run, self.plan, self.keep, self.kin_size = run, plan, keep, kin_size
+        self.guards, self.same, self.py = guards, same, py
+
+
+def _runs(cols: IntArray) -> list[tuple[int, int, int]]:
+    """``cols`` as runs of consecutive indices: (first, end, where the run starts in cols)."""
+    out: list[tuple[int, int, int]] = []
+    d = 0
+    for k in range(1, cols.size + 1):
+        if k == cols.size or cols[k] != cols[k - 1] + 1:
+            out.append((int(cols[d]), int(cols[k - 1]) + 1, d))
+            d = k
+    return out
 
 
 def _g_tv(ctx: Any) -> FloatArray:
@@ -434,4 +667,24 @@ def _kin_op(c: Controller, ctx: Any) -> tuple[Any, ...] | None:
     if gam is None or any(i is None for i in idx):
         return None
     ig = (int(gam[int(entries[0])]), int(gam[int(entries[1])]))
-    return (_KIN, arr.size, np.zeros(arr.size), *idx, ig, g_tv)
+    # the last item: the poses the plan reads from the buffer (filled by RawRowPlan.build)
+    return (_KIN, arr.size, np.zeros(arr.size), *idx, ig, g_tv, [])
+
+
+#: the kinematics buffer's pose fields (KinBuffers) of the tick context's fast keys
+_POSE_FIELDS = {("torso", 0): "gbt", ("tools", 0): "tools", ("pose", 0): "pose1",
+                ("pose", 1): "pose2"}  # fmt: skip
+
+
+def _kin_field(c: Controller, ctx: Any, frame: str, ref: str | None) -> IntArray | None:
+    """The flat indices (16,) in the native kinematics buffer of ``ctx.relative_pose(frame,
+    ref)`` (a pose the buffer holds: the torso's, a tool's in the torso frame, ``g_{e1,e2}``),
+    or ``None``.
+    """
+    fast = c.robot.fast_keys.get(("pose", frame, ref))
+    name = None if fast is None else _POSE_FIELDS.get(fast)
+    if name is None:
+        return None
+    nat = ctx._nat
+    idx = _index_in(getattr(nat, name), nat.arr)
+    return None if idx is None else idx.reshape(-1)
