@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from vkctask.log import LogReader, LogWriter
 
@@ -36,3 +37,33 @@ def test_a_tap_sees_every_message_of_its_topics_as_written(tmp_path: Path) -> No
         written = [d for _, times, datas in reader.iter_raw([topic]) for d in datas]
         tapped = [d for t, _, d in seen if t == topic]
         assert written[-len(tapped) :] == tapped  # the very bytes of the file
+
+
+def test_a_column_tap_gets_each_column_of_a_block_at_once(tmp_path: Path) -> None:
+    """With ``column=``, a block written at once (``write_encoded_columns``) reaches the tap as
+    one call per tapped topic (the same messages and times, in order); single messages still
+    reach ``fn``. ``times_ns`` gives ``_to_ns``'s ints (and its error for a bad time).
+    """
+    from vkctask.errors import LogError
+    from vkctask.log.writer import _to_ns, times_ns
+
+    one: list[tuple[str, int, bytes]] = []
+    cols: list[tuple[str, list[int], list[bytes]]] = []
+    times = [0.005 * k for k in range(7)] + [1.0000000005]
+    vkc = [b'{"name":[],"position":[],"velocity":[%d]}' % k for k in range(len(times))]
+    wrench = [b'{"frame":"v","force":[0,0,0],"torque":[0,0,%d]}' % k for k in range(len(times))]
+    with LogWriter(tmp_path / "c.mcap") as log:
+        log.tap(
+            ["/vkc", "/events"],
+            lambda topic, ns, data: one.append((topic, ns, data)),
+            lambda topic, ns, datas: cols.append((topic, list(ns), list(datas))),
+        )
+        log.write_encoded_columns(times, [("/vkc", vkc), ("/wrench", wrench)])
+        log.write("/events", 0.5, {"kind": "k", "stage": None, "message": "m"})
+    assert cols == [("/vkc", [_to_ns(t) for t in times], vkc)]
+    assert [(t, ns) for t, ns, _ in one] == [("/events", 500_000_000)]
+    assert times_ns(np.array(times)) == [_to_ns(t) for t in times]
+    with pytest.raises(LogError, match="finite number of seconds"):
+        times_ns([0.0, float("nan")])
+    with pytest.raises(LogError, match="finite number of seconds"):
+        times_ns([-1.0])

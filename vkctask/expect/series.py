@@ -11,7 +11,7 @@ so evaluating claims on a long run costs the claims' series, not the run's messa
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -535,6 +535,19 @@ class SeriesTap:
         datas.append(data)
         if len(times) >= BLOCK:
             self._extract(topic)
+
+    def feed_column(self, topic: str, ns: Sequence[int], datas: Sequence[bytes]) -> None:
+        """:meth:`feed` of each message of a column of ``topic`` written at once (a
+        :meth:`vkctask.log.LogWriter.tap` column): those already read as series counted at
+        once, the others fed one by one.
+        """
+        skip = self._skip.get(topic, 0)
+        n = len(datas)
+        if skip >= n:
+            self._skip[topic] = skip - n
+            return
+        for t_ns, data in zip(ns, datas, strict=True):
+            self.feed(topic, t_ns, data)
 
     def _extract(self, topic: str) -> None:
         times, datas = self._pending.pop(topic)

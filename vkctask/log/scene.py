@@ -122,10 +122,34 @@ def _stamp(t: float) -> dict[str, int]:
 
 def _stamps(times: Sequence[float] | F64) -> list[bytes]:
     """The JSON of each :func:`_stamp` (``{"sec":…,"nsec":…}``; the same bytes as orjson of
-    the dict, for times ≥ 0), for a block of ticks.
+    the dict, for times ≥ 0), for a block of ticks: ``round(t · 1e9)`` as ``rint`` of the same
+    double product (both round half to even).
     """
-    ns = [round(t * 1e9) for t in np.asarray(times, float).tolist()]
+    ns = np.rint(np.asarray(times, float).reshape(-1) * 1e9).astype(np.int64).tolist()
     return [b'{"sec":%d,"nsec":%d}' % divmod(x, 1_000_000_000) for x in ns]
+
+
+def round_like_python(values: Any, digits: int) -> F64:
+    """Python's ``round(x, digits)`` of each value, vectorised, bit for bit: Python rounds the
+    exact binary value half to even, and returns the double nearest to that decimal, which
+    ``rint(x · 10^digits) / 10^digits`` is (an integer divided by an exact power of ten is
+    rounded once) wherever the product's own rounding cannot have moved it across a
+    half-integer: more than two ulps from one. The others (there, huge or not finite) take
+    Python's round. The block encoders' numbers are those of the per-message dicts, which
+    round with Python's round (``tests/log/test_scene_encoded.py``).
+    """
+    x = np.array(values, dtype=float)
+    scale = 10.0**digits
+    with np.errstate(invalid="ignore", over="ignore"):
+        y = x * scale
+        out: F64 = np.rint(y) / scale
+        off = np.abs(y - np.floor(y) - 0.5)
+        ok = (off > 2.0 * np.spacing(np.abs(y))) & (np.abs(y) < 2.0**52)
+    if not ok.all():
+        flat, src = out.reshape(-1), x.reshape(-1)
+        for i in np.flatnonzero(~ok.reshape(-1)).tolist():
+            flat[i] = round(float(src[i]), digits)
+    return out
 
 
 def _vec(v: Any) -> dict[str, float]:
@@ -710,10 +734,15 @@ class WrenchArrows:
         return JsonTemplate(msg)
 
     def encoded_updates(
-        self, times: Sequence[float] | F64, wrenches: F64, template: JsonTemplate | None = None
+        self,
+        times: Sequence[float] | F64,
+        wrenches: F64,
+        template: JsonTemplate | None = None,
+        stamps: Sequence[bytes] | None = None,
     ) -> list[bytes]:
         """:meth:`updates` encoded (the same bytes as orjson of each message), through
-        :meth:`template` (pass it to build it once).
+        :meth:`template` (pass it to build it once); ``stamps``: the times' stamps, if the
+        caller has them (:func:`_stamps`).
         """
         arrows = self._arrows(wrenches)
         n = len(arrows[0][0])
@@ -722,12 +751,13 @@ class WrenchArrows:
         for (norms, quats), scale in zip(arrows, scales, strict=True):
             # the length as _arrow rounds it (Python's round of each, not numpy's), then the
             # head and shaft by the same IEEE operations as _arrow's
-            length = np.array([round(x * scale, _DIGITS) for x in norms], dtype=float)
+            length = round_like_python(np.array(norms, dtype=float) * scale, _DIGITS)
             head = np.where(length < 0.2, 0.3 * length, 0.06)
             columns += [np.array(quats, dtype=float).reshape(n, 4), (length - head)[:, None]]
             columns.append(head[:, None])
         tpl = template if template is not None else self.template()
-        return tpl.encode(np.concatenate(columns, axis=1), [_stamps(times)])
+        raw = list(stamps) if stamps is not None else _stamps(times)
+        return tpl.encode(np.concatenate(columns, axis=1), [raw])
 
     def update(self, t: float, wrench: Any) -> Message:
         """The ``/scene/wrench`` message of one tick (plain floats: a few µs)."""
@@ -783,15 +813,21 @@ def vkc_template(parent: str) -> JsonTemplate:
 
 
 def vkc_encoded_updates(
-    parent: str, times: Sequence[float] | F64, t_pv: F64, template: JsonTemplate | None = None
+    parent: str,
+    times: Sequence[float] | F64,
+    t_pv: F64,
+    template: JsonTemplate | None = None,
+    stamps: Sequence[bytes] | None = None,
 ) -> list[bytes]:
-    """:func:`vkc_updates` encoded (the same bytes as orjson of each message)."""
+    """:func:`vkc_updates` encoded (the same bytes as orjson of each message); ``stamps``:
+    the times' stamps, if the caller has them (:func:`_stamps`).
+    """
     flat = np.asarray(t_pv, float).reshape(-1, 3)
     # Python's round of each coordinate (as vkc_update), for the sphere and the line's end
-    pts = np.array([round(x, _DIGITS) for x in flat.ravel().tolist()], dtype=float)
-    pts = pts.reshape(-1, 3)
+    pts = round_like_python(flat, _DIGITS)
     tpl = template if template is not None else vkc_template(parent)
-    return tpl.encode(np.concatenate([pts, pts], axis=1), [_stamps(times)])
+    raw = list(stamps) if stamps is not None else _stamps(times)
+    return tpl.encode(np.concatenate([pts, pts], axis=1), [raw])
 
 
 # -- a run's scene -----------------------------------------------------------------------------

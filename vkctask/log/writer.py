@@ -24,6 +24,9 @@ if TYPE_CHECKING:  # imported when a log is opened: a run whose log a writer pro
 
 #: What :meth:`LogWriter.tap` calls with each message: ``(topic, log time [ns], JSON bytes)``.
 Tap = Callable[[str, int, bytes], None]
+#: What it calls instead, when given, with a column of messages of one topic written at once
+#: (:meth:`LogWriter.write_encoded_columns`): ``(topic, log times [ns], JSON bytes)``.
+ColumnTap = Callable[[str, Sequence[int], Sequence[bytes]], None]
 
 #: Uncompressed size at which a chunk is compressed and written out (per chunk lane in use, see
 #: :func:`chunk_lane`). A process killed with SIGKILL loses at most the messages of the chunks
@@ -84,6 +87,28 @@ def _to_ns(t: float) -> int:
     if not 0.0 <= t <= _MAX_TIME_S:  # also rejects NaN
         raise LogError(f"log time must be a finite number of seconds ≥ 0, got {t!r}")
     return round(t * _NS_PER_S)
+
+
+def times_ns(times: Sequence[float] | np.ndarray) -> list[int]:
+    """:func:`_to_ns` of each time (the same checks and ints), vectorised: ``round(t · 1e9)``
+    is ``rint`` of the same double product (both round half to even).
+    """
+    arr = np.asarray(times, dtype=float).reshape(-1)
+    if arr.size == 0:
+        return []
+    # (also rejects NaN; times past 2**62 ns, ~146 years, go one by one: int64 holds them)
+    if not (arr >= 0.0).all() or not arr.max() < _LARGE_S:
+        return [_to_ns(t) for t in arr.tolist()]
+    out: list[int] = np.rint(arr * _NS_PER_S).astype(np.int64).tolist()
+    return out
+
+
+_LARGE_S = float(2**62) / _NS_PER_S
+
+
+def stamps_json(times: Sequence[float] | np.ndarray) -> list[bytes]:
+    """:func:`stamp_json` of each time, the ns computed at once (:func:`times_ns`)."""
+    return [b'{"sec":%d,"nsec":%d}' % divmod(ns, _NS_PER_S) for ns in times_ns(times)]
 
 
 def stamp_json(t: float) -> bytes:
@@ -173,8 +198,8 @@ class LogWriter:
         self._closed = False
         self._tf_templates: dict[tuple[tuple[str, str], ...], list[tuple[bytes, bytes]]] = {}
         #: :meth:`tap`: by topic, and by the channel id of each tapped topic once it has one
-        self._tap_topics: dict[str, Tap] = {}
-        self._taps: dict[int, tuple[str, Tap]] = {}
+        self._tap_topics: dict[str, tuple[Tap, ColumnTap | None]] = {}
+        self._taps: dict[int, tuple[str, Tap, ColumnTap | None]] = {}
 
     # -- lifecycle --------------------------------------------------------------------------
 
@@ -256,17 +281,20 @@ class LogWriter:
             raise LogError(f"topic {topic} is already registered")
         self._topics[topic] = topic_spec(topic, schema_name, schema)
 
-    def tap(self, topics: Iterable[str], fn: Tap) -> None:
+    def tap(self, topics: Iterable[str], fn: Tap, column: ColumnTap | None = None) -> None:
         """Call ``fn(topic, log time [ns], data)`` with every message written on ``topics``
         from now on, as it is added to the file (its JSON bytes, whichever method wrote it):
         e.g. :class:`vkctask.expect.series.SeriesTap`, which reads a run's claims from the messages
         as they are written instead of from the file afterwards. One tap per topic.
+        ``column(topic, log times, datas)``, if given, is called instead of ``fn`` once per
+        topic with the messages a :meth:`write_encoded_columns` call writes on it (the same
+        messages in the same order, in one call).
         """
         for topic in topics:
-            self._tap_topics[topic] = fn
+            self._tap_topics[topic] = (fn, column)
             channel_id = self._channels.get(topic)
             if channel_id is not None:
-                self._taps[channel_id] = (topic, fn)
+                self._taps[channel_id] = (topic, fn, column)
 
     def counts(self) -> dict[str, int]:
         """The number of messages written so far, by topic."""
@@ -301,7 +329,7 @@ class LogWriter:
         self._sequence[channel_id] = 0
         tap = self._tap_topics.get(topic)
         if tap is not None:
-            self._taps[channel_id] = (topic, tap)
+            self._taps[channel_id] = (topic, *tap)
         out: int = channel_id
         return out
 
@@ -431,7 +459,7 @@ class LogWriter:
         (:meth:`~vkctask.log.mcap_file.McapFile.add_columns`).
         """
         writer = self._require_open()
-        ns = [_to_ns(t) for t in times]
+        ns = times_ns(times)
         if any(len(data) != len(ns) for _, data in columns):
             raise LogError(f"a column of messages does not hold one for each of {len(ns)} times")
         sequence = self._sequence
@@ -448,9 +476,14 @@ class LogWriter:
         if taps:
             for channel_id, data, _ in batch:
                 tap = taps.get(channel_id)
-                if tap is not None:
-                    for t_ns, message in zip(ns, data, strict=True):
-                        tap[1](tap[0], t_ns, message)
+                if tap is None:
+                    continue
+                topic, fn, column = tap
+                if column is not None:
+                    column(topic, ns, data)
+                    continue
+                for t_ns, message in zip(ns, data, strict=True):
+                    fn(topic, t_ns, message)
 
     def write_transform_values(
         self, t: float, frames: Sequence[tuple[str, str]], values: np.ndarray

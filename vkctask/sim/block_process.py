@@ -240,7 +240,7 @@ class RunWriter:
             from vkctask.expect.series import SeriesTap
 
             self.tap = SeriesTap(claims, log.path)
-            log.tap(self.tap.topics, self.tap.feed)
+            log.tap(self.tap.topics, self.tap.feed, self.tap.feed_column)
         self.phases = spec.phase_specs()
         if controllers is None:
             specs = [spec] + [ps for _, _, ps in self.phases[1:]]

@@ -51,7 +51,7 @@ from vkctask.log.scene import (
     vkc_template,
 )
 from vkctask.log.template import JsonTemplate, Num, Nums, Raw
-from vkctask.log.writer import stamp_json
+from vkctask.log.writer import stamps_json
 from vkctask.metrics import (
     closed_loop_error_batch,
     dual_arm_manipulability_batch,
@@ -826,9 +826,12 @@ class BlockRecorder:
         times = base[:, 0]
         solved = [i for i, cmd in enumerate(cmds) if not cmd.fallback]
         derived = self._derive(kept.solved) if kept.solved is not None else None
+        # every tick's Foxglove stamp, once for the topics that carry one (/tf, /scene/*)
+        stamps = stamps_json(times)
+        solved_stamps = stamps if len(solved) == len(cmds) else [stamps[i] for i in solved]
         wrench = base[:, b["wrench"]]
         wrench_msgs = (
-            self.scene.wrench.encoded_updates(times, wrench, self._scene_wrench)
+            self.scene.wrench.encoded_updates(times, wrench, self._scene_wrench, stamps)
             if self.scene is not None
             else None
         )
@@ -854,10 +857,14 @@ class BlockRecorder:
             np.concatenate([qdot, chidot], axis=1),
             [[_BOOL[cmd.fallback] for cmd in cmds], [_dumps(cmd.reason) for cmd in cmds]],
         )
-        solved_msgs = self._encode_solved(times[solved], derived) if derived is not None else None
+        solved_msgs = self._encode_solved(solved_stamps, derived) if derived is not None else None
         vkc_msgs = (  # F_v's origin in the torso frame
             vkc_encoded_updates(
-                self.scene.vkc_parent, times[solved], derived["g_tv"], self._scene_vkc
+                self.scene.vkc_parent,
+                times[solved],
+                derived["g_tv"],
+                self._scene_vkc,
+                solved_stamps,
             )
             if derived is not None and self.scene is not None and self.scene.vkc_parent
             else None
@@ -1152,14 +1159,15 @@ class BlockRecorder:
         return out
 
     def _encode_solved(
-        self, times: FloatArray, d: dict[str, Any]
+        self, stamps: Sequence[bytes], d: dict[str, Any]
     ) -> tuple[list[bytes], list[bytes], list[bytes]]:
-        """The ``/constraints``, ``/metrics`` and ``/tf`` messages of the block's solved ticks."""
+        """The ``/constraints``, ``/metrics`` and ``/tf`` messages of the block's solved ticks
+        (``stamps``: their times' Foxglove stamps, :func:`~vkctask.log.writer.stamps_json`).
+        """
         assert self._constraints is not None
         floats, active = d["constraints"]
         constraints = self._constraints.encode(floats, active)
         metrics = self._metrics.encode(d["metrics"])
-        stamps = [stamp_json(t) for t in times.tolist()]
         tf = d["tf"]
         tf_msgs = self._tf_tpl.encode(tf.reshape(tf.shape[0], -1), [stamps] * self._tf_tpl.raws)
         return constraints, metrics, tf_msgs
