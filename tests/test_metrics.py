@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import cvxpy as cp
 import numpy as np
@@ -67,8 +68,13 @@ def sdp_dual_arm(J1: np.ndarray, J2: np.ndarray, block: str = "IB") -> float:
         lmi = cp.bmat([[eye, B], [B, A]]) if block == "IB" else cp.bmat([[A, B], [B, eye]])
         cons.append(0.5 * (lmi + lmi.T) >> 0)
     prob = cp.Problem(cp.Maximize(cp.log_det(B)), cons)
-    prob.solve(solver=cp.CLARABEL)
-    assert prob.status == cp.OPTIMAL, prob.status
+    with warnings.catch_warnings():  # the status below says it; the value is compared anyway
+        warnings.filterwarnings("ignore", "Solution may be inaccurate")
+        prob.solve(solver=cp.CLARABEL)
+    # An ill-conditioned arm (seed 5178 of the property test: σ_min(J1) = 0.017) ends Clarabel
+    # at reduced accuracy; its value was still 1.3e-6 from the closed form, and the callers'
+    # rel=1e-4 comparison stays the judge.
+    assert prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE), prob.status
     return float(np.exp(prob.value))
 
 
@@ -185,6 +191,7 @@ def test_dual_arm_bounds_and_symmetry_property(J1: np.ndarray, J2: np.ndarray) -
 
 @settings(max_examples=8, deadline=None)
 @given(st.integers(0, 10_000))
+@example(5178)  # an ill-conditioned arm: the SDP ends at reduced accuracy (see sdp_dual_arm)
 def test_dual_arm_equals_sdp_property(seed: int) -> None:
     J1, J2 = _random_jacobians(seed, n1=6 + seed % 3, n2=7)
     assert dual_arm_manipulability(J1, J2) == pytest.approx(sdp_dual_arm(J1, J2), rel=1e-4)
