@@ -199,6 +199,51 @@ def test_a_fused_copy_that_misreads_is_dropped(monkeypatch: pytest.MonkeyPatch) 
     _same(_joined(got[True]), _joined(got[False]))
 
 
+@pytest.mark.parametrize("wrong_base", [False, True], ids=["base", "wrong_base"])
+def test_the_base_row_is_copied_when_stepped_with_its_arrays(
+    monkeypatch: pytest.MonkeyPatch, wrong_base: bool
+) -> None:
+    """A fused tick's base row (t, q, χ, the command, the wrench) is copied with the solved
+    part from the fused plan's own copies only when the recorder is handed the arrays the tick
+    was stepped with (here every other tick gets a copy of the wrench: concatenated), each way
+    checked once against the op loop; a base copied from the wrong arrays (q read from the
+    command) is caught there and the copy dropped, the rows staying the per-tick ones.
+    """
+    if wrong_base:
+        real = BlockRecorder._fused_base
+
+        def misplaced(self: BlockRecorder) -> list[np.ndarray] | None:
+            got = real(self)
+            assert got is not None
+            return [got[0], got[3][: got[1].size], *got[2:]]
+
+        monkeypatch.setattr(BlockRecorder, "_fused_base", misplaced)
+    spec = load_spec(SPECS / "pr2_fig5.yaml")
+    c = Controller.from_spec(spec)
+    scenario = wrench_scenario(spec, c.dt, 80 * c.dt)
+    got: dict[bool, list[KeptBlock]] = {True: [], False: []}
+    recs = {}
+    for raw in (True, False):
+        recs[raw] = BlockRecorder(c, None, sink=got[raw].append, part_seconds=0.1)
+        recs[raw].raw_rows = raw
+    state = c.initial_state()
+    for k in range(80):
+        wrench = scenario.at_tick(k)
+        cmd = c.step(state, wrench, k * c.dt, report=False)
+        for raw in (True, False):
+            recs[raw].tick(k * c.dt, state, wrench if k % 2 else wrench.copy(), cmd)
+        state = c.integrate(state, cmd)
+    for raw in (True, False):
+        recs[raw].flush()
+    plan = recs[True]._raw
+    assert plan is not None
+    if wrong_base:
+        assert plan.fused is None
+    else:
+        assert plan.fused is not None and plan._checked == [True, True]
+    _same(_joined(got[True]), _joined(got[False]))
+
+
 def test_report_poses_are_the_reports_numbers() -> None:
     """Each kind's declared pose (Constraint.report_pose / value_pose) gives the numbers of
     its report_inputs / task_value, on the native and the numpy path.

@@ -481,7 +481,8 @@ class BlockRecorder:
             parts += (chi.positions, chi.rotations.ravel())
         else:
             parts.append(self._chi_zeros)
-        parts += (cmd.qdot, cmd.chi_dot, np.asarray(wrench, float))
+        w = np.asarray(wrench, float)
+        parts += (cmd.qdot, cmd.chi_dot, w)
         if self.physics:
             assert physics is not None, "a physics recorder needs each tick's PhysicsSample"
             parts.append(physics_row(physics))
@@ -498,14 +499,28 @@ class BlockRecorder:
                     row[self._base.width :] = 0.0  # (the raw rows' are zeroed by take)
             elif raw is not None:  # the raw row: expanded per part by take (.row_plan)
                 nbase = len(parts)
+                c = self.c
                 try:
                     # a tick run whole in the fused call: its sources copied in one native call
+                    # (the base row too when its arrays are those the tick was stepped with)
+                    ctx = c.last_context
                     if (
                         raw.fused is None
-                        or self.c.last_fused is None
-                        or not raw.tick_fused(self.c, row, parts, self._buf_addr + n * self._stride)
+                        or c.last_fused is None
+                        or ctx is None
+                        or not raw.tick_fused(
+                            c,
+                            row,
+                            parts,
+                            self._buf_addr + n * self._stride,
+                            ctx.q is state.q
+                            and ctx.chi is state.chi
+                            and ctx.wrench is w
+                            and c._last is not None
+                            and cmd.qdot.base is c._last[0],
+                        )
                     ):
-                        raw.tick(self.c, parts)
+                        raw.tick(c, parts)
                         np.concatenate(parts, axis=None, out=row)
                 except StalePlan:  # a constraint bound again: the per-tick path from now on
                     del parts[nbase:]
@@ -526,7 +541,12 @@ class BlockRecorder:
                 parts += self._solved_parts()
                 if self._plan is not None and self.raw_rows:  # the layout set on this tick
                     self._raw = RawRowPlan.build(
-                        self.c, self._plan, parts[:nbase], self._base.width, np.concatenate(parts)
+                        self.c,
+                        self._plan,
+                        parts[:nbase],
+                        self._base.width,
+                        np.concatenate(parts),
+                        self._fused_base(),
                     )
             else:
                 self._solved_fast(parts)
@@ -534,6 +554,23 @@ class BlockRecorder:
         if self._solved_layout is not None:
             self._mixed = True  # rows of two widths in this part: take() pads them
         self._cmds.append(logged_command(cmd))
+
+    def _fused_base(self) -> list[FloatArray] | None:
+        """The arrays the base row's numbers are in after a tick run whole in the controller's
+        fused call, in the base row's order (``t`` this recorder's; ``q``, ``χ``, ``u`` and the
+        wrench the fused plan's copies), or ``None`` (no fused plan, physics rows, ``χ`` not
+        kept by the plan as the base row keeps it).
+        """
+        fz = self.c._fused
+        if fz is None or self.physics:
+            return None
+        chi = self._chi_zeros
+        if self.has_vkc:
+            kin = fz.kin
+            if not kin.closed_form or kin._chi.size != chi.size:
+                return None
+            chi = kin._chi
+        return [self._t, fz.q, chi, fz.u, fz.w]
 
     def _set_buf(self, buf: FloatArray) -> FloatArray:
         """Write the part's rows into ``buf`` (C-contiguous) from now on."""

@@ -132,7 +132,8 @@ class RawRowPlan:
         self._consts: list[tuple[slice, FloatArray]] = []
         #: a fused tick's raw row as one native copy (:meth:`tick_fused`), or ``None``
         self.fused: _FusedGather | None = None
-        self._checked = False  # the copy was held to :meth:`tick` on a fused tick
+        #: whether the copy was held to :meth:`tick` on a fused tick (without, with the base)
+        self._checked = [False, False]
 
     # -- per tick ---------------------------------------------------------------------------
     def tick(self, c: Controller, values: list[Any]) -> None:
@@ -198,15 +199,20 @@ class RawRowPlan:
             else:  # _GTV
                 append(_g_tv(ctx))
 
-    def tick_fused(self, c: Controller, row: FloatArray, base: list[Any], addr: int) -> bool:
+    def tick_fused(
+        self, c: Controller, row: FloatArray, base: list[Any], addr: int, stepped: bool = False
+    ) -> bool:
         """Write the last tick's whole raw row into ``row`` (at address ``addr``) when that
-        tick ran whole in the fused native call (:attr:`Controller.last_fused`): ``base``
-        (the base row's parts) concatenated, then the solved part copied from the arrays the
-        tick wrote in one native call (``vkctask/native/gather.c``) and the few ops it cannot
-        copy run here. ``False`` (nothing to rely on in ``row``) when the copy cannot serve
-        this tick; :meth:`tick` then does. The first fused tick is also kept by :meth:`tick`,
-        and the copy is dropped for good unless the two give the same kept row bit for bit.
-        Raises :class:`StalePlan` as :meth:`tick`.
+        tick ran whole in the fused native call (:attr:`Controller.last_fused`): the solved
+        part copied from the arrays the tick wrote in one native call
+        (``vkctask/native/gather.c``) and the few ops it cannot copy run here; the base row
+        ``base`` (its parts) concatenated, or, when ``stepped`` (the base's arrays are those
+        the tick was stepped with, and :meth:`build` was given where the fused tick keeps
+        them), copied in the same call. ``False`` (nothing to rely on in ``row``) when the copy
+        cannot serve this tick; :meth:`tick` then does. The first fused tick of each kind
+        (with and without the base) is also kept by :meth:`tick`, and the copy is dropped for
+        good unless the two give the same kept row bit for bit. Raises :class:`StalePlan` as
+        :meth:`tick`.
         """
         fg = self.fused
         ctx = c.last_context
@@ -220,8 +226,12 @@ class RawRowPlan:
         for obj, name, value in fg.same:
             if getattr(obj, name) is not value:
                 return False
-        np.concatenate(base, out=row[: self._bw])
-        fg.run(fg.plan, nat.addr, addr)
+        if stepped and fg.plan_all:
+            fg.run(fg.plan_all, nat.addr, addr)
+        else:
+            stepped = False
+            np.concatenate(base, out=row[: self._bw])
+            fg.run(fg.plan, nat.addr, addr)
         for bound, obj, start, stop in fg.py:
             if bound:  # a task bound at the tick's time
                 row[start:stop] = obj.task_bound(ctx.t)
@@ -229,8 +239,8 @@ class RawRowPlan:
                 vals: list[Any] = []
                 obj.tick(c, vals)
                 np.concatenate(vals, axis=None, out=row[start:stop])
-        if not self._checked:
-            self._checked = True
+        if not self._checked[stepped]:
+            self._checked[stepped] = True
             vals = list(base)
             self.tick(c, vals)
             ref = np.concatenate(vals, axis=None)
@@ -240,10 +250,16 @@ class RawRowPlan:
                 row[:] = ref
         return True
 
-    def _bind_fused(self, c: Controller, item_at: dict[tuple[int, int], tuple[int, int]]) -> None:
+    def _bind_fused(
+        self,
+        c: Controller,
+        item_at: dict[tuple[int, int], tuple[int, int]],
+        base: Sequence[FloatArray] | None,
+    ) -> None:
         """Lay out :meth:`tick_fused`'s copy for controller ``c`` (its fused plan, the raw
-        layout ``item_at``: per op and item its columns); none when ``c`` has no fused tick,
-        the ``gather`` kernel is unavailable, or a source is not where the copy could read it.
+        layout ``item_at``: per op and item its columns; ``base``: the arrays the base row's
+        parts are in after a fused tick, if known); none when ``c`` has no fused tick, the
+        ``gather`` kernel is unavailable, or a source is not where the copy could read it.
         """
         fz = c._fused
         if fz is None or not native.enabled("gather"):
@@ -328,15 +344,36 @@ class RawRowPlan:
                 return
         if kin_size < 0:
             return
-        arrays = [np.asarray(x, dtype=np.int64) for x in (src, src_off, lens, dst)]
-        plan = _GatherPlan(len(src), *(native.address(a, np.int64) for a in arrays))
+        plans = [self._gather_plan(src, src_off, lens, dst, keep)]
+        if base is not None and sum(a.size for a in base) == self._bw:
+            at = 0
+            n0 = len(src)
+            for a in base:
+                copy(a, 0, at, a.size)
+                at += a.size
+            # the base's copies first, then the solved part's
+            order = list(range(n0, len(src))) + list(range(n0))
+            src, src_off, lens, dst = ([x[k] for k in order] for x in (src, src_off, lens, dst))
+            plans.append(self._gather_plan(src, src_off, lens, dst, keep))
         run = lib.gather_run
         run.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
         run.restype = None
-        keep += arrays
         self.fused = _FusedGather(
-            run, ctypes.addressof(plan), (plan, keep, fz), kin_size, guards, tuple(same), py
-        )
+            run, plans[0], plans[1] if len(plans) > 1 else 0, (keep, fz), kin_size, guards,
+            tuple(same), py
+        )  # fmt: skip
+
+    @staticmethod
+    def _gather_plan(
+        src: list[int], src_off: list[int], lens: list[int], dst: list[int], keep: list[Any]
+    ) -> int:
+        """The address of a ``gather_plan`` of these copies (it and its arrays kept in
+        ``keep``).
+        """
+        arrays = [np.asarray(x, dtype=np.int64) for x in (src, src_off, lens, dst)]
+        plan = _GatherPlan(len(src), *(native.address(a, np.int64) for a in arrays))
+        keep += [plan, *arrays]
+        return ctypes.addressof(plan)
 
     @staticmethod
     def _kin_generic(ctx: Any, op: tuple[Any, ...]) -> FloatArray:
@@ -392,10 +429,12 @@ class RawRowPlan:
         base: list[Any],
         base_width: int,
         expected: FloatArray,
+        fused_base: Sequence[FloatArray] | None = None,
     ) -> RawRowPlan | None:
         """The plan of controller ``c`` (its last tick solved), or ``None`` if it does not give
         ``expected`` (the tick's full row by the per-tick path) bit for bit. ``base``: the
-        tick's base row parts (``base_width`` numbers).
+        tick's base row parts (``base_width`` numbers); ``fused_base``: the arrays the base
+        row's numbers are in after a fused tick (see :meth:`tick_fused`), if any.
         """
         ctx = c.last_context
         assert ctx is not None and c._last is not None
@@ -579,7 +618,7 @@ class RawRowPlan:
         got_row = self.expand(row[None], [False])[0]
         if got_row.tobytes() != np.asarray(expected, dtype=float).tobytes():
             return None
-        self._bind_fused(c, item_at)
+        self._bind_fused(c, item_at, fused_base)
         return self
 
 
@@ -596,7 +635,8 @@ class _GatherPlan(ctypes.Structure):
 
 
 class _FusedGather:
-    """:meth:`RawRowPlan.tick_fused`'s copy: the bound ``gather_run`` and its plan (address),
+    """:meth:`RawRowPlan.tick_fused`'s copy: the bound ``gather_run`` and its plans'
+    addresses (the solved part; the base row and the solved part, or 0),
     what they read (kept alive), the kinematics buffer's size, the constraints' blocks the
     copied solver arrays are (a stale one raises :class:`StalePlan`), the arrays that must
     still be the ones bound, and the ops run in Python (whether it is a constraint's
@@ -604,13 +644,14 @@ class _FusedGather:
     op, its raw columns).
     """
 
-    __slots__ = ("guards", "keep", "kin_size", "plan", "py", "run", "same")
+    __slots__ = ("guards", "keep", "kin_size", "plan", "plan_all", "py", "run", "same")
 
-    def __init__(self, run: Any, plan: int, keep: Any, kin_size: int,
+    def __init__(self, run: Any, plan: int, plan_all: int, keep: Any, kin_size: int,
                  guards: tuple[tuple[Constraint, Any], ...],
                  same: tuple[tuple[object, str, object], ...],
                  py: list[tuple[bool, Any, int, int]]) -> None:  # fmt: skip
-        self.run, self.plan, self.keep, self.kin_size = run, plan, keep, kin_size
+        self.run, self.plan, self.plan_all = run, plan, plan_all
+        self.keep, self.kin_size = keep, kin_size
         self.guards, self.same, self.py = guards, same, py
 
 
