@@ -25,11 +25,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from vkctask import native
 from vkctask.compiler.build import ToolPoses, build
 from vkctask.compiler.fused import BAD_Q, BAD_WRENCH, FusedTick
 from vkctask.compiler.stage import Stage, StageResult
 from vkctask.constraints.base import ConstraintReport, DualArm, Grasp, TickContext
 from vkctask.model import RobotModel, VirtualChain, VkcState, midpoint_frame
+from vkctask.model.native_integrate import KERNEL as INTEGRATE_KERNEL
+from vkctask.model.native_integrate import NativeIntegrate
 from vkctask.types import FloatArray
 
 if TYPE_CHECKING:
@@ -122,6 +125,9 @@ class Controller:
         #: the whole tick as one native call (compiler/fused.py), or None: the unfused path
         self._fused: FusedTick | None = FusedTick.bind(robot, stages, self._u)
         self._whole_fused = False  # the last step ran whole in the fused call (last_fused)
+        #: :meth:`integrate`'s native kernel, bound at its first call (None: the numpy path)
+        self._native_integrate: NativeIntegrate | None = None
+        self._integrate_bound = False
 
     # -- construction --------------------------------------------------------------------
     @classmethod
@@ -343,11 +349,27 @@ class Controller:
         return cmd
 
     def integrate(self, state: State, command: Command, dt: float | None = None) -> State:
-        """Apply a command for ``dt`` (default one tick): q on its manifold, χ on SO(3)."""
+        """Apply a command for ``dt`` (default one tick): q on its manifold, χ on SO(3).
+
+        In one native call when the kernel is available (:class:`NativeIntegrate`, bound at
+        the first call; the same arithmetic as the numpy path, which :meth:`RobotModel.integrate`
+        and :meth:`VirtualChain.integrate` are and which runs otherwise). A new state either
+        way: ``state`` is left as it was.
+        """
         dt = self.dt if dt is None else dt
-        q = self.model.integrate(state.q, command.qdot, dt)
         chi = state.chi
-        if self.chain is not None and chi is not None and command.chi_dot.size:
+        with_chi = self.chain is not None and chi is not None and command.chi_dot.size > 0
+        if not self._integrate_bound:
+            self._native_integrate = NativeIntegrate.bind(self.model, self.chain)
+            self._integrate_bound = True
+        fast = self._native_integrate
+        if fast is not None and not native.held(INTEGRATE_KERNEL):
+            out = fast.run(state.q, command.qdot, chi if with_chi else None, command.chi_dot, dt)
+            if out is not None:
+                return State(out[0], out[1] if with_chi else chi)
+        q = self.model.integrate(state.q, command.qdot, dt)
+        if with_chi:
+            assert self.chain is not None and chi is not None
             chi = self.chain.integrate(chi, command.chi_dot, dt)
         return State(q, chi)
 
