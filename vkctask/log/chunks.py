@@ -23,6 +23,7 @@ reader does not handle (a compression other than zstd, lz4 or none) is reported 
 from __future__ import annotations
 
 import struct
+import zlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import IO, Any
@@ -183,7 +184,7 @@ def _records(f: IO[bytes], c: ChunkRef) -> tuple[bytes, bytes]:
     if opcode != _CHUNK:
         raise LogError(f"the chunk index points at a record of opcode {opcode:#x}, not a chunk")
     pos = _RECORD.size
-    _, _, size, _ = _CHUNK_FIXED.unpack_from(raw, pos)
+    _, _, size, crc = _CHUNK_FIXED.unpack_from(raw, pos)
     pos += _CHUNK_FIXED.size
     (n,) = _U32.unpack_from(raw, pos)
     pos += _U32.size + n
@@ -197,6 +198,10 @@ def _records(f: IO[bytes], c: ChunkRef) -> tuple[bytes, bytes]:
         records = decompress(raw[pos : pos + n], size)
     except Exception as err:  # zstandard.ZstdError, lz4's RuntimeError: a broken chunk
         raise LogError(f"cannot decompress the chunk at offset {c.offset}: {err}") from err
+    # a broken chunk need not fail to decompress (zeros in a literal section decompress to
+    # other bytes): its CRC (0: not computed, as MCAP allows) says so
+    if crc and zlib.crc32(records) != crc:
+        raise LogError(f"the chunk at offset {c.offset} fails its CRC (a broken chunk)")
     return records, raw[c.length :]
 
 
