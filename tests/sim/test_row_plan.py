@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from tests.sim.test_run_log_process import CASES as LOG_CASES
-from tests.sim.test_run_log_process import _content, _untimed
+from tests.sim.test_run_log_process import _content, _untimed, fixed_timings  # noqa: F401
 from vkctask import native
 from vkctask.controller import Controller
 from vkctask.sim import run_spec
@@ -356,6 +356,7 @@ def _run_log(tmp_path: Path, case: str, raw: bool, log_process: bool) -> list[An
 @pytest.mark.parametrize(
     ("case", "log_process"), [("pr2_fig5", True), ("switch", False), ("fallbacks", False)]
 )
+@pytest.mark.usefixtures("fixed_timings")
 def test_the_log_is_the_same(tmp_path: Path, case: str, log_process: bool) -> None:
     """A run's log with the raw plan has the messages, chunks, metadata and summary of the
     per-tick path, byte for byte (``/solver`` without its wall-clock timings): blocks handed

@@ -7,6 +7,7 @@ process logs in process; the writer's errors reach the run as :class:`LogError`.
 from __future__ import annotations
 
 import multiprocessing as mp
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +45,32 @@ def _timing_free(data: bytes) -> bytes:
     return orjson.dumps(msg)
 
 
+@pytest.fixture
+def fixed_timings(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """Every tick's solver timings kept as 0.0 (the run's process keeps them, whichever
+    process writes the log): the ``/solver`` messages, and so where the chunks close (a
+    chunk closes at the first tick its lanes' bytes reach the chunk size), no longer
+    depend on how fast the machine was. :func:`_content` checks that it took effect.
+    """
+    from vkctask.sim import blocks
+
+    real = blocks.logged_command
+
+    def untimed(cmd: Any) -> Any:
+        c = real(cmd)
+        stages = tuple((n, s, i, 0.0, 0.0) for n, s, i, _, _ in c.stages)
+        return c._replace(stages=stages, tick_time=0.0)
+
+    monkeypatch.setattr(blocks, "logged_command", untimed)
+    FIXED_TIMINGS.append(True)
+    yield
+    FIXED_TIMINGS.pop()
+
+
+#: Non-empty while :func:`fixed_timings` is in effect.
+FIXED_TIMINGS: list[bool] = []
+
+
 def _content(path: Path) -> dict[str, Any]:
     from mcap.reader import make_reader
 
@@ -51,6 +78,11 @@ def _content(path: Path) -> dict[str, Any]:
     with open(path, "rb") as f:
         reader = make_reader(f)
         for _, ch, m in reader.iter_messages(log_time_order=False):
+            if ch.topic == "/solver" and FIXED_TIMINGS:
+                solver = orjson.loads(m.data)
+                assert solver["tick_time"] == 0 and all(
+                    st["solve_time"] == st["total_time"] == 0 for st in solver["stages"]
+                )
             data = _timing_free(m.data) if ch.topic == "/solver" else m.data
             topics.setdefault(ch.topic, []).append((m.log_time, data))
         f.seek(0)
@@ -93,6 +125,7 @@ def _both(tmp_path: Path, spec_file: str, overrides: list[str], duration: float)
     return out
 
 
+@pytest.mark.usefixtures("fixed_timings")
 @pytest.mark.parametrize("case", list(CASES))
 def test_the_writer_process_writes_the_in_process_log(tmp_path: Path, case: str) -> None:
     """Every message of every topic the same bytes in the same order (``/solver`` without its
@@ -112,6 +145,7 @@ def test_the_writer_process_writes_the_in_process_log(tmp_path: Path, case: str)
         assert sa["fallbacks"][0] > 0 and len(a["topics"]["/events"]) >= sa["fallbacks"][0]
 
 
+@pytest.mark.usefixtures("fixed_timings")
 def test_the_writer_process_logs_physics(tmp_path: Path) -> None:
     """The mujoco engine's ``/physics`` and its metric series, through the writer process."""
     pytest.importorskip("mujoco")
