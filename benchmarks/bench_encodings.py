@@ -1,22 +1,26 @@
-"""Message encodings Foxglove reads, for a block of pr2_fig5 ticks: which one should the log use?
+"""``/tf`` encodings Foxglove reads, on a real pr2_fig5 run's transforms: which should the log use?
 
-    python benchmarks/bench_encodings.py [--ticks 200] [--repeat 15]
+    python benchmarks/bench_encodings.py [--seconds 4] [--repeat 7] [--log RUN.mcap]
 
-For the two largest topics of a pr2_fig5 log (``/tf``: 23 frames; ``/joint_states``: 17
-joints; together about half of a tick's bytes) and a block of ``--ticks`` ticks of real-sized
-random data, median over ``--repeat`` rounds, per tick (µs):
+Runs ``--seconds`` of pr2_fig5 in this process and keeps what its block writer put on ``/tf``
+(each block's tick log times and its 23 frames' translations and quaternions: the real
+numbers),
+cut in parts of ``--part`` ticks as ``vkc run`` hands them to its writer, then, median over
+``--repeat`` rounds, per tick (µs):
 
-* JSON, each tick's message dict through orjson (what ``LogWriter.write`` does): the baseline;
-* JSON through ``vkctask.log.template`` (a block's floats in one orjson call, the constant
-  text encoded once): what ``vkc run`` writes;
-* protobuf wire format (Foxglove's ``foxglove.FrameTransforms`` and a JointState message with
-  packed doubles) through the same template machinery, each double as its 8 bytes from one
-  numpy ``tobytes`` of the block: no float-to-text at all. No protobuf library is involved, so
-  this is a lower bound for any protobuf encoder in Python;
+* JSON, each tick's message dict through orjson (what ``LogWriter.write`` does for a dict);
+* JSON through ``vkctask.log.template`` for each part (what ``vkc run`` wrote before ``/tf``
+  was protobuf);
+* protobuf (``foxglove.FrameTransforms``, :mod:`vkctask.log.protobuf`) one message at a time
+  (``FrameTransformsEncoder.encode_one``: the per-tick writers, ``vkc serve``);
+* protobuf for each part (``FrameTransformsEncoder.encode``: what ``vkc run`` writes);
 
-each then compressed with zstd (levels 1 and 3) and lz4 as the MCAP chunks are; plus the
-bytes per tick and, for JSON, decoding with orjson (the log's readers). The choice and the
-why are in ``docs/log.md`` ("Encoding").
+and for each the bytes per tick, then what the file pays for them: the log's compressor
+(zstd 1, ``hash_log`` 13, ``min_match`` 7) on 256 KiB pieces as the chunks are, the bytes
+after it, the CRC of the chunks; and the reader side: decoding every message back to the
+``/tf`` dict (orjson for JSON; vkctask's decoder and, when installed, Google's protobuf
+runtime for protobuf). ``--log`` also recompresses a log's chunks with zstd 1, zstd 3 and lz4.
+The choice and the why are in ``docs/log.md`` ("Encoding").
 """
 
 from __future__ import annotations
@@ -24,201 +28,75 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import struct
 import time
+import zlib
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import lz4.frame
-import numpy as np
 import orjson
 import zstandard
 
-from vkctask.log.template import JsonTemplate, Num, Nums, Raw
+from vkctask.log.protobuf import FrameTransformsDecoder, FrameTransformsEncoder, descriptor
+from vkctask.log.template import JsonTemplate, Num, Raw
 
-FRAMES = 23
-JOINTS = 17
-_OPT = orjson.OPT_SERIALIZE_NUMPY
-
-
-def _varint(n: int) -> bytes:
-    out = bytearray()
-    while True:
-        b = n & 0x7F
-        n >>= 7
-        if n:
-            out.append(b | 0x80)
-        else:
-            out.append(b)
-            return bytes(out)
+ROOT = Path(__file__).resolve().parents[1]
+CHUNK = 256 * 1024
+Part = tuple[Any, Any]  # tick log times [ns] (B,), values (B, frames, 7)
 
 
-def _field(number: int, wire: int) -> bytes:
-    return _varint(number << 3 | wire)
+def real_tf(seconds: float) -> tuple[list[tuple[str, str]], list[Part]]:
+    """The frames and every part's ``/tf`` of ``seconds`` of pr2_fig5, as its writer had them."""
+    import tempfile
 
+    from vkctask.sim.blocks import BlockRecorder
+    from vkctask.sim.runner import run_spec
+    from vkctask.spec import load_spec
 
-def _string(number: int, s: str) -> bytes:
-    data = s.encode()
-    return _field(number, 2) + _varint(len(data)) + data
+    parts: list[Part] = []
+    frames: list[tuple[str, str]] = []
+    original = BlockRecorder._encode_solved
 
+    def spy(self: BlockRecorder, ns: Any, d: dict[str, Any]) -> Any:
+        frames[:] = self.tf.frames
+        parts.append((list(ns), d["tf"].copy()))
+        return original(self, ns, d)
 
-class ProtoTemplate:
-    """Constant protobuf bytes around 8-byte double slots and raw per-tick slots (the same
-    interleave and join as :class:`JsonTemplate`)."""
-
-    def __init__(self, pieces: list[bytes], kinds: list[str]) -> None:
-        self.pieces, self.kinds = pieces, kinds
-        self.floats = kinds.count("f")
-        self._fpos = [i for i, k in enumerate(kinds) if k == "f"]
-        self._rpos = [i for i, k in enumerate(kinds) if k == "r"]
-
-    def encode(self, floats: np.ndarray, raws: list[list[bytes]]) -> list[bytes]:
-        nb = floats.shape[0]
-        width = 2 * len(self.kinds) + 1
-        seq: list[bytes] = [b""] * (nb * width)
-        for j, piece in enumerate(self.pieces):
-            seq[2 * j :: width] = [piece] * nb
-        cells = np.ascontiguousarray(floats, dtype="<f8").view("S8").ravel().tolist()
-        # 'S8' drops trailing zero bytes; pad them back (a double's bytes are 8 exactly)
-        cells = [c if len(c) == 8 else c.ljust(8, b"\0") for c in cells]
-        for j, pos in enumerate(self._fpos):
-            seq[2 * pos + 1 :: width] = cells[j :: self.floats]
-        for pos, column in zip(self._rpos, raws, strict=True):
-            seq[2 * pos + 1 :: width] = column
-        return [b"".join(seq[k : k + width]) for k in range(0, nb * width, width)]
-
-
-def proto_tf(frames: list[tuple[str, str]]) -> tuple[ProtoTemplate, Callable[[float], bytes]]:
-    """``foxglove.FrameTransforms``: per frame (field 1 of the message, its length first, which
-    depends on the timestamp's varints) parent (2), child (3), translation (4: x, y, z
-    doubles 1-3), rotation (5: x, y, z, w doubles 1-4), then the timestamp (1); fields may come
-    in any order on the wire."""
-    pieces: list[bytes] = []
-    kinds: list[str] = []
-    pending = b""
-    for parent, child in frames:
-        pieces.append(pending)
-        kinds.append("r")  # frame head: tag + length (with this tick's timestamp)
-        body = _string(2, parent) + _string(3, child) + _field(4, 2) + _varint(27)
-        for k in range(3):
-            pieces.append(body + _field(k + 1, 1))
-            kinds.append("f")
-            body = b""
-        body = _field(5, 2) + _varint(36)
-        for k in range(4):
-            pieces.append(body + _field(k + 1, 1))
-            kinds.append("f")
-            body = b""
-        pieces.append(b"")
-        kinds.append("r")  # the timestamp field
-        pending = b""
-    pieces.append(b"")
-
-    def stamp(t: float) -> bytes:
-        sec, nsec = divmod(round(t * 1e9), 1_000_000_000)
-        ts = _field(1, 0) + _varint(sec) + _field(2, 0) + _varint(nsec)
-        return _field(1, 2) + _varint(len(ts)) + ts
-
-    return ProtoTemplate(pieces, kinds), stamp
-
-
-def _varint5(n: int) -> bytes:
-    """``n`` < 2**35 as a 5-byte varint (over-long encodings are valid protobuf): a fixed size."""
-    return bytes([(n >> 7 * k) & 0x7F | (0x80 if k < 4 else 0) for k in range(5)])
-
-
-def proto_tf_records(frames: list[tuple[str, str]], nb: int) -> Callable[..., list[bytes]]:
-    """``foxglove.FrameTransforms`` as one numpy record per frame, the timestamp's varints
-    written over-long at a fixed 5 bytes so every frame has a fixed size: a block's messages
-    are one ``tobytes`` and one slice per tick, the least Python work protobuf can take.
-    """
-    fields: list[tuple[str, str]] = []
-    consts: dict[str, bytes] = {}
-    ts_len = 1 + 1 + 1 + 5 + 1 + 5  # tag, length, (tag, 5-byte varint) × 2
-    for i, (p, c) in enumerate(frames):
-        body = len(_string(2, p) + _string(3, c)) + 2 + 27 + 2 + 36 + ts_len
-        head = _field(1, 2) + _varint(body) + _string(2, p) + _string(3, c)
-        head += _field(4, 2) + _varint(27) + _field(1, 1)
-        pieces = [head, _field(2, 1), _field(3, 1), _field(5, 2) + _varint(36) + _field(1, 1)]
-        pieces += [_field(2, 1), _field(3, 1), _field(4, 1)]
-        for k, piece in enumerate(pieces):
-            consts[f"c{i}_{k}"] = piece
-            fields.append((f"c{i}_{k}", f"S{len(piece)}"))
-            fields.append((f"d{i}_{k}", "<f8"))
-        fields.append((f"ts{i}", f"S{ts_len}"))
-    dtype = np.dtype(fields)
-    rec = np.zeros(nb, dtype=dtype)
-    for name, piece in consts.items():
-        rec[name] = piece
-
-    def encode(values: np.ndarray, times: np.ndarray) -> list[bytes]:
-        for i in range(len(frames)):
-            for k in range(7):
-                rec[f"d{i}_{k}"] = values[:, i, k]
-        stamps = []
-        for t in times.tolist():
-            sec, nsec = divmod(round(t * 1e9), 1_000_000_000)
-            stamps.append(
-                _field(1, 2)
-                + bytes([ts_len - 2])
-                + b"\x08"
-                + _varint5(sec)
-                + b"\x10"
-                + _varint5(nsec)
+    BlockRecorder._encode_solved = spy  # type: ignore[method-assign]
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            spec = load_spec(ROOT / "specs" / "pr2_fig5.yaml")
+            run_spec(
+                spec,
+                log_path=Path(tmp) / "run.mcap",
+                duration=seconds,
+                expect=False,
+                log_process=False,
             )
-        for i in range(len(frames)):
-            rec[f"ts{i}"] = stamps
-        data = rec.tobytes()
-        size = dtype.itemsize
-        return [data[k * size : (k + 1) * size] for k in range(nb)]
-
-    return encode
+    finally:
+        BlockRecorder._encode_solved = original  # type: ignore[method-assign]
+    return frames, parts
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--ticks", type=int, default=200)
-    ap.add_argument("--repeat", type=int, default=15)
+    ap.add_argument("--seconds", type=float, default=4.0)
+    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument(
+        "--part", type=int, default=50, help="ticks per part (vkc run's writer: 0.25 s)"
+    )
     ap.add_argument("--log", help="also recompress this MCAP log's chunks (e.g. a vkc run's)")
     args = ap.parse_args()
-    rng = np.random.default_rng(0)
-    nb = args.ticks
-    frames = [(f"pr2_link_{k}", f"pr2_link_{k + 1}") for k in range(FRAMES)]
-    names = [f"r_joint_{k}_of_the_arm" for k in range(JOINTS)]
-    tf = rng.normal(size=(nb, FRAMES, 7))
-    tf[:, :, 3:] /= np.linalg.norm(tf[:, :, 3:], axis=2, keepdims=True)
-    js = rng.normal(size=(nb, 2 * JOINTS))
-    times = np.arange(nb) * 0.005 + 3.0
+    frames, blocks = real_tf(args.seconds)
+    parts = [  # as vkc run hands them to its writer process: parts of its blocks
+        (times[k : k + args.part], values[k : k + args.part])
+        for times, values in blocks
+        for k in range(0, len(times), args.part)
+    ]
+    ticks = sum(len(t) for t, _ in parts)
 
-    def json_dicts() -> list[bytes]:
-        out = []
-        for k in range(nb):
-            sec, nsec = divmod(round(times[k] * 1e9), 1_000_000_000)
-            stamp = {"sec": sec, "nsec": nsec}
-            out.append(
-                orjson.dumps(
-                    {
-                        "transforms": [
-                            {
-                                "timestamp": stamp,
-                                "parent_frame_id": p,
-                                "child_frame_id": c,
-                                "translation": dict(zip("xyz", tf[k, i, :3].tolist(), strict=True)),
-                                "rotation": dict(zip("xyzw", tf[k, i, 3:].tolist(), strict=True)),
-                            }
-                            for i, (p, c) in enumerate(frames)
-                        ]
-                    }
-                )
-            )
-            out.append(
-                orjson.dumps(
-                    {"name": names, "position": js[k, :JOINTS], "velocity": js[k, JOINTS:]},
-                    option=_OPT,
-                )
-            )
-        return out
-
-    tf_tpl = JsonTemplate(
+    tpl = JsonTemplate(
         {
             "transforms": [
                 {
@@ -232,62 +110,152 @@ def main() -> None:
             ]
         }
     )
-    js_tpl = JsonTemplate({"name": names, "position": Nums(JOINTS), "velocity": Nums(JOINTS)})
+    ns_parts = [list(ns) for ns, _ in parts]
+
+    def json_dicts() -> list[bytes]:
+        out = []
+        for ns_list, (_, values) in zip(ns_parts, parts, strict=True):
+            for ns, v in zip(ns_list, values.tolist(), strict=True):
+                sec, nsec = divmod(ns, 1_000_000_000)
+                out.append(
+                    orjson.dumps(
+                        {
+                            "transforms": [
+                                {
+                                    "timestamp": {"sec": sec, "nsec": nsec},
+                                    "parent_frame_id": p,
+                                    "child_frame_id": c,
+                                    "translation": dict(zip("xyz", row[:3], strict=True)),
+                                    "rotation": dict(zip("xyzw", row[3:], strict=True)),
+                                }
+                                for (p, c), row in zip(frames, v, strict=True)
+                            ]
+                        }
+                    )
+                )
+        return out
 
     def json_templates() -> list[bytes]:
-        stamps = [
-            b'{"sec":%d,"nsec":%d}' % divmod(round(t * 1e9), 1_000_000_000) for t in times.tolist()
-        ]
-        a = tf_tpl.encode(tf.reshape(nb, -1), [stamps] * tf_tpl.raws)
-        return a + js_tpl.encode(js)
+        out: list[bytes] = []
+        for ns_list, (_, values) in zip(ns_parts, parts, strict=True):
+            stamps = [b'{"sec":%d,"nsec":%d}' % divmod(ns, 1_000_000_000) for ns in ns_list]
+            out += tpl.encode(values.reshape(len(values), -1), [stamps] * tpl.raws)
+        return out
 
-    ptf, pstamp = proto_tf(frames)
-    name_bytes = b"".join(_string(1, n) for n in names)
-    packed = _varint(8 * JOINTS)
-    pjs = ProtoTemplate(
-        [name_bytes + _field(2, 2) + packed, _field(3, 2) + packed, b""], ["r", "r"]
+    encoder = FrameTransformsEncoder(frames)
+
+    def protobuf_messages() -> list[bytes]:
+        out = []
+        for ns_list, (_, values) in zip(ns_parts, parts, strict=True):
+            out += [encoder.encode_one(ns, v) for ns, v in zip(ns_list, values, strict=True)]
+        return out
+
+    def protobuf_parts() -> list[bytes]:
+        out: list[bytes] = []
+        for ns_list, (_, values) in zip(ns_parts, parts, strict=True):
+            out += encoder.encode(ns_list, values)
+        return out
+
+    encoders: dict[str, Callable[[], list[bytes]]] = {
+        "JSON, a dict per message": json_dicts,
+        "JSON, templates per part (before)": json_templates,
+        "protobuf, one message at a time": protobuf_messages,
+        "protobuf, per part (now)": protobuf_parts,
+    }
+    # the same numbers every way
+    decoded_json = [orjson.loads(m) for m in json_templates()]
+    decoder = FrameTransformsDecoder()
+    assert [decoder(m) for m in protobuf_parts()] == decoded_json
+    assert protobuf_parts() == protobuf_messages()
+    assert [orjson.loads(m) for m in json_dicts()] == decoded_json
+
+    from vkctask.log.mcap_file import _compressor
+
+    compress = _compressor("zstd")
+    official = _official()
+    results = []
+    for name, fn in encoders.items():
+        enc, zst, crc, dec, dec_official = [], [], [], [], []
+        data = b""
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            out = fn()
+            enc.append(time.perf_counter() - t0)
+            data = b"".join(out)
+            pieces = [data[k : k + CHUNK] for k in range(0, len(data), CHUNK)]
+            t0 = time.perf_counter()
+            packed = sum(len(compress(p)) for p in pieces)
+            zst.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            for p in pieces:
+                zlib.crc32(p)
+            crc.append(time.perf_counter() - t0)
+            if name.startswith("JSON"):
+                t0 = time.perf_counter()
+                for m in out:
+                    orjson.loads(m)
+                dec.append(time.perf_counter() - t0)
+            else:
+                read = FrameTransformsDecoder()
+                t0 = time.perf_counter()
+                for m in out:
+                    read(m)
+                dec.append(time.perf_counter() - t0)
+                if official is not None:
+                    t0 = time.perf_counter()
+                    for m in out:
+                        official.FromString(m)
+                    dec_official.append(time.perf_counter() - t0)
+        results.append((name, enc, len(data), zst, packed, crc, dec, dec_official))
+
+    us = 1e6 / ticks
+    print(
+        f"/tf of {args.seconds:g} s of pr2_fig5 ({ticks} ticks in {len(parts)} parts, "
+        f"{len(frames)} frames), median of {args.repeat}; load average "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; µs per tick"
     )
+    print(
+        f"{'encoding':<36}{'encode':>8}{'bytes':>7}{'zstd':>7}{'crc':>6}{'total':>8}"
+        f"{'zstd B':>8}{'decode':>8}"
+    )
+    base = None
+    for name, enc, size, zst, packed, crc, dec, _ in results:
+        e, z, c = (statistics.median(v) * us for v in (enc, zst, crc))
+        total = e + z + c
+        base = base if base is not None else total
+        print(
+            f"{name:<36}{e:8.1f}{size / ticks:7.0f}{z:7.1f}{c:6.1f}{total:8.1f}"
+            f"{packed / ticks:8.0f}{statistics.median(dec) * us:8.1f}"
+        )
+    for name, *_, dec_official in results:
+        if dec_official:
+            print(
+                f"  {name}: decoded by Google's protobuf runtime (upb) in "
+                f"{statistics.median(dec_official) * us:.1f} µs per tick"
+            )
+    if args.log:
+        recompress(args.log, args.repeat)
 
-    def protobuf() -> list[bytes]:
-        stamps = [pstamp(t) for t in times.tolist()]
-        raws: list[list[bytes]] = []
-        for p, c in frames:
-            size = len(_string(2, p) + _string(3, c)) + 2 + 27 + 2 + 36
-            raws += [[_field(1, 2) + _varint(size + len(s)) for s in stamps], stamps]
-        a = ptf.encode(tf.reshape(nb, -1), raws)
-        pos = js[:, :JOINTS].astype("<f8")
-        vel = js[:, JOINTS:].astype("<f8")
-        b = pjs.encode(np.zeros((nb, 0)), [[r.tobytes() for r in pos], [r.tobytes() for r in vel]])
-        return a + b
 
-    # the protobuf bytes decode to the same doubles (packed positions, one frame's fields)
-    msg = protobuf()
-    first = msg[nb]
-    start = len(name_bytes) + 1 + len(packed)
-    assert np.array_equal(np.frombuffer(first[start : start + 8 * JOINTS], "<f8"), js[0, :JOINTS])
-    frame0 = msg[0]
-    x_at = frame0.index(_field(4, 2) + _varint(27)) + 3
-    assert struct.unpack("<d", frame0[x_at : x_at + 8])[0] == tf[0, 0, 0]
+def _official() -> Any:
+    """Google's message class of foxglove.FrameTransforms, if protobuf is installed."""
+    try:
+        from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+    except ImportError:
+        return None
+    pool = descriptor_pool.DescriptorPool()
+    for f in descriptor_pb2.FileDescriptorSet.FromString(descriptor()).file:
+        pool.Add(f)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName("foxglove.FrameTransforms"))
 
-    tf_records = proto_tf_records(frames, nb)
 
-    def protobuf_records() -> list[bytes]:
-        a = tf_records(tf, times)
-        data = js.astype("<f8")
-        head1 = name_bytes + _field(2, 2) + packed
-        head2 = _field(3, 2) + packed
-        n = 8 * JOINTS
-        b = [head1 + r[:n] + head2 + r[n:] for r in (row.tobytes() for row in data)]
-        return a + b
+def recompress(path: str, repeat: int) -> None:
+    """Each compressor on the uncompressed chunks of a real log: ns per byte and ratio."""
+    import io
 
-    # the record form decodes to the same doubles as the template form
-    rec_msg = protobuf_records()
-    x_at = rec_msg[0].index(_field(4, 2) + _varint(27)) + 3
-    assert struct.unpack("<d", rec_msg[0][x_at : x_at + 8])[0] == tf[0, 0, 0]
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
 
-    encoders = {"JSON, a dict per message": json_dicts, "JSON, templates per block": json_templates}
-    encoders["protobuf, templates per block"] = protobuf
-    encoders["protobuf, numpy records per block"] = protobuf_records
     from vkctask.log.mcap_file import _compressor
 
     compressors: dict[str, Callable[[bytes], bytes]] = {
@@ -296,56 +264,6 @@ def main() -> None:
         "zstd 3": zstandard.ZstdCompressor(level=3).compress,
         "lz4": lz4.frame.compress,
     }
-    rows = []
-    for name, fn in encoders.items():
-        times_enc, sizes, comp = [], 0, {c: [] for c in compressors}
-        packed_size = {c: 0 for c in compressors}
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            out = fn()
-            times_enc.append(time.perf_counter() - t0)
-            data = b"".join(out)
-            sizes = len(data)
-            for c, f in compressors.items():
-                t1 = time.perf_counter()
-                z = f(data)
-                comp[c].append(time.perf_counter() - t1)
-                packed_size[c] = len(z)
-        rows.append((name, statistics.median(times_enc), sizes, comp, packed_size))
-    decode = []
-    data = json_templates()
-    for _ in range(args.repeat):
-        t0 = time.perf_counter()
-        for m in data:
-            orjson.loads(m)
-        decode.append(time.perf_counter() - t0)
-    base = rows[0][1]
-    print(
-        f"/tf ({FRAMES} frames) + /joint_states ({JOINTS} joints), blocks of {nb} ticks, median "
-        f"of {args.repeat}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
-        "µs per tick"
-    )
-    head = "".join(f"{'+ ' + c:>10}" for c in compressors)
-    print(f"{'encoding':<34}{'encode':>8}{'×':>6}{'bytes':>7}{head}{'  zstd-1 bytes':>14}")
-    for name, t, size, comp, psize in rows:
-        cols = "".join(f"{(t + statistics.median(v)) / nb * 1e6:10.1f}" for v in comp.values())
-        print(
-            f"{name:<34}{t / nb * 1e6:8.1f}{t / base:6.2f}{size / nb:7.0f}{cols}"
-            f"{psize['zstd 1'] / nb:14.0f}"
-        )
-    dec = statistics.median(decode) / nb * 1e6
-    print(f"decoding the JSON with orjson (the log's readers): {dec:.1f} µs per tick")
-    if args.log:
-        recompress(args.log, compressors, args.repeat)
-
-
-def recompress(path: str, compressors: dict[str, Callable[[bytes], bytes]], repeat: int) -> None:
-    """Each compressor on the uncompressed chunks of a real log: ns per byte and ratio."""
-    import io
-
-    from mcap.records import Chunk
-    from mcap.stream_reader import StreamReader
-
     with open(path, "rb") as f:
         records = StreamReader(io.BytesIO(f.read()), emit_chunks=True).records
         chunks = [r for r in records if isinstance(r, Chunk)]
@@ -356,14 +274,14 @@ def recompress(path: str, compressors: dict[str, Callable[[bytes], bytes]], repe
     ]
     total = sum(len(r) for r in raw)
     print(f"{path}: {len(raw)} chunks, {total / 1e6:.1f} MB of records")
-    for name, f in compressors.items():
+    for name, fn in compressors.items():
         best, size = [], 0
         for _ in range(max(1, repeat // 5)):
             t0 = time.perf_counter()
-            size = sum(len(f(r)) for r in raw)
+            size = sum(len(fn(r)) for r in raw)
             best.append(time.perf_counter() - t0)
         ns = statistics.median(best) / total * 1e9
-        print(f"  {name:<8} {ns:6.2f} ns per byte, ratio {total / size:5.2f}")
+        print(f"  {name:<9} {ns:6.2f} ns per byte, ratio {total / size:5.2f}")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 
 Run with ``python benchmarks/bench_scene.py [--ticks N] [--block B]``. Prints median µs per
 tick (built and JSON-encoded, no MCAP) and, as the baseline measured in the same run, the
-encoding of the tick's 24-transform ``/tf`` message (PR2 sizes). Repeats interleave the
+encoding of the tick's 24-transform ``/tf`` message (PR2 sizes; protobuf, one message at a
+time). Repeats interleave the
 variants so that the shared machine's noise hits them alike.
 """
 
@@ -17,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from vkctask.log import encode_json, scene
-from vkctask.log.writer import _frame_transforms
+from vkctask.log.protobuf import FrameTransformsEncoder
 from vkctask.model.lie import exp_so3
 
 
@@ -39,11 +40,13 @@ def main() -> None:
     t_pv = rng.normal(size=(n, 3))
     arrows = scene.WrenchArrows.for_samples("vkc", w)
     frames = [(f"parent_{k}", f"child_{k}") for k in range(24)]
-    tf_values = rng.normal(size=(n, 24 * 7)).tolist()
+    tf_values = rng.normal(size=(n, 24, 7))
 
-    def tf_tick() -> None:
+    tf = FrameTransformsEncoder(frames)
+
+    def tf_tick() -> None:  # one message at a time, as LogWriter.write_transform_values
         for k in range(n):
-            encode_json(_frame_transforms(frames, 0, 0, tf_values[k]))
+            tf.encode_one(k * 5_000_000, tf_values[k])
 
     def scene_tick() -> None:
         for k in range(n):

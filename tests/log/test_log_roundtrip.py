@@ -12,6 +12,7 @@ import pytest
 
 from vkctask.errors import LogError
 from vkctask.log import TOPICS, LogReader, LogWriter
+from vkctask.log.protobuf import descriptor
 from vkctask.log.transforms import quaternion_from_matrix, rotation_from_quaternion
 
 
@@ -197,7 +198,9 @@ def test_quaternion_known_values_and_non_finite_tf(tmp_path: Path) -> None:
     with LogWriter(path) as log:
         log.write_frame_transforms(0.0, [("a", "b", T), ('we"ird%s', "c", np.eye(4))])
     ((_, m),) = LogReader(path).messages("/tf")
-    assert m["transforms"][0]["translation"] == {"x": None, "y": 0.0, "z": 0.0}
+    # /tf is protobuf: a NaN is written as its double and reads back as NaN (JSON: null)
+    x = m["transforms"][0]["translation"].pop("x")
+    assert math.isnan(x) and m["transforms"][0]["translation"] == {"y": 0.0, "z": 0.0}
     assert m["transforms"][1]["parent_frame_id"] == 'we"ird%s'
 
 
@@ -378,4 +381,9 @@ def test_topics_table_matches_schemas() -> None:
     }
     for spec in TOPICS.values():
         assert spec.schema["title"] == spec.schema_name
-        assert json.loads(spec.schema_bytes) == spec.schema
+        if spec.message_encoding == "protobuf":  # /tf: Foxglove's descriptors as the schema
+            assert (spec.topic, spec.schema_encoding) == ("/tf", "protobuf")
+            assert spec.schema_bytes == descriptor()
+        else:
+            assert spec.schema_encoding == "jsonschema"
+            assert json.loads(spec.schema_bytes) == spec.schema

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 from test_log_roundtrip import messages_of_tick
 
+from vkctask.errors import LogError
 from vkctask.log import TOPICS, LogReader, LogWriter
+from vkctask.log.protobuf import descriptor
 
 # foxglove-sdk schemas/jsonschema/FrameTransforms.json (the upstream file, byte for byte in
 # content): /tf must use exactly this schema for Foxglove's 3D panel to read it.
@@ -216,7 +218,14 @@ def test_written_messages_conform_to_their_stored_schemas(tmp_path: Path) -> Non
     reader = LogReader(path)
     assert len(reader.topics()) == 9
     for topic in reader.topics():
-        schema = reader.schema(topic)  # the schema as stored in the file
-        assert schema == TOPICS[topic].schema
+        if topic == "/tf":  # protobuf: the stored schema is Foxglove's descriptor set, and the
+            # messages read back as the dicts Foxglove's JSON Schema of the message describes
+            assert reader.schema_data(topic) == ("protobuf", descriptor())
+            with pytest.raises(LogError, match="protobuf, not a JSON Schema"):
+                reader.schema(topic)
+            schema = TOPICS[topic].schema
+        else:
+            schema = reader.schema(topic)  # the schema as stored in the file
+            assert schema == TOPICS[topic].schema
         for _, msg in reader.messages(topic):
             assert validate(msg, schema) == [], topic

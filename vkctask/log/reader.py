@@ -32,6 +32,8 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from vkctask.errors import LogError
 from vkctask.log import chunks as chunk_reader
 from vkctask.log.chunks import ChunkRef
+from vkctask.log.protobuf import SCHEMA_NAME as FRAME_TRANSFORMS_SCHEMA
+from vkctask.log.protobuf import FrameTransformsDecoder
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEADER = struct.Struct("<BQ")
@@ -84,9 +86,11 @@ class LogReader:
     :attr:`truncated` is ``True``.
 
     Messages are decoded lazily: the first :meth:`messages` call reads every chunk once and
-    keeps the raw JSON per topic (memory: the uncompressed size of the messages); each topic
-    is JSON-decoded on first use. JSON ``null`` (a NaN or infinity at write time) reads back as
-    ``None``; :meth:`series` turns it into NaN.
+    keeps the raw messages per topic (memory: the uncompressed size of the messages); each
+    topic is decoded on first use, by its channel's message encoding: JSON, or for ``/tf``
+    (``foxglove.FrameTransforms``) protobuf, read into the dict the JSON ``/tf`` of older logs
+    gives (:mod:`vkctask.log.protobuf`). JSON ``null`` (a NaN or infinity at write time) reads
+    back as ``None``; :meth:`series` turns it into NaN.
 
     Raises :class:`~vkctask.errors.LogError` for a file that does not exist, is not MCAP, or
     lacks the topic asked for.
@@ -217,17 +221,36 @@ class LogReader:
         return out
 
     def schema(self, topic: str) -> dict[str, Any]:
-        """The JSON Schema of ``topic``'s channel."""
+        """The JSON Schema of ``topic``'s channel (``LogError`` for a schema of another
+        encoding, such as ``/tf``'s protobuf descriptors: see :meth:`schema_data`).
+        """
         for channel in self._contents.channels.values():
             if channel.topic == topic:
                 schema = self._contents.schemas.get(channel.schema_id)
                 if schema is None:
                     raise LogError(f"{self._path}: channel {topic} has no schema")
+                if schema.encoding != "jsonschema":
+                    raise LogError(
+                        f"{self._path}: the schema of {topic} is {schema.encoding}, not a "
+                        "JSON Schema"
+                    )
                 try:
                     result: dict[str, Any] = json.loads(schema.data)
                 except ValueError as err:
                     raise LogError(f"{self._path}: schema of {topic} is not JSON") from err
                 return result
+        raise self._missing(topic)
+
+    def schema_data(self, topic: str) -> tuple[str, bytes]:
+        """``(encoding, data)`` of ``topic``'s schema record as stored (``jsonschema`` and its
+        JSON, or ``protobuf`` and a serialized FileDescriptorSet).
+        """
+        for channel in self._contents.channels.values():
+            if channel.topic == topic:
+                schema = self._contents.schemas.get(channel.schema_id)
+                if schema is None:
+                    raise LogError(f"{self._path}: channel {topic} has no schema")
+                return str(schema.encoding), bytes(schema.data)
         raise self._missing(topic)
 
     def has_topic(self, topic: str) -> bool:
@@ -320,12 +343,53 @@ class LogReader:
         raw = self._raw()
         items = [item for cid in ids for item in raw.get(cid, ())]
         items.sort(key=lambda item: item[0])  # stable; already sorted in a runner's log
-        try:
-            decoded = [(ns / _NS_PER_S, json.loads(data)) for ns, data in items]
-        except ValueError as err:
-            raise LogError(f"{self._path}: a message on {topic} is not JSON: {err}") from err
+        decode = self._decoder(topic)
+        if decode is None:
+            try:
+                decoded = [(ns / _NS_PER_S, json.loads(data)) for ns, data in items]
+            except ValueError as err:
+                raise LogError(f"{self._path}: a message on {topic} is not JSON: {err}") from err
+        else:
+            decoded = [(ns / _NS_PER_S, decode(data)) for ns, data in items]
         self._decoded[topic] = decoded
         return decoded
+
+    def message_encoding(self, topic: str) -> str:
+        """The MCAP message encoding of ``topic``'s channel (``json``; ``protobuf`` for the
+        ``/tf`` of a log written since ``/tf`` is protobuf, :mod:`vkctask.log.protobuf`).
+        """
+        for channel in self._contents.channels.values():
+            if channel.topic == topic:
+                return str(channel.message_encoding)
+        raise self._missing(topic)
+
+    def _decoder(self, topic: str) -> Callable[[bytes], Any] | None:
+        """How ``topic``'s messages are decoded: ``None`` for JSON (the callers' own JSON
+        paths), else a function of one message's bytes that raises ``LogError``. The encoding
+        is the channel's: ``/tf`` is JSON in older logs, protobuf since.
+        """
+        encoding = self.message_encoding(topic)
+        if encoding == "json":
+            return None
+        names = self.schema_names()
+        if encoding == "protobuf" and names.get(topic) == FRAME_TRANSFORMS_SCHEMA:
+            fast = FrameTransformsDecoder()
+            path = self._path
+
+            def decode(data: bytes) -> Any:
+                try:
+                    return fast(data)
+                except ValueError as err:
+                    raise LogError(
+                        f"{path}: a message on {topic} is not a {FRAME_TRANSFORMS_SCHEMA}: {err}"
+                    ) from err
+
+            return decode
+        raise LogError(
+            f"{self._path}: {topic}: cannot decode {encoding} messages of schema "
+            f"{names.get(topic) or '(none)'} (vkctask reads JSON, and foxglove.FrameTransforms "
+            "in protobuf)"
+        )
 
     def iter_raw(
         self, topics: Iterable[str], size: int = 256
@@ -370,8 +434,15 @@ class LogReader:
         can be folded without holding its messages (:class:`vkctask.expect.LogSeries`).
         A topic the log lacks yields nothing.
         """
+        decoders: dict[str, Callable[[bytes], Any] | None] = {}
         for topic, times, datas in self.iter_raw(topics, size):
-            messages = decode_messages(datas, self._path, topic)
+            if topic not in decoders:
+                decoders[topic] = self._decoder(topic)
+            decode = decoders[topic]
+            if decode is None:
+                messages = decode_messages(datas, self._path, topic)
+            else:
+                messages = [decode(d) for d in datas]
             yield topic, [(ns / _NS_PER_S, m) for ns, m in zip(times, messages, strict=True)]
 
     def series(

@@ -1,9 +1,13 @@
-"""JSON Schemas of the log topics (MCAP schema encoding ``jsonschema``, messages ``json``).
+"""Schemas of the log topics: JSON Schemas (MCAP schema encoding ``jsonschema``, messages
+``json``), and ``/tf`` in protobuf.
 
 Every vkctask topic has a schema named ``vkctask.<Name>``; ``/tf`` uses Foxglove's own
-``foxglove.FrameTransforms`` schema, field for field, so that Foxglove's 3D panel shows the
-robot's frames. JSON has no NaN or infinity: the writer stores a non-finite float as ``null``,
-which is why every float field of the vkctask schemas admits ``null``.
+``foxglove.FrameTransforms``, so that Foxglove's 3D panel shows the robot's frames: its
+messages are protobuf with Foxglove's published descriptors as the schema
+(:mod:`vkctask.log.protobuf`); :data:`FRAME_TRANSFORMS`, Foxglove's JSON Schema of the same
+message, describes the dict ``/tf`` is written from and read back as (and what logs written
+before the change hold). JSON has no NaN or infinity: the writer stores a non-finite float
+as ``null``, which is why every float field of the vkctask schemas admits ``null``.
 """
 
 from __future__ import annotations
@@ -261,10 +265,24 @@ class TopicSpec:
     schema_name: str
     schema: JsonSchema
     required: frozenset[str] = field(default_factory=frozenset)
+    #: The channel's MCAP message encoding: ``json`` (the schema record is the JSON Schema),
+    #: or ``protobuf`` (``/tf``: the schema record is Foxglove's FileDescriptorSet,
+    #: :mod:`vkctask.log.protobuf`; :attr:`schema` then describes the dict a message is
+    #: written from and read back as).
+    message_encoding: str = "json"
+
+    @property
+    def schema_encoding(self) -> str:
+        """The MCAP schema encoding: ``jsonschema`` or ``protobuf``."""
+        return "protobuf" if self.message_encoding == "protobuf" else "jsonschema"
 
     @property
     def schema_bytes(self) -> bytes:
         """The schema as the bytes stored in the MCAP Schema record."""
+        if self.message_encoding == "protobuf":
+            from vkctask.log.protobuf import descriptor
+
+            return descriptor()
         return json.dumps(self.schema, ensure_ascii=False, separators=(",", ":")).encode()
 
 
@@ -287,6 +305,12 @@ TOPICS: dict[str, TopicSpec] = {
         topic_spec("/solver", "vkctask.SolverStats", SOLVER_STATS),
         topic_spec("/events", "vkctask.Event", EVENT),
         topic_spec("/physics", "vkctask.Physics", PHYSICS),
-        TopicSpec("/tf", "foxglove.FrameTransforms", FRAME_TRANSFORMS, frozenset({"transforms"})),
+        TopicSpec(
+            "/tf",
+            "foxglove.FrameTransforms",
+            FRAME_TRANSFORMS,
+            frozenset({"transforms"}),
+            message_encoding="protobuf",
+        ),
     )
 }

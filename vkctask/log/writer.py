@@ -1,4 +1,6 @@
-"""MCAP log writer: JSON messages with JSON Schema channels, one channel per topic."""
+"""MCAP log writer: JSON messages with JSON Schema channels, one channel per topic; ``/tf`` in
+protobuf (Foxglove's ``foxglove.FrameTransforms``, :mod:`vkctask.log.protobuf`).
+"""
 
 from __future__ import annotations
 
@@ -11,10 +13,10 @@ from typing import IO, TYPE_CHECKING, Any, BinaryIO, cast
 
 import numpy as np
 import orjson
-from mcap.well_known import MessageEncoding, SchemaEncoding
 
 from vkctask import __version__
 from vkctask.errors import LogError
+from vkctask.log.protobuf import FrameTransformsEncoder, encode_frame_transforms
 from vkctask.log.schemas import TOPICS, TopicSpec, topic_spec
 from vkctask.log.transforms import quaternion_from_rotation
 
@@ -113,7 +115,8 @@ def stamps_json(times: Sequence[float] | np.ndarray) -> list[bytes]:
 
 def stamp_json(t: float) -> bytes:
     """The JSON of a Foxglove ``time`` for simulated time ``t`` [s]: ``{"sec":…,"nsec":…}``,
-    as :meth:`LogWriter.write_frame_transforms` stamps every transform.
+    as the JSON scene topics stamp their entities (``/tf``'s protobuf timestamps hold the
+    same ``log time`` ns, :mod:`vkctask.log.protobuf`).
     """
     return b'{"sec":%d,"nsec":%d}' % divmod(_to_ns(t), _NS_PER_S)
 
@@ -196,7 +199,8 @@ class LogWriter:
         self._file: _FlushingFile | None = None
         self._writer: McapFile | None = None
         self._closed = False
-        self._tf_templates: dict[tuple[tuple[str, str], ...], list[tuple[bytes, bytes]]] = {}
+        #: /tf's encoder of each frame list written (its layouts built once)
+        self._tf_encoders: dict[tuple[tuple[str, str], ...], FrameTransformsEncoder] = {}
         #: :meth:`tap`: by topic, and by the channel id of each tapped topic once it has one
         self._tap_topics: dict[str, tuple[Tap, ColumnTap | None]] = {}
         self._taps: dict[int, tuple[str, Tap, ColumnTap | None]] = {}
@@ -317,13 +321,13 @@ class LogWriter:
         if schema_id is None:
             schema_id = writer.register_schema(
                 name=spec.schema_name,
-                encoding=SchemaEncoding.JSONSchema,
+                encoding=spec.schema_encoding,
                 data=spec.schema_bytes,
                 lane=lane,
             )
             self._schema_ids[spec.schema_name] = schema_id
         channel_id = writer.register_channel(
-            topic=topic, message_encoding=MessageEncoding.JSON, schema_id=schema_id, lane=lane
+            topic=topic, message_encoding=spec.message_encoding, schema_id=schema_id, lane=lane
         )
         self._channels[topic] = channel_id
         self._sequence[channel_id] = 0
@@ -350,10 +354,13 @@ class LogWriter:
         if not spec.required <= message.keys():
             missing = sorted(spec.required - message.keys())
             raise LogError(f"{topic}: message lacks {', '.join(missing)} ({spec.schema_name})")
-        try:
-            data = encode_json(message)
-        except (TypeError, RecursionError) as err:
-            raise LogError(f"{topic}: message cannot be written as JSON: {err}") from err
+        if spec.message_encoding == "protobuf":  # /tf: foxglove.FrameTransforms
+            data = encode_frame_transforms(message)
+        else:
+            try:
+                data = encode_json(message)
+            except (TypeError, RecursionError) as err:
+                raise LogError(f"{topic}: message cannot be written as JSON: {err}") from err
         self._add(channel_id, _to_ns(t), data)
 
     def _add(self, channel_id: int, ns: int, data: bytes) -> None:
@@ -384,7 +391,7 @@ class LogWriter:
         """
         ns = _to_ns(t)
         frames: list[tuple[str, str]] = []
-        values: list[float] = []
+        values: list[tuple[float, ...]] = []
         for item in transforms:
             try:
                 parent, child, matrix = item
@@ -395,7 +402,9 @@ class LogWriter:
                     rows[2][:4],
                 )
                 x, y, z, w = quaternion_from_rotation(r00, r01, r02, r10, r11, r12, r20, r21, r22)
-                values += (float(tx), float(ty), float(tz), float(x), float(y), float(z), float(w))
+                values.append(
+                    (float(tx), float(ty), float(tz), float(x), float(y), float(z), float(w))
+                )
             except (TypeError, ValueError, IndexError, ZeroDivisionError) as err:
                 raise LogError(
                     f"/tf: each transform is (parent, child, 4×4 matrix); got {item!r:.200}"
@@ -404,8 +413,7 @@ class LogWriter:
                 raise LogError(f"/tf: frame ids must be strings, got {parent!r}, {child!r}")
             frames.append((parent, child))
         channel_id = self._channel("/tf")
-        sec, nsec = divmod(ns, _NS_PER_S)
-        self._add(channel_id, ns, encode_json(_frame_transforms(frames, sec, nsec, values)))
+        self._add(channel_id, ns, self._tf_encoder(frames).encode_one(ns, values))
 
     def write_transform_stack(
         self, t: float, frames: Sequence[tuple[str, str]], poses: np.ndarray
@@ -418,13 +426,19 @@ class LogWriter:
         if poses.shape != (len(frames), 4, 4):
             raise LogError(f"/tf: expected {len(frames)} poses of shape (4, 4), got {poses.shape}")
         ns = _to_ns(t)
-        values: list[float] = []
+        values: list[tuple[float, ...]] = []
         rot = poses[:, :3, :3].reshape(len(frames), 9).tolist()
         for (tx, ty, tz), r in zip(poses[:, :3, 3].tolist(), rot, strict=True):
-            values += (tx, ty, tz, *quaternion_from_rotation(*r))
+            values.append((tx, ty, tz, *quaternion_from_rotation(*r)))
         channel_id = self._channel("/tf")
-        sec, nsec = divmod(ns, _NS_PER_S)
-        self._add(channel_id, ns, encode_json(_frame_transforms(list(frames), sec, nsec, values)))
+        self._add(channel_id, ns, self._tf_encoder(frames).encode_one(ns, values))
+
+    def _tf_encoder(self, frames: Sequence[tuple[str, str]]) -> FrameTransformsEncoder:
+        key = tuple(frames)
+        encoder = self._tf_encoders.get(key)
+        if encoder is None:
+            encoder = self._tf_encoders[key] = FrameTransformsEncoder(key)
+        return encoder
 
     def write_encoded(self, topic: str, t: float, data: bytes) -> None:
         """Add one message on ``topic`` whose JSON the caller encoded (the block logger,
@@ -490,28 +504,15 @@ class LogWriter:
     ) -> None:
         """A ``foxglove.FrameTransforms`` message on ``/tf`` from ``values`` (n, 7): each
         frame's translation ``x, y, z`` and unit quaternion ``x, y, z, w``, already computed
-        (e.g. for a block of ticks at once). The JSON is the same as
-        :meth:`write_frame_transforms` writes; each frame list's constant text is built once.
+        (e.g. for a block of ticks at once). The bytes :meth:`write_frame_transforms` writes
+        for the same numbers.
         """
         values = np.asarray(values, dtype=float)
         if values.shape != (len(frames), 7):
             raise LogError(f"/tf: expected values of shape ({len(frames)}, 7), got {values.shape}")
         ns = _to_ns(t)
-        sec, nsec = divmod(ns, _NS_PER_S)
-        key = tuple(frames)
-        pieces = self._tf_templates.get(key)
-        if pieces is None:
-            pieces = self._tf_templates[key] = _tf_template(list(frames))
-        stamp = b'{"sec":%d,"nsec":%d}' % (sec, nsec)
-        numbers = orjson.dumps(values.ravel(), option=_OPTIONS)[1:-1].split(b",")
-        out = [b'{"transforms":[']
-        for k, (pre, mid) in enumerate(pieces):
-            out += (pre, stamp, mid)
-            for number, piece in zip(numbers[7 * k : 7 * k + 7], _TF_NUMBER_PIECES, strict=True):
-                out += (number, piece)
-        out.append(b"]}")
         channel_id = self._channel("/tf")
-        self._add(channel_id, ns, b"".join(out))
+        self._add(channel_id, ns, self._tf_encoder(frames).encode_one(ns, values))
 
     def flush(self) -> None:
         """Close the MCAP chunk in progress and write it out (a block boundary: a process
@@ -528,42 +529,3 @@ class LogWriter:
         self._require_open().add_attachment(
             create_time=time.time_ns(), log_time=0, name=name, media_type=media_type, data=data
         )
-
-
-def _frame_transforms(
-    frames: list[tuple[str, str]], sec: int, nsec: int, values: list[float]
-) -> dict[str, Any]:
-    out = []
-    for k, (parent, child) in enumerate(frames):
-        tx, ty, tz, x, y, z, w = values[7 * k : 7 * k + 7]
-        out.append(
-            {
-                "timestamp": {"sec": sec, "nsec": nsec},
-                "parent_frame_id": parent,
-                "child_frame_id": child,
-                "translation": {"x": tx, "y": ty, "z": tz},
-                "rotation": {"x": x, "y": y, "z": z, "w": w},
-            }
-        )
-    return {"transforms": out}
-
-
-_TF_NUMBER_PIECES = (b',"y":', b',"z":', b'},"rotation":{"x":', b',"y":', b',"z":', b',"w":', b"}}")
-
-
-def _tf_template(frames: list[tuple[str, str]]) -> list[tuple[bytes, bytes]]:
-    """Per frame, the constant text before its timestamp and between the timestamp and its
-    first number (the other pieces around the numbers are :data:`_TF_NUMBER_PIECES`).
-    """
-    out = []
-    for k, (parent, child) in enumerate(frames):
-        pre = (b"," if k else b"") + b'{"timestamp":'
-        mid = (
-            b',"parent_frame_id":'
-            + orjson.dumps(parent)
-            + b',"child_frame_id":'
-            + orjson.dumps(child)
-            + b',"translation":{"x":'
-        )
-        out.append((pre, mid))
-    return out

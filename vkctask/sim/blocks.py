@@ -22,8 +22,9 @@ writer writes each part's messages as it comes and closes the chunk with the blo
 part, so the file is the same and the end of a run waits for one part, not a block.
 
 The messages are exactly those of the per-tick topics (``docs/log.md``): the same JSON
-Schemas, ``/tf`` as ``foxglove.FrameTransforms``. Extra per-block writers (e.g. scene
-markers) are called after each block with the block's times and link poses (:data:`BlockHook`).
+Schemas, ``/tf`` as ``foxglove.FrameTransforms`` in protobuf (:mod:`vkctask.log.protobuf`).
+Extra per-block writers (e.g. scene markers) are called after each block with the block's
+times and link poses (:data:`BlockHook`).
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from vkctask.constraints.base import BoundConstraint, Constraint, TickBlock
 from vkctask.controller import Command, Controller, State
 from vkctask.conventions import VKC_FRAME
 from vkctask.log import LogWriter
+from vkctask.log.protobuf import FrameTransformsEncoder
 from vkctask.log.scene import (
     VKC_TOPIC,
     WRENCH_TOPIC,
@@ -51,7 +53,7 @@ from vkctask.log.scene import (
     vkc_template,
 )
 from vkctask.log.template import JsonTemplate, Num, Nums, Raw
-from vkctask.log.writer import stamps_json
+from vkctask.log.writer import stamps_json, times_ns
 from vkctask.metrics import (
     closed_loop_error_batch,
     dual_arm_manipulability_batch,
@@ -393,20 +395,7 @@ class BlockRecorder:
                 "reason": Raw(),
             }
         )
-        self._tf_tpl = JsonTemplate(
-            {
-                "transforms": [
-                    {
-                        "timestamp": Raw(),
-                        "parent_frame_id": parent,
-                        "child_frame_id": child,
-                        "translation": {"x": Num(), "y": Num(), "z": Num()},
-                        "rotation": {"x": Num(), "y": Num(), "z": Num(), "w": Num()},
-                    }
-                    for parent, child in self.tf.frames
-                ]
-            }
-        )
+        self._tf_enc = FrameTransformsEncoder(self.tf.frames)  # /tf: protobuf
         a1, a2 = self._arm_names
         metrics: dict[str, Any] = {
             "manipulability": {a1: Num(), a2: Num()},
@@ -866,6 +855,8 @@ class BlockRecorder:
         # every tick's Foxglove stamp, once for the topics that carry one (/tf, /scene/*)
         stamps = stamps_json(times)
         solved_stamps = stamps if len(solved) == len(cmds) else [stamps[i] for i in solved]
+        ns = times_ns(times)  # and their log times (/tf's protobuf timestamps)
+        solved_ns = ns if len(solved) == len(cmds) else [ns[i] for i in solved]
         wrench = base[:, b["wrench"]]
         wrench_msgs = (
             self.scene.wrench.encoded_updates(times, wrench, self._scene_wrench, stamps)
@@ -894,7 +885,7 @@ class BlockRecorder:
             np.concatenate([qdot, chidot], axis=1),
             [[_BOOL[cmd.fallback] for cmd in cmds], [_dumps(cmd.reason) for cmd in cmds]],
         )
-        solved_msgs = self._encode_solved(solved_stamps, derived) if derived is not None else None
+        solved_msgs = self._encode_solved(solved_ns, derived) if derived is not None else None
         vkc_msgs = (  # F_v's origin in the torso frame
             vkc_encoded_updates(
                 self.scene.vkc_parent,
@@ -1196,15 +1187,15 @@ class BlockRecorder:
         return out
 
     def _encode_solved(
-        self, stamps: Sequence[bytes], d: dict[str, Any]
+        self, ns: Sequence[int], d: dict[str, Any]
     ) -> tuple[list[bytes], list[bytes], list[bytes]]:
         """The ``/constraints``, ``/metrics`` and ``/tf`` messages of the block's solved ticks
-        (``stamps``: their times' Foxglove stamps, :func:`~vkctask.log.writer.stamps_json`).
+        (``ns``: their log times, :func:`~vkctask.log.writer.times_ns`: ``/tf``'s protobuf
+        timestamps).
         """
         assert self._constraints is not None
         floats, active = d["constraints"]
         constraints = self._constraints.encode(floats, active)
         metrics = self._metrics.encode(d["metrics"])
-        tf = d["tf"]
-        tf_msgs = self._tf_tpl.encode(tf.reshape(tf.shape[0], -1), [stamps] * self._tf_tpl.raws)
+        tf_msgs = self._tf_enc.encode(ns, d["tf"])
         return constraints, metrics, tf_msgs
