@@ -8,7 +8,7 @@ import pytest
 
 from vkctask.errors import ModelError
 from vkctask.model import RobotModel
-from vkctask.model.batch import EdgePoses, link_poses_batch
+from vkctask.model.batch import EdgePoses, LinkPoses, link_poses_batch
 from vkctask.model.lie import quaternions_from_rotations
 
 
@@ -49,3 +49,28 @@ def test_a_pair_that_is_not_one_joint_apart_is_an_error(twoarm: RobotModel) -> N
     root, tool = twoarm.links.index(twoarm.root), twoarm.links.index("right_tool")
     with pytest.raises(ModelError, match="not one joint below"):
         EdgePoses(twoarm, [root], [tool])
+
+
+@pytest.mark.parametrize("name", ["pr2", "pr2_locked", "twoarm", "twoarm_base"])
+def test_link_poses_of_some_links_are_those_of_every_link(
+    name: str, request: pytest.FixtureRequest
+) -> None:
+    """``LinkPoses`` of one link (the torso, needing the base's joints alone), of the root
+    (no joint), of two tools and of every link: bit for bit ``link_poses_batch``'s."""
+    model: RobotModel = request.getfixturevalue(name)
+    rng = np.random.default_rng(12)
+    lo = np.where(np.isfinite(model.lower), model.lower, -3.0)
+    hi = np.where(np.isfinite(model.upper), model.upper, 3.0)
+    q = rng.uniform(lo, hi, size=(30, model.nq))
+    every = link_poses_batch(model, q)
+    torso = next(n for n in ("torso_lift_link", "torso_link") if n in model.links)
+    tools = [n for n in model.links if n.endswith("_tool") or n.endswith("gripper_tool_frame")]
+    for names in ([torso], [model.root], tools, list(model.links)):
+        idx = [model.links.index(n) for n in names]
+        some = LinkPoses(model, idx)
+        got = some(q)
+        assert got.shape == (30, len(idx), 4, 4)
+        assert np.array_equal(got, every[:, idx])
+        if names == [model.root]:
+            assert len(some._sub) == 0
+    assert len(LinkPoses(model, [model.links.index(torso)])._sub) < model._nb  # fewer bodies

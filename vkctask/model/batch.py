@@ -39,6 +39,50 @@ def link_poses_batch(model: RobotModel, q: ArrayLike) -> F64:
     return np.asarray(t[:, model._link_body + 1] @ model._link_offset)
 
 
+class LinkPoses:
+    """:func:`link_poses_batch` of some links only (``links``: indices in ``model.links``
+    order): the same products, for the bodies on the way from the root to those links alone
+    (e.g. the torso's pose needs the base's joints, not the arms'). ``LinkPoses(model,
+    links)(q)`` → (B, len(links), 4, 4): the same numbers as ``link_poses_batch(model,
+    q)[:, links]`` (``tests/model/test_batch.py``).
+    """
+
+    def __init__(self, model: RobotModel, links: ArrayLike) -> None:
+        idx = np.asarray(links, dtype=np.int64).reshape(-1)
+        lb = model._link_body[idx]
+        need = np.zeros(model._nb, dtype=bool)
+        for b in lb.tolist():
+            if b >= 0:
+                need[b] = True
+                need |= model._anc[:, b]
+        sub = np.flatnonzero(need)  # parents before children, as in model._plan
+        pos = {int(b): i for i, b in enumerate(sub.tolist())}
+        self._sub = sub
+        self._plan = [(i, pos.get(int(model._b_parent[b]), -1)) for i, b in enumerate(sub.tolist())]
+        self._take = np.array([pos[int(b)] + 1 if b >= 0 else 0 for b in lb.tolist()])
+        self._offset = model._link_offset[idx]
+        self._basis = model._basis[sub]
+        self._q, self._mult, self._off = model._b_q[sub], model._b_mult[sub], model._b_off[sub]
+        self._model = model
+
+    def __call__(self, q: ArrayLike) -> F64:
+        """The links' poses in the root frame for each row of ``q`` (B, nq)."""
+        model = self._model
+        qs = np.asarray(q, dtype=float)
+        n = len(self._sub)
+        val = (qs[:, self._q] * self._mult + self._off)[:, :, None]  # (B, n, 1)
+        coef = np.sin(val * model._coef_scale + model._coef_phase) + val * model._coef_lin
+        m = (coef[:, :, None, :] @ self._basis).reshape(qs.shape[0], n, 4, 4)
+        t = np.empty((qs.shape[0], n + 1, 4, 4))
+        t[:, 0] = np.eye(4)
+        for i, p in self._plan:
+            if p < 0:
+                t[:, i + 1] = m[:, i]
+            else:
+                np.matmul(t[:, p + 1], m[:, i], out=t[:, i + 1])
+        return np.asarray(t[:, self._take] @ self._offset)
+
+
 def _quat_mul(a: F64, b: F64) -> F64:
     """Hamilton product of quaternions ``(x, y, z, w)``."""
     ax, ay, az, aw = a

@@ -62,7 +62,7 @@ from vkctask.metrics import (
     tool_velocity_difference_batch,
     vkc_drift_batch,
 )
-from vkctask.model.batch import EdgePoses, link_poses_batch
+from vkctask.model.batch import EdgePoses, LinkPoses, link_poses_batch
 from vkctask.model.lie import inv_se3, quaternion_from_rotation, quaternions_from_rotations
 from vkctask.sim.engines import PhysicsSample
 from vkctask.sim.physics_log import (
@@ -330,6 +330,7 @@ class BlockRecorder:
         self.scene = scene  # the per-tick scene topics (/scene/wrench, /scene/vkc), if any
         self.tf = TfTree(controller)
         self._edges: EdgePoses | None = None  # /tf's link edges (built at the first block)
+        self._torso: LinkPoses | None = None  # the torso's world pose (the same)
         self.has_vkc = controller.chain is not None
         r = controller.robot
         nq = controller.model.nq
@@ -1168,15 +1169,20 @@ class BlockRecorder:
         self.stats.add_series_block(series, t)
         out["metrics"] = np.stack(metric_cols, axis=1)
         # /tf: every link relative to its parent (from the joint between them: EdgePoses), F_v
-        # under the torso, the object under the root
-        links = link_poses_batch(self.c.model, q)
-        out["links"] = links
-        if self._edges is None:
-            self._edges = EdgePoses(self.c.model, self.tf._parent, self.tf._child)
+        # under the torso, the object under the root: the midpoint of the tools' world poses,
+        # each the torso's world pose (from the base's joints alone: LinkPoses) times the
+        # tool's pose in the torso frame the tick computed (g1, g2 of the row), not every
+        # link's world pose (the same frames to rounding, 4e-16 on pr2_fig5)
+        if self.hooks:  # the hooks are handed every link's world pose
+            out["links"] = link_poses_batch(self.c.model, q)
+        if self._edges is None or self._torso is None:
+            model = self.c.model
+            self._edges = EdgePoses(model, self.tf._parent, self.tf._child)
+            self._torso = LinkPoses(model, [model.links.index(self.c.robot.torso)])
         g_tv = block[:, s["g_tv"]].reshape(nb, 1, 4, 4)
         out["g_tv"] = g_tv[:, 0, :3, 3]
-        tip1, tip2 = self.tf._tips
-        g_obj = object_poses(links[:, tip1], links[:, tip2])[:, None]
+        torso = self._torso(q)[:, 0]
+        g_obj = object_poses(torso @ g1, torso @ g2)[:, None]
         rot = np.concatenate([g_tv[:, :, :3, :3], g_obj[:, :, :3, :3]], axis=1)
         trans = np.concatenate([g_tv[:, :, :3, 3], g_obj[:, :, :3, 3]], axis=1)
         quat = quaternions_from_rotations(rot)
