@@ -31,6 +31,9 @@ from vkctask import native
 from vkctask.types import FloatArray
 
 _OPT = orjson.OPT_SERIALIZE_NUMPY
+#: Bytes of the splice's output buffer beyond the messages: room for its 16-byte moves up to
+#: the last one (``splice.c``'s ``copy_over``; without it the last few copies go byte by byte).
+_SLACK = 32
 _MARK = "@@vkctask-slot-{}@@"
 _SPLIT = re.compile(rb'"@@vkctask-slot-(\d+)@@"')
 
@@ -166,7 +169,8 @@ class JsonTemplate:
         raw_text = b"".join(entries)
         raw_off = np.array(list(accumulate(map(len, entries), initial=0)), dtype=np.int64)
         raw_bytes = sum(int(raw_off[(k + 1) * nb] - raw_off[k * nb]) for k in pattern)
-        cap = len(text) + nb * len(self._consts) + raw_bytes
+        # (and room for the kernel's 16-byte moves past the last message: _SLACK)
+        cap = len(text) + nb * len(self._consts) + raw_bytes + _SLACK
         out = np.empty(cap, dtype=np.uint8)
         ends = np.empty(nb, dtype=np.int64)
         w = lib.vkc_splice(

@@ -11,6 +11,9 @@
  * +-inf), and a raw slot's v is entry i of its raw column. The Python path builds the same
  * bytes with one bytes.split of `text` and one bytes.join per message; this writes every
  * message into one buffer, back to back, with no allocation, and records where each ends.
+ * Where the buffer has room (the caller leaves 32 bytes beyond the messages) the pieces and
+ * raw values go by 16-byte moves and each number by 8-byte moves as it is scanned, never
+ * past out + out_cap nor past the end of text, consts or raws.
  *
  * Arguments:
  *   text, text_len    orjson's text of the floats (B * floats numbers), or empty without floats
@@ -39,6 +42,45 @@ static inline void copy_short(char *dst, const char *src, int64_t n) {
     while (n-- > 0) {
         *dst++ = *src++;
     }
+}
+
+/* n bytes from src to dst by 16-byte moves, which may write up to 15 bytes past dst + n and
+ * read up to 15 past src + n: for callers that checked there is room on both sides (most
+ * pieces and raw values are a few bytes: one move, no loop on the length). */
+static inline void copy_over(char *dst, const char *src, int64_t n) {
+    do {
+        memcpy(dst, src, 16);
+        dst += 16;
+        src += 16;
+        n -= 16;
+    } while (n > 0);
+}
+
+/* The number starting at text[pos], copied to dst as it is scanned (8 bytes a move, up to 7
+ * past its end: the caller checked there is room), up to the first ',' or ']'; returns where
+ * it ends in text (len if none; then nothing past text + len was read). */
+static inline int64_t copy_number(char *dst, const char *text, int64_t pos, int64_t len) {
+    int64_t start = pos;
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__ && defined(__GNUC__)
+    const uint64_t ones = 0x0101010101010101ULL, highs = 0x8080808080808080ULL;
+    const uint64_t comma = ones * (uint64_t)',', close = ones * (uint64_t)']';
+    while (len - pos >= 8) {
+        uint64_t x;
+        memcpy(&x, text + pos, 8);
+        memcpy(dst + (pos - start), &x, 8);
+        uint64_t a = x ^ comma, b = x ^ close;
+        uint64_t m = ((a - ones) & ~a & highs) | ((b - ones) & ~b & highs);
+        if (m) {
+            return pos + (int64_t)(__builtin_ctzll(m) >> 3);
+        }
+        pos += 8;
+    }
+#endif
+    while (pos < len && text[pos] != ',' && text[pos] != ']') {
+        dst[pos - start] = text[pos];
+        pos++;
+    }
+    return pos;
 }
 
 /* Where the number starting at text[pos] ends: the first ',' or ']' at or after pos (len if
@@ -82,6 +124,15 @@ int64_t vkc_splice(const char *text, int64_t text_len, int64_t nb, int64_t nslot
         }
         pos = 1;
     }
+    /* the ends of the constant and raw text: a 16-byte move reads no further (copy_over) */
+    const int64_t consts_end = const_off[nslots + 1];
+    int64_t ncolumns = 0;
+    for (int64_t s = 0; s < nslots; s++) {
+        if (slot[s] >= ncolumns) {
+            ncolumns = (int64_t)slot[s] + 1;
+        }
+    }
+    const int64_t raws_end = raw_off[ncolumns * nb];
     for (int64_t i = 0; i < nb; i++) {
         for (int64_t s = 0;; s++) {
             int64_t a = const_off[s];
@@ -89,7 +140,11 @@ int64_t vkc_splice(const char *text, int64_t text_len, int64_t nb, int64_t nslot
             if (n > out_cap - w) {
                 return -1;
             }
-            copy_short(out + w, consts + a, n);
+            if (n + 16 <= out_cap - w && a + n + 16 <= consts_end) {
+                copy_over(out + w, consts + a, n);
+            } else {
+                copy_short(out + w, consts + a, n);
+            }
             w += n;
             if (s == nslots) {
                 break;
@@ -101,11 +156,18 @@ int64_t vkc_splice(const char *text, int64_t text_len, int64_t nb, int64_t nslot
                     return -1;
                 }
                 int64_t start = pos;
-                pos = number_end(text, pos, text_len);
-                if (pos >= text_len || pos == start) {
-                    return -1;
+                if (text_len - pos + 8 <= out_cap - w) {
+                    pos = copy_number(out + w, text, pos, text_len);
+                    if (pos >= text_len || pos == start) {
+                        return -1;
+                    }
+                } else {
+                    pos = number_end(text, pos, text_len);
+                    if (pos >= text_len || pos == start) {
+                        return -1;
+                    }
+                    copy_short(out + w, text + start, pos - start);
                 }
-                copy_short(out + w, text + start, pos - start);
                 w += pos - start;
                 pos++; /* past the ',' (or the closing ']') */
             } else {
@@ -115,7 +177,11 @@ int64_t vkc_splice(const char *text, int64_t text_len, int64_t nb, int64_t nslot
                 if (n > out_cap - w) {
                     return -1;
                 }
-                copy_short(out + w, raws + ra, n);
+                if (n + 16 <= out_cap - w && ra + n + 16 <= raws_end) {
+                    copy_over(out + w, raws + ra, n);
+                } else {
+                    copy_short(out + w, raws + ra, n);
+                }
                 w += n;
             }
         }
