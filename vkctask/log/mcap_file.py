@@ -29,10 +29,10 @@ writer always wrote.
 
 from __future__ import annotations
 
+import bisect
 import struct
 import zlib
 from collections import defaultdict
-from itertools import accumulate
 from typing import IO, Any
 
 import numpy as np
@@ -113,6 +113,68 @@ class _Lane:
         self.end = 0
         self.messages = 0
         self.schemas: set[int] = set()
+
+
+class _Block:
+    """One lane's columns of an :meth:`McapFile.add_columns` call, laid out once: the records
+    in tick order (each tick's columns in column order) as header and data pieces, their
+    headers packed as one array, their sizes' running sum; :meth:`add` appends ticks ``a``
+    to ``b`` to the lane's chunk in progress.
+    """
+
+    __slots__ = ("channels", "cum", "k", "lane", "parts", "per_tick", "times")
+
+    def __init__(
+        self, lane: _Lane, columns: list[tuple[int, list[bytes], int]], log_times: list[int]
+    ) -> None:
+        n, k = len(log_times), len(columns)
+        count = n * k
+        if k == 1:
+            datas = columns[0][1]
+        else:
+            datas = [d for tick in zip(*(c[1] for c in columns), strict=True) for d in tick]
+        # each record's size: its header (opcode, length, channel, sequence, two times) + data
+        sizes = np.fromiter(map(len, datas), dtype=np.int64, count=count) + (9 + _MESSAGE_FIXED)
+        head = np.empty(count, dtype=_MESSAGE_DTYPE)
+        head["op"] = Opcode.MESSAGE
+        head["length"] = sizes - 9
+        head["channel"] = np.tile(np.array([c[0] for c in columns], dtype=np.uint16), n)
+        seq0 = np.array([c[2] for c in columns], dtype=np.int64)
+        head["sequence"] = (np.arange(n, dtype=np.int64)[:, None] + seq0[None, :]).ravel()
+        head["log_time"] = head["publish_time"] = np.repeat(np.array(log_times, np.uint64), k)
+        packed = head.tobytes()
+        w = _MESSAGE.size
+        parts: list[bytes] = [b""] * (2 * count)
+        parts[0::2] = [packed[o : o + w] for o in range(0, w * count, w)]
+        parts[1::2] = datas
+        self.lane, self.k, self.parts, self.times = lane, k, parts, log_times
+        self.channels = [c[0] for c in columns]
+        self.per_tick = sizes.reshape(n, k).sum(axis=1)
+        self.cum = np.concatenate([[0], np.cumsum(sizes)])  # records' offsets from the first
+
+    def add(self, a: int, b: int) -> None:
+        """Ticks ``a`` to ``b`` into the lane's chunk in progress."""
+        lane, k = self.lane, self.k
+        n, lo, hi = b - a, a * k, b * k
+        lane.parts += self.parts[2 * lo : 2 * hi]
+        offsets = (self.cum[lo:hi] + (lane.size - int(self.cum[lo]))).tolist()
+        times = self.times[a:b]
+        index = lane.index
+        for m, channel_id in enumerate(self.channels):
+            entries = index.get(channel_id)
+            if entries is None:
+                entries = index[channel_id] = []
+            pairs = [0] * (2 * n)
+            pairs[0::2] = times
+            pairs[1::2] = offsets[m::k]
+            entries += pairs
+        t0, t1 = min(times), max(times)
+        if lane.messages == 0:
+            lane.start, lane.end = t0, t1
+        else:
+            lane.start, lane.end = min(lane.start, t0), max(lane.end, t1)
+        lane.messages += hi - lo
+        lane.size += int(self.cum[hi] - self.cum[lo])
 
 
 class McapFile:
@@ -284,9 +346,9 @@ class McapFile:
         ``(channel id, data, first sequence)`` in column order, with sequence ``first + i``.
         The same records, message indexes, statistics and chunk boundaries as
         :meth:`add_messages` called tick by tick (a chunk is closed after the tick whose
-        messages take the records past ``chunk_size`` per lane), with the sizes, offsets and
-        index entries of the whole block computed at once and its headers packed in one call
-        per tick.
+        messages take the records past ``chunk_size`` per lane), with the sizes, headers,
+        offsets and index entries of the whole block computed at once, per lane
+        (:class:`_Block`), and each chunk's window of ticks sliced out of them.
         """
         nb = len(log_times)
         if nb == 0 or not columns:
@@ -294,90 +356,31 @@ class McapFile:
         for _, data, _ in columns:
             if len(data) != nb:
                 raise ValueError(f"a column holds {len(data)} messages for {nb} log times")
-        # each record's size: its header (opcode, length, channel, sequence, two times) + data
-        sizes = [[9 + _MESSAGE_FIXED + len(d) for d in data] for _, data, _ in columns]
-        per_tick = [sum(s) for s in zip(*sizes, strict=True)]
-        start = 0
-        while start < nb:
-            # the window of ticks up to (and with) the one after which add_messages flushes
-            limit = self._chunk_size * len(self._lanes)
-            total, end = self._size, start
-            while end < nb:
-                total += per_tick[end]
-                end += 1
-                if total > limit:
-                    break
-            self._add_window(log_times, columns, sizes, start, end)
-            self._size = total = sum(lane.size for lane in self._lanes)
-            if total > limit:
-                self.flush()
-            start = end
-
-    def _add_window(
-        self,
-        log_times: list[int],
-        columns: list[tuple[int, list[bytes], int]],
-        sizes: list[list[int]],
-        a: int,
-        b: int,
-    ) -> None:
-        """Ticks ``a`` to ``b`` of :meth:`add_columns` into their lanes' chunks in progress:
-        per lane, its records in tick order (each tick's columns in column order), their
-        headers packed as one array, their offsets one running sum.
-        """
         first = self._lanes[0]
         by_lane: dict[int, tuple[_Lane, list[int]]] = {}  # id(lane) → lane, its columns
         for j, (channel_id, _, _) in enumerate(columns):
             lane = self._lane_of.get(channel_id, first)
             by_lane.setdefault(id(lane), (lane, []))[1].append(j)
-        times = log_times[a:b]
-        n = b - a
-        ticks = np.arange(a, b, dtype=np.int64)
-        for lane, cols in by_lane.values():
-            k = len(cols)
-            count = n * k
-            if k == 1:
-                datas = columns[cols[0]][1][a:b]
-                record_sizes = sizes[cols[0]][a:b]
-            else:
-                datas = [
-                    d
-                    for tick in zip(*(columns[j][1][a:b] for j in cols), strict=True)
-                    for d in tick
-                ]
-                record_sizes = [
-                    s for tick in zip(*(sizes[j][a:b] for j in cols), strict=True) for s in tick
-                ]
-            offsets = list(accumulate(record_sizes, initial=lane.size))
-            head = np.empty(count, dtype=_MESSAGE_DTYPE)
-            head["op"] = Opcode.MESSAGE
-            head["length"] = np.array(record_sizes, dtype=np.uint64) - 9
-            head["channel"] = np.tile([columns[j][0] for j in cols], n)
-            seq0 = np.array([columns[j][2] for j in cols], dtype=np.int64)
-            head["sequence"] = (ticks[:, None] + seq0[None, :]).ravel()
-            head["log_time"] = head["publish_time"] = np.repeat(np.array(times, np.uint64), k)
-            packed = head.tobytes()
-            w = _MESSAGE.size
-            parts: list[bytes] = [b""] * (2 * count)
-            parts[0::2] = [packed[o : o + w] for o in range(0, w * count, w)]
-            parts[1::2] = datas
-            lane.parts += parts
-            for m, j in enumerate(cols):
-                channel_id = columns[j][0]
-                entries = lane.index.get(channel_id)
-                if entries is None:
-                    entries = lane.index[channel_id] = []
-                pairs = [0] * (2 * n)
-                pairs[0::2] = times
-                pairs[1::2] = offsets[m:count:k]
-                entries += pairs
-            lo, hi = min(times), max(times)
-            if lane.messages == 0:
-                lane.start, lane.end = lo, hi
-            else:
-                lane.start, lane.end = min(lane.start, lo), max(lane.end, hi)
-            lane.messages += count
-            lane.size = offsets[-1]
+        blocks = [
+            _Block(lane, [columns[j] for j in cols], log_times) for lane, cols in by_lane.values()
+        ]
+        # each tick's records, all lanes: where add_messages would close the chunks
+        per_tick = sum(b.per_tick for b in blocks)
+        cum = np.cumsum(per_tick).tolist()
+        start = 0
+        while start < nb:
+            # the window of ticks up to (and with) the one after which add_messages flushes
+            limit = self._chunk_size * len(self._lanes)
+            before = cum[start - 1] if start else 0
+            # the first tick whose records take the total past the limit ends the window
+            end = bisect.bisect_right(cum, limit - self._size + before, lo=start) + 1
+            end = min(end, nb)
+            for b in blocks:
+                b.add(start, end)
+            self._size = total = sum(lane.size for lane in self._lanes)
+            if total > limit:
+                self.flush()
+            start = end
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A Metadata record (after the chunk in progress, which is closed first)."""
