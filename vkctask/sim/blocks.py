@@ -884,7 +884,10 @@ class BlockRecorder:
         wr = self._wrench.encode(wrench)
         command = self._command.encode(
             np.concatenate([qdot, chidot], axis=1),
-            [[_BOOL[cmd.fallback] for cmd in cmds], [_dumps(cmd.reason) for cmd in cmds]],
+            [
+                [_BOOL[cmd.fallback] for cmd in cmds],
+                [b"null" if cmd.reason is None else _dumps(cmd.reason) for cmd in cmds],
+            ],
         )
         solved_msgs = self._encode_solved(solved_ns, derived) if derived is not None else None
         vkc_msgs = (  # F_v's origin in the torso frame
