@@ -162,9 +162,9 @@ class RawRowPlan:
             elif code == _KIN:
                 nat = ctx._nat
                 if nat is not None and nat.arr.size == op[1]:
-                    append(nat.arr)
+                    append(nat.arr[op[10] : op[11]])
                 else:
-                    append(self._kin_generic(ctx, op))
+                    append(self._kin_generic(ctx, op)[op[10] : op[11]])
             elif code == _NU:
                 nu = slacks[op[1]].get(op[2])
                 flags[op[4]] = nu is not None
@@ -300,9 +300,9 @@ class RawRowPlan:
                 for j, r in enumerate(o[2]):
                     copy(r, 0, *item_at[(i, j)])
             elif code == _KIN:
-                kin_size = n
+                kin_size = o[1]
                 src.append(0)
-                src_off.append(0)
+                src_off.append(o[10])
                 lens.append(n)
                 dst.append(off)
             elif code == _POSE and o[2] is None and fz.frame_pose(o[1]) is not None:
@@ -380,7 +380,7 @@ class RawRowPlan:
         """A tick without the native kinematics buffer: the numbers the plan reads from it,
         written where the buffer has them.
         """
-        _, _, scratch, ij1, ij2, ip1, ip2, ig, igtv, poses = op
+        _, _, scratch, ij1, ij2, ip1, ip2, ig, igtv, poses = op[:10]
         arms = ctx.arms
         scratch[ij1] = arms.jacobian[0]
         scratch[ij2] = arms.jacobian[1]
@@ -530,15 +530,34 @@ class RawRowPlan:
                 else:
                     i = op(_BLOHI, bc, cols)
                     kept += [("copy", (i, 0, None)), ("copy", (i, 1, None))]
-        root_list = list(roots.values())
-        roots_op = op(_ROOTS, tuple(guards), tuple(root_list))
+        # each root is copied over the span of its numbers the kept row reads (a persistent
+        # view of it), and the kinematics buffer too: a narrower raw row
+        span: dict[int, tuple[int, int]] = {}
+        for item in kept:
+            for src in item[1:]:
+                if isinstance(src, tuple) and src and src[0] == "root" and src[2].size:
+                    lo, hi = span.get(src[1], (src[2].min(), src[2].max() + 1))
+                    span[src[1]] = (min(lo, int(src[2].min())), max(hi, int(src[2].max()) + 1))
+        root_views = tuple(r.reshape(-1)[slice(*span.get(key, (0, 0)))] for key, r in roots.items())
+        roots_op = op(_ROOTS, tuple(guards), root_views)
         root_item = {key: j for j, key in enumerate(roots)}
-        kept = [_resolve(item, roots_op, root_item) for item in kept]
+        root_lo = {key: span.get(key, (0, 0))[0] for key in roots}
+        kept = [_resolve(item, roots_op, root_item, root_lo) for item in kept]
         if kin is not None:
             for idx in (kin[3], kin[4], kin[5], kin[6], np.asarray(kin[7])):
                 kept.append(("copy", (k_op, 0, idx)))
             g_tv = (k_op, 0, kin[8]) if kin[8] is not None else (op(_GTV), 0, None)
             kept.append(("copy", g_tv))
+            used = [
+                np.asarray(src[2]).reshape(-1)
+                for item in kept
+                for src in item[1:]
+                if isinstance(src, tuple) and len(src) == 3 and src[0] == k_op
+            ]
+            at = np.concatenate(used)
+            klo, khi = int(at.min()), int(at.max()) + 1
+            ops[k_op] = (*kin, klo, khi)
+            kept = [_shift(item, k_op, klo) for item in kept]
         else:
             i = op(_ARMS)
             kept += [("copy", (i, j, None)) for j in range(4)]
@@ -674,12 +693,29 @@ def _g_tv(ctx: Any) -> FloatArray:
     return g
 
 
-def _resolve(item: tuple[Any, ...], roots_op: int, root_item: dict[int, int]) -> tuple[Any, ...]:
-    """``item`` with its ("root", id, index) sources as (the roots op, the root's item, index)."""
+def _resolve(
+    item: tuple[Any, ...], roots_op: int, root_item: dict[int, int], root_lo: dict[int, int]
+) -> tuple[Any, ...]:
+    """``item`` with its ("root", id, index) sources as (the roots op, the root's item, index
+    in the root's copied span, which starts at ``root_lo``).
+    """
 
     def fix(src: Any) -> Any:
         if isinstance(src, tuple) and src and src[0] == "root":
-            return (roots_op, root_item[src[1]], src[2])
+            return (roots_op, root_item[src[1]], src[2] - root_lo[src[1]])
+        return src
+
+    return tuple(fix(x) for x in item)
+
+
+def _shift(item: tuple[Any, ...], k_op: int, lo: int) -> tuple[Any, ...]:
+    """``item`` with its sources in the kinematics buffer's op indexed from ``lo`` (where its
+    copied span starts).
+    """
+
+    def fix(src: Any) -> Any:
+        if isinstance(src, tuple) and len(src) == 3 and src[0] == k_op:
+            return (k_op, src[1], np.asarray(src[2]) - lo)
         return src
 
     return tuple(fix(x) for x in item)
