@@ -31,6 +31,7 @@ import statistics
 import time
 import zlib
 from collections.abc import Callable
+from datetime import UTC
 from pathlib import Path
 from typing import Any
 
@@ -87,6 +88,11 @@ def main() -> None:
         "--part", type=int, default=50, help="ticks per part (vkc run's writer: 0.25 s)"
     )
     ap.add_argument("--log", help="also recompress this MCAP log's chunks (e.g. a vkc run's)")
+    ap.add_argument(
+        "--scene",
+        metavar="RUN.mcap",
+        help="also measure this log's per-tick scene topics (JSON) as protobuf SceneUpdate",
+    )
     args = ap.parse_args()
     frames, blocks = real_tf(args.seconds)
     parts = [  # as vkc run hands them to its writer process: parts of its blocks
@@ -235,6 +241,96 @@ def main() -> None:
             )
     if args.log:
         recompress(args.log, args.repeat)
+    if args.scene:
+        scene_as_protobuf(args.scene, args.repeat)
+
+
+def _scene_dict(message: dict[str, Any]) -> dict[str, Any]:
+    """A JSON ``foxglove.SceneUpdate`` as protobuf's JSON mapping reads it: its times
+    (``{sec, nsec}``) as a Timestamp's and a Duration's strings."""
+
+    def walk(x: Any, key: str = "") -> Any:
+        if isinstance(x, dict):
+            if key in ("timestamp", "lifetime") and set(x) == {"sec", "nsec"}:
+                ns = x["sec"] * 1_000_000_000 + x["nsec"]
+                if key == "lifetime":
+                    return f"{ns / 1e9:.9f}s"
+                from datetime import datetime
+
+                stamp = datetime.fromtimestamp(x["sec"], tz=UTC)
+                return stamp.strftime("%Y-%m-%dT%H:%M:%S") + f".{x['nsec']:09d}Z"
+            return {k: walk(v, k) for k, v in x.items()}
+        if isinstance(x, list):
+            return [walk(v, key) for v in x]
+        return x
+
+    out: dict[str, Any] = walk(message)
+    return out
+
+
+def scene_as_protobuf(path: str, repeat: int) -> None:
+    """The per-tick scene topics of a log (``/scene/wrench``, ``/scene/vkc``: JSON, as
+    ``vkc run`` writes them) against the same messages as protobuf ``foxglove.SceneUpdate``
+    (Foxglove's SDK's descriptors, serialized by Google's runtime: its zero fields omitted,
+    so a fixed-layout writer like ``/tf``'s, which writes them, would be somewhat larger):
+    bytes, the log's zstd and the CRC on them, and decoding. Needs the ``test`` extra.
+    """
+    import warnings
+
+    from google.protobuf import descriptor_pb2, descriptor_pool, json_format, message_factory
+
+    from vkctask.log import LogReader
+    from vkctask.log.mcap_file import _compressor
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from foxglove import messages as fm
+
+    pool = descriptor_pool.DescriptorPool()
+    for f in descriptor_pb2.FileDescriptorSet.FromString(fm.SceneUpdate.get_schema().data).file:
+        pool.Add(f)
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName("foxglove.SceneUpdate"))
+    compress = _compressor("zstd")
+    reader = LogReader(path)
+    print(f"{path}: the per-tick scene topics as JSON and as protobuf SceneUpdate")
+    print(
+        f"{'topic':<16}{'encoding':<10}{'msgs':>6}{'bytes':>7}{'zstd':>7}{'crc':>6}"
+        f"{'zstd B':>8}{'decode':>8}  (µs per message)"
+    )
+    for topic in ("/scene/wrench", "/scene/vkc"):
+        if not reader.has_topic(topic):
+            continue
+        raw = [d for _, _, datas in reader.iter_raw([topic]) for d in datas]
+        protos = [
+            json_format.ParseDict(_scene_dict(orjson.loads(d)), cls()).SerializeToString()
+            for d in raw
+        ]
+        for name, data, decode in (
+            ("JSON", raw, orjson.loads),
+            ("protobuf", protos, cls.FromString),
+        ):
+            blob = b"".join(data)
+            pieces = [blob[k : k + CHUNK] for k in range(0, len(blob), CHUNK)]
+            zst, crc, dec = [], [], []
+            packed = 0
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                packed = sum(len(compress(p)) for p in pieces)
+                zst.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                for p in pieces:
+                    zlib.crc32(p)
+                crc.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                for m in data:
+                    decode(m)
+                dec.append(time.perf_counter() - t0)
+            n = len(data)
+            print(
+                f"{topic:<16}{name:<10}{n:6d}{len(blob) / n:7.0f}"
+                f"{statistics.median(zst) / n * 1e6:7.2f}{statistics.median(crc) / n * 1e6:6.2f}"
+                f"{packed / n:8.0f}{statistics.median(dec) / n * 1e6:8.1f}"
+            )
 
 
 def _official() -> Any:
