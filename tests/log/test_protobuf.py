@@ -11,6 +11,7 @@ decoder factory of mcap's reader) are the closest check (``docs/log.md``, "/tf")
 from __future__ import annotations
 
 import math
+import os
 import struct
 import warnings
 from pathlib import Path
@@ -38,10 +39,16 @@ from vkctask.sim.blocks import BlockRecorder
 from vkctask.sim.runner import run_spec
 from vkctask.spec import load_spec
 
-descriptor_pb2 = pytest.importorskip("google.protobuf.descriptor_pb2")
-from google.protobuf import descriptor_pool, message_factory  # noqa: E402
+try:  # the test extra (in dev): Foxglove's SDK, Google's runtime, mcap's protobuf decoder
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+except ImportError:  # pragma: no cover - the extra is missing
+    if os.environ.get("CI", "").lower() == "true":
+        raise  # under CI the official decoders must check the log
+    pytest.skip("protobuf (the test extra) is not installed", allow_module_level=True)
 
 ROOT = Path(__file__).resolve().parents[2]
+#: What the block writer encoded on /tf for one part: log times [ns], values, frames.
+Seen = tuple[list[int], Any, list[tuple[str, str]]]
 decode_general = decode_frame_transforms
 
 
@@ -135,10 +142,10 @@ def test_a_log_stores_tf_as_protobuf_with_that_schema(tmp_path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[Any, Any]]]:
+def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Seen]]:
     """0.6 s of pr2_fig5 (in process) and what its block writer encoded on ``/tf``: each
     part's log times [ns] and (ticks, frames, 7) values."""
-    seen: list[tuple[Any, Any]] = []
+    seen: list[Seen] = []
     original = BlockRecorder._encode_solved
 
     def spy(self: BlockRecorder, ns: Any, d: dict[str, Any]) -> Any:
@@ -177,7 +184,7 @@ def _json_tf(frames: list[tuple[str, str]], ns: list[int], values: Any) -> list[
 
 
 def test_foxgloves_decoders_read_a_runs_tf_as_its_json_gave_it(
-    run: tuple[Path, list[tuple[Any, Any]]], official: Any
+    run: tuple[Path, list[Seen]], official: Any
 ) -> None:
     from mcap.reader import make_reader
     from mcap_protobuf.decoder import DecoderFactory
@@ -197,9 +204,12 @@ def test_foxgloves_decoders_read_a_runs_tf_as_its_json_gave_it(
     assert len(decoded) == len(expected)
     general = []  # the general decoder reads a layout once; the learned one the rest
     mp = pytest.MonkeyPatch()
-    mp.setattr(
-        protobuf, "decode_frame_transforms", lambda d: general.append(d) or decode_general(d)
-    )
+
+    def counted(data: bytes) -> dict[str, Any]:
+        general.append(data)
+        return decode_general(data)
+
+    mp.setattr(protobuf, "decode_frame_transforms", counted)
     try:
         ours = LogReader(path).messages("/tf")
     finally:
@@ -218,7 +228,7 @@ def test_foxgloves_decoders_read_a_runs_tf_as_its_json_gave_it(
 
 
 def test_the_writer_process_writes_the_same_tf_bytes(
-    run: tuple[Path, list[tuple[Any, Any]]], tmp_path: Path
+    run: tuple[Path, list[Seen]], tmp_path: Path
 ) -> None:
     path, _ = run
     other = tmp_path / "process.mcap"
