@@ -1,7 +1,8 @@
 """A writer process that is behind takes the commands waiting in its inbox together
 (``vkctask/log/offload.py``, :data:`~vkctask.log.offload.COALESCE`) and hands consecutive
 ``submit`` payloads to a handler with a ``many`` method at once; ``vkc run``'s writer
-(:meth:`RunWriter.many`) writes a block's waiting parts as one (:func:`join_parts`). The
+(:meth:`RunWriter.many`) writes its waiting parts as one (:func:`join_parts`), closing the
+chunks where each block ends. The
 file is the same, byte for byte, however the parts were grouped: the grouping depends on
 timing, the log must not.
 """
@@ -148,15 +149,18 @@ def test_parts_written_together_make_the_same_file(
         assert repr(got) == repr(want)  # the metrics, summaries and held series too
 
 
-def test_join_parts_keeps_every_tick_and_refuses_a_block_end_inside() -> None:
+def test_join_parts_keeps_every_tick_and_says_where_blocks_end() -> None:
     layout: tuple[list[tuple[str, int]], list[tuple[Any, ...]]] = ([("x", 1)], [])
     a = KeptBlock(np.ones((2, 3)), 3, [], None, ends_block=False)  # no solved tick: base only
     b = KeptBlock(np.full((3, 5), 2.0), 3, [], layout, ends_block=False)
     c = KeptBlock(np.zeros((0, 3)), 3, [], None, ends_block=True)  # the block's end alone
-    j = join_parts([a, b, c])
-    assert j.rows.shape == (5, 5) and j.ends_block and j.layout is layout
+    d = KeptBlock(np.full((4, 5), 3.0), 3, [], layout, ends_block=True)  # the next block
+    e = KeptBlock(np.full((1, 5), 4.0), 3, [], layout, ends_block=False)  # and a part
+    j, ends = join_parts([a, b, c])
+    assert j.rows.shape == (5, 5) and j.ends_block and j.layout is layout and ends == []
     assert (j.rows[:2, :3] == 1).all() and (j.rows[:2, 3:] == 0).all()
     assert (j.rows[2:] == 2).all()
-    assert join_parts([a]) is a
-    with pytest.raises(ValueError, match="only the last"):
-        join_parts([c, a])
+    j, ends = join_parts([a, b, c, d, e])
+    assert j.rows.shape == (10, 5) and not j.ends_block and ends == [5, 9]
+    assert (j.rows[5:9] == 3).all() and (j.rows[9:] == 4).all()
+    assert join_parts([a]) == (a, [])

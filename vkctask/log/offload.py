@@ -155,7 +155,7 @@ INBOX_BYTES = 16 << 20
 
 #: At most this many commands waiting in the inbox are taken at once; consecutive ``submit``
 #: payloads among them go to the handler together (:meth:`_Worker.submit_many`). A writer that
-#: is behind thus writes a block's parts as one (``vkc run``'s parts are a quarter of a block):
+#: is behind thus writes its waiting parts as one (``vkc run``'s parts are a quarter of a block):
 #: fewer, larger calls for the same bytes (a 20 s pr2_fig5 run's parts replayed in process:
 #: 160 against 113 µs per tick, measured), while a writer that keeps up still writes each
 #: part as it comes.

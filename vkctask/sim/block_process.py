@@ -311,24 +311,21 @@ class RunWriter:
 
     def many(self, cmds: Sequence[tuple[Any, ...]]) -> None:
         """Apply commands that waited together in the writer's inbox
-        (:meth:`vkctask.log.offload._Worker.submit_many`): consecutive parts of one block
-        written as one (:func:`~vkctask.sim.blocks.join_parts`: the same bytes as one by one,
-        in fewer and larger calls), the rest as :meth:`__call__` does.
+        (:meth:`vkctask.log.offload._Worker.submit_many`): consecutive parts of the phase's
+        blocks written as one (:func:`~vkctask.sim.blocks.join_parts`: the same bytes as one
+        by one, in fewer and larger calls), the rest as :meth:`__call__` does.
         """
         run: list[KeptBlock] = []
         for cmd in cmds:
             if cmd[0] != "block":
                 if run:
-                    self.rec.write(join_parts(run))
+                    self.rec.write(*join_parts(run))
                     run = []
                 self(cmd)
                 continue
             run.append(cmd[1])
-            if cmd[1].ends_block:
-                self.rec.write(join_parts(run))
-                run = []
         if run:
-            self.rec.write(join_parts(run))
+            self.rec.write(*join_parts(run))
 
     def result(self) -> RunLogResult:
         """The run's metrics, constraint summaries and the scene's warnings (after the last

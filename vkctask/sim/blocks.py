@@ -222,27 +222,31 @@ def _kept_block(
     return KeptBlock(rows, base_width, [make(c) for c in commands], layout, ends_block)
 
 
-def join_parts(parts: Sequence[KeptBlock]) -> KeptBlock:
-    """Consecutive parts of one block (each but the last with ``ends_block`` false) as one
-    :class:`KeptBlock`: their ticks' rows and commands in order, the layout of the first that
-    has one. :meth:`BlockRecorder.write` writes it as it writes the parts one by one, byte
-    for byte: every message, the chunks' boundaries (closed per tick) and the block's end
-    (a writer that is behind writes its waiting parts as one, fewer and larger calls:
+def join_parts(parts: Sequence[KeptBlock]) -> tuple[KeptBlock, list[int]]:
+    """Consecutive parts of a run's blocks as one :class:`KeptBlock`: their ticks' rows and
+    commands in order, the layout of the first that has one, ending its block if the last
+    part does; and the ends of the blocks inside, as tick counts from the first tick (where
+    a part that is not the last ends its block). :meth:`BlockRecorder.write` of the two
+    (``inner_ends=``) writes the file the parts one by one write, byte for byte: every
+    message, the chunks' boundaries (closed per tick) and each block's end (a writer that is
+    behind writes its waiting parts as one, fewer and larger calls:
     :meth:`vkctask.sim.block_process.RunWriter.many`).
     """
     if len(parts) == 1:
-        return parts[0]
-    if any(p.ends_block for p in parts[:-1]):
-        raise ValueError("only the last of the parts joined may end its block")
+        return parts[0], []
     width = max(p.rows.shape[1] for p in parts)
     rows = np.zeros((sum(p.rows.shape[0] for p in parts), width))
+    ends: list[int] = []
     i = 0
     for p in parts:  # a part without a solved tick is only base_width wide: zeros beyond
         rows[i : i + p.rows.shape[0], : p.rows.shape[1]] = p.rows
         i += p.rows.shape[0]
+        if p.ends_block and p is not parts[-1]:
+            ends.append(i)
     layout = next((p.layout for p in parts if p.layout is not None), None)
     commands = [c for p in parts for c in p.commands]
-    return KeptBlock(rows, parts[0].base_width, commands, layout, parts[-1].ends_block)
+    joined = KeptBlock(rows, parts[0].base_width, commands, layout, parts[-1].ends_block)
+    return joined, ends
 
 
 @dataclass(frozen=True)
@@ -837,16 +841,18 @@ class BlockRecorder:
                 self._mixed = False
         return KeptBlock(kept, self._base.width, cmds, self._layout_data, ends_block)
 
-    def write(self, kept: KeptBlock) -> None:
+    def write(self, kept: KeptBlock, inner_ends: Sequence[int] = ()) -> None:
         """Compute and write a block's messages (:meth:`take` of this recorder or of one of
         the same controller in another process), then close the MCAP chunk (unless the
-        ticks are a part of a block that goes on: ``kept.ends_block``). The hooks are called
+        ticks are a part of a block that goes on: ``kept.ends_block``). ``inner_ends``: the
+        ends of blocks inside these ticks, as tick counts (parts of consecutive blocks
+        joined, :func:`join_parts`), where the chunks are closed too. The hooks are called
         with the ticks written.
         """
         log = self.log
         assert log is not None, "a recorder without a log hands its blocks to its sink"
         if not kept.commands:  # the end of a block whose ticks came in parts before
-            if kept.ends_block:
+            if kept.ends_block or inner_ends:
                 log.flush()
             return
         if self._solved_layout is None and kept.layout is not None:
@@ -925,14 +931,22 @@ class BlockRecorder:
         if self.tap is not None and derived is not None:  # the claims' series, from the arrays
             self._tap_series(cmds, times, derived, q, velocity, chidot, wrench)
         # Runs of plain solved ticks go in one call; a fallback or degraded tick (with its
-        # /events message between or after its tick's messages) alone, as before.
+        # /events message between or after its tick's messages) alone, as before. A block
+        # that ends inside (inner_ends) closes its chunks after its last tick.
+        ends = sorted(inner_ends)
         k_solved = 0
         i, nb = 0, len(cmds)
-        while i < nb:
+        while True:
+            while ends and ends[0] <= i:  # a block ends before tick i
+                log.flush()
+                ends.pop(0)
+            if i >= nb:
+                break
+            stop = ends[0] if ends else nb
             cmd = cmds[i]
             if not (cmd.fallback or cmd.degraded):
                 j = i + 1
-                while j < nb and not (cmds[j].fallback or cmds[j].degraded):
+                while j < stop and not (cmds[j].fallback or cmds[j].degraded):
                     j += 1
                 ks = k_solved + (j - i)
                 log.write_encoded_columns(
