@@ -13,7 +13,8 @@ cut in parts of ``--part`` ticks as ``vkc run`` hands them to its writer, then, 
   was protobuf);
 * protobuf (``foxglove.FrameTransforms``, :mod:`vkctask.log.protobuf`) one message at a time
   (``FrameTransformsEncoder.encode_one``: the per-tick writers, ``vkc serve``);
-* protobuf for each part (``FrameTransformsEncoder.encode``: what ``vkc run`` writes);
+* protobuf for each part (``FrameTransformsEncoder.encode``: what ``vkc run`` writes), on
+  numpy's path and (where it is compiled) the native kernel ``pbtf``, which ``vkc run`` uses;
 
 and for each the bytes per tick, then what the file pays for them: the log's compressor
 (zstd 1, ``hash_log`` 13, ``min_match`` 7) on 256 KiB pieces as the chunks are, the bytes
@@ -39,6 +40,7 @@ import lz4.frame
 import orjson
 import zstandard
 
+from vkctask import native
 from vkctask.log.protobuf import FrameTransformsDecoder, FrameTransformsEncoder, descriptor
 from vkctask.log.template import JsonTemplate, Num, Raw
 
@@ -162,17 +164,22 @@ def main() -> None:
             out += encoder.encode(ns_list, values)
         return out
 
+    def protobuf_parts_numpy() -> list[bytes]:
+        with native.numpy_path("pbtf"):
+            return protobuf_parts()
+
     encoders: dict[str, Callable[[], list[bytes]]] = {
         "JSON, a dict per message": json_dicts,
         "JSON, templates per part (before)": json_templates,
         "protobuf, one message at a time": protobuf_messages,
+        "protobuf, per part, numpy's path": protobuf_parts_numpy,
         "protobuf, per part (now)": protobuf_parts,
     }
     # the same numbers every way
     decoded_json = [orjson.loads(m) for m in json_templates()]
     decoder = FrameTransformsDecoder()
     assert [decoder(m) for m in protobuf_parts()] == decoded_json
-    assert protobuf_parts() == protobuf_messages()
+    assert protobuf_parts() == protobuf_messages() == protobuf_parts_numpy()
     assert [orjson.loads(m) for m in json_dicts()] == decoded_json
 
     from vkctask.log.mcap_file import _compressor

@@ -10,10 +10,12 @@ decoder factory of mcap's reader) are the closest check (``docs/log.md``, "/tf")
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import struct
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +25,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from vkctask import native
 from vkctask.errors import LogError
 from vkctask.log import LogReader, LogWriter, protobuf
 from vkctask.log.protobuf import (
@@ -254,6 +257,25 @@ STAMPS = st.one_of(
 DOUBLES = st.floats(allow_nan=True, allow_infinity=True, width=64)
 
 
+PATHS = ["native", "numpy"]
+
+
+@contextlib.contextmanager
+def _path(name: str) -> Iterator[None]:
+    """Encode a part on the native kernel ``pbtf`` (which must then be loaded) or numpy's."""
+    if name == "numpy":
+        with native.numpy_path("pbtf"):
+            assert protobuf._pbtf_lib() is None
+            yield
+        return
+    if protobuf._pbtf_lib() is None:
+        if native.mode() == "require":
+            raise AssertionError("the pbtf kernel is required but did not load")
+        pytest.skip("the pbtf kernel is not loaded here (VKCTASK_NATIVE=0 or no C compiler)")
+    yield
+
+
+@pytest.mark.parametrize("path", PATHS)
 @settings(max_examples=60, deadline=None)
 @given(
     frames=st.lists(st.tuples(FRAME_IDS, FRAME_IDS), min_size=1, max_size=5),
@@ -261,12 +283,13 @@ DOUBLES = st.floats(allow_nan=True, allow_infinity=True, width=64)
     data=st.data(),
 )
 def test_the_block_encoder_equals_the_message_encoder_and_protobuf(
-    frames: list[tuple[str, str]], stamps: list[int], data: Any, official: Any
+    path: str, frames: list[tuple[str, str]], stamps: list[int], data: Any, official: Any
 ) -> None:
     n, f = len(stamps), len(frames)
     flat = data.draw(st.lists(DOUBLES, min_size=n * f * 7, max_size=n * f * 7))
     values = np.array(flat, dtype=float).reshape(n, f, 7)
-    block = FrameTransformsEncoder(frames).encode(stamps, values)
+    with _path(path):
+        block = FrameTransformsEncoder(frames).encode(stamps, values)
     decoder = FrameTransformsDecoder()
     encoder = FrameTransformsEncoder(frames)
     for ns, v, msg in zip(stamps, values, block, strict=True):
@@ -290,10 +313,14 @@ def test_the_block_encoder_equals_the_message_encoder_and_protobuf(
         assert _bits(decoder(msg)) == _bits(want)  # the learned layout, from the 2nd on
 
 
-def test_every_varint_boundary_of_a_block(official: Any) -> None:
+@pytest.mark.parametrize("path", PATHS)
+def test_every_varint_boundary_of_a_block(path: str, official: Any) -> None:
     stamps = [s * 10**9 + n for s in (0, 127, 128, 2**14, 2**21, 2**28) for n in BOUNDARIES]
     values = np.random.default_rng(1).normal(size=(len(stamps), 2, 7))
-    block = FrameTransformsEncoder([("a", "b"), ("b", "c")]).encode(stamps, values)
+    with _path(path):
+        block = FrameTransformsEncoder([("a", "b"), ("b", "c")]).encode(stamps, values)
+    frames = [("a", "b"), ("b", "c")]
+    assert block == [encode_transforms(frames, ns, v) for ns, v in zip(stamps, values, strict=True)]
     assert len({len(m) for m in block}) > 5  # the layouts differ
     for ns, msg in zip(stamps, block, strict=True):
         stamp = official.FromString(msg).transforms[1].timestamp
@@ -370,6 +397,39 @@ def test_the_learned_layout_checks_each_frames_timestamp(official: Any) -> None:
     other = message([(3, 5), (4, 6)])
     assert len(other) == len(same)
     assert decoder(other) == _as_dict(official.FromString(other))
+
+
+def test_the_native_kernel_refuses_what_is_not_its_layout() -> None:
+    """``vkc_pbtf`` returns -1 for a time whose varint is not of the layout's length or an
+    offset past the message (it writes nothing out of bounds), and the encoder then takes
+    numpy's path, to the same bytes."""
+    lib = protobuf._pbtf_lib()
+    if lib is None:
+        if native.mode() == "require":
+            raise AssertionError("the pbtf kernel is required but did not load")
+        pytest.skip("the pbtf kernel is not loaded here")
+    lay = FrameTransformsEncoder([("a", "b")]).layout(1, 1)
+    values = np.zeros((1, 7))
+
+    def call(sec: int, nsec: int, doubles: list[int], size: int) -> int:
+        out = np.zeros(size, dtype=np.uint8)
+        dbl = np.array(doubles, dtype=np.int64)
+        stamps = np.array(lay.stamps, dtype=np.int64)
+        s, ns = np.array([sec], dtype=np.uint64), np.array([nsec], dtype=np.uint64)
+        written: int = lib.vkc_pbtf(
+            lay.template.tobytes(), size, 1, values.ctypes.data, len(doubles), dbl.ctypes.data,
+            s.ctypes.data, ns.ctypes.data, 1, 1, stamps.ctypes.data, 1, out.ctypes.data,
+        )  # fmt: skip
+        return written
+
+    assert call(3, 5, lay.doubles, lay.size) == lay.size
+    assert call(128, 5, lay.doubles, lay.size) == -1  # a 2-byte varint in a 1-byte layout
+    assert call(3, 300, lay.doubles, lay.size) == -1
+    assert call(3, 5, [*lay.doubles[:-1], lay.size - 7], lay.size) == -1
+    assert lay._encode_native(lib, np.array([128]), np.array([5]), values[None]) is None
+    assert lay.encode(np.array([3]), np.array([5]), values[None]) == lay._encode_numpy(
+        np.array([3]), np.array([5]), values[None]
+    )
 
 
 def test_bad_tf_messages_are_log_errors(tmp_path: Path) -> None:

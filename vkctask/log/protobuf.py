@@ -21,11 +21,15 @@ their 8 little-endian bytes (wire type 1)::
     Quaternion       := 0x09 x  0x11 y  0x19 z  0x21 w    (four doubles: 36 bytes)
 
 So a message's layout is fixed by its frame ids and the byte lengths of its timestamp's two
-varints. :class:`FrameTransformsEncoder` writes a block of ticks with one numpy template per
-group of ticks whose varints have equal lengths: the doubles and the varints' bytes assigned
-into a copy of the template through structured views (no Python per tick but one slice of the
-block's bytes per message). :func:`encode_frame_transforms` writes one message from its dict
-(each transform with its own timestamp), the same bytes for the same numbers.
+varints. :class:`FrameTransformsEncoder` writes a block of ticks with one template per run of
+ticks whose varints have equal lengths: the native kernel ``pbtf`` (``vkctask/native/pbtf.c``)
+copies the template and puts the doubles' and the varints' bytes in, or (``VKCTASK_NATIVE=0``,
+no compiler) numpy does, with one indexed assignment into copies of the template: the same
+bytes, and no Python per tick but one slice of the block's bytes per message.
+:meth:`FrameTransformsEncoder.encode_one` writes one message with one ``struct.pack``, and
+:func:`encode_transforms` / :func:`encode_frame_transforms` field by field (the reference;
+the latter from the message's dict, each transform with its own timestamp): the same bytes for
+the same numbers.
 
 Reading (:func:`decode_frame_transforms`, :class:`FrameTransformsDecoder`) accepts any valid
 encoding (fields in any order, defaults omitted, unknown fields skipped, repeated singular
@@ -37,6 +41,7 @@ as that double (the JSON ``/tf`` wrote ``null``).
 
 from __future__ import annotations
 
+import ctypes
 import itertools
 import struct
 from collections.abc import Mapping, Sequence
@@ -155,8 +160,9 @@ def encode_frame_transforms(message: Mapping[str, Any]) -> bytes:
 
 
 class _Layout:
-    """The bytes of one message for fixed varint lengths, with the structured views that
-    put a block's doubles and timestamp bytes into copies of it.
+    """The bytes of one message for fixed varint lengths, where its doubles and its
+    timestamps' varint bytes go, and how to write a run of ticks' messages (native or numpy)
+    or one (``struct``).
     """
 
     def __init__(self, ids: list[bytes], len_sec: int, len_nsec: int) -> None:
@@ -211,6 +217,7 @@ class _Layout:
         assert pos == self.size and len(args) == 18 * len(ids)
         self._struct = struct.Struct("".join(fmt))
         self._args = args
+        self._native_args: tuple[bytes, np.ndarray, np.ndarray] | None = None
 
     def pack(self, sec: int, nsec: int, values: list[float]) -> bytes:
         """One message (the bytes :meth:`encode` gives for this tick): ``values`` is the
@@ -225,7 +232,43 @@ class _Layout:
         return self._struct.pack(*args)
 
     def encode(self, sec: np.ndarray, nsec: np.ndarray, values: np.ndarray) -> bytes:
-        """The messages of ``len(sec)`` ticks, concatenated (each :attr:`size` bytes)."""
+        """The messages of ``len(sec)`` ticks, concatenated (each :attr:`size` bytes): by the
+        native kernel ``pbtf`` (``vkctask/native/pbtf.c``) where it runs, else numpy's.
+        """
+        lib = _pbtf_lib()
+        if lib is not None:
+            data = self._encode_native(lib, sec, nsec, values)
+            if data is not None:
+                return data
+        return self._encode_numpy(sec, nsec, values)
+
+    def _encode_native(
+        self, lib: Any, sec: np.ndarray, nsec: np.ndarray, values: np.ndarray
+    ) -> bytes | None:
+        """:meth:`encode` by ``vkc_pbtf`` (``None`` if it declines: then numpy's path)."""
+        n = len(sec)
+        if self._native_args is None:
+            tmpl = self.template.tobytes()
+            dbl = np.array(self.doubles, dtype=np.int64)
+            stamps = np.array(self.stamps, dtype=np.int64)
+            self._native_args = (tmpl, dbl, stamps)
+        tmpl, dbl, stamps = self._native_args
+        vals = np.ascontiguousarray(values, dtype="<f8")
+        s = np.ascontiguousarray(sec, dtype=np.uint64)
+        ns = np.ascontiguousarray(nsec, dtype=np.uint64)
+        out = np.empty(n * self.size, dtype=np.uint8)
+        written = lib.vkc_pbtf(
+            tmpl, self.size, n, vals.ctypes.data, len(self.doubles), dbl.ctypes.data,
+            s.ctypes.data, ns.ctypes.data, self.len_sec, self.len_nsec, stamps.ctypes.data,
+            self.frames, out.ctypes.data,
+        )  # fmt: skip
+        if written != n * self.size:
+            return None
+        data: bytes = out.tobytes()
+        return data
+
+    def _encode_numpy(self, sec: np.ndarray, nsec: np.ndarray, values: np.ndarray) -> bytes:
+        """:meth:`encode` in numpy: the variable bytes in one indexed assignment."""
         n, f = len(sec), self.frames
         nd = 56 * f
         var = np.empty((n, len(self.columns)), dtype=np.uint8)
@@ -241,6 +284,44 @@ class _Layout:
         out[:] = self.template
         out[:, self.columns] = var
         return out.tobytes()
+
+
+_LIB: list[Any] = []  # the loaded kernel, once per process (an empty list: not asked yet)
+
+
+def _pbtf_lib() -> Any:
+    """The ``pbtf`` kernel, or ``None`` when numpy's path runs (``VKCTASK_NATIVE=0``, a
+    :func:`vkctask.native.numpy_path`, or no compiler). Asked per part.
+    """
+    from vkctask import native
+
+    if not native.enabled("pbtf"):
+        return None
+    if not _LIB:
+        lib = native.load("pbtf")
+        if lib is not None:
+            fn = lib.vkc_pbtf
+            fn.restype = ctypes.c_int64
+            i64, ptr = ctypes.c_int64, ctypes.c_void_p
+            # template, size, n, values, ndoubles, dbl_off, sec, nsec, len_sec, len_nsec,
+            # stamp_off, frames, out
+            fn.argtypes = [
+                ctypes.c_char_p,
+                i64,
+                i64,
+                ptr,
+                i64,
+                ptr,
+                ptr,
+                ptr,
+                i64,
+                i64,
+                ptr,
+                i64,
+                ptr,
+            ]
+        _LIB.append(lib)
+    return _LIB[0]
 
 
 def _varints(n: np.ndarray, shifts: np.ndarray) -> np.ndarray:

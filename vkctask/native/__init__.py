@@ -1,5 +1,5 @@
-"""Native (C) kernels of the control tick (and of the log writer's JSON templates, ``splice``):
-compiled on first use, loaded with ctypes.
+"""Native (C) kernels of the control tick (and of the log writer's JSON templates, ``splice``,
+and ``/tf`` protobuf messages, ``pbtf``): compiled on first use, loaded with ctypes.
 
 The tick's arithmetic on pinocchio's Jacobians is a few hundred small numpy calls of 1-10 µs
 each; a C kernel does the same arithmetic in one call. Each kernel is one C11 source,
