@@ -152,18 +152,22 @@ main()  # the real entry point, as the vkc script runs it: its exit is measured 
 
 #: The writer process's probe: the ``sitecustomize`` of the processes this script starts
 #: (their ``PYTHONPATH`` leads with its folder; no other ``sitecustomize`` is installed), which
-#: acts only in ``vkc run``'s writer process (``python -c`` of ``vkctask.log_child.CHILD``,
-#: whose arguments are two pipe descriptors) when ``VKC_BENCH_WRITER`` names a file: it wraps,
-#: as ``vkctask.log.offload`` is first imported, the writer's main, its preload imports, its
-#: log's open and setup, each command it applies and its close, and writes their clock times
-#: (and its CPU time at each) to that file as the writer ends (``os._exit``). Nothing of the
-#: writer's work changes; the run's process is left alone.
+#: acts only in ``vkc run``'s writer process when ``VKC_BENCH_WRITER`` names a file: a spawned
+#: writer (``python -c`` of ``vkctask.log_child.CHILD``, whose arguments are two pipe
+#: descriptors), or one forked from the run (``vkctask.log_child.prefork``: the probe is in
+#: the run's process then, and its marks start at the fork, where the writer's CPU time starts
+#: too). It wraps, as ``vkctask.log.offload`` is first imported, the writer's main, its preload
+#: imports, its log's open and setup, each command it applies and its close, and writes their
+#: clock times (and its CPU time at each) to that file as the writer ends (``os._exit``).
+#: Nothing of the writer's work changes, nor of the run's (the wrapped functions are the
+#: writer's only).
 WRITER_PROBE = r"""
 import os, sys
 _OUT = os.environ.get("VKC_BENCH_WRITER")
-if _OUT and len(sys.argv) == 3 and all(a.isdigit() for a in sys.argv[1:]):
+if _OUT:
     import json, time, importlib.abc, importlib.machinery
     _t0 = time.time()
+    _pid = os.getpid()
     _marks = {"start": (_t0, time.process_time())}
     _busy = [0.0, 0, None, None]  # seconds applying commands, how many, first start, last end
 
@@ -185,6 +189,9 @@ if _OUT and len(sys.argv) == 3 and all(a.isdigit() for a in sys.argv[1:]):
                     _marks["preload.out"] = (time.time(), time.process_time())
 
         def child_main(*a):
+            if os.getpid() != _pid:  # forked from the run: the writer starts here
+                _marks.clear()
+                _marks["start"] = (time.time(), time.process_time())
             _mark("main")  # numpy and vkctask.log imported, the pipes open
             exit_ = os._exit
 

@@ -290,11 +290,12 @@ def run() -> None:
     for key, value in {**SINGLE_THREADED_BLAS, **NO_PYDANTIC_PLUGINS}.items():
         os.environ.setdefault(key, value)
     skip_plugin_loader()
-    # `vkc run`'s log writer process, started now: its imports run beside the CLI's, so that it
-    # is ready for the first blocks (vkctask.log_child; the run takes it when it opens its log)
+    # `vkc run`'s log writer process: forked by the run once its imports are done, where it
+    # can be (vkctask.log_child.forks: it inherits them); else a fresh interpreter started
+    # now, whose imports run beside the CLI's (the run takes it when it opens its log)
     from vkctask import log_child
 
-    if log_child.wanted(sys.argv[1:]):
+    if log_child.wanted(sys.argv[1:]) and not log_child.forks():
         log_child.prestart(log_child.RUN_PRELOAD)
     from vkctask.cli import main as cli_main
 

@@ -15,14 +15,33 @@ to import at once; :func:`prestart` keeps one such child for the next
 :class:`~vkctask.log.offload.LogProcess` with the same modules (:func:`take`). A kept child
 that is never taken ends by itself when this process ends (it reads the end of its pipe, and
 writes no file).
+
+A run's writer on Linux is not a fresh interpreter but a fork of the run's own process
+(:func:`prefork`, called by :meth:`vkctask.sim.block_process.RunLog.start` once the run's
+imports are done, before it builds its controllers): it inherits every module the run has
+imported (numpy, pydantic, the spec models, the controller's and the block writer's modules),
+so it imports only what the run does not (the file's records, its compressor, the claims'
+decoders: :data:`RUN_PRELOAD`), ~0.3 s less CPU than a fresh interpreter's imports, and none
+of it beside the run's own imports on the other core (measured, ``benchmarks/bench_run.py``:
+at load 3.5, first tick 0.88 -> 0.53 s, end to end 1.80 -> 1.52 s, the writer's CPU 1.01 ->
+0.67 s, medians of 6 interleaved runs). A fork is made only where it is safe: Linux, and no
+other Python thread running (else a fresh interpreter is spawned, as before), and not with
+``VKC_LOG_FORK=0``. So ``vkc run`` starts no writer at launch where the run will fork one
+(:func:`forks`). The forked writer keeps only its own pipes and the standard streams (stdin
+and stdout on ``/dev/null``, as a spawned one's), is in its own process group, and from then
+on is the same writer (:func:`vkctask.log.offload._child_main`), ending with ``os._exit``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
 import sys
-from collections.abc import Sequence
+import threading
+import time
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # imported once the child is started (the import takes ~30 ms)
@@ -62,6 +81,16 @@ RUN_PRELOAD = (
 #: The environment variable of :func:`vkctask.sim.runner.use_log_process` (``0``/``1``).
 LOG_PROCESS_ENV = "VKC_LOG_PROCESS"
 
+#: ``VKC_LOG_FORK=0``: a run's writer is a fresh interpreter (started at launch by ``vkc run``)
+#: even where it could be forked (:func:`forks`).
+FORK_ENV = "VKC_LOG_FORK"
+
+#: glibc's ``mallopt`` parameter of the threshold :func:`spawn` sets by environment
+#: (``MALLOC_MMAP_THRESHOLD_``), which a forked writer sets by call.
+_M_MMAP_THRESHOLD = -3
+#: Bytes above which a writer's allocations are mmapped (see :func:`spawn`).
+MMAP_THRESHOLD = 128 * 1024
+
 
 class Child:
     """A started writer process: the process, the command pipe's writing end and the reply
@@ -73,7 +102,7 @@ class Child:
 
     def __init__(
         self,
-        proc: subprocess.Popen[bytes],
+        proc: subprocess.Popen[bytes] | Forked,
         out: Connection,
         replies: Connection,
         preload: tuple[str, ...],
@@ -105,7 +134,7 @@ def spawn(preload: Sequence[str] = ()) -> Child:
     # glibc: a block's arrays (~0.5 MB) always mmapped, so freed ones go back to the system
     # (by default the threshold rises to the largest freed size, and they stay in the heap:
     # ~10 MiB more at the end of a 600 s pr2_fig5 run, bench_memory)
-    env.setdefault("MALLOC_MMAP_THRESHOLD_", str(128 * 1024))
+    env.setdefault("MALLOC_MMAP_THRESHOLD_", str(MMAP_THRESHOLD))
     try:
         proc = subprocess.Popen(
             [sys.executable, "-c", CHILD, str(cmd_r), str(reply_w)],
@@ -147,6 +176,131 @@ def prestart(preload: Sequence[str]) -> bool:
     except OSError:
         return False
     return True
+
+
+class Forked:
+    """A forked writer process, through the part of :class:`subprocess.Popen`'s interface the
+    log uses (``pid``, ``returncode``, :meth:`poll`, :meth:`wait`, :meth:`kill`).
+    """
+
+    def __init__(self, pid: int) -> None:
+        self.pid = pid
+        self.returncode: int | None = None
+
+    def poll(self) -> int | None:
+        """The exit status (as ``Popen``'s: negative for a signal), or ``None`` while it runs."""
+        if self.returncode is None:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid:
+                self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        """Wait for the end; ``subprocess.TimeoutExpired`` after ``timeout`` seconds."""
+        if timeout is None:
+            while self.returncode is None:
+                _, status = os.waitpid(self.pid, 0)
+                self.returncode = os.waitstatus_to_exitcode(status)
+            return self.returncode
+        end = time.monotonic() + timeout
+        while self.poll() is None:
+            if time.monotonic() > end:
+                raise subprocess.TimeoutExpired(f"log writer {self.pid}", timeout)
+            time.sleep(0.0005)
+        assert self.returncode is not None
+        return self.returncode
+
+    def kill(self) -> None:
+        """SIGKILL, unless it has ended."""
+        if self.poll() is None:
+            os.kill(self.pid, signal.SIGKILL)
+
+
+def forks() -> bool:
+    """Whether a run's writer is forked from the run (:func:`prefork`) on this system, unless
+    another thread runs then: Linux, and not ``VKC_LOG_FORK=0``.
+    """
+    return (
+        sys.platform.startswith("linux")
+        and hasattr(os, "fork")
+        and os.environ.get(FORK_ENV, "").strip().lower() not in ("0", "false", "no", "off")
+    )
+
+
+def prefork(preload: Sequence[str], main: Callable[[int, int], None]) -> bool:
+    """Fork a writer now, for the next :class:`~vkctask.log.offload.LogProcess` of
+    ``preload`` (:func:`take`), if :func:`forks` and this process runs no other thread;
+    returns whether one is kept (one started at launch, or forked now). ``main`` is the
+    writer's main (:func:`vkctask.log.offload._child_main`, which the caller passes: this
+    module imports nothing of vkctask), called in the child with its two pipe descriptors.
+    Never raises: a child that cannot be forked is spawned where it is needed.
+    """
+    global _kept
+    if _kept is not None:
+        return True
+    if not forks() or threading.active_count() > 1:
+        return False
+    try:
+        _kept = _fork(preload, main)
+    except OSError:
+        return False
+    return True
+
+
+def _fork(preload: Sequence[str], main: Callable[[int, int], None]) -> Child:
+    """Fork a writer (see the module doc); in the child, never returns."""
+    import pickle
+    from multiprocessing.connection import Connection
+
+    cmd_r, cmd_w = os.pipe()
+    reply_r, reply_w = os.pipe()
+    _grow_pipe(cmd_w)
+    for stream in (sys.stdout, sys.stderr):  # nothing buffered is written twice
+        with contextlib.suppress(Exception):
+            stream.flush()
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the writer (covered in its own process)
+        code = 1
+        try:
+            _forked_writer(cmd_r, reply_w, main)
+            code = 0
+        finally:
+            os._exit(code)
+    with contextlib.suppress(OSError):  # in its own group before any Ctrl-C can reach it
+        os.setpgid(pid, pid)
+    os.close(cmd_r)
+    os.close(reply_w)
+    out = Connection(cmd_w, readable=False)
+    replies = Connection(reply_r, writable=False)
+    out.send_bytes(pickle.dumps((list(sys.path), list(preload))))
+    return Child(Forked(pid), out, replies, tuple(preload))
+
+
+def _forked_writer(  # pragma: no cover - in the child
+    cmd_r: int, reply_w: int, main: Callable[[int, int], None]
+) -> None:
+    """The forked writer: set up as a spawned one is, then the writer's main."""
+    os.setpgid(0, 0)  # a terminal's Ctrl-C reaches only the run
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # only its own pipes and the standard streams: a pipe of the run's that it held open
+    # would not end when the run closes it (another writer's, a test's)
+    low, high = sorted((cmd_r, reply_w))
+    os.closerange(3, low)
+    os.closerange(low + 1, high)
+    os.closerange(high + 1, 1 << 20)
+    null = os.open(os.devnull, os.O_RDWR)
+    os.dup2(null, 0)
+    os.dup2(null, 1)
+    os.close(null)
+    if "MALLOC_MMAP_THRESHOLD_" not in os.environ:  # what spawn() sets by environment
+        with contextlib.suppress(Exception):
+            import ctypes
+
+            ctypes.CDLL(None).mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)
+    import gc
+
+    gc.enable()  # as in a fresh interpreter: the writer pauses it over its setup, then runs it
+    main(cmd_r, reply_w)
 
 
 def take(preload: Sequence[str]) -> Child | None:

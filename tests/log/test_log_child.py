@@ -211,3 +211,98 @@ def test_a_runs_writer_imports_nothing_heavy_once_the_run_opens_its_log(tmp_path
     heavy = ["daqp", "zstandard", "msgspec", "vkctask.expect.series", "vkctask.log.mcap_file"]
     heavy += ["xml.etree.ElementTree", "importlib.resources"]
     assert [m for m in heavy if m in new] == []
+
+
+#: A run's writer as :meth:`RunLog.start` makes it, in a fresh process (one thread, or two
+#: with ``THREAD``): prints whether it was forked, its command line against ours, and
+#: whether a pipe of ours that we closed read its end while the writer ran.
+_FORKED = r"""
+import os, select, sys, threading
+from pathlib import Path
+if "THREAD" in sys.argv:
+    stop = threading.Event()
+    threading.Thread(target=stop.wait, daemon=True).start()
+r, w = os.pipe()
+from vkctask import log_child
+from vkctask.log.offload import LogProcess
+from vkctask.sim.block_process import RunLog
+run = RunLog.start()
+proc = run._proc._proc
+os.close(w)
+eof = bool(select.select([r], [], [], 30.0)[0]) and os.read(r, 1) == b""
+cmd = Path(f"/proc/{proc.pid}/cmdline").read_bytes()
+print(type(proc).__name__, cmd == Path("/proc/self/cmdline").read_bytes(), eof, flush=True)
+run._proc.close()
+print(proc.returncode)
+"""
+
+
+def _run_forked(*args: str, env: dict[str, str] | None = None) -> list[str]:
+    proc = subprocess.run(
+        [sys.executable, "-c", _FORKED, *args],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})},
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout.split()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a writer is forked on Linux")
+def test_a_runs_writer_is_forked_from_the_run_and_keeps_none_of_its_pipes() -> None:
+    """One thread: the writer is a fork of the run (its command line is the run's), it holds
+    no descriptor of the run's but its own pipes (a pipe the run closed reads its end), and
+    it ends cleanly when the log closes."""
+    assert _run_forked() == ["Forked", "True", "True", "0"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a writer is forked on Linux")
+def test_a_runs_writer_is_a_fresh_interpreter_beside_threads_or_when_asked() -> None:
+    """Another thread running (a fork would copy its locks), or ``VKC_LOG_FORK=0``: a fresh
+    interpreter (``python -c`` of ``log_child.CHILD``), as before."""
+    assert _run_forked("THREAD") == ["Popen", "False", "True", "0"]
+    assert _run_forked(env={log_child.FORK_ENV: "0"}) == ["Popen", "False", "True", "0"]
+
+
+def test_forks_follows_the_platform_and_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(log_child.FORK_ENV, raising=False)
+    assert log_child.forks() is sys.platform.startswith("linux")
+    for off in ("0", "off", "no"):
+        monkeypatch.setenv(log_child.FORK_ENV, off)
+        assert not log_child.forks()
+    monkeypatch.setattr(sys, "platform", "darwin")
+    monkeypatch.setenv(log_child.FORK_ENV, "1")
+    assert not log_child.forks()
+
+
+_FORKED_GC = r"""
+import gc, sys
+from vkctask import log_child
+from vkctask.log.offload import LogProcess
+sys.path.insert(0, sys.argv[1])
+from tests.log.test_log_child import _gc_setup
+gc.disable()  # as vkc run's start-up pause (vkctask.launch.STARTUP_GC) leaves it at the fork
+from vkctask.log.offload import _child_main
+assert log_child.prefork((), _child_main)
+log = LogProcess(sys.argv[2], setup=_gc_setup, preload=())
+log.submit("a block")
+print(log.close())
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a writer is forked on Linux")
+def test_a_forked_writer_collects_nothing_over_its_setup_then_runs_the_collector(
+    tmp_path: Path,
+) -> None:
+    """Forked while the run's collector is paused: the writer's is paused through its setup
+    and runs for its blocks, with what the setup made frozen, as a spawned writer's."""
+    proc = subprocess.run(
+        [sys.executable, "-c", _FORKED_GC, str(ROOT), str(tmp_path / "gc.mcap")],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["[False,", "True,", "True]"]

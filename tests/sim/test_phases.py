@@ -42,9 +42,11 @@ def test_every_phase_is_built_before_the_first_tick(
     calls: list[str] = []
     build, step = Controller.from_spec.__func__, Controller.step  # type: ignore[attr-defined]
 
-    def from_spec(cls: type[Controller], spec: object) -> Controller:
+    # (a writer forked from this process inherits the stand-in and builds its controllers
+    # through it, with the writer's keywords: counted in the writer's memory, not here)
+    def from_spec(cls: type[Controller], spec: object, **kw: object) -> Controller:
         calls.append("build")
-        return build(cls, spec)
+        return build(cls, spec, **kw)
 
     def stepping(self: Controller, *a: object, **kw: object) -> object:
         calls.append("step")

@@ -25,11 +25,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from vkctask import log_child
 from vkctask.compiler.build import ToolPoses, start_tool_poses
 from vkctask.controller import Command, Controller, State
 from vkctask.conventions import VKC_FRAME
 from vkctask.errors import LogError, ScenarioError
-from vkctask.log import LogWriter
+from vkctask.log import LogWriter, offload
 from vkctask.log.offload import LogProcess, LogThread
 from vkctask.log.scene import RunScene, build_run_scene
 from vkctask.log_child import RUN_PRELOAD
@@ -401,8 +402,12 @@ class RunLog:
 
     @classmethod
     def start(cls) -> RunLog:
-        """Start the writer process (it imports while the caller builds the run)."""
+        """Start the writer process (it imports while the caller builds the run): forked from
+        this process where that is safe (:func:`vkctask.log_child.prefork`: it inherits the
+        run's modules), else the one ``vkc run`` started at launch, else a new interpreter.
+        """
         self = cls()
+        log_child.prefork(RUN_PRELOAD, offload._child_main)
         self._proc = LogProcess(preload=RUN_PRELOAD)
         return self
 
