@@ -24,10 +24,11 @@ if TYPE_CHECKING:  # imported when a log is opened: a run whose log a writer pro
     # imports this module (its block recorder's JSON helpers) but never mcap's records (~13 ms)
     from vkctask.log.mcap_file import McapFile
 
-#: What :meth:`LogWriter.tap` calls with each message: ``(topic, log time [ns], JSON bytes)``.
+#: What :meth:`LogWriter.tap` calls with each message: ``(topic, log time [ns], bytes)`` (the
+#: message as written: JSON, or ``/tf``'s protobuf).
 Tap = Callable[[str, int, bytes], None]
 #: What it calls instead, when given, with a column of messages of one topic written at once
-#: (:meth:`LogWriter.write_encoded_columns`): ``(topic, log times [ns], JSON bytes)``.
+#: (:meth:`LogWriter.write_encoded_columns`): ``(topic, log times [ns], bytes)``.
 ColumnTap = Callable[[str, Sequence[int], Sequence[bytes]], None]
 
 #: Uncompressed size at which a chunk is compressed and written out (per chunk lane in use, see
@@ -287,7 +288,8 @@ class LogWriter:
 
     def tap(self, topics: Iterable[str], fn: Tap, column: ColumnTap | None = None) -> None:
         """Call ``fn(topic, log time [ns], data)`` with every message written on ``topics``
-        from now on, as it is added to the file (its JSON bytes, whichever method wrote it):
+        from now on, as it is added to the file (its bytes, whichever method wrote it: JSON, or
+        ``/tf``'s protobuf):
         e.g. :class:`vkctask.expect.series.SeriesTap`, which reads a run's claims from the messages
         as they are written instead of from the file afterwards. One tap per topic.
         ``column(topic, log times, datas)``, if given, is called instead of ``fn`` once per
