@@ -261,9 +261,13 @@ def run_spec(
     else:
         runlog = RunLog.in_process(*log_args, wrenches=scenario.samples, claims=claims)
     startup = time.perf_counter() - t_start
+    # the loop's own lookups, once: the wrench of tick k is the scenario's row k (n + 1 rows,
+    # WrenchScenario.at_tick's), and the stop request's poll
+    wrenches = scenario.samples
+    requested = stop.requested if stop is not None else None
     try:
         for k in range(n):
-            if stop is not None and stop.requested():
+            if requested is not None and requested():
                 stopped = True
                 break
             t = k * dt
@@ -272,7 +276,7 @@ def run_spec(
                 runlog.switch(i, t)
                 c = controllers[i]
                 state = c.continue_from(state)
-            applied = scenario.at_tick(k)
+            applied = wrenches[k]
             tw = time.perf_counter()
             wrench = engine.sense(applied)
             t0 = time.perf_counter()
