@@ -385,8 +385,9 @@ class RunLog:
     In process (:meth:`in_process`): the run's own :class:`RunWriter`, blocks written as the
     loop goes (what ``vkc run`` did before). Offloaded (:meth:`start`, then :meth:`open`): a
     :class:`~vkctask.log.offload.LogProcess` started before the run builds its controllers
-    (its interpreter imports the writer's modules meanwhile) builds its own from the spec and
-    writes the same file; the run keeps only the rows and hands them over in parts of
+    (forked from the run where it can be, :func:`vkctask.log_child.prefork`, with the run's
+    modules imported; else a fresh interpreter, importing them meanwhile) builds its own from
+    the spec and writes the same file; the run keeps only the rows and hands them over in parts of
     :data:`~vkctask.sim.blocks.PART_SECONDS` of a block (at most one simulated second;
     :class:`BlockRecorder` with a sink), which the writer writes as they come, so that the
     run's end waits for the last part only. A SIGKILL of the run loses at most the part in
