@@ -34,6 +34,20 @@ RELAXED = [
 NAN_TICKS = {0, 1, 17, 18, 49, 50, 51, 88}
 
 
+def _twins(
+    c: Controller, **kw: Any
+) -> tuple[dict[bool, BlockRecorder], dict[bool, list[KeptBlock]]]:
+    """A recorder with the raw plan (``recs[True]``) and one without (``recs[False]``), each
+    handing its parts of 0.1 s to ``got[raw]``; ``kw`` go to both.
+    """
+    got: dict[bool, list[KeptBlock]] = {True: [], False: []}
+    recs = {}
+    for raw in (True, False):
+        recs[raw] = BlockRecorder(c, None, sink=got[raw].append, part_seconds=0.1, **kw)
+        recs[raw].raw_rows = raw
+    return recs, got
+
+
 def _both(
     spec_file: str,
     overrides: list[str],
@@ -51,14 +65,7 @@ def _both(
     engine = make_engine(spec, c)
     physics = engine.physical
     scenario = wrench_scenario(spec, c.dt, ticks * c.dt)
-    got: dict[bool, list[KeptBlock]] = {True: [], False: []}
-    recs = {}
-    for raw in (True, False):
-        rec = BlockRecorder(
-            c, None, sink=got[raw].append, part_seconds=0.1, block_seconds=0.3, physics=physics
-        )
-        rec.raw_rows = raw
-        recs[raw] = rec
+    recs, got = _twins(c, block_seconds=0.3, physics=physics)
     state = engine.initial_state()
     for k in range(ticks):
         t = k * c.dt
@@ -181,11 +188,7 @@ def test_a_fused_copy_that_misreads_is_dropped(monkeypatch: pytest.MonkeyPatch) 
     monkeypatch.setattr(row_plan.RawRowPlan, "_bind_fused", broken)
     spec = load_spec(SPECS / "pr2_fig5.yaml")
     c = Controller.from_spec(spec)
-    got: dict[bool, list[KeptBlock]] = {True: [], False: []}
-    recs = {}
-    for raw in (True, False):
-        recs[raw] = BlockRecorder(c, None, sink=got[raw].append, part_seconds=0.1)
-        recs[raw].raw_rows = raw
+    recs, got = _twins(c)
     state = c.initial_state()
     for k in range(60):
         cmd = c.step(state, np.zeros(6), k * c.dt, report=False)
@@ -221,11 +224,7 @@ def test_the_base_row_is_copied_when_stepped_with_its_arrays(
     spec = load_spec(SPECS / "pr2_fig5.yaml")
     c = Controller.from_spec(spec)
     scenario = wrench_scenario(spec, c.dt, 80 * c.dt)
-    got: dict[bool, list[KeptBlock]] = {True: [], False: []}
-    recs = {}
-    for raw in (True, False):
-        recs[raw] = BlockRecorder(c, None, sink=got[raw].append, part_seconds=0.1)
-        recs[raw].raw_rows = raw
+    recs, got = _twins(c)
     state = c.initial_state()
     for k in range(80):
         wrench = scenario.at_tick(k)
