@@ -49,6 +49,19 @@ CHUNK = 256 * 1024
 Part = tuple[Any, Any]  # tick log times [ns] (B,), values (B, frames, 7)
 
 
+def _compress_and_crc(data: bytes, compress: Callable[[bytes], bytes]) -> tuple[float, float, int]:
+    """``data`` cut in the writer's chunk size, compressed and CRC'd as the file's chunks are:
+    the two times [s] and the compressed bytes.
+    """
+    pieces = [data[k : k + CHUNK] for k in range(0, len(data), CHUNK)]
+    t0 = time.perf_counter()
+    packed = sum(len(compress(p)) for p in pieces)
+    t1 = time.perf_counter()
+    for p in pieces:
+        zlib.crc32(p)
+    return t1 - t0, time.perf_counter() - t1, packed
+
+
 def real_tf(seconds: float) -> tuple[list[tuple[str, str]], list[Part]]:
     """The frames and every part's ``/tf`` of ``seconds`` of pr2_fig5, as its writer had them."""
     import tempfile
@@ -195,14 +208,9 @@ def main() -> None:
             out = fn()
             enc.append(time.perf_counter() - t0)
             data = b"".join(out)
-            pieces = [data[k : k + CHUNK] for k in range(0, len(data), CHUNK)]
-            t0 = time.perf_counter()
-            packed = sum(len(compress(p)) for p in pieces)
-            zst.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            for p in pieces:
-                zlib.crc32(p)
-            crc.append(time.perf_counter() - t0)
+            tz, tc, packed = _compress_and_crc(data, compress)
+            zst.append(tz)
+            crc.append(tc)
             if name.startswith("JSON"):
                 t0 = time.perf_counter()
                 for m in out:
@@ -317,17 +325,12 @@ def scene_as_protobuf(path: str, repeat: int) -> None:
             ("protobuf", protos, cls.FromString),
         ):
             blob = b"".join(data)
-            pieces = [blob[k : k + CHUNK] for k in range(0, len(blob), CHUNK)]
             zst, crc, dec = [], [], []
             packed = 0
             for _ in range(repeat):
-                t0 = time.perf_counter()
-                packed = sum(len(compress(p)) for p in pieces)
-                zst.append(time.perf_counter() - t0)
-                t0 = time.perf_counter()
-                for p in pieces:
-                    zlib.crc32(p)
-                crc.append(time.perf_counter() - t0)
+                tz, tc, packed = _compress_and_crc(blob, compress)
+                zst.append(tz)
+                crc.append(tc)
                 t0 = time.perf_counter()
                 for m in data:
                     decode(m)
