@@ -120,11 +120,9 @@ def test_the_numpy_twin_has_no_glue() -> None:
 
 
 def test_native_off_takes_the_numpy_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    native_load.kernel()  # bound first where it can be: the switch is asked at every call
     monkeypatch.setenv(native.ENV_MODE, "0")
-    native_load.forget()
-    try:
-        c = Controller.from_spec(load_spec(SPECS / "pr2_fig5.yaml"))
-        assert all(s._glue is None for s in c.stages)
-        assert not c.step(c.initial_state(), np.zeros(6), 0.0).fallback
-    finally:
-        native_load.forget()
+    assert native_load.kernel() is None
+    c = Controller.from_spec(load_spec(SPECS / "pr2_fig5.yaml"))
+    assert all(s._glue is None for s in c.stages)
+    assert not c.step(c.initial_state(), np.zeros(6), 0.0).fallback

@@ -197,3 +197,35 @@ def test_a_numpy_path_block_is_left_as_it_was_after_an_error() -> None:
         assert not native.enabled("qp")
         raise RuntimeError("boom")
     assert native.enabled("qp") and not native.held("qp")
+
+
+def test_bind_declares_a_kernels_prototypes_once_and_asks_the_switch_every_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``native.bind`` is every binding module's one way to its kernel: the prototypes set
+    on the first call, the library itself on every later one, ``None`` whenever the switch
+    (``VKCTASK_NATIVE``, a ``numpy_path``) says numpy, and no compiler is a fallback or,
+    required, an error."""
+    args = (ctypes.c_void_p, ctypes.c_double, ctypes.c_int64)
+    protos: dict[str, native.Prototype] = {"integrate_run": (ctypes.c_int64, args)}
+    lib = native.bind("integrate", protos)
+    assert lib is not None
+    fn = lib.integrate_run
+    assert fn.restype is ctypes.c_int64 and tuple(fn.argtypes) == args
+    assert native.bind("integrate", {"integrate_run": (None, ())}) is lib  # bound once
+    assert lib.integrate_run.restype is ctypes.c_int64 and tuple(fn.argtypes) == args
+    with native.numpy_path("integrate"):
+        assert native.bind("integrate", protos) is None
+    monkeypatch.setenv(native.ENV_MODE, "0")
+    assert native.bind("integrate", protos) is None
+    monkeypatch.delenv(native.ENV_MODE)
+    assert native.bind("integrate", protos) is lib
+    native.forget()  # a new process: bound again, the prototypes set on the new library
+    again = native.bind("integrate", {"integrate_run": (None, args)})
+    assert again is not None and again.integrate_run.restype is None
+    native.forget()
+    monkeypatch.setenv("CC", "/nonexistent/bin/cc-for-test")
+    assert native.bind("integrate", protos) is None
+    monkeypatch.setenv(native.ENV_MODE, "require")
+    with pytest.raises(native.NativeError, match="integrate is required but unavailable"):
+        native.bind("integrate", protos)

@@ -49,6 +49,8 @@ OP_ADMITTANCE, OP_BASE_TWIST, OP_JOINT_LIMITS, OP_LINK_DISTANCE = 8, 9, 10, 11
 OP_GLUE, OP_LINEAR, OP_STAGE, OP_SOLVE = 12, 13, 14, 15
 #: ``tick_run``'s return values (see tick.c): the first stage the Python path must finish
 OK, BAD_WRENCH, BAD_Q = 0, 1, 2
+#: tick.c's function: the plan, the tick's kinematics buffer, t
+_PROTOTYPES = {"tick_run": (ctypes.c_int, (c_void_p, c_void_p, c_double))}
 
 
 class _Op(ctypes.Structure):
@@ -151,10 +153,7 @@ class FusedTick:
         plan.flags = _addr(self.flags, np.int64)
         self._plan = plan
         self._pref = ctypes.byref(plan)
-        run = lib.tick_run
-        run.argtypes = [c_void_p, c_void_p, c_double]
-        run.restype = ctypes.c_int
-        self._run = run
+        self._run = lib.tick_run
         self._gather = self._scalar_src
 
     # -- layout ------------------------------------------------------------------------------
@@ -168,7 +167,7 @@ class FusedTick:
         nk = robot.native_kin()
         if nk is None or (nk.chain is not None and not nk.closed_form):
             return None
-        lib = native.load("tick")
+        lib = native.bind("tick", _PROTOTYPES)
         if lib is None:
             return None
         try:

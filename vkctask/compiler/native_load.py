@@ -26,46 +26,26 @@ if TYPE_CHECKING:
 
 OP_ROWS_RUN, OP_ROWS_GATHER, OP_B_COPY, OP_B_CLAMP, OP_B_KNOWN = 1, 2, 3, 4, 5
 
-_lib: ctypes.CDLL | None = None
-_tried = False
+_VP, _I64, _CI = ctypes.c_void_p, ctypes.c_int64, ctypes.c_int
+#: qp_load.c's functions.
+_PROTOTYPES = {
+    "qp_load_new": (_VP, (_CI,)),
+    "qp_load_free": (None, (_VP,)),
+    "qp_load_op": (_CI, (_VP, _CI, _CI, _CI, _CI, _VP, _I64, _VP, _I64, _VP, _VP, _VP, _VP)),
+    "qp_load_bounds": (_CI, (_VP, _CI, _CI, _VP, _VP, _VP, _VP, _VP, _VP, _VP)),
+    "qp_load_set_u": (None, (_VP, _VP)),
+    "qp_load_run": (None, (_VP,)),
+}
 
 
 def kernel() -> ctypes.CDLL | None:
-    """The loaded kernel, or ``None`` (the numpy path; ``vkctask.native.status`` says why).
+    """The loaded kernel, or ``None`` (the numpy path: ``VKCTASK_NATIVE=0``, within
+    :func:`vkctask.native.numpy_path`, or unavailable; ``vkctask.native.status`` says why).
 
     Raises :class:`~vkctask.native.NativeError` under ``VKCTASK_NATIVE=require`` when it
     cannot be loaded.
     """
-    global _lib, _tried
-    if not native.enabled("qp_load"):  # VKCTASK_NATIVE=0 or within native.numpy_path
-        return None
-    if not _tried:
-        _tried = True
-        lib = native.load("qp_load")
-        if lib is not None:
-            vp, i64, ci = ctypes.c_void_p, ctypes.c_int64, ctypes.c_int
-            lib.qp_load_new.argtypes = [ci]
-            lib.qp_load_new.restype = vp
-            lib.qp_load_free.argtypes = [vp]
-            lib.qp_load_free.restype = None
-            lib.qp_load_op.argtypes = [vp, ci, ci, ci, ci, vp, i64, vp, i64, vp, vp, vp, vp]
-            lib.qp_load_op.restype = ci
-            lib.qp_load_bounds.argtypes = [vp, ci, ci, vp, vp, vp, vp, vp, vp, vp]
-            lib.qp_load_bounds.restype = ci
-            lib.qp_load_set_u.argtypes = [vp, vp]
-            lib.qp_load_set_u.restype = None
-            lib.qp_load_run.argtypes = [vp]
-            lib.qp_load_run.restype = None
-        _lib = lib
-    elif _lib is None:
-        native.load("qp_load")  # raises under require
-    return _lib
-
-
-def forget() -> None:
-    """Load the kernel again at the next :func:`kernel` (tests change the mode)."""
-    global _lib, _tried
-    _lib, _tried = None, False
+    return native.bind("qp_load", _PROTOTYPES)
 
 
 def _rows(a: np.ndarray) -> tuple[int, int, int] | None:

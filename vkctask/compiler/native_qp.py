@@ -81,6 +81,17 @@ _API = (
     "free_daqp_ldp",
     "daqp_default_settings",
 )
+_VP, _I64 = ctypes.c_void_p, ctypes.c_int64
+#: qp.c's functions (its pointers to doubles and ints passed as addresses).
+_PROTOTYPES = {
+    "qp_settings_size": (_I64, ()),
+    "qp_bind_api": (_c_int, (_VP,) * len(_API)),
+    "qp_new": (_VP, (_c_int, _c_int, *(_VP,) * 6, _VP, _I64, _VP, _I64, _VP, _VP, _VP)),
+    "qp_user_settings": (_VP, (_VP,)),
+    "qp_tick": (_c_int, (_VP,)),
+    "qp_reset": (None, (_VP,)),
+    "qp_free": (None, (_VP,)),
+}
 
 _kernel: ctypes.CDLL | None = None
 _reason: str | None = None  # why the Python path runs (None: not decided yet)
@@ -135,7 +146,7 @@ def _open() -> tuple[ctypes.CDLL | None, str]:
     if version != DAQP_VERSION:
         return None, f"daqp {version} installed; the kernel reads DAQP {DAQP_VERSION}'s structs"
     try:
-        lib = native.load("qp")
+        lib = native.bind("qp", _PROTOTYPES)
     except NativeError as exc:
         return None, str(exc)
     if lib is None:
@@ -148,23 +159,9 @@ def _open() -> tuple[ctypes.CDLL | None, str]:
         fns = [ctypes.cast(getattr(module, name), ctypes.c_void_p) for name in _API]
     except (ImportError, OSError, AttributeError) as exc:
         return None, f"daqp's C API is not reachable: {exc}"
-    lib.qp_settings_size.restype = ctypes.c_int64
     if lib.qp_settings_size() != ctypes.sizeof(DaqpSettings):
         return None, "DAQPSettings' size differs between the kernel and its binding"
-    lib.qp_bind_api.argtypes = [ctypes.c_void_p] * len(_API)
-    lib.qp_bind_api.restype = _c_int
     lib.qp_bind_api(*fns)
-    vp, dp, ip, i64 = ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64
-    lib.qp_new.argtypes = [_c_int, _c_int, dp, dp, dp, dp, dp, ip, dp, i64, vp, i64, dp, dp, dp]
-    lib.qp_new.restype = vp
-    lib.qp_user_settings.argtypes = [vp]
-    lib.qp_user_settings.restype = vp
-    lib.qp_tick.argtypes = [vp]
-    lib.qp_tick.restype = _c_int
-    lib.qp_reset.argtypes = [vp]
-    lib.qp_reset.restype = None
-    lib.qp_free.argtypes = [vp]
-    lib.qp_free.restype = None
     return lib, ""
 
 

@@ -47,7 +47,7 @@ if TYPE_CHECKING:
 _F8 = np.dtype(np.float64)
 _char = ctypes.c_char
 _addressof = ctypes.addressof
-_DECLARED: set[int] = set()
+#: rows.c's functions (each returns an int status)
 _SIGNATURES = (
     ("rows_closed_loop", [c_void_p, c_void_p, c_void_p, c_void_p, c_double, c_int64]),
     ("rows_obstacle", [c_void_p, c_void_p, c_void_p, c_double]),
@@ -60,6 +60,7 @@ _SIGNATURES = (
     ("rows_admittance_arms", [c_void_p] * 6),
     ("rows_coordination_errors", [c_void_p] * 6),
 )
+_PROTOTYPES = {name: (ctypes.c_int, args) for name, args in _SIGNATURES}
 
 
 class _ClosedLoopRec(ctypes.Structure):
@@ -203,16 +204,7 @@ def library() -> Any:
     numpy path; :func:`vkctask.native.status` says why). Raises
     :class:`~vkctask.native.NativeError` under ``VKCTASK_NATIVE=require`` when unavailable.
     """
-    if not native.enabled("rows"):  # VKCTASK_NATIVE=0 or within native.numpy_path("rows")
-        return None
-    lib = native.load("rows")
-    if lib is not None and id(lib) not in _DECLARED:
-        for name, args in _SIGNATURES:
-            fn = getattr(lib, name)
-            fn.argtypes = args
-            fn.restype = ctypes.c_int
-        _DECLARED.add(id(lib))  # the library stays loaded (vkctask.native keeps it)
-    return lib
+    return native.bind("rows", _PROTOTYPES)  # None: VKCTASK_NATIVE=0, a numpy_path("rows")
 
 
 class Slot:

@@ -286,7 +286,15 @@ class _Layout:
         return out.tobytes()
 
 
-_LIB: list[Any] = []  # the loaded kernel, once per process (an empty list: not asked yet)
+_I64, _PTR = ctypes.c_int64, ctypes.c_void_p
+#: pbtf.c's function: template, size, n, values, ndoubles, dbl_off, sec, nsec, len_sec,
+#: len_nsec, stamp_off, frames, out.
+_PBTF = {
+    "vkc_pbtf": (
+        _I64,
+        (ctypes.c_char_p, _I64, _I64, _PTR, _I64, _PTR, _PTR, _PTR, _I64, _I64, _PTR, _I64, _PTR),
+    )
+}
 
 
 def _pbtf_lib() -> Any:
@@ -295,33 +303,7 @@ def _pbtf_lib() -> Any:
     """
     from vkctask import native
 
-    if not native.enabled("pbtf"):
-        return None
-    if not _LIB:
-        lib = native.load("pbtf")
-        if lib is not None:
-            fn = lib.vkc_pbtf
-            fn.restype = ctypes.c_int64
-            i64, ptr = ctypes.c_int64, ctypes.c_void_p
-            # template, size, n, values, ndoubles, dbl_off, sec, nsec, len_sec, len_nsec,
-            # stamp_off, frames, out
-            fn.argtypes = [
-                ctypes.c_char_p,
-                i64,
-                i64,
-                ptr,
-                i64,
-                ptr,
-                ptr,
-                ptr,
-                i64,
-                i64,
-                ptr,
-                i64,
-                ptr,
-            ]
-        _LIB.append(lib)
-    return _LIB[0]
+    return native.bind("pbtf", _PBTF)
 
 
 def _varints(n: np.ndarray, shifts: np.ndarray) -> np.ndarray:

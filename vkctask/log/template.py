@@ -194,24 +194,18 @@ class JsonTemplate:
         return [data[a:b] for a, b in zip([0, *stops[:-1]], stops, strict=True)]
 
 
-_LIB: list[Any] = []  # the loaded kernel, once per process (an empty list: not asked yet)
+_I64, _PTR, _CHARS = ctypes.c_int64, ctypes.c_void_p, ctypes.c_char_p
+#: splice.c's function.
+_SPLICE = {
+    "vkc_splice": (
+        _I64,
+        (_CHARS, _I64, _I64, _I64, _CHARS, _PTR, _PTR, _CHARS, _PTR, _PTR, _I64, _PTR),
+    )
+}
 
 
 def _splice_lib() -> Any:
     """The ``splice`` kernel, or ``None`` when the Python path runs (``VKCTASK_NATIVE=0``, a
     :func:`vkctask.native.numpy_path`, or no compiler). Asked per block and topic.
     """
-    if not native.enabled("splice"):
-        return None
-    if not _LIB:
-        lib = native.load("splice")
-        if lib is not None:
-            fn = lib.vkc_splice
-            fn.restype = ctypes.c_int64
-            i64, ptr = ctypes.c_int64, ctypes.c_void_p
-            fn.argtypes = [
-                ctypes.c_char_p, i64, i64, i64, ctypes.c_char_p, ptr, ptr,
-                ctypes.c_char_p, ptr, ptr, i64, ptr,
-            ]  # fmt: skip
-        _LIB.append(lib)
-    return _LIB[0]
+    return native.bind("splice", _SPLICE)

@@ -32,6 +32,8 @@ if TYPE_CHECKING:
 
 #: The kernel's name (``vkctask/native/integrate.c``; :func:`vkctask.native.numpy_path`).
 KERNEL = "integrate"
+#: integrate.c's function: the plan, dt, the number of steps.
+_PROTOTYPES = {"integrate_run": (None, (ctypes.c_void_p, ctypes.c_double, ctypes.c_int64))}
 
 _I64P = ctypes.POINTER(ctypes.c_int64)
 _F64P = ctypes.POINTER(ctypes.c_double)
@@ -73,9 +75,7 @@ class NativeIntegrate:
         numpy path must run (``VKCTASK_NATIVE=0``, a :func:`~vkctask.native.numpy_path`, no
         compiler: :func:`vkctask.native.status` says why).
         """
-        if not native.enabled(KERNEL):
-            return None
-        lib = native.load(KERNEL)
+        lib = native.bind(KERNEL, _PROTOTYPES)
         if lib is None:
             return None
         return cls(lib, model, chain)
@@ -125,10 +125,7 @@ class NativeIntegrate:
             ptr(self._pos_out),
             ptr(self._rot_out),
         )
-        fn = lib.integrate_run
-        fn.restype = None
-        fn.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_int64]
-        self._fn = fn
+        self._fn = lib.integrate_run
         self._pref = ctypes.addressof(self._plan)
 
     def run(

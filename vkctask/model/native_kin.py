@@ -41,6 +41,12 @@ if TYPE_CHECKING:
 
 _I64P = ctypes.POINTER(ctypes.c_int64)
 _F64P = ctypes.POINTER(ctypes.c_double)
+_VP, _I64, _D = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
+#: kin.c's functions (``kin_tick`` is passed ctypes objects: its plan by reference, the buffer)
+_PROTOTYPES = {
+    "kin_tick": (None, None),
+    "kin_fold": (None, (_VP, _I64, _I64, _VP, _VP, _D, _VP, _VP, _VP)),
+}
 
 #: The fold's parts, as kin.c numbers them.
 PART_CODES = {"arms": 0, "vkc": 1, "extended": 2}
@@ -171,7 +177,6 @@ class NativeKin:
         later: F64,
     ) -> None:
         self._fn = lib.kin_tick
-        self._fn.restype = None
         data = engine.data
         jarr = data.J
         nbody = jarr.shape[1]
@@ -273,9 +278,9 @@ class NativeKin:
         ``VKCTASK_NATIVE=require`` that raises :class:`~vkctask.native.NativeError`), or
         pinocchio's storage not laid out as kin.c reads it.
         """
-        if engine is None or not native.enabled("kin"):
+        if engine is None:
             return None
-        lib = native.load("kin")
+        lib = native.bind("kin", _PROTOTYPES)
         if lib is None:
             return None
         if not _pin_layout_ok(engine):
@@ -358,7 +363,7 @@ def fold(jcat: F64, sizes: Sequence[int], later: F64) -> tuple[list[float], F64]
     mirrors), or ``None`` without the compiled kernel. Allocates: for tests and tools; a tick
     runs it inside :meth:`NativeKin.tick`.
     """
-    lib = native.load("kin")
+    lib = native.bind("kin", _PROTOTYPES)
     if lib is None:
         return None
     j = np.asarray(jcat, dtype=float)
@@ -371,20 +376,7 @@ def fold(jcat: F64, sizes: Sequence[int], later: F64) -> tuple[list[float], F64]
     scratch = np.zeros(12 * n + 72)
     gammas = np.zeros(sz.size)
     grad = np.zeros(n)
-    fn = lib.kin_fold
-    fn.restype = None
-    fn.argtypes = [
-        ctypes.c_void_p,
-        ctypes.c_int64,
-        ctypes.c_int64,
-        ctypes.c_void_p,
-        ctypes.c_void_p,
-        ctypes.c_double,
-        ctypes.c_void_p,
-        ctypes.c_void_p,
-        ctypes.c_void_p,
-    ]
-    fn(
+    lib.kin_fold(
         int(jw.__array_interface__["data"][0]) if n else None,
         n,
         sz.size,

@@ -40,9 +40,10 @@ import shutil
 import subprocess
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -159,6 +160,43 @@ def load(name: str) -> ctypes.CDLL | None:
     return load_source(SOURCE_DIR / f"{name}.c")
 
 
+#: A C function's ctypes prototype: ``(restype, argtypes)`` (``restype`` ``None``: void;
+#: ``argtypes`` ``None``: undeclared, each call passes ctypes objects).
+Prototype = tuple[Any, Sequence[Any] | None]
+
+#: :func:`bind`'s libraries by kernel name: each bound once, its prototypes set on it.
+_BOUND: dict[str, ctypes.CDLL] = {}
+
+
+def bind(name: str, prototypes: Mapping[str, Prototype]) -> ctypes.CDLL | None:
+    """Kernel ``name`` (:func:`load`) with each of its functions in ``prototypes`` given its
+    ``(restype, argtypes)``, or ``None`` when the numpy path runs: :func:`enabled` says no
+    (``VKCTASK_NATIVE=0``, a :func:`numpy_path`), or the kernel cannot be loaded (no
+    compiler: :func:`status` says why; under ``VKCTASK_NATIVE=require`` that raises
+    :class:`NativeError`, as :func:`load` does).
+
+    Every binding module asks its kernel through this, as often as it needs it (per part, per
+    block): after the first call it is :func:`enabled` and one dict lookup. The prototypes are
+    set once per loaded library (:func:`forget` starts over); one kernel's modules pass the
+    same ``prototypes``.
+    """
+    if not enabled(name):
+        return None
+    lib = _BOUND.get(name)
+    if lib is not None:
+        return lib
+    lib = load(name)
+    if lib is None:
+        return None
+    for symbol, (restype, argtypes) in prototypes.items():
+        fn = getattr(lib, symbol)
+        fn.restype = restype
+        if argtypes is not None:
+            fn.argtypes = list(argtypes)
+    _BOUND[name] = lib
+    return lib
+
+
 def load_source(source: Path) -> ctypes.CDLL | None:
     """:func:`load` for a source file anywhere (its headers are the ``*.h`` beside it)."""
     source = source.resolve()
@@ -206,6 +244,7 @@ def forget() -> None:
     """Drop the memo of :func:`load` (tests change ``VKCTASK_NATIVE`` or ``CC`` between loads)."""
     _LOADED.clear()
     _COMPILERS.clear()
+    _BOUND.clear()
 
 
 def address(a: np.ndarray, dtype: type = np.float64) -> int:

@@ -63,6 +63,9 @@ _FLAGS, _POSE, _BOUND = 13, 14, 15
 #: the ops a fused tick's gather cannot copy: run in Python, written into their raw columns
 _PY_OPS = (_TV, _INP, _SLACK_FN, _BTV, _BOUND, _GTV)
 
+#: gather.c's function: the copy plan, the tick's kinematics buffer, the raw row
+_GATHER = {"gather_run": (None, (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p))}
+
 #: a stage's statistics as :class:`~vkctask.sim.blocks.LoggedCommand` keeps them
 stage_stats = attrgetter("name", "status", "iterations", "solve_time", "total_time")
 
@@ -262,9 +265,9 @@ class RawRowPlan:
         ``gather`` kernel is unavailable, or a source is not where the copy could read it.
         """
         fz = c._fused
-        if fz is None or not native.enabled("gather"):
+        if fz is None:
             return
-        lib = native.load("gather")
+        lib = native.bind("gather", _GATHER)
         if lib is None:
             return
         src: list[int] = []
@@ -356,8 +359,6 @@ class RawRowPlan:
             src, src_off, lens, dst = ([x[k] for k in order] for x in (src, src_off, lens, dst))
             plans.append(self._gather_plan(src, src_off, lens, dst, keep))
         run = lib.gather_run
-        run.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-        run.restype = None
         self.fused = _FusedGather(
             run, plans[0], plans[1] if len(plans) > 1 else 0, (keep, fz), kin_size, guards,
             tuple(same), py
