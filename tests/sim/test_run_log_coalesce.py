@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import vkctask.sim.block_process as bp
-from vkctask.log import LogWriter
+from vkctask.log import LogReader, LogWriter
 from vkctask.log.offload import COALESCE, LogProcess
 from vkctask.sim import run_spec
 from vkctask.sim.blocks import KeptBlock, join_parts
@@ -164,3 +164,53 @@ def test_join_parts_keeps_every_tick_and_says_where_blocks_end() -> None:
     assert j.rows.shape == (10, 5) and not j.ends_block and ends == [5, 9]
     assert (j.rows[5:9] == 3).all() and (j.rows[9:] == 4).all()
     assert join_parts([a]) == (a, [])
+
+
+def test_a_block_is_written_when_its_last_part_comes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The writer holds a block's parts and writes them with its last one (one call per
+    block, not per part), and what it holds when the log closes (a run killed inside a block)
+    is written before the file is finalized.
+    """
+    spec = load_spec(SPECS / "pr2_fig5.yaml")
+    monkeypatch.setattr(bp, "LogProcess", _Recorded)
+    run_spec(spec, log_path=tmp_path / "run.mcap", duration=1.6, log_process=True)
+    cmds = list(_Recorded.cmds)
+    assert [c[1].ends_block for c in cmds] == [False] * 3 + [True] + [False] * 2 + [True]
+    _, metadata, attachments, setup = _Recorded.setup
+    writes: list[int] = []
+    log = LogWriter(tmp_path / "held.mcap", metadata=metadata, attachments=attachments).open()
+    writer = setup(log)
+    real = writer.rec.write
+    monkeypatch.setattr(
+        writer.rec,
+        "write",
+        lambda kept, ends=(): (writes.append(len(kept.commands)), real(kept, ends)),
+    )
+    seen = []
+    for cmd in cmds[:5]:  # killed in the second block: 1.0-1.25 s handed over, not ended
+        writer(cmd)
+        seen.append(log.counts().get("/joint_states", 0))
+    assert seen == [0, 0, 0, 200, 200] and writes == [200]
+    log.close()
+    assert writes == [200, 50]
+    assert len(LogReader(tmp_path / "held.mcap").messages("/joint_states")) == 250
+
+
+def test_before_close_runs_while_the_log_is_open_and_the_file_is_finalized_anyway(
+    tmp_path: Path,
+) -> None:
+    log = LogWriter(tmp_path / "x.mcap").open()
+
+    def late() -> None:
+        log.write("/events", 0.5, {"kind": "warning", "stage": None, "message": "late"})
+        raise RuntimeError("boom")
+
+    log.before_close(late)
+    with pytest.raises(RuntimeError, match="boom"):
+        log.close()
+    log.close()  # idempotent: the hook ran once
+    reader = LogReader(tmp_path / "x.mcap")
+    assert not reader.truncated
+    assert [m["message"] for _, m in reader.messages("/events")] == ["late"]

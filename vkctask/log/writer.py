@@ -205,6 +205,8 @@ class LogWriter:
         #: :meth:`tap`: by topic, and by the channel id of each tapped topic once it has one
         self._tap_topics: dict[str, tuple[Tap, ColumnTap | None]] = {}
         self._taps: dict[int, tuple[str, Tap, ColumnTap | None]] = {}
+        #: :meth:`before_close`'s callables, called first by :meth:`close`
+        self._before_close: list[Callable[[], None]] = []
 
     # -- lifecycle --------------------------------------------------------------------------
 
@@ -251,17 +253,30 @@ class LogWriter:
             )
         return self
 
+    def before_close(self, fn: Callable[[], None]) -> None:
+        """Call ``fn()`` when :meth:`close` starts, while the log is still open (a writer that
+        holds messages back writes them there: :class:`~vkctask.sim.block_process.RunWriter`
+        holds a block's parts until its last one). The file is finalized even if ``fn`` raises
+        (its error is then :meth:`close`'s).
+        """
+        self._before_close.append(fn)
+
     def close(self) -> None:
         """Finalize the file (last chunk, summary, index, footer) and close it. Idempotent."""
-        writer, self._writer = self._writer, None
-        self._closed = True
-        if writer is None:
-            return
-        assert self._file is not None
+        hooks, self._before_close = self._before_close, []
         try:
-            writer.finish()
+            if self._writer is not None:
+                for fn in hooks:
+                    fn()
         finally:
-            self._file.close()
+            writer, self._writer = self._writer, None
+            self._closed = True
+            if writer is not None:
+                assert self._file is not None
+                try:
+                    writer.finish()
+                finally:
+                    self._file.close()
 
     def __enter__(self) -> LogWriter:
         return self.open()

@@ -273,6 +273,10 @@ class RunWriter:
         # the recorders hand the tap the series of these topics from their arrays
         self._tap_topics = tap_array_topics(controllers)
         self._tap(self.rec)
+        # the parts of the block in progress, held until its last part (_hold), and written
+        # before the file is finalized in any case (a run killed inside a block)
+        self._held: list[KeptBlock] = []
+        log.before_close(self._write_held)
         if len(self.phases) > 1:
             self.stats.mark_phase(self.phases[0][0])
             log.write("/events", 0.0, _phase_event(self.phases[0][0], c.method, 0.0))
@@ -281,6 +285,7 @@ class RunWriter:
         """Phase ``i`` starts at ``t``: the block in progress written, the phase's event, its
         recorder (its constraints summarised as ``<phase>.<name>``).
         """
+        self._write_held()
         self.rec.flush()
         name = self.phases[i][0]
         c = self.controllers[i]
@@ -304,7 +309,7 @@ class RunWriter:
     def __call__(self, cmd: tuple[Any, ...]) -> None:
         """Apply one command of the run (see the class doc)."""
         if cmd[0] == "block":
-            self.rec.write(cmd[1])
+            self._hold([cmd[1]])
         elif cmd[0] == "phase":
             self.switch(cmd[1], cmd[2])
         else:
@@ -313,20 +318,43 @@ class RunWriter:
     def many(self, cmds: Sequence[tuple[Any, ...]]) -> None:
         """Apply commands that waited together in the writer's inbox
         (:meth:`vkctask.log.offload._Worker.submit_many`): consecutive parts of the phase's
-        blocks written as one (:func:`~vkctask.sim.blocks.join_parts`: the same bytes as one
-        by one, in fewer and larger calls), the rest as :meth:`__call__` does.
+        blocks held and written as :meth:`__call__` would (:meth:`_hold`), the rest as
+        :meth:`__call__` does.
         """
         run: list[KeptBlock] = []
         for cmd in cmds:
             if cmd[0] != "block":
-                if run:
-                    self.rec.write(*join_parts(run))
-                    run = []
+                self._hold(run)
+                run = []
                 self(cmd)
                 continue
             run.append(cmd[1])
-        if run:
-            self.rec.write(*join_parts(run))
+        self._hold(run)
+
+    def _hold(self, parts: list[KeptBlock]) -> None:
+        """Parts of the run's blocks, in order: those up to the last that ends its block are
+        written as one with the parts held before them (:func:`~vkctask.sim.blocks.join_parts`:
+        the same bytes as one by one, in fewer and larger calls), the rest held for the next.
+
+        So a writer writes a block when its last part comes, not each part as it comes: every
+        :meth:`BlockRecorder.write` call costs ~2 ms beside its ticks' (a 20 s pr2_fig5 run's
+        80 parts replayed in process: ~110 µs a tick written part by part against ~80 a
+        block at a time, measured), which a writer that keeps up with its run paid for every
+        part. The run still hands its ticks over a part at a time, so a run killed outright
+        loses at most the part in progress (what is held is written before the file is
+        finalized: :meth:`LogWriter.before_close`).
+        """
+        held = self._held + parts
+        last = next((k for k in range(len(held) - 1, -1, -1) if held[k].ends_block), -1)
+        self._held = held[last + 1 :]
+        if last >= 0:
+            self.rec.write(*join_parts(held[: last + 1]))
+
+    def _write_held(self) -> None:
+        """Write the parts held (a block the run has not ended: a run killed inside it)."""
+        held, self._held = self._held, []
+        if held:
+            self.rec.write(*join_parts(held))
 
     def result(self) -> RunLogResult:
         """The run's metrics, constraint summaries and the scene's warnings (after the last
@@ -389,8 +417,9 @@ class RunLog:
     modules imported; else a fresh interpreter, importing them meanwhile) builds its own from
     the spec and writes the same file; the run keeps only the rows and hands them over in parts of
     :data:`~vkctask.sim.blocks.PART_SECONDS` of a block (at most one simulated second;
-    :class:`BlockRecorder` with a sink), which the writer writes as they come, so that the
-    run's end waits for the last part only. A SIGKILL of the run loses at most the part in
+    :class:`BlockRecorder` with a sink), which the writer holds and writes a block at a time,
+    when its last part comes (:meth:`RunWriter._hold`), so that the run's end waits for the
+    last block's write only. A SIGKILL of the run loses at most the part in
     progress (the writer finalizes the file on the pipe's end); Ctrl-C loses nothing; an
     error in the writer is raised as :class:`~vkctask.errors.LogError` at the next block.
     """

@@ -18,8 +18,9 @@ constant parts encoded once) and written in time order, and the MCAP chunk is cl
 (:meth:`LogWriter.flush`). So a process killed with SIGKILL loses at most the block in
 progress; Ctrl-C flushes it first and loses nothing. A recorder that hands its blocks to a
 writer in another process (a ``sink``) may hand them over in parts (``part_seconds``): the
-writer writes each part's messages as it comes and closes the chunk with the block's last
-part, so the file is the same and the end of a run waits for one part, not a block.
+writer may write each part's messages as it comes (the chunk closed with the block's last
+part) or, as ``vkc run``'s does, hold them until the block's last part; the file is the same
+either way, and a run killed outright loses at most the part in progress, not a block.
 
 The messages are exactly those of the per-tick topics (``docs/log.md``): the same JSON
 Schemas, ``/tf`` as ``foxglove.FrameTransforms`` in protobuf (:mod:`vkctask.log.protobuf`).
@@ -85,8 +86,8 @@ if TYPE_CHECKING:  # the writer's, where a run's claims are read (RunWriter)
 BLOCK_SECONDS = 1.0
 
 #: A recorder with a sink hands a block over in parts of this much simulated time [s]
-#: (``vkc run``'s writer process: it writes each part's messages as it comes, so that at the
-#: end of a run it has only the last part left to write, not a whole block).
+#: (``vkc run``'s writer process, which writes a block when its last part comes: a run killed
+#: outright loses at most the part in progress, not a whole block).
 PART_SECONDS = 0.25
 
 _OPT = orjson.OPT_SERIALIZE_NUMPY
@@ -318,9 +319,10 @@ class BlockRecorder:
         ``sink``: :meth:`flush` hands each block (:meth:`take`) to it instead of writing it
         (``log`` may then be ``None``; :class:`vkctask.sim.block_process.OffloadedRecorder`).
         ``part_seconds`` (with a sink): the block is handed over in parts, one each time a tick
-        starts a new ``part_seconds`` of the block (:data:`PART_SECONDS`); the writer writes
-        each part's messages when it comes and closes the chunk with the block's last part, so
-        the file is the same as with whole blocks.
+        starts a new ``part_seconds`` of the block (:data:`PART_SECONDS`); the writer may write
+        each part's messages when it comes (the chunk closed with the block's last part) or
+        hold them until then (:class:`~vkctask.sim.block_process.RunWriter`): the file is the
+        same as with whole blocks.
         """
         self.c = controller
         self.log = log
