@@ -18,7 +18,11 @@ those points; it imports nothing of vkctask ahead of the command. Measured in th
   wall time counts others' work; the process's counts library threads, such as OpenBLAS's
   pool, which spin when they get a core),
 * control (steps and integration) and logging (block recording, reports, metrics, /tf, MCAP),
-* the ``expect:`` evaluation after the run, and the CLI's output and exit,
+* the time outside those phases: the loop's glue (its clock reads, the progress bar), what
+  the run does after handing the last part to the writer and before waiting for it
+  (``run_spec``'s ``prepare``: the modules of the claims' evaluation and of the CLI's output,
+  imported while the writer finishes), and the ``expect:`` evaluation after the log's close;
+  then the CLI's output and exit,
 * end to end (launch to exit, measured by this script), the process's CPU time and its peak
   RSS.
 
@@ -88,12 +92,22 @@ def wrap(fn, key, keep=False):
     return wrapper
 
 def patch(name, module):
-    if name == "vkctask.sim.block_process":  # the log's close follows the last tick at once
-        close = module.RunLog.close
+    if name == "vkctask.sim.block_process":  # the last part's hand-over (or the close)
+        close, flush = module.RunLog.close, module.RunLog.flush  # follows the last tick at once
         def closing(self):
             mark("last_tick")
-            return close(self)
-        module.RunLog.close = closing
+            mark("close.in")
+            try:
+                return close(self)
+            finally:
+                mark("close.out")
+        def flushing(self):
+            mark("last_tick")
+            try:
+                return flush(self)
+            finally:
+                mark("flush.out")
+        module.RunLog.close, module.RunLog.flush = closing, flushing
     if name == "vkctask.cli.options":
         module.load_spec_from_cli = wrap(module.load_spec_from_cli, "spec")
     elif name == "vkctask.sim.runner":
@@ -347,6 +361,10 @@ def run_child(
         "first_tick_cpu": m["first_tick"][1],
         "first_tick_thread": m["first_tick"][2],
         "evaluation": run_time - data["wall_in_run"],
+        # of it: run_spec's prepare (the claims' and the output's imports, after the last
+        # part's hand-over, while the writer finishes the file) and what follows the close
+        "prepare": m["close.in"][0] - m.get("flush.out", m["close.in"])[0],
+        "after_close": m["run.out"][0] - m["close.out"][0],
         "exit": t_launch + wall - m["run.out"][0],
         "log_mb": out.stat().st_size / 1e6,
         "cpu_total": data["cpu"] + data["writer_cpu"],
@@ -437,7 +455,12 @@ def main() -> None:
     print(
         f"    closing the log after the last tick {close:6.2f} s   (the rest {rest:.2f} of control)"
     )
-    print(f"  expect: evaluation after the run    {med(runs, 'evaluation'):7.2f} s")
+    prep, after = med(runs, "prepare"), med(runs, "after_close")
+    glue = med(runs, "evaluation") - prep - after
+    print(f"  outside the phases above            {med(runs, 'evaluation'):7.2f} s")
+    print(f"    the loop's glue, the progress bar {glue:7.3f} s")
+    print(f"    after the last part's hand-over   {prep:7.3f} s   (imports for the claims, output)")
+    print(f"    the claims, after the log's close {after:7.3f} s")
     print(f"  output and exit                     {med(runs, 'exit'):7.2f} s")
     if all("writer_ready" in r for r in runs):
         w = {k: med(runs, k) for k in runs[0] if k.startswith("writer_")}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -14,12 +15,13 @@ from vkctask.cli.options import SetOption, SpecArgument, load_spec_from_cli
 
 if TYPE_CHECKING:
     from rich.console import Console
-    from rich.progress import Progress
 
     from vkctask.sim.runner import RunResult
 
-# rich is imported where it prints (the progress bar once the first tick is done, the summary
-# table after the run): `vkc run --quiet` never loads it, and no run waits for it to start.
+# rich is imported where it prints: the progress bar once the first tick is done, and only
+# where it is drawn (a terminal: PlainBar elsewhere); the summary table's modules while the
+# writer finishes the file after the last tick (run_spec's prepare). `vkc run --quiet` never
+# loads it, and no run waits for it to start.
 
 
 def _fmt(x: float) -> str:
@@ -101,24 +103,96 @@ def print_summary(console: Console, result: RunResult, full: float | None = None
     console.print(f"log: {result.log_path}")
 
 
-def _progress_bar(name: str) -> Progress:
-    """The run's progress bar, started (transient: it disappears when stopped)."""
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+#: The environment variables by which rich decides that a console that is not a terminal is
+#: one anyway (or a terminal that is not interactive): where any is set, rich draws the bar.
+_RICH_TERMINAL_ENV = (
+    "FORCE_COLOR",
+    "TTY_COMPATIBLE",
+    "TTY_INTERACTIVE",
+    "DATABRICKS_RUNTIME_VERSION",
+)
 
-    bar = Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.fields[sim]:>7.2f} s simulated"),
-        TextColumn("{task.fields[rate]:>8.0f} ticks/s"),
-        TimeElapsedColumn(),
-        console=Console(stderr=False, highlight=False),
-        transient=True,
-    )
-    task = bar.add_task(name, total=1, sim=0.0, rate=0.0)
-    bar.start()
-    bar.start_task(task)
-    return bar
+
+def bar_drawn() -> bool:
+    """Whether rich would draw the run's progress bar on stdout: stdout is a terminal, rich's
+    environment may say it is one (:data:`_RICH_TERMINAL_ENV`), or this is IPython (rich
+    detects Jupyter through it). Elsewhere (a pipe, a file: every benchmark, script and test)
+    rich's bar draws nothing and prints one empty line each time it stops, which
+    :class:`PlainBar` prints without importing rich.
+    """
+    import builtins
+
+    if any(key in os.environ for key in _RICH_TERMINAL_ENV) or hasattr(builtins, "get_ipython"):
+        return True
+    isatty = getattr(sys.stdout, "isatty", None)
+    try:
+        return bool(isatty()) if isatty is not None else False
+    except ValueError:  # a closed stream: not a terminal (rich's answer too)
+        return False
+
+
+class PlainBar:
+    """The progress bar where rich draws none (:func:`bar_drawn`): what rich's transient
+    ``Progress`` prints on a console that is not interactive, one empty line at each
+    :meth:`stop`, without importing rich (rich's bar costs the run ~30-60 ms of CPU at its first
+    tick, its import and its refresh thread; ``tests/cli/test_run_progress.py`` holds the two
+    outputs equal).
+    """
+
+    def show(self, k: int, n: int, sim: float) -> None:
+        """Nothing is drawn."""
+
+    def stop(self) -> None:
+        """Rich's ``Progress.stop`` on a console that is not interactive: an empty line."""
+        sys.stdout.write("\n")
+        sys.stdout.flush()
+
+
+class RichBar:
+    """The run's progress bar drawn by rich, started (transient: it disappears when stopped)."""
+
+    def __init__(self, name: str) -> None:
+        from rich.console import Console
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.bar = Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            TextColumn("{task.fields[sim]:>7.2f} s simulated"),
+            TextColumn("{task.fields[rate]:>8.0f} ticks/s"),
+            TimeElapsedColumn(),
+            console=Console(stderr=False, highlight=False),
+            transient=True,
+        )
+        task = self.bar.add_task(name, total=1, sim=0.0, rate=0.0)
+        self.bar.start()
+        self.bar.start_task(task)
+
+    def show(self, k: int, n: int, sim: float) -> None:
+        """``k`` of ``n`` ticks done, ``sim`` s simulated."""
+        task = self.bar.task_ids[0]
+        elapsed = self.bar.tasks[0].elapsed or 1e-9
+        self.bar.update(task, completed=k, total=n, sim=sim, rate=k / elapsed)
+
+    def stop(self) -> None:
+        """Stop it (stopping twice is harmless)."""
+        self.bar.stop()
+
+
+def progress_bar(name: str) -> RichBar | PlainBar:
+    """The run's progress bar: rich's where it is drawn (:func:`bar_drawn`), else its plain
+    equivalent.
+    """
+    return RichBar(name) if bar_drawn() else PlainBar()
+
+
+def _prepare_summary() -> None:
+    """The modules :func:`print_summary` prints with, imported while the run's writer finishes
+    the file (``run_spec``'s ``prepare``).
+    """
+    import rich.console
+    import rich.markup
+    import rich.table  # noqa: F401
 
 
 @app.command("run")
@@ -167,7 +241,7 @@ def run(
 
     loaded = load_spec_from_cli(spec, sets, duration=duration)
     progress_cb = None
-    bar: Progress | None = None
+    bar: RichBar | PlainBar | None = None
     if not quiet:
         dt = 1.0 / loaded.controller.rate_hz
 
@@ -176,10 +250,8 @@ def run(
             # stopped after the run.
             nonlocal bar
             if bar is None:
-                bar = _progress_bar(loaded.name)
-            task = bar.task_ids[0]
-            elapsed = bar.tasks[0].elapsed or 1e-9
-            bar.update(task, completed=k, total=n, sim=k * dt, rate=k / elapsed)
+                bar = progress_bar(loaded.name)
+            bar.show(k, n, k * dt)
 
     # Ctrl-C (when the launcher's handler is installed) and the start-up's collector pause
     stop = RunStop(INTERRUPT)
@@ -192,6 +264,7 @@ def run(
                 strict=strict,
                 progress=progress_cb,
                 stop=stop,
+                prepare=None if quiet else _prepare_summary,
             )
     except RunInterrupted as err:
         FINISH.allow()  # the log is finalized, the writer process ended

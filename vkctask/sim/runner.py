@@ -179,6 +179,18 @@ def preflight(
     return c, wrench_scenario(spec, c.dt, duration), n
 
 
+def _prepare_after_run(prepare: Callable[[], object] | None) -> None:
+    """What a run does after its last tick before it waits for its log (see ``run_spec``'s
+    ``prepare``): the modules that evaluate the claims and report the phases (the claims'
+    series also come back from the writer as :mod:`vkctask.expect.series` objects), then the
+    caller's own.
+    """
+    import vkctask.expect  # noqa: F401
+
+    if prepare is not None:
+        prepare()
+
+
 def run_spec(
     spec: Spec,
     *,
@@ -190,6 +202,7 @@ def run_spec(
     stop: StopRequest | None = None,
     expect: bool = True,
     log_process: bool | None = None,
+    prepare: Callable[[], object] | None = None,
 ) -> RunResult:
     """Run a spec's simulation to its log. Raises :class:`SolverError` at the first fallback
     under ``strict``, :class:`RunInterrupted` on Ctrl-C (a ``KeyboardInterrupt`` in the loop,
@@ -207,6 +220,12 @@ def run_spec(
     (``False``); the file is the same either way. ``None``: :func:`use_log_process` decides
     (a writer process unless ``VKC_LOG_PROCESS=0``, a ``controller`` is given, this process is
     daemonic or has one core).
+
+    ``prepare``: called once after the last tick, once its rows are handed to the writer and
+    before the run waits for the writer to finalize the file: the caller's own work for after
+    the run (``vkc run`` imports what its output prints with), done while the writer finishes
+    on the other core instead of after it. The run's own such work (the claims' modules) is
+    done there too. Not called on a run that stops early or fails.
     """
     t_start = time.perf_counter()
     # The writer process starts first: its interpreter imports while this one builds the run.
@@ -312,6 +331,18 @@ def run_spec(
             runlog.close()
         raise
     t_close = time.perf_counter()
+    if not stopped:
+        # The last part handed over, then what comes after the run prepared while the writer
+        # writes it and finalizes the file (its time is not the log's: closing excludes it).
+        try:
+            runlog.flush()
+        except BaseException:
+            with contextlib.suppress(LogError):  # the hand-over's error is the one to raise
+                runlog.close()
+            raise
+        t_prepare = time.perf_counter()
+        _prepare_after_run(prepare)
+        t_close += time.perf_counter() - t_prepare
     logged = runlog.close()
     if stopped:
         raise RunInterrupted(path, k)
