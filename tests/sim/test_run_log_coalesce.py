@@ -166,6 +166,30 @@ def test_join_parts_keeps_every_tick_and_says_where_blocks_end() -> None:
     assert join_parts([a]) == (a, [])
 
 
+def _recorded_writes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, duration: float
+) -> tuple[list[Any], LogWriter, Any, list[int]]:
+    """A pr2_fig5 run's commands, and a fresh RunWriter of them whose writes are counted
+    (ticks per :meth:`BlockRecorder.write` call).
+    """
+    spec = load_spec(SPECS / "pr2_fig5.yaml")
+    monkeypatch.setattr(bp, "LogProcess", _Recorded)
+    run_spec(spec, log_path=tmp_path / "run.mcap", duration=duration, log_process=True)
+    cmds = list(_Recorded.cmds)
+    _, metadata, attachments, setup = _Recorded.setup
+    writes: list[int] = []
+    log = LogWriter(tmp_path / "held.mcap", metadata=metadata, attachments=attachments).open()
+    writer = setup(log)
+    real = writer.rec.write
+
+    def counted(kept: KeptBlock, ends: Any = ()) -> None:
+        writes.append(len(kept.commands))
+        real(kept, ends)
+
+    monkeypatch.setattr(writer.rec, "write", counted)
+    return cmds, log, writer, writes
+
+
 def test_a_block_is_written_when_its_last_part_comes(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -173,21 +197,8 @@ def test_a_block_is_written_when_its_last_part_comes(
     block, not per part), and what it holds when the log closes (a run killed inside a block)
     is written before the file is finalized.
     """
-    spec = load_spec(SPECS / "pr2_fig5.yaml")
-    monkeypatch.setattr(bp, "LogProcess", _Recorded)
-    run_spec(spec, log_path=tmp_path / "run.mcap", duration=1.6, log_process=True)
-    cmds = list(_Recorded.cmds)
-    assert [c[1].ends_block for c in cmds] == [False] * 3 + [True] + [False] * 2 + [True]
-    _, metadata, attachments, setup = _Recorded.setup
-    writes: list[int] = []
-    log = LogWriter(tmp_path / "held.mcap", metadata=metadata, attachments=attachments).open()
-    writer = setup(log)
-    real = writer.rec.write
-    monkeypatch.setattr(
-        writer.rec,
-        "write",
-        lambda kept, ends=(): (writes.append(len(kept.commands)), real(kept, ends)),
-    )
+    cmds, log, writer, writes = _recorded_writes(tmp_path, monkeypatch, 2.6)
+    assert [c[1].ends_block for c in cmds[:8]] == [False] * 3 + [True] + [False] * 3 + [True]
     seen = []
     for cmd in cmds[:5]:  # killed in the second block: 1.0-1.25 s handed over, not ended
         writer(cmd)
@@ -196,6 +207,32 @@ def test_a_block_is_written_when_its_last_part_comes(
     log.close()
     assert writes == [200, 50]
     assert len(LogReader(tmp_path / "held.mcap").messages("/joint_states")) == 250
+
+
+def test_the_runs_last_second_is_written_part_by_part(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """From the run's last simulated second on (2.6 s: from 1.6 s) each part is written as it
+    comes, so the run's end waits for one part; the file is the same byte for byte.
+    """
+    cmds, log, writer, writes = _recorded_writes(tmp_path, monkeypatch, 2.6)
+    for cmd in cmds:
+        writer(cmd)
+    log.close()
+    # 0-1 s: one block; 1.0-1.5 s held, 1.5-1.75 s ends past 1.6 s: written with them; then
+    # every part alone (1.75-2.0, 2.0-2.25, 2.25-2.5, 2.5-2.6)
+    assert writes == [200, 150, 50, 50, 50, 20]
+    monkeypatch.setattr(time, "time_ns", lambda: 1)
+    assert (
+        hashlib.sha256(_replay_bytes(tmp_path / "a.mcap", cmds)).hexdigest()
+        == hashlib.sha256(_replay_bytes(tmp_path / "b.mcap", cmds, [len(cmds)])).hexdigest()
+    )
+
+
+def _replay_bytes(path: Path, cmds: list[Any], groups: list[int] | None = None) -> bytes:
+    _Recorded.cmds = cmds
+    _replay(path, groups)
+    return path.read_bytes()
 
 
 def test_before_close_runs_while_the_log_is_open_and_the_file_is_finalized_anyway(

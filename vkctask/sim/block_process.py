@@ -274,8 +274,10 @@ class RunWriter:
         self._tap_topics = tap_array_topics(controllers)
         self._tap(self.rec)
         # the parts of the block in progress, held until its last part (_hold), and written
-        # before the file is finalized in any case (a run killed inside a block)
+        # before the file is finalized in any case (a run killed inside a block); the run's
+        # last simulated second is written part by part, from this time on
         self._held: list[KeptBlock] = []
+        self._tail_from = duration - BLOCK_SECONDS
         log.before_close(self._write_held)
         if len(self.phases) > 1:
             self.stats.mark_phase(self.phases[0][0])
@@ -334,21 +336,31 @@ class RunWriter:
     def _hold(self, parts: list[KeptBlock]) -> None:
         """Parts of the run's blocks, in order: those up to the last that ends its block are
         written as one with the parts held before them (:func:`~vkctask.sim.blocks.join_parts`:
-        the same bytes as one by one, in fewer and larger calls), the rest held for the next.
+        the same bytes as one by one, in fewer and larger calls), the rest held for the next;
+        in the run's last simulated second every part is written as it comes.
 
         So a writer writes a block when its last part comes, not each part as it comes: every
         :meth:`BlockRecorder.write` call costs ~2 ms beside its ticks' (a 20 s pr2_fig5 run's
         80 parts replayed in process: ~110 µs a tick written part by part against ~80 a
         block at a time, measured), which a writer that keeps up with its run paid for every
-        part. The run still hands its ticks over a part at a time, so a run killed outright
+        part. The run's last second is the exception: there each part is written when it
+        comes, so that the end of the run waits for the last part's write, not the last
+        block's. The run still hands its ticks over a part at a time, so a run killed outright
         loses at most the part in progress (what is held is written before the file is
         finalized: :meth:`LogWriter.before_close`).
         """
         held = self._held + parts
-        last = next((k for k in range(len(held) - 1, -1, -1) if held[k].ends_block), -1)
+        if held and self._in_tail(held[-1]):
+            last = len(held) - 1
+        else:
+            last = next((k for k in range(len(held) - 1, -1, -1) if held[k].ends_block), -1)
         self._held = held[last + 1 :]
         if last >= 0:
             self.rec.write(*join_parts(held[: last + 1]))
+
+    def _in_tail(self, part: KeptBlock) -> bool:
+        """Whether ``part``'s last tick is in the run's last simulated second."""
+        return len(part.rows) > 0 and float(part.rows[-1, 0]) > self._tail_from
 
     def _write_held(self) -> None:
         """Write the parts held (a block the run has not ended: a run killed inside it)."""
@@ -418,8 +430,8 @@ class RunLog:
     the spec and writes the same file; the run keeps only the rows and hands them over in parts of
     :data:`~vkctask.sim.blocks.PART_SECONDS` of a block (at most one simulated second;
     :class:`BlockRecorder` with a sink), which the writer holds and writes a block at a time,
-    when its last part comes (:meth:`RunWriter._hold`), so that the run's end waits for the
-    last block's write only. A SIGKILL of the run loses at most the part in
+    when its last part comes, and part by part in the run's last simulated second
+    (:meth:`RunWriter._hold`), so that the run's end waits for the last part's write only. A SIGKILL of the run loses at most the part in
     progress (the writer finalizes the file on the pipe's end); Ctrl-C loses nothing; an
     error in the writer is raised as :class:`~vkctask.errors.LogError` at the next block.
     """
