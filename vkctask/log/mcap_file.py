@@ -30,6 +30,7 @@ writer always wrote.
 from __future__ import annotations
 
 import bisect
+import ctypes
 import struct
 import zlib
 from collections import defaultdict
@@ -52,6 +53,8 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
+
+from vkctask import native
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -76,6 +79,24 @@ _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 #: A MessageIndex record's fixed part: opcode, record length, channel id, records' byte length.
 _INDEX_HEAD = struct.Struct("<BQHI")
+
+
+#: The ``crc32`` kernel's prototypes (:func:`vkctask.native.bind`).
+_CRC = {"vkc_crc32": (ctypes.c_uint32, (ctypes.c_void_p, ctypes.c_int64, ctypes.c_uint32))}
+
+
+def chunk_crc(data: bytes) -> int:
+    """MCAP's CRC-32 of a chunk's uncompressed records: ``zlib.crc32(data)``, computed by the
+    native kernel ``vkctask/native/crc32.c`` where it loads (carry-less multiplication on
+    CPUs with PCLMULQDQ: ~11 against zlib's ~2.3 GB/s on this machine, measured), else by
+    zlib (``VKCTASK_NATIVE=0``, :func:`vkctask.native.numpy_path`, no compiler). The same
+    number either way (``tests/log/test_crc32.py``).
+    """
+    lib = native.bind("crc32", _CRC)
+    if lib is None:
+        return zlib.crc32(data)
+    out: int = lib.vkc_crc32(data, len(data), 0)
+    return out
 
 
 def _compressor(name: str) -> Any:
@@ -437,7 +458,7 @@ class McapFile:
         ``offset``); the lane starts a new chunk. Returns the offset after them.
         """
         data = b"".join(lane.parts)
-        crc = zlib.crc32(data)
+        crc = chunk_crc(data)
         packed = data if self._compress is None else self._compress(data)
         comp = self._compression.encode()
         head = _CHUNK_HEAD.pack(
