@@ -431,9 +431,10 @@ class RunLog:
     :data:`~vkctask.sim.blocks.PART_SECONDS` of a block (at most one simulated second;
     :class:`BlockRecorder` with a sink), which the writer holds and writes a block at a time,
     when its last part comes, and part by part in the run's last simulated second
-    (:meth:`RunWriter._hold`), so that the run's end waits for the last part's write only. A SIGKILL of the run loses at most the part in
-    progress (the writer finalizes the file on the pipe's end); Ctrl-C loses nothing; an
-    error in the writer is raised as :class:`~vkctask.errors.LogError` at the next block.
+    (:meth:`RunWriter._hold`), so that the run's end waits for the last part's write only.
+    A SIGKILL of the run loses at most the part in progress (the writer finalizes the file
+    on the pipe's end); Ctrl-C loses nothing; an error in the writer is raised as
+    :class:`~vkctask.errors.LogError` at the next block.
     """
 
     def __init__(self) -> None:
