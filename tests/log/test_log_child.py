@@ -306,3 +306,53 @@ def test_a_forked_writer_collects_nothing_over_its_setup_then_runs_the_collector
     )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["[False,", "True,", "True]"]
+
+
+#: A short ``run_spec`` in a fresh process (one thread, or two with ``THREAD``) that prints
+#: in which order the run built its controllers and started its writer (forked or spawned).
+_ORDER = r"""
+import sys, threading
+if "THREAD" in sys.argv:
+    stop = threading.Event()
+    threading.Thread(target=stop.wait, daemon=True).start()
+from vkctask import log_child
+from vkctask.controller import Controller
+from vkctask.sim import run_spec
+from vkctask.spec import load_spec
+seen = []
+fork, spawn, build = log_child._fork, log_child.spawn, Controller.from_spec.__func__
+def record(name, fn):
+    def wrapped(*a, **k):
+        seen.append(name)
+        return fn(*a, **k)
+    return wrapped
+log_child._fork, log_child.spawn = record("fork", fork), record("spawn", spawn)
+Controller.from_spec = classmethod(record("build", build))
+run_spec(load_spec(sys.argv[1]), log_path=sys.argv[2], duration=0.02, log_process=True)
+print(" ".join(seen))
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a writer is forked on Linux")
+def test_a_runs_writer_is_forked_once_the_run_is_built_and_spawned_before(
+    tmp_path: Path,
+) -> None:
+    """Forked, the writer is made once the run's controllers are built, just before the log
+    opens (nothing it does then runs beside the build); a fresh interpreter (another thread
+    running) is started before the build, to import meanwhile."""
+
+    def order(*args: str) -> str:
+        spec, log = ROOT / "specs" / "pr2_fig4_switch.yaml", tmp_path / "order.mcap"
+        proc = subprocess.run(
+            [sys.executable, "-c", _ORDER, str(spec), str(log), *args],
+            capture_output=True,
+            text=True,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+            timeout=120,
+        )
+        assert proc.returncode == 0, proc.stderr
+        return proc.stdout.strip().splitlines()[-1]
+
+    # pr2_fig4_switch: two phases, so two controllers, both built before the fork
+    assert order() == "build build fork"
+    assert order("THREAD").startswith("spawn build build")
