@@ -38,6 +38,10 @@ other Python thread running (else a fresh interpreter is spawned, as before), an
 (:func:`forks`). The forked writer keeps only its own pipes and the standard streams (stdin
 and stdout on ``/dev/null``, as a spawned one's), is in its own process group, and from then
 on is the same writer (:func:`vkctask.log.offload._child_main`), ending with ``os._exit``.
+
+Either way the writer shares memory with its caller (:class:`Arena`, made before the writer
+starts: inherited by a fork, passed as a descriptor to a fresh interpreter), into which the
+caller writes the rows it hands over (:meth:`vkctask.log.offload.LogProcess.part_rows`).
 """
 
 from __future__ import annotations
@@ -60,8 +64,7 @@ if TYPE_CHECKING:  # imported once the child is started (the import takes ~30 ms
 #: top level again), and the child's process group is its own, so a terminal's Ctrl-C reaches
 #: only the caller, which decides when the log ends.
 CHILD = (
-    "import sys; from vkctask.log.offload import _child_main; "
-    "_child_main(int(sys.argv[1]), int(sys.argv[2]))"
+    "import sys; from vkctask.log.offload import _child_main; _child_main(*map(int, sys.argv[1:4]))"
 )
 
 #: Bytes the command pipe holds (Linux raises a pipe to at most ``/proc/sys/fs/pipe-max-size``,
@@ -93,6 +96,56 @@ LOG_PROCESS_ENV = "VKC_LOG_PROCESS"
 #: even where it could be forked (:func:`forks`).
 FORK_ENV = "VKC_LOG_FORK"
 
+#: Bytes of the memory a run shares with its writer (:class:`Arena`): the rows of the parts
+#: handed over but not yet read by the writer (the bound the writer's unread commands had
+#: before, 16 MiB: a run further ahead of its writer waits for it). Mapped, not allocated:
+#: only the pages a part was written to become resident (the lowest free bytes are used first).
+ARENA_BYTES = 16 << 20
+
+
+class Arena:
+    """Memory shared by a run and its writer process, made before the writer starts: an
+    anonymous shared mapping that a forked writer inherits, or, for a fresh interpreter, a
+    file without a name (``memfd_create`` on Linux, else an unlinked temporary file) whose
+    descriptor the writer is given (:attr:`fd`, closed here once it is started). Nothing of it
+    outlives the two processes, however they end: no name in ``/dev/shm`` or anywhere else.
+    The caller's side of its use is :meth:`vkctask.log.offload.LogProcess.part_rows`.
+    """
+
+    def __init__(self, size: int | None = None, *, fd: bool = False) -> None:
+        import mmap
+
+        size = ARENA_BYTES if size is None else size
+        self.size = size
+        self.fd: int | None = None
+        if not fd:
+            self.map = mmap.mmap(-1, size)  # MAP_SHARED | MAP_ANONYMOUS
+            return
+        if hasattr(os, "memfd_create"):
+            self.fd = os.memfd_create("vkctask-log")
+        else:  # pragma: no cover - off Linux
+            import tempfile
+
+            with tempfile.TemporaryFile() as f:  # unlinked at once
+                self.fd = os.dup(f.fileno())
+        try:
+            os.ftruncate(self.fd, size)
+            self.map = mmap.mmap(self.fd, size)
+        except BaseException:
+            os.close(self.fd)
+            raise
+
+    def started(self) -> None:
+        """The writer has its own copy of the descriptor (or none is needed): close this one."""
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+
+#: The arena a forked writer inherited (:func:`_forked_writer`), for
+#: :func:`vkctask.log.offload._child_main`; ``None`` in any other process.
+inherited: Arena | None = None
+
 #: glibc's ``mallopt`` parameter of the threshold :func:`spawn` sets by environment
 #: (``MALLOC_MMAP_THRESHOLD_``), which a forked writer sets by call.
 _M_MMAP_THRESHOLD = -3
@@ -106,7 +159,7 @@ class Child:
     it was told to import.
     """
 
-    __slots__ = ("out", "preload", "proc", "replies")
+    __slots__ = ("arena", "out", "preload", "proc", "replies")
 
     def __init__(
         self,
@@ -114,11 +167,14 @@ class Child:
         out: Connection,
         replies: Connection,
         preload: tuple[str, ...],
+        arena: Arena | None = None,
     ) -> None:
         self.proc = proc
         self.out = out
         self.replies = replies
         self.preload = preload
+        #: The memory it shares with this process (``None``: none could be made).
+        self.arena = arena
 
 
 def _grow_pipe(fd: int) -> None:
@@ -134,6 +190,11 @@ def spawn(preload: Sequence[str] = ()) -> Child:
     """Start a writer process and send it this process's ``sys.path`` and ``preload`` (the
     modules it imports at once). Raises ``OSError`` if the process cannot be started.
     """
+    try:
+        arena: Arena | None = Arena(fd=True)
+    except (OSError, ValueError):  # no shared memory here: the parts go through the pipe
+        arena = None
+    fds = () if arena is None or arena.fd is None else (arena.fd,)
     cmd_r, cmd_w = os.pipe()
     reply_r, reply_w = os.pipe()
     _grow_pipe(cmd_w)
@@ -145,26 +206,28 @@ def spawn(preload: Sequence[str] = ()) -> Child:
     env.setdefault("MALLOC_MMAP_THRESHOLD_", str(MMAP_THRESHOLD))
     try:
         proc = subprocess.Popen(
-            [sys.executable, "-c", CHILD, str(cmd_r), str(reply_w)],
-            pass_fds=(cmd_r, reply_w),
+            [sys.executable, "-c", CHILD, str(cmd_r), str(reply_w), *map(str, fds)],
+            pass_fds=(cmd_r, reply_w, *fds),
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             env=env,
             process_group=0,
         )
     except OSError:
-        for fd in (cmd_r, cmd_w, reply_r, reply_w):
+        for fd in (cmd_r, cmd_w, reply_r, reply_w, *fds):
             os.close(fd)
         raise
     os.close(cmd_r)
     os.close(reply_w)
+    if arena is not None:
+        arena.started()
     import pickle
     from multiprocessing.connection import Connection
 
     out = Connection(cmd_w, readable=False)
     replies = Connection(reply_r, writable=False)
     out.send_bytes(pickle.dumps((list(sys.path), list(preload))))
-    return Child(proc, out, replies, tuple(preload))
+    return Child(proc, out, replies, tuple(preload), arena)
 
 
 #: The child :func:`prestart` started, until :func:`take` hands it over.
@@ -267,6 +330,10 @@ def _fork(preload: Sequence[str], main: Callable[[int, int], None]) -> Child:
     import pickle
     from multiprocessing.connection import Connection
 
+    try:
+        arena: Arena | None = Arena()  # before the fork: the writer inherits the mapping
+    except (OSError, ValueError):  # no shared memory here: the parts go through the pipe
+        arena = None
     cmd_r, cmd_w = os.pipe()
     reply_r, reply_w = os.pipe()
     _grow_pipe(cmd_w)
@@ -277,7 +344,7 @@ def _fork(preload: Sequence[str], main: Callable[[int, int], None]) -> Child:
     if pid == 0:  # pragma: no cover - the writer (covered in its own process)
         code = 1
         try:
-            _forked_writer(cmd_r, reply_w, main)
+            _forked_writer(cmd_r, reply_w, main, arena)
             code = 0
         finally:
             os._exit(code)
@@ -288,13 +355,17 @@ def _fork(preload: Sequence[str], main: Callable[[int, int], None]) -> Child:
     out = Connection(cmd_w, readable=False)
     replies = Connection(reply_r, writable=False)
     out.send_bytes(pickle.dumps((list(sys.path), list(preload))))
-    return Child(Forked(pid), out, replies, tuple(preload))
+    return Child(Forked(pid), out, replies, tuple(preload), arena)
 
 
 def _forked_writer(  # pragma: no cover - in the child
-    cmd_r: int, reply_w: int, main: Callable[[int, int], None]
+    cmd_r: int, reply_w: int, main: Callable[[int, int], None], arena: Arena | None = None
 ) -> None:
-    """The forked writer: set up as a spawned one is, then the writer's main."""
+    """The forked writer: set up as a spawned one is (``arena``: the mapping it inherited, kept
+    as :data:`inherited`), then the writer's main.
+    """
+    global inherited
+    inherited = arena
     os.setpgid(0, 0)  # a terminal's Ctrl-C reaches only the run
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # only its own pipes and the standard streams: a pipe of the run's that it held open

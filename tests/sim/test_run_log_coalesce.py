@@ -1,4 +1,4 @@
-"""A writer process that is behind takes the commands waiting in its inbox together
+"""A writer process that is behind takes the commands waiting in its pipe together
 (``vkctask/log/offload.py``, :data:`~vkctask.log.offload.COALESCE`) and hands consecutive
 ``submit`` payloads to a handler with a ``many`` method at once; ``vkc run``'s writer
 (:meth:`RunWriter.many`) writes its waiting parts as one (:func:`join_parts`), closing the
@@ -30,7 +30,7 @@ INFEASIBLE = "controller.stages[1].constraints[0]={type: coordination, gain: 1.0
 
 
 class _Slow:
-    """A handler whose first payload takes long (so that the next ones wait in the inbox);
+    """A handler whose first payload takes long (so that the next ones wait in the pipe);
     it records how the payloads came: alone (``__call__``) or together (``many``).
     """
 
@@ -81,6 +81,7 @@ class _Recorded:
 
     cmds: list[Any]
     setup: Any
+    shares = False  # the rows are kept here, in this process's memory
 
     def __init__(self, preload: Any = None) -> None:
         self.pid = None

@@ -11,6 +11,14 @@ the caller pays one pickle and one pipe write per command, and the encoding, the
 and the file writes run on the other core.
 
 Commands go through a pipe in order; the child applies them to its ``LogWriter`` one by one.
+The child's one thread reads the pipe itself, whenever it is done with what it has, so a
+command sent while it is busy wakes nobody (a thread that read each command as it came woke on
+every send and took a core from the caller's loop each time: one preemption per part of ``vkc
+run``, measured). A block's rows need not go through the pipe at all: an array the caller
+writes into the memory it shares with the child (:meth:`LogProcess.part_rows`, a
+:class:`vkctask.log_child.Arena` made before the child starts) is pickled by reference, and
+the child copies it out when it reads the command and releases it; the caller waits only when
+all of that memory is in parts the child has not read yet (back pressure).
 ``setup`` (a picklable callable, e.g. a top-level function or a ``functools.partial`` of one)
 is called in the child with the open ``LogWriter`` and returns the handler of
 :meth:`LogProcess.submit` payloads: this is how a block logger's encoding
@@ -29,17 +37,23 @@ its interpreter's teardown is left for the caller's :meth:`LogProcess.close` to 
 
 Crash safety: the child ignores Ctrl-C and runs in its own process group (the caller decides
 when to close). If the caller dies
-(even by SIGKILL), the child reads the end of the pipe, applies what it received and finalizes
+(even by SIGKILL), the child reads the end of the pipe, applies what it received (the shared
+memory stays mapped in the child: a part handed over is read from it as usual) and finalizes
 the log, so nothing handed over is lost. If the child itself is killed, the file keeps its
-complete chunks, as a killed ``vkc run`` does.
+complete chunks, as a killed ``vkc run`` does. The shared memory has no name anywhere: it ends
+with the two processes, however they end.
 """
 
 from __future__ import annotations
 
+import bisect
 import collections
 import contextlib
+import copyreg
 import gc
 import importlib
+import io
+import mmap
 import os
 import pickle
 import queue
@@ -52,6 +66,8 @@ from collections.abc import Callable, Mapping, Sequence
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from vkctask import log_child
 from vkctask.errors import LogError
@@ -148,12 +164,7 @@ class _Worker:
             return None
 
 
-#: How many bytes of commands the writer process holds unread (:class:`_Inbox`): a run whose
-#: writer is behind by more waits for it (back pressure), instead of the writer's memory growing
-#: with the run's length (bench_memory's 600 s pr2_fig5 run: writer peak 235 -> 135 MiB).
-INBOX_BYTES = 16 << 20
-
-#: At most this many commands waiting in the inbox are taken at once; consecutive ``submit``
+#: At most this many commands waiting in the pipe are taken at once; consecutive ``submit``
 #: payloads among them go to the handler together (:meth:`_Worker.submit_many`). A writer that
 #: is behind thus writes its waiting parts as one (``vkc run``'s parts are a quarter of a block):
 #: fewer, larger calls for the same bytes (a 20 s pr2_fig5 run's parts replayed in process:
@@ -161,54 +172,32 @@ INBOX_BYTES = 16 << 20
 #: part as it comes.
 COALESCE = 8
 
+#: In the writer process: the memory it shares with its caller (:class:`vkctask.log_child.Arena`,
+#: as bytes), and the starts of the caller's allocations read from it since the last release.
+_shared: np.ndarray | None = None
+_read: list[int] = []
 
-class _Inbox:
-    """The writer process's queue of raw commands, bounded in bytes: :meth:`put` waits while
-    more than ``limit`` bytes are unread. The pipe then stays full and the caller's send waits:
-    a run ahead of its writer slows to the writer's pace and the writer's memory stays flat in
-    the run's length (``benchmarks/bench_memory.py``). Nothing is lost either way: what a send
-    returned from is in the pipe or here. ``None`` (the caller is gone) never waits.
+
+def _shared_rows(
+    start: int, offset: int, shape: tuple[int, ...], strides: tuple[int, ...], dtype: str
+) -> np.ndarray:
+    """In the writer: an array the caller wrote into the memory it shares with the writer and
+    handed over by reference (:meth:`LogProcess.part_rows`), copied out, so that the caller
+    may write there again as soon as the writer releases it (which it does once it has read
+    the command, :func:`_child_main`): the writer then holds the numbers as an unpickled array
+    would be held.
     """
-
-    def __init__(self, limit: int) -> None:
-        self._items: collections.deque[bytes | None] = collections.deque()
-        self._bytes = 0
-        self._limit = limit
-        self._cv = threading.Condition()
-
-    def put(self, data: bytes | None) -> None:
-        with self._cv:
-            if data is not None:
-                while self._bytes > self._limit:
-                    self._cv.wait()
-                self._bytes += len(data)
-            self._items.append(data)
-            self._cv.notify_all()
-
-    def get(self) -> bytes | None:
-        return self.get_many(1)[0]
-
-    def get_many(self, most: int, wait: bool = True) -> list[bytes | None]:
-        """Up to ``most`` commands in order: the next one (waited for, unless ``wait`` is
-        false: then none if none is here) and those already here behind it (never waited for).
-        """
-        with self._cv:
-            while wait and not self._items:
-                self._cv.wait()
-            out: list[bytes | None] = []
-            while self._items and len(out) < most:
-                data = self._items.popleft()
-                if data is not None:
-                    self._bytes -= len(data)
-                out.append(data)
-            self._cv.notify_all()
-            return out
+    assert _shared is not None, "an array in shared memory, in a writer without any"
+    _read.append(start)
+    return np.ndarray(shape, dtype, _shared, start + offset, strides).copy()
 
 
-def _child_main(rfd: int, wfd: int) -> None:
+def _child_main(rfd: int, wfd: int, arena_fd: int = -1) -> None:
     """The writer process's main (``python -c`` of :data:`_CHILD`): commands in on ``rfd``,
-    replies out on ``wfd``.
+    replies out on ``wfd``; the memory shared with the caller (:class:`vkctask.log_child.Arena`)
+    inherited (a forked writer) or mapped from ``arena_fd`` (a fresh interpreter).
     """
+    global _shared
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the caller decides when the log ends
     # The cyclic collector paused over the imports and the setup, and resumed with what they
     # made frozen (never traversed again), as ``vkc`` does (vkctask.launch, STARTUP_GC): their
@@ -218,6 +207,14 @@ def _child_main(rfd: int, wfd: int) -> None:
     gc.disable()
     rconn = Connection(rfd, writable=False)
     wconn = Connection(wfd, readable=False)
+    shared: mmap.mmap | None = None
+    if log_child.inherited is not None:
+        shared = log_child.inherited.map
+    elif arena_fd >= 0:
+        with contextlib.suppress(OSError, ValueError):
+            shared = mmap.mmap(arena_fd, 0)
+        os.close(arena_fd)
+    _shared = None if shared is None else np.frombuffer(shared, np.uint8)
     # The first message: the caller's import path (so that ``setup`` callables of its modules
     # unpickle here, as multiprocessing's spawn does), then the modules to import at once.
     try:
@@ -225,24 +222,6 @@ def _child_main(rfd: int, wfd: int) -> None:
     except (EOFError, OSError):  # the caller ended before it sent anything (Ctrl-C at launch)
         os._exit(0)
     sys.path[:] = [p for p in sys_path if p not in sys.path] + sys.path
-    # A thread empties the pipe as commands arrive, so the caller's send never waits for the
-    # block being written (a pipe holds only what its buffer does). It keeps the raw bytes: the
-    # main loop unpickles them, so the pipe is emptied even while the main thread holds the
-    # import lock or the GIL (the preload and the setup build, which the first blocks of a run
-    # meet: unpickled here, a block waited for its module's import with the pipe full, and the
-    # caller's send with it, 0.1-0.24 s measured).
-    inbox = _Inbox(INBOX_BYTES)
-
-    def receive() -> None:
-        while True:
-            try:
-                data = rconn.recv_bytes()
-            except (EOFError, OSError):  # the caller is gone: write what came, finalize
-                inbox.put(None)
-                return
-            inbox.put(data)
-
-    threading.Thread(target=receive, name="vkctask-log-inbox", daemon=True).start()
     # The imports the writer will need, while the caller builds what it needs itself.
     preload_error: str | None = None
     for name in preload:
@@ -256,26 +235,46 @@ def _child_main(rfd: int, wfd: int) -> None:
         with contextlib.suppress(OSError):  # the caller may be gone: go on, then finalize
             wconn.send(message)
 
-    def decode(data: bytes | None) -> tuple[Any, ...]:
-        if data is None:
-            return ("close",)
+    def decode(data: bytes) -> tuple[Any, ...]:
         try:
             cmd: tuple[Any, ...] = pickle.loads(data)
         except BaseException:  # a command that does not unpickle here
             return ("error", traceback.format_exc())
         return cmd
 
+    def take(most: int, wait: bool) -> list[tuple[Any, ...]]:
+        """Up to ``most`` commands in order: the next one (waited for, unless ``wait`` is
+        false: then none if none is in the pipe) and those already in the pipe behind it
+        (never waited for). This thread reads the pipe itself, only when it is done with
+        what it has: a command the caller sends while the writer is busy wakes nobody (a
+        thread that read each one as it came woke on every send, and took a core from the
+        caller's loop each time, measured). What they held of the shared memory is copied
+        out by then, and released to the caller in one reply.
+        """
+        out: list[tuple[Any, ...]] = []
+        while len(out) < most and ((wait and not out) or rconn.poll()):
+            try:
+                data = rconn.recv_bytes()
+            except (EOFError, OSError):  # the caller is gone: write what came, finalize
+                out.append(("close",))
+                break
+            out.append(decode(data))
+        if _read:
+            reply("released", None, list(_read))
+            _read.clear()
+        return out
+
     pending: collections.deque[tuple[Any, ...]] = collections.deque()
     while True:
         if not pending:
-            pending.extend(map(decode, inbox.get_many(COALESCE)))
+            pending.extend(take(COALESCE, wait=True))
         cmd = pending.popleft()
         op = cmd[0]
         if op == "submit" and worker is not None:  # with the submits waiting right behind it
             payloads = [cmd[1]]
             while len(payloads) < COALESCE:
                 if not pending:
-                    pending.extend(map(decode, inbox.get_many(COALESCE, wait=False)))
+                    pending.extend(take(COALESCE, wait=False))
                 if not pending or pending[0][0] != "submit":
                     break
                 payloads.append(pending.popleft()[1])
@@ -381,8 +380,9 @@ class LogProcess(_Commands):
     writes no file.
 
     A command is pickled and written into the pipe by the caller (one ``write`` while the pipe
-    has room: it holds :data:`PIPE_BYTES`, and a thread of the child empties it as commands
-    arrive), so what a send returned from is the child's even if the caller dies next.
+    has room: it holds :data:`PIPE_BYTES`, and the child reads it whenever it is done with
+    what it has), so what a send returned from is the child's even if the caller dies next.
+    Arrays of :meth:`part_rows` in a command go by reference (see the module doc).
     """
 
     def __init__(
@@ -411,6 +411,19 @@ class LogProcess(_Commands):
         self._proc = child.proc
         self._out = child.out
         self._in = child.replies
+        # The memory shared with the child (:meth:`part_rows`): its allocations not yet
+        # released by the child (start -> bytes, and their starts in order), those handed over
+        self._arena = child.arena
+        self._mem: np.ndarray | None = None
+        self._live: dict[int, int] = {}
+        self._starts: list[int] = []
+        self._published: set[int] = set()
+        self._table: dict[Any, Any] | None = None
+        if self._arena is not None:
+            self._mem = np.frombuffer(self._arena.map, np.uint8)
+            self._mem_addr = int(self._mem.ctypes.data)
+            self._table = dict(copyreg.dispatch_table)
+            self._table[np.ndarray] = self._reduce_array
         if path is not None:
             self.open(path, metadata, attachments, setup=setup, wait=wait, **options)
 
@@ -445,6 +458,7 @@ class LogProcess(_Commands):
         return LogError(f"{self.path}: the log process failed:\n{error}")
 
     def _recv(self) -> tuple[Any, ...]:
+        """The next reply (the shared memory the child released with it is free again)."""
         try:
             reply: tuple[Any, ...] = self._in.recv()
         except (EOFError, OSError) as err:
@@ -453,6 +467,8 @@ class LogProcess(_Commands):
             raise LogError(
                 f"{self.path}: the log process ended unexpectedly (exit status {code})"
             ) from err
+        if reply[0] == "released":
+            self._release(reply[2])
         return reply
 
     def _reply(self, expect: str) -> tuple[Any, ...]:
@@ -473,6 +489,73 @@ class LogProcess(_Commands):
             if reply[1] is not None:
                 raise self._fail(reply[1])
 
+    # -- the memory shared with the child ---------------------------------------------------
+    @property
+    def shares(self) -> bool:
+        """Whether :meth:`part_rows` can give arrays in memory shared with the child."""
+        return self._mem is not None and not self._closed
+
+    def part_rows(self, shape: tuple[int, int]) -> np.ndarray | None:
+        """A float array of ``shape`` in the memory shared with the child, or ``None`` (no
+        such memory, or more than it holds): what the caller writes there and then hands
+        over in a command (:meth:`submit`) goes by reference, without a copy and without its
+        bytes in the pipe; the child copies it out when it reads the command and releases it.
+        Never overwritten before: with every byte of the memory in parts the child has not
+        released, this waits for the child to release one (back pressure: a caller ahead of
+        its writer by :data:`~vkctask.log_child.ARENA_BYTES` slows to its pace). An array that
+        is never handed over stays allocated (while only such arrays hold the memory, this
+        gives ``None`` rather than wait).
+        """
+        mem = self._mem
+        if mem is None or self._closed:
+            return None
+        n = -(-shape[0] * shape[1] * 8 // 64) * 64  # whole cache lines
+        if n == 0 or n > mem.size:
+            return None
+        self._check()  # (and what the child released since)
+        while True:
+            start = self._fit(n)
+            if start is not None:
+                break
+            if not self._published:  # nothing handed over is left to come back
+                return None
+            reply = self._recv()  # wait for the child to release some
+            if reply[1] is not None:
+                raise self._fail(reply[1])
+        self._live[start] = n
+        bisect.insort(self._starts, start)
+        return np.ndarray(shape, np.float64, mem, start)
+
+    def _fit(self, n: int) -> int | None:
+        """The lowest start of ``n`` free bytes (the fewest pages touched), or ``None``."""
+        end = 0
+        for start in self._starts:
+            if start - end >= n:
+                return end
+            end = start + self._live[start]
+        assert self._mem is not None
+        return end if self._mem.size - end >= n else None
+
+    def _release(self, starts: Sequence[int]) -> None:
+        for start in starts:
+            if self._live.pop(start, None) is not None:
+                del self._starts[bisect.bisect_left(self._starts, start)]
+                self._published.discard(start)
+
+    def _reduce_array(self, a: np.ndarray) -> tuple[Any, ...]:
+        """Pickle an array: by reference (:func:`_shared_rows`) if it lies in an allocation of
+        :meth:`part_rows`, which is handed over from then on; else as numpy does.
+        """
+        offset = int(a.__array_interface__["data"][0]) - self._mem_addr
+        k = bisect.bisect_right(self._starts, offset) - 1
+        if k >= 0 and offset < self._starts[k] + self._live[self._starts[k]]:
+            start = self._starts[k]
+            self._published.add(start)
+            return (_shared_rows, (start, offset - start, a.shape, a.strides, a.dtype.str))
+        out = a.__reduce_ex__(pickle.HIGHEST_PROTOCOL)
+        assert isinstance(out, tuple)  # (an ndarray's reduce is never a global's name)
+        return out
+
     def _send_bytes(self, data: bytes) -> None:
         try:
             self._out.send_bytes(data)
@@ -482,7 +565,14 @@ class LogProcess(_Commands):
     def _send(self, cmd: tuple[Any, ...]) -> None:
         if self._closed:
             raise LogError(f"{self.path}: log is closed")
-        self._send_bytes(pickle.dumps(cmd, protocol=pickle.HIGHEST_PROTOCOL))
+        if self._table is None:
+            self._send_bytes(pickle.dumps(cmd, protocol=pickle.HIGHEST_PROTOCOL))
+            return
+        f = io.BytesIO()
+        pickler = pickle.Pickler(f, protocol=pickle.HIGHEST_PROTOCOL)
+        pickler.dispatch_table = self._table  # arrays in the shared memory: by reference
+        pickler.dump(cmd)
+        self._send_bytes(f.getvalue())
 
     def submit(self, payload: Any) -> None:
         """Hand ``payload`` to the handler ``setup`` made in the writer (raises the child's
@@ -515,7 +605,20 @@ class LogProcess(_Commands):
                 self._proc.wait()
             self._out.close()
             self._in.close()
+            self._unmap()
         return self.result
+
+    def _unmap(self) -> None:
+        """Give the shared memory back (now, unless an array of it is still held somewhere:
+        then when the last one goes).
+        """
+        arena, self._arena, self._mem, self._table = self._arena, None, None, None
+        self._live.clear()
+        self._starts.clear()
+        self._published.clear()
+        if arena is not None:
+            with contextlib.suppress(BufferError):
+                arena.map.close()
 
     def __enter__(self) -> LogProcess:
         return self

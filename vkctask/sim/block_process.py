@@ -140,8 +140,16 @@ class OffloadedRecorder:
         kind = LogThread if thread else LogProcess
         self.log: LogProcess | LogThread = kind(path, metadata, attachments, setup=setup, **options)
         self.path = Path(path)
+        log = self.log
         self._rec = BlockRecorder(
-            controller, None, block_seconds=block_seconds, physics=physics, sink=self.log.submit
+            controller,
+            None,
+            block_seconds=block_seconds,
+            physics=physics,
+            sink=log.submit,
+            # each block's rows written into memory shared with the writer (handed over by
+            # reference: no pickle of them, no copy through the pipe)
+            rows_out=log.part_rows if isinstance(log, LogProcess) and log.shares else None,
         )
 
     def tick(
@@ -318,7 +326,7 @@ class RunWriter:
             raise LogError(f"unknown run log command {cmd[0]!r}")
 
     def many(self, cmds: Sequence[tuple[Any, ...]]) -> None:
-        """Apply commands that waited together in the writer's inbox
+        """Apply commands that waited together in the writer's pipe
         (:meth:`vkctask.log.offload._Worker.submit_many`): consecutive parts of the phase's
         blocks held and written as :meth:`__call__` would (:meth:`_hold`), the rest as
         :meth:`__call__` does.
@@ -532,6 +540,9 @@ class RunLog:
             physics=self._physics,
             sink=lambda b: proc.submit(("block", b)),
             part_seconds=PART_SECONDS,
+            # each part's rows written into memory shared with the writer, handed over by
+            # reference (LogProcess.part_rows: the pipe carries the rest, a few kB a part)
+            rows_out=proc.part_rows if proc.shares else None,
         )
 
     def tick(

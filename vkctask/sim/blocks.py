@@ -313,6 +313,7 @@ class BlockRecorder:
         physics: bool = False,
         sink: Callable[[KeptBlock], None] | None = None,
         part_seconds: float | None = None,
+        rows_out: Callable[[tuple[int, int]], FloatArray | None] | None = None,
     ) -> None:
         """``stats`` and ``prefix``: a later phase of a run (:mod:`vkctask.sim.runner`) folds its
         ticks into the run's statistics, its constraints summarised as ``<prefix><name>``.
@@ -322,11 +323,15 @@ class BlockRecorder:
         starts a new ``part_seconds`` of the block (:data:`PART_SECONDS`); the writer may write
         each part's messages when it comes (the chunk closed with the block's last part) or
         hold them until then (:class:`~vkctask.sim.block_process.RunWriter`): the file is the
-        same as with whole blocks.
+        same as with whole blocks. ``rows_out(shape)`` (with a sink): the array :meth:`take`
+        writes a part's rows into (``None``: a new one), e.g. memory shared with the writer
+        process (:meth:`vkctask.log.offload.LogProcess.part_rows`: the part is handed over
+        without a copy).
         """
         self.c = controller
         self.log = log
         self.sink = sink
+        self._rows_out = rows_out if sink is not None else None
         self._part = float(part_seconds) if sink is not None and part_seconds else None
         self._open = False  # a block in progress (some of its ticks may be handed over)
         self._parted = False  # a part of the block in progress has been handed over
@@ -827,10 +832,17 @@ class BlockRecorder:
         rows, cmds = self._rows, self._cmds
         self._rows, self._cmds = [], []
         if self._buf is not None and not self._mixed:
-            if self._raw is not None:  # the raw rows expanded (a new array)
-                kept = self._raw.expand(self._buf[: len(rows)], [c.fallback for c in cmds])
+            n = len(rows)
+            raw = self._raw
+            width = raw.kept_width if raw is not None else self._buf.shape[1]
+            out = self._rows_out((n, width)) if self._rows_out is not None else None
+            if raw is not None:  # the raw rows expanded (into out, or a new array)
+                kept = raw.expand(self._buf[:n], [c.fallback for c in cmds], out)
+            elif out is not None:
+                np.copyto(out, self._buf[:n])  # the buffer is the next part's
+                kept = out
             else:
-                kept = self._buf[: len(rows)].copy()  # the buffer is the next part's
+                kept = self._buf[:n].copy()
         else:
             width = max(len(row) for row in rows)
             kept = np.zeros((len(rows), width))

@@ -397,12 +397,23 @@ class RawRowPlan:
         return out
 
     # -- per part ---------------------------------------------------------------------------
-    def expand(self, raw: FloatArray, fallback: Sequence[bool]) -> FloatArray:
-        """The kept rows (B, full width) of a part's raw rows (B, :attr:`width`); a fallback
-        tick's solved part is zeros, as the per-tick path keeps it.
+    @property
+    def kept_width(self) -> int:
+        """The kept rows' width (:meth:`expand`'s)."""
+        return self._full
+
+    def expand(
+        self, raw: FloatArray, fallback: Sequence[bool], out: FloatArray | None = None
+    ) -> FloatArray:
+        """The kept rows (B, :attr:`kept_width`) of a part's raw rows (B, :attr:`width`); a
+        fallback tick's solved part is zeros, as the per-tick path keeps it. ``out``: the
+        array to write them into (C-contiguous, e.g. memory shared with the log's writer),
+        else a new one.
         """
         nb = raw.shape[0]
-        out = np.take(raw, self._copy_src, axis=1)  # every copied number (products: below)
+        # every copied number (products: below); into out without a buffer in between
+        # (numpy buffers take's output in its default mode, "raise": the indices are valid)
+        out = np.take(raw, self._copy_src, axis=1, out=out, mode="raise" if out is None else "clip")
         ops = np.take(raw, self._operands, axis=1)  # the products' operands, side by side
         rs = ops.strides[0]
         for dst, k, s, oa, ox, onu, oflag in self._products:
