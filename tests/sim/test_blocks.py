@@ -384,3 +384,28 @@ def test_the_solver_topic_is_the_payload_of_each_tick() -> None:
     ]
     assert got == want
     assert b"null" in got[5] and b'"iterations":17' in got[5]
+
+
+@pytest.mark.parametrize("far", [False, True], ids=["near_anchor", "half_turns"])
+def test_the_logged_chi_is_to_vectors_bit_for_bit(far: bool) -> None:
+    """A block's χ (:meth:`BlockRecorder._chi_vectors`) is each tick's
+    :meth:`VkcState.to_vector`, bit for bit: through the batch when every ball takes
+    Shepperd's w branch (near its anchor), per rotation when some do not (half-turns).
+    """
+    from vkctask.model.vkc import VkcState
+
+    spec = load_spec(SPECS / "pr2_fig5.yaml")
+    c = Controller.from_spec(spec, engine="numpy")
+    rec = BlockRecorder(c, None)
+    s0 = c.initial_state().chi
+    assert s0 is not None and rec._chi_balls == len(s0.rotations) >= 1
+    rng = np.random.default_rng(11)
+    states = []
+    for k in range(60):
+        axis = np.pi * np.eye(3)[k % 3] if far and k % 2 else np.zeros(3)
+        rots = np.array([exp_so3(axis + 0.3 * rng.normal(size=3)) for _ in s0.rotations])
+        states.append(VkcState(s0.positions + rng.normal(size=s0.positions.shape), rots))
+    raw = np.array([np.concatenate([s.positions, s.rotations.reshape(-1)]) for s in states])
+    got = rec._chi_vectors(raw)
+    want = np.array([s.to_vector() for s in states])
+    assert got.tobytes() == want.tobytes()

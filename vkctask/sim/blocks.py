@@ -1100,11 +1100,18 @@ class BlockRecorder:
         ns, nb = self._chi_scalars, self._chi_balls
         if nb == 0:
             return raw
-        quats = [
-            quaternion_from_rotation(*r)
-            for r in raw[:, ns:].reshape(-1, 9).tolist()  # (B · balls, 9), row-major
-        ]
-        return np.concatenate([raw[:, :ns], np.array(quats).reshape(len(raw), 4 * nb)], axis=1)
+        rot = raw[:, ns:].reshape(-1, 3, 3)  # (B · balls, 3, 3), row-major
+        d = rot[:, [0, 1, 2], [0, 1, 2]]
+        trace = d[:, 0] + d[:, 1] + d[:, 2]
+        if (trace[:, None] >= d).all():
+            # every rotation takes Shepperd's w branch (a VKC's ball near its anchor: all of a
+            # run, for pr2_fig5): quaternions_from_rotations computes that branch with the same
+            # operations in the same order as quaternion_from_rotation, so the same numbers
+            # bit for bit (tests/sim/test_blocks.py), without a Python call per rotation
+            quats = quaternions_from_rotations(rot)
+        else:  # its other branches round (1 + 2 r_ii) - tr R, the batch 1 + (2 r_ii - tr R)
+            quats = np.array([quaternion_from_rotation(*r) for r in rot.reshape(-1, 9).tolist()])
+        return np.concatenate([raw[:, :ns], quats.reshape(len(raw), 4 * nb)], axis=1)
 
     def _derive(self, block: FloatArray) -> dict[str, Any]:
         """Everything vectorised over the block's solved ticks (their rows, (S, width))."""
