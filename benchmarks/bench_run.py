@@ -108,7 +108,7 @@ def patch(name, module):
             finally:
                 mark("flush.out")
         module.RunLog.close, module.RunLog.flush = closing, flushing
-    if name == "vkctask.cli.options":
+    if name == "vkctask.cli.spec_load":
         module.load_spec_from_cli = wrap(module.load_spec_from_cli, "spec")
     elif name == "vkctask.sim.runner":
         module.run_spec = wrap(module.run_spec, "run", keep=True)
@@ -124,7 +124,7 @@ def patch(name, module):
 
 class Hook(importlib.abc.MetaPathFinder):
     names = {
-        "vkctask.cli.options", "vkctask.sim.runner", "vkctask.controller",
+        "vkctask.cli.spec_load", "vkctask.sim.runner", "vkctask.controller",
         "vkctask.sim.block_process",
     }
 

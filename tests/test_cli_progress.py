@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from vkctask.cli import run_cmd
+from vkctask.cli import running as run_cmd
 
 SPEC = Path(__file__).resolve().parents[1] / "specs" / "pr2_fig5.yaml"
 

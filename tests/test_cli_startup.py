@@ -1,11 +1,11 @@
 """The CLI starts fast: registering the commands (``vkc --help``, ``vkc validate``) imports
 neither the plotting stack nor the QP stack; each command imports what it needs when run; a
 command line that names a command registers only that one (``vkc run`` loads no other command
-module, and no rich with ``--quiet``); a run loads the log's read side (the ``expect:`` pass)
-only after its last tick, and whose log a writer process writes, no MCAP records and no
-package-metadata parser at all before it; the ``vkc`` process runs OpenBLAS single-threaded,
-does not scan the installed packages for pydantic plugins, and runs no garbage collection
-over its start-up."""
+module, no typer for a plain command line, and no rich with ``--quiet``); a run loads the
+log's read side (the ``expect:`` pass) only after its last tick, and whose log a writer
+process writes, no MCAP records and no package-metadata parser at all before it; the ``vkc``
+process runs OpenBLAS single-threaded, does not scan the installed packages for pydantic
+plugins, and runs no garbage collection over its start-up."""
 
 from __future__ import annotations
 
@@ -60,10 +60,14 @@ def _vkc_in_process(args: list[str], env: dict[str, str], show: str) -> str:
 
 
 def test_a_warm_vkc_run_imports_its_command_only_no_rich_no_scipy_linalg(tmp_path: Path) -> None:
+    """A plain ``vkc run`` command line imports no other command's module, no rich (-q), no
+    scipy.linalg once the stages are verified, and not typer either (``vkctask/cli/fast.py``:
+    the command's body without typer's parse, nor its own typer module)."""
     env = {**os.environ, "VKCTASK_CACHE_DIR": str(tmp_path / "cache")}
     args = ["run", str(SPEC), "-q", "-d", "0.01", "-o", str(tmp_path / "r.mcap")]
     others = [m for n, m in COMMANDS.items() if n != "run"]
-    show = f"','.join(m for m in {[*others, 'rich', 'scipy.linalg']!r} if m in sys.modules)"
+    never = [*others, "rich", "scipy.linalg", "typer", "vkctask.cli.run_cmd"]
+    show = f"','.join(m for m in {never!r} if m in sys.modules)"
     assert "scipy.linalg" in _vkc_in_process(args, env, show)  # cold: cvxpy verifies the stages
     assert _vkc_in_process(args, env, show) == ""  # a later run of the spec
     # Without a command, every command is registered (the help lists them all).

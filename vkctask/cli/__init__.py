@@ -5,34 +5,77 @@ subclasses; :func:`main` turns them into one message per line and an exit code.
 
 Exit codes: 0 success; 1 invalid input (spec, log, wrench file) or a failed run; 2 usage error
 (unknown option, missing argument); 3 solver failure under ``--strict``; 130 interrupted (Ctrl-C).
+
+The typer application :data:`app` is made on first use (``from vkctask.cli import app``, as
+every command module does): a plain ``vkc run`` command line is read without typer
+(:mod:`vkctask.cli.fast`), and importing typer is ~20-30 ms of its start.
 """
 
 from __future__ import annotations
 
 import importlib
 import sys
+from typing import TYPE_CHECKING, Any
 
-import typer
-
-from vkctask.errors import SolverError, SpecError, VkcError
-
-EXIT_OK = 0
-EXIT_INVALID = 1
-EXIT_USAGE = 2
-EXIT_SOLVER = 3
-EXIT_INTERRUPTED = 130
-
-app = typer.Typer(
-    name="vkc",
-    help=(
-        "Whole-body velocity control of a mobile dual-arm robot with a virtual kinematic chain "
-        "(Wang et al.). Write a YAML spec, then validate, run and plot it."
-    ),
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    context_settings={"help_option_names": ["-h", "--help"]},
+from vkctask.cli.output import (
+    EXIT_INTERRUPTED,
+    EXIT_INVALID,
+    EXIT_OK,
+    EXIT_SOLVER,
+    EXIT_USAGE,
+    library_errors,
 )
+
+if TYPE_CHECKING:
+    import typer
+
+    #: The typer application (made by :func:`_make_app` on first use).
+    app: typer.Typer
+
+__all__ = [
+    "COMMANDS",
+    "EXIT_INTERRUPTED",
+    "EXIT_INVALID",
+    "EXIT_OK",
+    "EXIT_SOLVER",
+    "EXIT_USAGE",
+    "app",
+    "main",
+    "typer_main",
+]
+
+
+def _make_app() -> typer.Typer:
+    import typer
+
+    made = typer.Typer(
+        name="vkc",
+        help=(
+            "Whole-body velocity control of a mobile dual-arm robot with a virtual kinematic "
+            "chain (Wang et al.). Write a YAML spec, then validate, run and plot it."
+        ),
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+        context_settings={"help_option_names": ["-h", "--help"]},
+    )
+    made.callback()(_root)
+    return made
+
+
+def __getattr__(name: str) -> Any:
+    """``app``, made on first use (a module attribute; inside this module: :func:`_app`)."""
+    if name == "app":
+        return _app()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _app() -> typer.Typer:
+    """The typer application, made once."""
+    made = globals().get("app")
+    if made is None:
+        made = globals()["app"] = _make_app()
+    return made
 
 
 #: Each command's module (importing it registers the command on ``app``), by command name.
@@ -66,7 +109,6 @@ def _register(argv: list[str] | None = None) -> None:
         from vkctask.cli import commands  # noqa: F401
 
 
-@app.callback()
 def _root() -> None:
     """Whole-body velocity control of a mobile dual-arm robot with a virtual kinematic chain."""
 
@@ -74,22 +116,25 @@ def _root() -> None:
 def main() -> None:
     """Entry point of ``vkc`` and ``python -m vkctask``.
 
-    Typer handles usage errors itself (exit 2, with the usage line). Library errors are typed;
-    each becomes a message on stderr, never a traceback.
+    A plain ``vkc run`` command line (:func:`vkctask.cli.fast.parse_run`) runs the run
+    command's body directly, as typer would call it; every other command line goes through
+    typer (:func:`typer_main`).
+    """
+    from vkctask.cli import fast
+
+    args = fast.parse_run(sys.argv[1:])
+    if args is None:
+        typer_main()
+        return
+    with library_errors():
+        fast.run(args)
+
+
+def typer_main() -> None:
+    """The command line through typer: typer handles usage errors itself (exit 2, with the
+    usage line). Library errors are typed; each becomes a message on stderr, never a
+    traceback.
     """
     _register(sys.argv[1:])
-    try:
-        app()
-    except SpecError as err:
-        for issue in err.issues:
-            typer.echo(issue.format(), err=True)
-        sys.exit(EXIT_INVALID)
-    except SolverError as err:
-        typer.echo(f"error: {err}", err=True)
-        sys.exit(EXIT_SOLVER)
-    except VkcError as err:
-        typer.echo(f"error: {err}", err=True)
-        sys.exit(EXIT_INVALID)
-    except KeyboardInterrupt:
-        typer.echo("interrupted", err=True)
-        sys.exit(EXIT_INTERRUPTED)
+    with library_errors():
+        _app()()
