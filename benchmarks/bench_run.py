@@ -340,7 +340,9 @@ def run_child(
     timeline.unlink(missing_ok=True)
     t_launch = time.time()
     proc = subprocess.run(
-        [sys.executable, "-c", CHILD, *args],
+        # -P: not the working directory first on sys.path (python -c puts it there), which
+        # would import another tree's vkctask when this script is run from that tree
+        [sys.executable, "-P", "-c", CHILD, *args],
         capture_output=True,
         text=True,
         env={**_env(cache, env), "VKC_BENCH_WRITER": str(timeline)},
@@ -378,7 +380,11 @@ def run_floor(cache: Path) -> dict[str, float]:
     """The import floor in a fresh process: wall from launch and CPU when done."""
     t_launch = time.time()
     proc = subprocess.run(
-        [sys.executable, "-c", FLOOR], check=True, capture_output=True, text=True, env=_env(cache)
+        [sys.executable, "-P", "-c", FLOOR],
+        check=True,
+        capture_output=True,
+        text=True,
+        env=_env(cache),
     )
     data = json.loads(proc.stdout.strip().splitlines()[-1])
     return {"wall": data["done"] - t_launch, "cpu": data["cpu"], "thread": data["thread"]}

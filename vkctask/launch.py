@@ -290,7 +290,7 @@ def run() -> None:
     for key, value in {**SINGLE_THREADED_BLAS, **NO_PYDANTIC_PLUGINS}.items():
         os.environ.setdefault(key, value)
     skip_plugin_loader()
-    # `vkc run`'s log writer process: forked by the run once it is built, where it
+    # `vkc run`'s log writer process: forked by the run once its imports are done, where it
     # can be (vkctask.log_child.forks: it inherits them); else a fresh interpreter started
     # now, whose imports run beside the CLI's (the run takes it when it opens its log)
     from vkctask import log_child

@@ -17,22 +17,14 @@ that is never taken ends by itself when this process ends (it reads the end of i
 writes no file).
 
 A run's writer on Linux is not a fresh interpreter but a fork of the run's own process
-(:func:`prefork`, called by :meth:`vkctask.sim.block_process.RunLog.start`, which
-:func:`vkctask.sim.runner.run_spec` calls where :func:`can_fork` once the run has built its
-controllers, just before its log opens): it inherits every module the run has imported
-(numpy, pydantic, the spec models, pinocchio, the controller's and the block writer's modules)
-and what the build loaded (the native kernels, the spec's URDF tree), and nothing it does runs
-beside the run's build: forked before the build instead (as until this change), its preload
-(~50 ms of CPU) took the CPU from the run's build on a loaded machine (``bench_run.py
---repeat 3``, two back-to-back pairs at load 3.3-3.5: first tick 0.72 -> 0.60 and 0.46 ->
-0.42 s, end to end 2.43 -> 1.77 and 1.48 -> 1.24 s, the writer's CPU 0.60 -> 0.58 and 0.58 ->
-0.46 s). Its preload then runs beside the run's first ticks,
-and it imports only what the run does not (the file's records, its compressor, the claims'
-decoders: :data:`RUN_PRELOAD`), ~0.3 s less CPU than a fresh interpreter's imports, none of
-it beside the run's own imports on the other core (measured, ``benchmarks/bench_run.py``,
-forked at the run's start against a fresh interpreter at launch, at load 3.5: first tick
-0.88 -> 0.53 s, end to end 1.80 -> 1.52 s, the writer's CPU 1.01 -> 0.67 s, medians of 6
-interleaved runs). A fork is made only where it is safe: Linux, and no
+(:func:`prefork`, called by :meth:`vkctask.sim.block_process.RunLog.start` once the run's
+imports are done, before it builds its controllers): it inherits every module the run has
+imported (numpy, pydantic, the spec models, the controller's and the block writer's modules),
+so it imports only what the run does not (the file's records, its compressor, the claims'
+decoders: :data:`RUN_PRELOAD`), ~0.3 s less CPU than a fresh interpreter's imports, and none
+of it beside the run's own imports on the other core (measured, ``benchmarks/bench_run.py``:
+at load 3.5, first tick 0.88 -> 0.53 s, end to end 1.80 -> 1.52 s, the writer's CPU 1.01 ->
+0.67 s, medians of 6 interleaved runs). A fork is made only where it is safe: Linux, and no
 other Python thread running (else a fresh interpreter is spawned, as before), and not with
 ``VKC_LOG_FORK=0``. So ``vkc run`` starts no writer at launch where the run will fork one
 (:func:`forks`). The forked writer keeps only its own pipes and the standard streams (stdin
@@ -305,13 +297,6 @@ def forks() -> bool:
     )
 
 
-def can_fork() -> bool:
-    """Whether :func:`prefork` would fork a writer now: :func:`forks`, and no other Python
-    thread runs in this process.
-    """
-    return forks() and threading.active_count() == 1
-
-
 def prefork(preload: Sequence[str], main: Callable[[int, int], None]) -> bool:
     """Fork a writer now, for the next :class:`~vkctask.log.offload.LogProcess` of
     ``preload`` (:func:`take`), if :func:`forks` and this process runs no other thread;
@@ -323,7 +308,7 @@ def prefork(preload: Sequence[str], main: Callable[[int, int], None]) -> bool:
     global _kept
     if _kept is not None:
         return True
-    if not can_fork():
+    if not forks() or threading.active_count() > 1:
         return False
     try:
         _kept = _fork(preload, main)

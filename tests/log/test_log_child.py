@@ -309,7 +309,7 @@ def test_a_forked_writer_collects_nothing_over_its_setup_then_runs_the_collector
 
 
 #: A short ``run_spec`` in a fresh process (one thread, or two with ``THREAD``) that prints
-#: in which order the run built its controllers and started its writer (forked or spawned).
+#: in which order the run started its writer (forked or spawned) and built its controllers.
 _ORDER = r"""
 import sys, threading
 if "THREAD" in sys.argv:
@@ -334,12 +334,11 @@ print(" ".join(seen))
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="a writer is forked on Linux")
-def test_a_runs_writer_is_forked_once_the_run_is_built_and_spawned_before(
-    tmp_path: Path,
-) -> None:
-    """Forked, the writer is made once the run's controllers are built, just before the log
-    opens (nothing it does then runs beside the build); a fresh interpreter (another thread
-    running) is started before the build, to import meanwhile."""
+def test_a_runs_writer_starts_before_the_run_builds_its_controllers(tmp_path: Path) -> None:
+    """Forked or spawned, the writer starts before the run's build, so that its preload runs
+    beside the build on the other core and it is ready by the first tick (forked after the
+    build instead, it was ready later and the run's end waited ~0.1 s longer for it:
+    ``docs/run.md``)."""
 
     def order(*args: str) -> str:
         spec, log = ROOT / "specs" / "pr2_fig4_switch.yaml", tmp_path / "order.mcap"
@@ -353,6 +352,6 @@ def test_a_runs_writer_is_forked_once_the_run_is_built_and_spawned_before(
         assert proc.returncode == 0, proc.stderr
         return proc.stdout.strip().splitlines()[-1]
 
-    # pr2_fig4_switch: two phases, so two controllers, both built before the fork
-    assert order() == "build build fork"
+    # pr2_fig4_switch: two phases, so two controllers, both built after the writer started
+    assert order() == "fork build build"
     assert order("THREAD").startswith("spawn build build")

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from vkctask import __version__, log_child
+from vkctask import __version__
 from vkctask.controller import Controller
 from vkctask.errors import LogError, ScenarioError, SolverError, VkcError
 from vkctask.log.writer import METADATA_NAME
@@ -228,12 +228,8 @@ def run_spec(
     done there too. Not called on a run that stops early or fails.
     """
     t_start = time.perf_counter()
-    offload = use_log_process(log_process, controller)
-    # A writer forked from this process (log_child.prefork) is forked once the run is built,
-    # just before its log opens: it inherits everything, and nothing it does runs beside the
-    # build. A fresh interpreter (no fork here) starts first instead, to import meanwhile.
-    fork_late = offload and log_child.can_fork()
-    runlog = RunLog.start() if offload and not fork_late else None
+    # The writer process starts first: its interpreter imports while this one builds the run.
+    runlog = RunLog.start() if use_log_process(log_process, controller) else None
     try:
         c, scenario, n = preflight(spec, duration=duration, controller=controller)
         # Every phase's problems are built before the first tick (spec.phases, paper Fig. 4).
@@ -274,8 +270,6 @@ def run_spec(
     tick_times = np.empty(n)  # one float per tick, filled as the loop goes
     k = 0
     stopped = False
-    if fork_late:
-        runlog = RunLog.start()
     if stop is not None:
         stop.begin()
     log_args = (spec, duration, controllers, engine.physical, path, metadata, attachments)
