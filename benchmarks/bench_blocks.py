@@ -4,7 +4,8 @@ ways of handing a block's messages to the MCAP file.
     python benchmarks/bench_blocks.py [--spec specs/pr2_fig5.yaml] [--seconds 10]
 
 One process runs the spec's controller tick by tick (steps and integration, as ``vkc run``)
-with every tick kept by :class:`vkctask.sim.blocks.BlockRecorder` and a block written every
+with every tick kept by :class:`vkctask.sim.blocks.BlockRecorder` (with the wrench it was
+stepped with, before the state advances, as ``vkc run`` keeps it) and a block written every
 simulated second, and times, per tick: the control step, keeping the row (``tick``), taking
 the block's rows (``take``: the kept rows as plain arrays, the raw rows expanded,
 :mod:`vkctask.sim.row_plan`) and writing the blocks (``write``: reports, metrics, /tf,
@@ -62,15 +63,17 @@ def main() -> None:
         rec = BlockRecorder(c, log, scene=scene, block_seconds=float("inf"))
         state = c.initial_state()
         for k in range(n):
+            # as vkc run's loop (vkctask/sim/runner.py): the tick kept with the wrench it was
+            # stepped with, before the state advances
             t0 = time.perf_counter()
-            cmd = c.step(state, scen.at_tick(k), k * c.dt, report=False)
-            state_next = c.integrate(state, cmd)
+            wrench = scen.at_tick(k)
+            cmd = c.step(state, wrench, k * c.dt, report=False)
             t1 = time.perf_counter()
-            rec.tick(k * c.dt, state, scen.at_tick(k), cmd)
+            rec.tick(k * c.dt, state, wrench, cmd)
             t2 = time.perf_counter()
-            control.append(t1 - t0)
+            state = c.integrate(state, cmd)
+            control.append(t1 - t0 + time.perf_counter() - t2)
             keep.append(t2 - t1)
-            state = state_next
             if (k + 1) % per_block == 0:
                 way = "per tick" if (k + 1) // per_block % 2 else "per message"
                 log.write_encoded_tick = batched if way == "per tick" else per_message  # type: ignore[method-assign]

@@ -274,11 +274,50 @@ def test_report_poses_are_the_reports_numbers() -> None:
                                 pose = ctx.relative_pose(read.frame, read.ref)
                                 assert pose[read.index].reshape(-1).tobytes() == value.tobytes()
                                 assert con.task_bound(ctx.t).tobytes() == bound.tobytes()
+                                static = con.task_bound_static()
+                                if static is not None:  # a constant target: every t's bound
+                                    assert static.tobytes() == bound.tobytes()
+                                    seen.add("static bound")
                                 seen.add(con.kind)
                             if type(con).report_pose is Constraint.report_pose:
                                 assert con.report_pose() is None
                     state = c.integrate(state, cmd)
-    assert seen == {"obstacle", "closed_loop", "height"}
+    assert seen == {"obstacle", "closed_loop", "height", "static bound"}
+
+
+@pytest.mark.parametrize(("overrides", "in_python"), [([], 0), (SINE_HEIGHT, 1)])
+def test_a_constant_bound_is_copied_and_a_stepped_tick_needs_no_base_parts(
+    monkeypatch: pytest.MonkeyPatch, overrides: list[str], in_python: int
+) -> None:
+    """pr2_fig5's height target is constant: its bound is copied with the rest of the fused
+    tick (Constraint.task_bound_static), nothing is left to Python; a sine target's bound
+    is still computed at each tick's time. A tick stepped with the recorder's arrays takes
+    the one native call without the base row's parts (BlockRecorder.tick's first way), once
+    the copy with the base has been held to the op loop; the rows are the per-tick path's.
+    """
+    from vkctask.sim import row_plan
+
+    real = row_plan.RawRowPlan.tick_fused
+    bases: list[int] = []
+
+    def counted(self: row_plan.RawRowPlan, c: Any, row: Any, base: Any, *args: Any) -> bool:
+        bases.append(len(base))
+        return real(self, c, row, base, *args)
+
+    monkeypatch.setattr(row_plan.RawRowPlan, "tick_fused", counted)
+    raw, ref = _both("pr2_fig5.yaml", overrides, 100)
+    _same(raw, ref)
+    assert bases.count(0) >= 70  # after the first part and the first check: no base parts
+    spec = load_spec(SPECS / "pr2_fig5.yaml", overrides=overrides)
+    c = Controller.from_spec(spec)
+    rec = BlockRecorder(c, None, sink=lambda b: None, part_seconds=0.1)
+    state = c.initial_state()
+    for k in range(30):
+        cmd = c.step(state, np.zeros(6), k * c.dt, report=False)
+        rec.tick(k * c.dt, state, np.zeros(6), cmd)
+        state = c.integrate(state, cmd)
+    assert rec._raw is not None and rec._raw.fused is not None
+    assert sum(1 for bound, *_ in rec._raw.fused.py if bound) == in_python
 
 
 def _nothing() -> Any:

@@ -719,6 +719,13 @@ class Constraint(ABC):
         """:meth:`task_value`'s bound at time ``t`` (kinds with a :meth:`value_pose`)."""
         raise NotImplementedError(f"{type(self).__name__} has no value pose")
 
+    def task_bound_static(self) -> FloatArray | None:
+        """:meth:`task_bound` when it is the same at every ``t`` (a constant target), else
+        ``None`` (the default): a log recorder then copies it with the tick's other numbers
+        instead of calling :meth:`task_bound` each tick (:mod:`vkctask.sim.row_plan`).
+        """
+        return None
+
     def violation(self, value: FloatArray, bound: FloatArray) -> float:
         """How far the task is from satisfied, ≥ 0, in the units of :meth:`task_value`."""
         diff = value - bound

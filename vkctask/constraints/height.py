@@ -19,7 +19,7 @@ from vkctask.constraints.base import (
     TickContext,
 )
 from vkctask.constraints.kind import BuildEnv, Kind
-from vkctask.constraints.targets import Target, target_of
+from vkctask.constraints.targets import Constant, Target, target_of
 from vkctask.schema.constraint import InequalityBase
 from vkctask.schema.targets import TargetSpec
 from vkctask.types import FloatArray
@@ -136,6 +136,10 @@ class Height(NativeRows):
     def task_bound(self, t: float) -> FloatArray:
         """:meth:`task_value`'s bound: the target at ``t``."""
         return np.array([self.target.value(t)])
+
+    def task_bound_static(self) -> FloatArray | None:
+        """The bound of a constant target (the same number :meth:`task_bound` gives)."""
+        return np.array([self.target.value(0.0)]) if isinstance(self.target, Constant) else None
 
 
 class HeightKind(Kind):

@@ -478,8 +478,35 @@ class BlockRecorder:
             assert part is not None and self.sink is not None
             self.sink(part)
             self._tp, self._parted = t, True
-        chi = state.chi if self.has_vkc else None
         self._t[0] = t
+        raw = self._raw
+        buf = self._buf
+        if raw is not None and raw.stepped_ready and buf is not None and not self._mixed:
+            # the common tick: solved whole in the fused call, with the arrays it was stepped
+            # with: the whole raw row in one native call, nothing else read (as below)
+            c = self.c
+            ctx, last, n = c.last_context, c._last, len(self._rows)
+            if (
+                not cmd.fallback
+                and n < buf.shape[0]
+                and ctx is not None
+                and last is not None
+                and ctx.q is state.q
+                and ctx.chi is state.chi
+                and ctx.wrench is wrench
+                and cmd.qdot.base is last[0]
+                and c.last_fused is not None
+            ):
+                row = buf[n]
+                try:
+                    done = raw.tick_fused(c, row, [], self._buf_addr + n * self._stride, True)
+                except StalePlan:  # (the way below declines the plan)
+                    done = False
+                if done:
+                    self._rows.append(row)
+                    self._cmds.append(logged_command(cmd))
+                    return
+        chi = state.chi if self.has_vkc else None
         parts: list[Any] = [self._t, state.q]  # copied into the row below (concatenate)
         if chi is not None:
             parts += (chi.positions, chi.rotations.ravel())
@@ -490,13 +517,11 @@ class BlockRecorder:
         if self.physics:
             assert physics is not None, "a physics recorder needs each tick's PhysicsSample"
             parts.append(physics_row(physics))
-        buf = self._buf
         if buf is not None and not self._mixed:  # the layout known: into the part's buffer
             n = len(self._rows)
             if n == buf.shape[0]:
                 buf = self._set_buf(np.concatenate([buf, np.zeros_like(buf)]))
             row = buf[n]
-            raw = self._raw
             if cmd.fallback:
                 np.concatenate(parts, out=row[: self._base.width])
                 if raw is None:

@@ -202,6 +202,15 @@ class RawRowPlan:
             else:  # _GTV
                 append(_g_tv(ctx))
 
+    @property
+    def stepped_ready(self) -> bool:
+        """Whether :meth:`tick_fused` can copy a stepped tick's whole raw row (the base row
+        included) without being given the base row's parts: a fused copy with the base, held
+        to :meth:`tick` once already.
+        """
+        fg = self.fused
+        return fg is not None and fg.plan_all != 0 and self._checked[True]
+
     def tick_fused(
         self, c: Controller, row: FloatArray, base: list[Any], addr: int, stepped: bool = False
     ) -> bool:
@@ -339,6 +348,8 @@ class RawRowPlan:
                     at = item_at[(i, j)][0]
                     for start, stop, d in _runs(cols):
                         copy(a, start, at + d, stop - start)
+            elif code == _BOUND and (fixed := _static_bound(o[1], n)) is not None:
+                copy(fixed, 0, off, n)  # a constant target: copied with the rest, not per tick
             elif code in _PY_OPS or code == _POSE:
                 last_off, last_n = item_at[(i, nitems[i] - 1)]
                 one = (True, o[1]) if code == _BOUND else (False, RawRowPlan([o], self._flags))
@@ -684,6 +695,17 @@ class _FusedGather:
         self.run, self.plan, self.plan_all = run, plan, plan_all
         self.keep, self.kin_size = keep, kin_size
         self.guards, self.same, self.py = guards, same, py
+
+
+def _static_bound(con: Constraint, n: int) -> FloatArray | None:
+    """``con``'s task bound if it is the same at every tick (:meth:`Constraint.task_bound_static`,
+    ``n`` numbers, as a contiguous float array the copy can read), else ``None``.
+    """
+    fixed = con.task_bound_static()
+    if fixed is None:
+        return None
+    out = np.ascontiguousarray(fixed, dtype=np.float64).reshape(-1)
+    return out if out.size == n else None
 
 
 def _runs(cols: IntArray) -> list[tuple[int, int, int]]:
