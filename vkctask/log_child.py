@@ -138,14 +138,11 @@ class Arena:
 #: :func:`vkctask.log.offload._child_main`; ``None`` in any other process.
 inherited: Arena | None = None
 
-#: glibc's ``mallopt`` parameters of the thresholds :func:`spawn` sets by environment
-#: (``MALLOC_MMAP_THRESHOLD_``, ``MALLOC_TRIM_THRESHOLD_``), which a forked writer sets by call.
+#: glibc's ``mallopt`` parameter of the threshold :func:`spawn` sets by environment
+#: (``MALLOC_MMAP_THRESHOLD_``), which a forked writer sets by call.
 _M_MMAP_THRESHOLD = -3
-_M_TRIM_THRESHOLD = -1
-#: Bytes above which a writer's allocations are mmapped, and the free bytes at the top of its
-#: heap above which glibc returns them to the system (see :func:`spawn`).
-MMAP_THRESHOLD = 1 << 20
-TRIM_THRESHOLD = 8 << 20
+#: Bytes above which a writer's allocations are mmapped (see :func:`spawn`).
+MMAP_THRESHOLD = 128 * 1024
 
 
 class Child:
@@ -195,14 +192,10 @@ def spawn(preload: Sequence[str] = ()) -> Child:
     _grow_pipe(cmd_w)
     env = dict(os.environ)
     env.setdefault("OPENBLAS_NUM_THREADS", "1")  # small matrices; the caller has the core
-    # glibc: a block's buffers (its arrays, messages and chunks, up to ~1 MB each) from the
-    # heap, and the heap's free top kept up to 8 MiB, so the next block reuses them: with
-    # every buffer over 128 KiB mmapped and the top trimmed at 128 KiB, each was new memory,
-    # faulted in page by page (a 20 s pr2_fig5 run's parts replayed in process: ~35-40k page
-    # faults and 70-110 ms of system time against ~0-6k and 0-23 ms, ~80 against ~100-120 µs
-    # a tick, measured); a large one (over 1 MiB) is still mmapped and goes back when freed
+    # glibc: a block's arrays (~0.5 MB) always mmapped, so freed ones go back to the system
+    # (by default the threshold rises to the largest freed size, and they stay in the heap:
+    # ~10 MiB more at the end of a 600 s pr2_fig5 run, bench_memory)
     env.setdefault("MALLOC_MMAP_THRESHOLD_", str(MMAP_THRESHOLD))
-    env.setdefault("MALLOC_TRIM_THRESHOLD_", str(TRIM_THRESHOLD))
     try:
         proc = subprocess.Popen(
             [sys.executable, "-c", CHILD, str(cmd_r), str(reply_w), *map(str, fds)],
@@ -370,15 +363,11 @@ def _forked_writer(  # pragma: no cover - in the child
     os.dup2(null, 0)
     os.dup2(null, 1)
     os.close(null)
-    for key, param, value in (  # what spawn() sets by environment
-        ("MALLOC_MMAP_THRESHOLD_", _M_MMAP_THRESHOLD, MMAP_THRESHOLD),
-        ("MALLOC_TRIM_THRESHOLD_", _M_TRIM_THRESHOLD, TRIM_THRESHOLD),
-    ):
-        if key not in os.environ:
-            with contextlib.suppress(Exception):
-                import ctypes
+    if "MALLOC_MMAP_THRESHOLD_" not in os.environ:  # what spawn() sets by environment
+        with contextlib.suppress(Exception):
+            import ctypes
 
-                ctypes.CDLL(None).mallopt(param, value)
+            ctypes.CDLL(None).mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)
     import gc
 
     gc.enable()  # as in a fresh interpreter: the writer pauses it over its setup, then runs it
