@@ -89,10 +89,13 @@ LOG_PROCESS_ENV = "VKC_LOG_PROCESS"
 FORK_ENV = "VKC_LOG_FORK"
 
 #: Bytes of the memory a run shares with its writer (:class:`Arena`): the rows of the parts
-#: handed over but not yet read by the writer (the bound the writer's unread commands had
-#: before, 16 MiB: a run further ahead of its writer waits for it). Mapped, not allocated:
-#: only the pages a part was written to become resident (the lowest free bytes are used first).
-ARENA_BYTES = 16 << 20
+#: handed over but not yet read by the writer (a run further ahead of its writer waits for
+#: it). Mapped, not allocated: only the pages a part was written to become resident (the
+#: lowest free bytes are used first), but those stay resident in both processes, so this
+#: bounds what a run's memory grows by (bench_memory's 600 s pr2_fig5 run, whose writer falls
+#: behind: 16 MiB filled it, +16 MiB in the run's RSS and +10 in the writer's, against the
+#: inbox it replaced; 4 MiB is ~27 parts of that run's 150 kB, ~7 simulated seconds ahead).
+ARENA_BYTES = 4 << 20
 
 
 class Arena:
