@@ -9,12 +9,12 @@ import gc
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from tests.processes import wait_gone
 from vkctask import log_child
 from vkctask.log.offload import LogProcess
 
@@ -115,15 +115,7 @@ def test_a_writer_nobody_takes_ends_with_its_caller_and_writes_nothing(tmp_path:
     )
     assert proc.returncode == 0, proc.stderr
     pid = int(proc.stdout.split()[0])
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.05)
-    else:
-        pytest.fail(f"the untaken writer {pid} is still running")
+    wait_gone(pid, f"the untaken writer {pid} is still running")
     assert list(tmp_path.iterdir()) == []
 
 

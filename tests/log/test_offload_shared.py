@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from tests.processes import wait_gone
 from vkctask import log_child
 from vkctask.log import LogReader, LogWriter
 from vkctask.log.offload import LogProcess
@@ -180,16 +181,7 @@ def test_a_killed_caller_loses_no_part_it_handed_over(tmp_path: Path, start: str
         check=False,
     )
     assert proc.returncode == -9, proc.stderr
-    child = int(proc.stdout.split()[0])
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            os.kill(child, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.05)
-    else:
-        pytest.fail("the writer did not end after its caller was killed")
+    wait_gone(int(proc.stdout.split()[0]), "the writer did not end after its caller was killed")
     reader = LogReader(path)
     assert not reader.truncated
     assert [m["message"] for _, m in reader.messages("/events")] == [str(k) for k in range(5)]

@@ -5,14 +5,13 @@ when the caller is killed, the writer's errors raised in the caller.
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
+from tests.processes import wait_gone
 from vkctask.controller import Controller
 from vkctask.errors import LogError
 from vkctask.log import LogReader, LogWriter
@@ -98,16 +97,7 @@ os.kill(os.getpid(), signal.SIGKILL)
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
     )
     assert proc.returncode == -9, proc.stderr
-    child = int(proc.stdout.split()[0])
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            os.kill(child, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.1)
-    else:
-        pytest.fail("the log process did not end after its caller was killed")
+    wait_gone(int(proc.stdout.split()[0]), "the writer did not end after its caller was killed")
     reader = LogReader(path)
     assert not reader.truncated
     assert reader.topics()["/joint_states"] == 45
